@@ -1,0 +1,49 @@
+# Two commands work on a fresh machine: `make demo` and `make test`. Both set up first.
+PYTHON ?= python3
+VENV := .venv
+GATEWAY_VENV := .venv-gateway
+BIN := $(VENV)/bin
+GBIN := $(GATEWAY_VENV)/bin
+DEMO_DIR ?= demo-out
+PYTEST_ARGS ?=
+
+.PHONY: setup demo test lint typecheck pytest gateway-test clean
+
+# The full developer environment: gateway, trainer, simulator and dev tools.
+setup: $(VENV)/.installed
+
+$(VENV)/.installed: pyproject.toml
+	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
+	$(BIN)/pip install --quiet --upgrade pip
+	$(BIN)/pip install --quiet -e '.[train,sim,dev]'
+	touch $@
+
+# The gateway environment as installed on site: the base package (no torch) plus test tools.
+$(GATEWAY_VENV)/.installed: pyproject.toml
+	test -x $(GBIN)/python || $(PYTHON) -m venv $(GATEWAY_VENV)
+	$(GBIN)/pip install --quiet --upgrade pip
+	$(GBIN)/pip install --quiet -e '.[dev]'
+	touch $@
+
+demo: setup
+	$(BIN)/nerfoot demo --out $(DEMO_DIR)
+
+lint: setup
+	$(BIN)/ruff check .
+	$(BIN)/ruff format --check .
+
+typecheck: setup
+	$(BIN)/mypy
+
+pytest: setup
+	$(BIN)/pytest $(PYTEST_ARGS)
+
+# Drivers and edge tests again, where torch is not installed at all.
+gateway-test: $(GATEWAY_VENV)/.installed
+	$(GBIN)/python -c "import importlib.util, sys; sys.exit(importlib.util.find_spec('torch') is not None)"
+	$(GBIN)/pytest -m gateway $(PYTEST_ARGS)
+
+test: lint typecheck pytest gateway-test
+
+clean:
+	rm -rf $(VENV) $(GATEWAY_VENV) $(DEMO_DIR) .mypy_cache .ruff_cache .pytest_cache

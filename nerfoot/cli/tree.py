@@ -1,0 +1,73 @@
+"""The tree of subcommands that `cmd_*` modules register into."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from collections.abc import Callable
+from typing import Any
+
+Handler = Callable[[argparse.Namespace], int | None]
+
+
+class CommandTree:
+    """Subcommands and groups of subcommands (`sim capture`, `bench transport`...).
+
+    A group is made on first use, so several modules can add commands to the same group.
+    """
+
+    def __init__(self, parser: argparse.ArgumentParser) -> None:
+        self._root = parser.add_subparsers(title="commands", metavar="COMMAND")
+        self._groups: dict[str, Any] = {}
+
+    def command(
+        self,
+        name: str,
+        handler: Handler,
+        help: str,
+        description: str | None = None,
+        group: str | None = None,
+    ) -> argparse.ArgumentParser:
+        """Add `nerfoot [group] name`; returns its parser for the command's options."""
+        parent = self._root if group is None else self._group(group)
+        parser: argparse.ArgumentParser = parent.add_parser(
+            name,
+            help=help,
+            description=description or help,
+            formatter_class=argparse.ArgumentDefaultsHelpFormatter,
+        )
+        parser.set_defaults(handler=handler)
+        return parser
+
+    def _group(self, name: str) -> Any:
+        if name not in self._groups:
+            parser = self._root.add_parser(
+                name, help=GROUP_HELP.get(name, name), description=GROUP_HELP.get(name, name)
+            )
+            self._groups[name] = parser.add_subparsers(title=f"{name} commands", metavar="COMMAND")
+        return self._groups[name]
+
+
+GROUP_HELP = {
+    "sim": "simulated world: calibration captures and evaluation sets",
+    "eval": "evaluate masks, poses, footprints and segmenters against ground truth",
+    "robot": "robot side of drive-by-wire: receiver and bring-up sender",
+    "edge": "the gateway daemon",
+    "experiment": "the paper's experiments (Table I and Table II)",
+    "bench": "performance benchmarks (--json for machine-readable numbers)",
+}
+
+
+def emit_json(obj: Any) -> None:
+    """Print one JSON object on stdout: the `--json` output contract of SPEC."""
+    sys.stdout.write(json.dumps(obj, default=_jsonable) + "\n")
+    sys.stdout.flush()
+
+
+def _jsonable(value: Any) -> Any:
+    if hasattr(value, "tolist"):
+        return value.tolist()
+    if hasattr(value, "__fspath__"):
+        return str(value)
+    raise TypeError(f"not JSON serialisable: {type(value).__name__}")

@@ -1,0 +1,15 @@
+"""The error a user can fix: bad input. The CLI turns it into one line and exit status 2."""
+
+
+class InputError(ValueError):
+    """Bad user input (a file, a field, an option), with a message naming what is wrong.
+
+    The message should read `path: field: what is wrong`, so it stands alone on one line.
+    """
+
+    def __init__(self, message: str, *, path: object = None, field: str | None = None) -> None:
+        parts = [str(p) for p in (path, field) if p not in (None, "")]
+        parts.append(message)
+        super().__init__(": ".join(parts))
+        self.path = path
+        self.field = field
