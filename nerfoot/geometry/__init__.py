@@ -8,8 +8,10 @@ alias names: `Points3` is (N, 3), `Pixels` is (N, 2), `Mat4` is (4, 4).
 
 from nerfoot.geometry.camera import Camera
 from nerfoot.geometry.floor import (
+    camera_yaw_on_floor,
     floor_homography,
     floor_to_image,
+    heading_in_camera,
     image_to_floor,
     pixel_rays,
     rays_hit_floor,
@@ -32,10 +34,12 @@ __all__ = [
     "Footprint",
     "Pose2D",
     "apply",
+    "camera_yaw_on_floor",
     "ccr",
     "floor_homography",
     "floor_to_image",
     "has_footprint",
+    "heading_in_camera",
     "image_to_floor",
     "invert",
     "look_at",

@@ -50,3 +50,16 @@ def image_to_floor(camera: Camera, T_cam_floor: Mat4, uv: npt.ArrayLike) -> Poin
     origins, dirs = pixel_rays(camera, T_cam_floor, uv)
     hits: Points2 = rays_hit_floor(origins, dirs)[:, :2]
     return hits
+
+
+def camera_yaw_on_floor(T_cam_floor: Mat4) -> float:
+    """Angle (radians, CCW from floor x) of the camera's forward axis projected on the floor."""
+    forward = invert(T_cam_floor)[:3, 2]
+    return float(np.arctan2(forward[1], forward[0]))
+
+
+def heading_in_camera(T_cam_floor: Mat4, yaw: float) -> float:
+    """SPEC's heading: the robot's floor yaw measured from the camera's forward direction
+    projected on the floor, counter-clockwise, wrapped to (-pi, pi]."""
+    rel = yaw - camera_yaw_on_floor(T_cam_floor)
+    return float(np.arctan2(np.sin(rel), np.cos(rel)))
