@@ -1,0 +1,1 @@
+"""Synthetic scenes and a colour-threshold model bundle, for tests and benchmarks."""

@@ -1,0 +1,370 @@
+"""The model bundle `nerfoot-bundle/1`: the one reader/verifier and the one writer.
+
+The trainer's bundle stage writes a bundle with `write_bundle`; the gateway opens it with
+`load_bundle`, which refuses (with `InputError` naming the file and the field) a bundle
+whose format, hashes, footprint, cameras or ONNX input/output names and shapes do not
+match SPEC, so a daemon never drives a robot from a bundle it cannot trust.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import logging
+import shutil
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, Literal
+
+import numpy as np
+import numpy.typing as npt
+from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator
+
+from nerfoot.atomic import atomic_path
+from nerfoot.errors import InputError
+from nerfoot.geometry import Camera, Footprint, floor_homography
+from nerfoot.geometry.types import Mat3, Mat4
+
+log = logging.getLogger(__name__)
+
+FORMAT = "nerfoot-bundle/1"
+BUNDLE_JSON = "bundle.json"
+Precision = Literal["fp32", "int8"]
+PRECISIONS: tuple[Precision, ...] = ("fp32", "int8")
+_HASH_CHUNK = 1 << 20
+
+
+def _matrix(value: Any, rows: int, cols: int, name: str) -> list[list[float]]:
+    arr = np.asarray(value, dtype=np.float64)
+    if arr.shape != (rows, cols) or not np.all(np.isfinite(arr)):
+        raise ValueError(f"{name} must be a finite {rows}x{cols} matrix")
+    return arr.tolist()  # type: ignore[no-any-return]
+
+
+class _Strict(BaseModel):
+    # Known sections are strict about their types; unknown extra keys are kept (SPEC says
+    # bundle.json holds "at least" these fields, so a newer trainer may add more).
+    model_config = ConfigDict(extra="allow", frozen=True)
+
+
+class RobotSpec(_Strict):
+    """bundle.json `robot`: which robot the model segments and its footprint."""
+
+    name: str = Field(min_length=1, description="robot name, e.g. husky")
+    footprint_m: list[tuple[float, float]] = Field(
+        min_length=3, description="footprint polygon in the robot frame, metres, CCW"
+    )
+    height_m: float = Field(gt=0, description="robot height, metres")
+
+
+class CameraSpec(_Strict):
+    """bundle.json `cameras.<name>`: one calibration camera's intrinsics and floor pose."""
+
+    width: int = Field(gt=0, description="image width, pixels")
+    height: int = Field(gt=0, description="image height, pixels")
+    K: list[list[float]] = Field(description="3x3 intrinsic matrix")
+    dist: list[float] = Field(default_factory=lambda: [0.0] * 5, description="k1, k2, p1, p2, k3")
+    T_cam_floor: list[list[float]] = Field(description="4x4 camera pose over the floor frame")
+    H_img_floor: list[list[float]] = Field(description="3x3 floor (x, y, 1) to image pixels")
+
+    @field_validator("K", "H_img_floor")
+    @classmethod
+    def _is_3x3(cls, v: Any) -> list[list[float]]:
+        return _matrix(v, 3, 3, "value")
+
+    @field_validator("T_cam_floor")
+    @classmethod
+    def _is_4x4(cls, v: Any) -> list[list[float]]:
+        return _matrix(v, 4, 4, "value")
+
+    @field_validator("dist")
+    @classmethod
+    def _is_dist(cls, v: list[float]) -> list[float]:
+        if len(v) > 5 or not all(np.isfinite(v)):
+            raise ValueError("dist holds at most 5 finite coefficients (k1, k2, p1, p2, k3)")
+        return v
+
+
+class InputSpec(_Strict):
+    """bundle.json `model.input`: how a camera image becomes the network's input tensor."""
+
+    width: int = Field(gt=0, description="input width, pixels")
+    height: int = Field(gt=0, description="input height, pixels")
+    order: Literal["RGB", "BGR"] = Field(default="RGB", description="channel order")
+    layout: Literal["NCHW"] = Field(default="NCHW", description="tensor layout")
+    mean: tuple[float, float, float] = Field(default=(0.0, 0.0, 0.0), description="per channel")
+    std: tuple[float, float, float] = Field(default=(1.0, 1.0, 1.0), description="per channel")
+    letterbox: bool = Field(default=False, description="letterboxed resize instead of stretch")
+
+    @field_validator("std")
+    @classmethod
+    def _positive(cls, v: tuple[float, float, float]) -> tuple[float, float, float]:
+        if min(v) <= 0:
+            raise ValueError("std must be positive")
+        return v
+
+
+class OutputSpec(_Strict):
+    """bundle.json `model.outputs`: ONNX output names."""
+
+    footprint_logits: str = Field(min_length=1, description="[1, 1, h, w] per-pixel logits")
+    heading: str = Field(min_length=1, description="[1, 2] (cos, sin) of the heading")
+
+
+class ModelSpec(_Strict):
+    """bundle.json `model`: the two ONNX files and their contract."""
+
+    fp32: str = Field(default="model.onnx", description="fp32 ONNX file")
+    int8: str = Field(default="model.int8.onnx", description="statically quantised ONNX file")
+    input: InputSpec
+    outputs: OutputSpec
+    threshold: float = Field(default=0.5, gt=0, lt=1, description="sigmoid(logit) threshold")
+
+
+class BundleSpec(_Strict):
+    """The whole of bundle.json."""
+
+    format: str = Field(description=f"must be {FORMAT}")
+    robot: RobotSpec
+    cameras: dict[str, CameraSpec] = Field(min_length=1)
+    model: ModelSpec
+    metrics: dict[str, Any] = Field(default_factory=dict)
+    files: dict[str, str] = Field(description="file name -> sha256 hex digest")
+
+
+@dataclass(frozen=True)
+class BundleCamera:
+    """One calibration camera of a bundle, as geometry-core objects."""
+
+    name: str
+    camera: Camera
+    T_cam_floor: Mat4
+    H_img_floor: Mat3
+
+
+@dataclass(frozen=True)
+class Bundle:
+    """A verified bundle: its folder, its parsed bundle.json and geometry-core objects."""
+
+    root: Path
+    spec: BundleSpec
+    footprint: Footprint
+    cameras: Mapping[str, BundleCamera]
+
+    def model_path(self, precision: Precision = "int8") -> Path:
+        """The ONNX file of `precision` ("fp32" or "int8")."""
+        return self.root / (self.spec.model.int8 if precision == "int8" else self.spec.model.fp32)
+
+    def camera(self, name: str) -> BundleCamera:
+        """The calibration camera `name`, or an InputError listing the known ones."""
+        if name not in self.cameras:
+            known = ", ".join(sorted(self.cameras))
+            raise InputError(f"no camera {name!r} (bundle has: {known})", path=self.root)
+        return self.cameras[name]
+
+
+def sha256_file(path: Path) -> str:
+    """Hex sha256 of a file, read in chunks."""
+    digest = hashlib.sha256()
+    with path.open("rb") as f:
+        while chunk := f.read(_HASH_CHUNK):
+            digest.update(chunk)
+    return digest.hexdigest()
+
+
+def _field_name(loc: Sequence[int | str]) -> str:
+    return ".".join(str(p) for p in loc)
+
+
+def _parse(path: Path) -> BundleSpec:
+    try:
+        raw = json.loads(path.read_text(encoding="utf-8"))
+    except FileNotFoundError:
+        raise InputError("not a bundle: file missing", path=path) from None
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
+        raise InputError(f"unreadable JSON ({exc})", path=path) from None
+    if not isinstance(raw, dict):
+        raise InputError("must hold a JSON object", path=path)
+    if raw.get("format") != FORMAT:
+        raise InputError(
+            f"is {raw.get('format')!r}, expected {FORMAT!r}", path=path, field="format"
+        )
+    try:
+        return BundleSpec.model_validate(raw)
+    except ValidationError as exc:
+        err = exc.errors()[0]
+        raise InputError(err["msg"], path=path, field=_field_name(err["loc"])) from None
+
+
+def _verify_files(root: Path, spec: BundleSpec, precisions: Sequence[Precision]) -> None:
+    meta = root / BUNDLE_JSON
+    for precision in precisions:
+        name = spec.model.int8 if precision == "int8" else spec.model.fp32
+        if name not in spec.files:
+            raise InputError("no sha256 for this model file", path=meta, field=f"files.{name}")
+    for name, expected in spec.files.items():
+        path = root / name
+        if not path.is_file():
+            raise InputError("file listed in bundle.json is missing", path=path)
+        actual = sha256_file(path)
+        if actual != expected.lower():
+            raise InputError(
+                f"sha256 mismatch: file has {actual[:12]}..., bundle.json says {expected[:12]}...",
+                path=meta,
+                field=f"files.{name}",
+            )
+
+
+def _geometry(root: Path, spec: BundleSpec) -> tuple[Footprint, dict[str, BundleCamera]]:
+    meta = root / BUNDLE_JSON
+    try:
+        footprint = Footprint.from_json(spec.robot.footprint_m)
+    except ValueError as exc:
+        raise InputError(str(exc), path=meta, field="robot.footprint_m") from None
+    cameras = {}
+    for name, cam in spec.cameras.items():
+        T = np.asarray(cam.T_cam_floor, dtype=np.float64)
+        R = T[:3, :3]
+        if not np.allclose(R @ R.T, np.eye(3), atol=1e-4) or not np.allclose(T[3], [0, 0, 0, 1]):
+            raise InputError(
+                "not a rigid transform", path=meta, field=f"cameras.{name}.T_cam_floor"
+            )
+        camera = Camera.from_K(cam.K, cam.width, cam.height, cam.dist)
+        cameras[name] = BundleCamera(name, camera, T, np.asarray(cam.H_img_floor, np.float64))
+    return footprint, cameras
+
+
+def _dims(shape: Sequence[Any]) -> list[int | None]:
+    return [d if isinstance(d, int) and d > 0 else None for d in shape]
+
+
+def _verify_model(path: Path, spec: BundleSpec, meta: Path) -> None:
+    """Open `path` in onnxruntime and check its input and outputs against bundle.json."""
+    import onnxruntime as ort  # noqa: PLC0415  (heavy: only when a bundle is verified)
+
+    options = ort.SessionOptions()
+    options.graph_optimization_level = ort.GraphOptimizationLevel.ORT_DISABLE_ALL
+    options.intra_op_num_threads = 1
+    try:
+        session = ort.InferenceSession(
+            str(path), sess_options=options, providers=["CPUExecutionProvider"]
+        )
+    except Exception as exc:  # onnxruntime raises its own untyped errors for bad files
+        raise InputError(f"onnxruntime cannot load the model ({exc})", path=path) from None
+    inputs = session.get_inputs()
+    if len(inputs) != 1:
+        raise InputError(f"model has {len(inputs)} inputs, expected 1", path=path)
+    want_in = [1, 3, spec.model.input.height, spec.model.input.width]
+    got_in = _dims(inputs[0].shape)
+    if len(got_in) != 4 or any(
+        g is not None and g != w for g, w in zip(got_in, want_in, strict=True)
+    ):
+        raise InputError(
+            f"input {inputs[0].name!r} has shape {inputs[0].shape}, bundle.json says {want_in}",
+            path=meta,
+            field="model.input",
+        )
+    outputs = {o.name: _dims(o.shape) for o in session.get_outputs()}
+    names = spec.model.outputs
+    for field, name, rank, fixed in (
+        ("footprint_logits", names.footprint_logits, 4, {0: 1, 1: 1}),
+        ("heading", names.heading, 2, {0: 1, 1: 2}),
+    ):
+        if name not in outputs:
+            raise InputError(
+                f"model {path.name} has no output {name!r} (has: {', '.join(outputs)})",
+                path=meta,
+                field=f"model.outputs.{field}",
+            )
+        shape = outputs[name]
+        if len(shape) != rank or any(shape[i] not in (None, v) for i, v in fixed.items()):
+            raise InputError(
+                f"output {name!r} of {path.name} has shape {shape}, wrong for {field}",
+                path=meta,
+                field=f"model.outputs.{field}",
+            )
+
+
+def load_bundle(
+    root: str | Path, precisions: Sequence[Precision] = PRECISIONS, verify_models: bool = True
+) -> Bundle:
+    """Open and verify a bundle folder: format, schema, sha256 of every file, footprint,
+    cameras, and (with `verify_models`) each model of `precisions` opened in onnxruntime
+    with its input and output names and shapes checked. Raises InputError naming the file
+    and field of the first problem."""
+    root = Path(root)
+    meta = root / BUNDLE_JSON
+    spec = _parse(meta)
+    _verify_files(root, spec, precisions)
+    footprint, cameras = _geometry(root, spec)
+    if verify_models:
+        for precision in precisions:
+            _verify_model(
+                root / (spec.model.int8 if precision == "int8" else spec.model.fp32), spec, meta
+            )
+    log.info("bundle %s verified (robot %s, %d cameras)", root, spec.robot.name, len(cameras))
+    return Bundle(root=root, spec=spec, footprint=footprint, cameras=cameras)
+
+
+def camera_entry(camera: Camera, T_cam_floor: npt.ArrayLike) -> dict[str, Any]:
+    """A bundle.json `cameras.<name>` object for a camera at `T_cam_floor` (H computed)."""
+    T = np.asarray(T_cam_floor, dtype=np.float64)
+    return {
+        "width": camera.width,
+        "height": camera.height,
+        "K": camera.K.tolist(),
+        "dist": list(camera.dist),
+        "T_cam_floor": T.tolist(),
+        "H_img_floor": floor_homography(camera.K, T).tolist(),
+    }
+
+
+def write_bundle(
+    root: str | Path,
+    *,
+    robot_name: str,
+    footprint: Footprint,
+    height_m: float,
+    cameras: Mapping[str, tuple[Camera, npt.ArrayLike]],
+    fp32_model: str | Path,
+    int8_model: str | Path,
+    input_spec: Mapping[str, Any],
+    outputs: Mapping[str, str],
+    threshold: float = 0.5,
+    metrics: Mapping[str, Any] | None = None,
+    report_dir: str | Path | None = None,
+) -> Bundle:
+    """Write a complete bundle folder atomically and return it verified by `load_bundle`.
+
+    `cameras` maps a capture name to (Camera, T_cam_floor); `input_spec` and `outputs` are
+    the bundle.json `model.input` and `model.outputs` objects; the two ONNX files are
+    copied in and hashed; `report_dir`, when given, is copied to `report/`. A bundle that
+    would not verify is never left behind (InputError, old folder untouched).
+    """
+    root = Path(root)
+    with atomic_path(root) as tmp:
+        tmp.mkdir(parents=True)
+        shutil.copyfile(fp32_model, tmp / "model.onnx")
+        shutil.copyfile(int8_model, tmp / "model.int8.onnx")
+        (tmp / "report").mkdir()
+        if report_dir is not None:
+            shutil.copytree(report_dir, tmp / "report", dirs_exist_ok=True)
+        files = {name: sha256_file(tmp / name) for name in ("model.onnx", "model.int8.onnx")}
+        spec = {
+            "format": FORMAT,
+            "robot": {"name": robot_name, "footprint_m": footprint.to_json(), "height_m": height_m},
+            "cameras": {name: camera_entry(cam, T) for name, (cam, T) in cameras.items()},
+            "model": {
+                "fp32": "model.onnx",
+                "int8": "model.int8.onnx",
+                "input": dict(input_spec),
+                "outputs": dict(outputs),
+                "threshold": threshold,
+            },
+            "metrics": dict(metrics or {}),
+            "files": files,
+        }
+        (tmp / BUNDLE_JSON).write_text(json.dumps(spec, indent=2) + "\n", encoding="utf-8")
+        load_bundle(tmp)
+    return load_bundle(root, verify_models=False)
