@@ -1,0 +1,143 @@
+"""The stage runner: skip when unchanged, re-run what depends on a change, resume, errors."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+from typing import ClassVar
+
+import cv2
+import numpy as np
+import pytest
+
+from nerfoot.cli import main
+from nerfoot.errors import InputError
+from nerfoot.formats.capture import Box, write_boxes, write_capture_json
+from nerfoot.geometry import Camera
+from trainer.pipeline.runner import run_pipeline
+from trainer.pipeline.stage import Metrics, Stage, StageContext
+
+RUNS: list[str] = []
+FAIL: set[str] = set()
+
+
+class BoxCount(Stage):
+    """Test stage reading the boxes: writes how many there are."""
+
+    name = "masks"
+    capture_inputs = ("boxes",)
+    outputs = ("a.json",)
+
+    def run(self, ctx: StageContext) -> Metrics:
+        RUNS.append(self.name)
+        ctx.write_json("a.json", {"boxes": len(ctx.capture.boxes)})
+        return {"boxes": len(ctx.capture.boxes)}
+
+
+class Scaled(Stage):
+    """Test stage reading the first stage's output and the scale; can be made to fail midway."""
+
+    name = "poses"
+    needs = ("masks",)
+    capture_inputs = ("scale",)
+    outputs = ("b.json", "b")
+    profiles: ClassVar = {"quick": {"k": 1}, "full": {"k": 2}}
+
+    def run(self, ctx: StageContext) -> Metrics:
+        RUNS.append(self.name)
+        n = json.loads(ctx.path("a.json").read_text())["boxes"]
+        with ctx.output_dir("b") as tmp:
+            for i in ctx.progress.track(range(3), total=3, description="parts"):
+                if i == 1 and self.name in FAIL:
+                    raise KeyboardInterrupt
+                (tmp / f"{i}.txt").write_text(str(i))
+        ctx.note("ran the only path")
+        ctx.write_json("b.json", {"v": n * ctx.settings["k"] * ctx.capture.camera_height_m})
+        return {"k": ctx.settings["k"]}
+
+
+TEST_STAGES = {
+    "masks": f"{__name__}:BoxCount",
+    "poses": f"{__name__}:Scaled",
+}
+
+
+def make_capture(root: Path, frames: int = 4, height_m: float = 2.0) -> Path:
+    """A tiny valid capture: a few PNG frames and one box per frame."""
+    camera = Camera(width=64, height=48, fx=50.0, fy=50.0, cx=32.0, cy=24.0)
+    (root / "frames").mkdir(parents=True)
+    for i in range(frames):
+        img = np.full((48, 64, 3), 40 * i, np.uint8)
+        cv2.imwrite(str(root / "frames" / f"{i:06d}.png"), img)
+    write_capture_json(root, camera, 10.0, frames="frames/%06d.png", camera_height_m=height_m)
+    write_boxes(root / "boxes.csv", {i: Box(10, 10, 30, 30) for i in range(frames)})
+    return root
+
+
+@pytest.fixture
+def capture(tmp_path: Path) -> Path:
+    RUNS.clear()
+    FAIL.clear()
+    return make_capture(tmp_path / "cap")
+
+
+def _statuses(capture: Path, work: Path, **kw: str) -> dict[str, str]:
+    summary = run_pipeline(capture, work, until="poses", stages=TEST_STAGES, **kw)
+    return {s.name: s.status for s in summary.stages}
+
+
+def test_second_run_skips_everything(capture: Path, tmp_path: Path) -> None:
+    work = tmp_path / "work"
+    assert _statuses(capture, work) == {"masks": "ran", "poses": "ran"}
+    assert _statuses(capture, work) == {"masks": "skipped", "poses": "skipped"}
+    assert RUNS == ["masks", "poses"]
+    assert (work / "train.log").read_text().count("unchanged, skipped") == 2
+
+
+def test_changed_input_reruns_only_its_dependants(capture: Path, tmp_path: Path) -> None:
+    work = tmp_path / "work"
+    _statuses(capture, work)
+    raw = json.loads((capture / "capture.json").read_text())
+    raw["scale"] = {"camera_height_m": 3.0}
+    (capture / "capture.json").write_text(json.dumps(raw))
+    assert _statuses(capture, work) == {"masks": "skipped", "poses": "ran"}
+    write_boxes(capture / "boxes.csv", {0: Box(1, 1, 5, 5)})
+    assert _statuses(capture, work) == {"masks": "ran", "poses": "ran"}
+    assert _statuses(capture, work, profile="full") == {"masks": "skipped", "poses": "ran"}
+
+
+def test_resume_after_interrupted_stage(capture: Path, tmp_path: Path) -> None:
+    work = tmp_path / "work"
+    FAIL.add("poses")
+    with pytest.raises(KeyboardInterrupt):
+        _statuses(capture, work)
+    assert not (work / "b").exists() and not (work / "b.json").exists()
+    assert not list(work.glob(".b*")), "no temporary left behind"
+    FAIL.clear()
+    assert _statuses(capture, work) == {"masks": "skipped", "poses": "ran"}
+    assert sorted(p.name for p in (work / "b").iterdir()) == ["0.txt", "1.txt", "2.txt"]
+
+
+def test_deleted_output_reruns_the_stage(capture: Path, tmp_path: Path) -> None:
+    work = tmp_path / "work"
+    _statuses(capture, work)
+    (work / "b" / "1.txt").unlink()
+    assert _statuses(capture, work) == {"masks": "skipped", "poses": "ran"}
+
+
+def test_until_names_a_stage_not_built_yet(capture: Path, tmp_path: Path) -> None:
+    with pytest.raises(InputError, match="not available"):
+        run_pipeline(capture, tmp_path / "w", until="segmenter", stages=TEST_STAGES)
+    with pytest.raises(InputError, match="unknown stage"):
+        run_pipeline(capture, tmp_path / "w", until="masksx", stages=TEST_STAGES)
+    with pytest.raises(InputError, match="unknown profile"):
+        run_pipeline(capture, tmp_path / "w", until="masks", profile="x", stages=TEST_STAGES)
+
+
+def test_cli_bad_input_exits_2(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    missing = str(tmp_path / "missing")
+    assert main(["train", missing, "--work", str(tmp_path / "w"), "--until", "masks"]) == 2
+    assert "capture folder is missing" in capsys.readouterr().err
+    cap = make_capture(tmp_path / "cap")
+    assert main(["train", str(cap), "--work", str(tmp_path / "w"), "--until", "nope"]) == 2
+    assert "unknown stage" in capsys.readouterr().err
