@@ -1,0 +1,62 @@
+"""How messages become transport units and back; one codec per encoding (wire bytes, CAN frames)."""
+
+from __future__ import annotations
+
+from abc import ABC, abstractmethod
+from collections.abc import Sequence
+from dataclasses import dataclass
+from typing import Generic, TypeVar
+
+from drivers.messages import Command, RobotStatus
+
+U = TypeVar("U")
+Message = Command | RobotStatus
+
+# rejection reasons, as printed by `nerfoot robot listen --json` and counted in stats
+MALFORMED = "malformed"
+BAD_TAG = "bad_tag"
+BAD_CRC = "bad_crc"
+WRONG_ROBOT = "wrong_robot"
+REPLAY = "replay"
+STALE = "stale"
+UNSYNCED = "unsynced"
+
+
+@dataclass(frozen=True)
+class Rejection:
+    """A unit that was refused, and why (one of the reason constants above)."""
+
+    reason: str
+    detail: str = ""
+
+
+@dataclass(frozen=True)
+class Authentic:
+    """A message whose tag verified; its freshness is still to be checked.
+
+    `validity_ms` is the window the message grants (status replies carry the link's default).
+    """
+
+    message: Message
+    session: int
+    seq: int
+    t: float
+    validity_ms: int
+
+
+class Codec(ABC, Generic[U]):
+    """Encodes messages to units and authenticates units back into messages.
+
+    `decode` never raises on bad input: it returns a Rejection, or None when the unit is
+    only part of a message (the first CAN frame of a pair). It changes no freshness state;
+    `last_seq` is the receiver's last accepted counter, for encodings that send only its
+    low bits.
+    """
+
+    @abstractmethod
+    def encode(self, message: Message) -> Sequence[U]:
+        """The units that carry `message`, signed."""
+
+    @abstractmethod
+    def decode(self, unit: U, last_seq: int | None) -> Authentic | Rejection | None:
+        """Parse and authenticate one unit."""

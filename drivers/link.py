@@ -1,0 +1,178 @@
+"""The gateway end of a drive-by-wire link: validate, clamp, sign, log once, then move bytes."""
+
+from __future__ import annotations
+
+import logging
+import threading
+import time
+from collections import Counter
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from types import TracebackType
+from typing import Any
+
+from drivers.codec import Authentic, Rejection
+from drivers.counter import SendCounter
+from drivers.errors import CommandError, ConfigError, TransportError
+from drivers.freshness import Freshness
+from drivers.keys import KEY_SIZE
+from drivers.messages import Command, Kind, Limits, RobotStatus
+from drivers.transport import Role, Transport, check_robot_id, transport_class
+
+log = logging.getLogger(__name__)
+
+DEFAULT_VALIDITY_MS = 200
+
+
+@dataclass
+class LinkStats:
+    """Counters of one link, for the daemon's metrics."""
+
+    sent: int = 0
+    clamped: int = 0
+    send_errors: int = 0
+    status_received: int = 0
+    rejected: Counter[str] = field(default_factory=Counter)
+
+
+class CommandLink:
+    """Sends signed commands to one robot over one transport and keeps its latest status.
+
+    The public send methods do everything once (validate, clamp to `limits`, number, sign,
+    log) and return the command actually sent; the transport only moves the bytes. A context
+    manager; `close` is idempotent.
+    """
+
+    def __init__(
+        self, transport: Transport[Any], robot_id: str, key: bytes, limits: Limits
+    ) -> None:
+        self.robot_id = robot_id
+        self.limits = limits
+        self.stats = LinkStats()
+        self._transport = transport
+        self._codec = transport.codec(key)
+        self._counter = SendCounter()
+        self._freshness = Freshness()
+        self._status: RobotStatus | None = None
+        self._status_lock = threading.Lock()
+        self._send_lock = threading.Lock()
+        self._closed = False
+        transport.open(self._on_unit)
+
+    def send_velocity(self, v: float, w: float, validity_ms: int = DEFAULT_VALIDITY_MS) -> Command:
+        """Send a velocity command (m/s, rad/s), clamped to the limits; returns what was sent."""
+        cv, cw = self.limits.clamp(v, w)
+        if (cv, cw) != (v, w):
+            self.stats.clamped += 1
+            log.debug("clamped v=%.3f w=%.3f to v=%.3f w=%.3f", v, w, cv, cw)
+        return self._send(Kind.VELOCITY, cv, cw, validity_ms)
+
+    def send_stop(self, validity_ms: int = DEFAULT_VALIDITY_MS) -> Command:
+        """Ask the robot to stop (and clear an emergency stop)."""
+        return self._send(Kind.STOP, 0.0, 0.0, validity_ms)
+
+    def send_estop(self, validity_ms: int = DEFAULT_VALIDITY_MS) -> Command:
+        """Emergency stop: the robot stops and ignores motion until a stop command."""
+        return self._send(Kind.ESTOP, 0.0, 0.0, validity_ms)
+
+    def send_heartbeat(self, validity_ms: int = DEFAULT_VALIDITY_MS) -> Command:
+        """A signed keep-alive; it never extends motion, the robot only answers with status."""
+        return self._send(Kind.HEARTBEAT, 0.0, 0.0, validity_ms)
+
+    @property
+    def connected(self) -> bool:
+        """Whether the transport is up (not whether the robot answers: see `status`)."""
+        return not self._closed and self._transport.connected
+
+    @property
+    def status(self) -> RobotStatus | None:
+        """The latest authentic status reply from the robot, if any."""
+        with self._status_lock:
+            return self._status
+
+    def close(self) -> None:
+        """Close the transport; safe to call more than once."""
+        if self._closed:
+            return
+        self._closed = True
+        self._transport.close()
+        log.debug("link to %s closed", self.robot_id)
+
+    def __enter__(self) -> CommandLink:
+        return self
+
+    def __exit__(
+        self,
+        exc_type: type[BaseException] | None,
+        exc: BaseException | None,
+        tb: TracebackType | None,
+    ) -> None:
+        self.close()
+
+    def _send(self, kind: Kind, v: float, w: float, validity_ms: int) -> Command:
+        if not 1 <= validity_ms <= self.limits.validity_ms_max:
+            raise CommandError(
+                f"validity_ms must be in 1..{self.limits.validity_ms_max}, got {validity_ms}"
+            )
+        if self._closed:
+            raise TransportError(f"link to {self.robot_id} is closed")
+        with self._send_lock:
+            command = Command(
+                kind,
+                v,
+                w,
+                self._counter.next(),
+                time.monotonic(),
+                validity_ms,
+                self._counter.session,
+            )
+            units = self._codec.encode(command)
+            try:
+                self._transport.write(units)
+            except TransportError:
+                self.stats.send_errors += 1
+                raise
+            self.stats.sent += 1
+        log.debug("sent %s to %s: %s", kind.name, self.robot_id, command)
+        return command
+
+    def _on_unit(self, unit: Any) -> None:
+        # runs on the transport's thread: quick, never blocks
+        decoded = self._codec.decode(unit, self._freshness.last_seq)
+        if decoded is None:
+            return
+        if isinstance(decoded, Rejection):
+            self.stats.rejected[decoded.reason] += 1
+            return
+        self._take_status(decoded)
+
+    def _take_status(self, decoded: Authentic) -> None:
+        verdict = self._freshness.check(
+            decoded.session, decoded.seq, decoded.t, decoded.validity_ms, time.monotonic()
+        )
+        if verdict.reason is not None or not isinstance(decoded.message, RobotStatus):
+            self.stats.rejected[verdict.reason or "malformed"] += 1
+            return
+        self._freshness.commit(verdict)
+        with self._status_lock:
+            self._status = decoded.message
+        self.stats.status_received += 1
+
+
+def open_link(
+    transport: str,
+    robot_id: str,
+    key: bytes,
+    limits: Limits | None = None,
+    options: Mapping[str, Any] | None = None,
+) -> CommandLink:
+    """Open the gateway end of a link to `robot_id` over the transport named `transport`.
+
+    `options` are the backend's (zenoh: mode, connect, listen, config; serial: port;
+    can: interface, channel, fd); they are validated and a bad one raises ConfigError.
+    """
+    check_robot_id(robot_id)
+    if len(key) != KEY_SIZE:
+        raise ConfigError(f"key: must be {KEY_SIZE} bytes, got {len(key)}")
+    backend = transport_class(transport)(robot_id, Role.GATEWAY, options or {})
+    return CommandLink(backend, robot_id, key, limits or Limits())
