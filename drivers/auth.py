@@ -1,4 +1,4 @@
-"""Message authentication: truncated HMAC-SHA256 under the per-robot key, checked in constant time."""
+"""Message authentication: truncated HMAC-SHA256 under the per-robot key."""
 
 from __future__ import annotations
 
