@@ -7,6 +7,7 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Generic, TypeVar
 
+from drivers.freshness import Freshness
 from drivers.messages import Command, RobotStatus
 
 U = TypeVar("U")
@@ -48,9 +49,9 @@ class Codec(ABC, Generic[U]):
     """Encodes messages to units and authenticates units back into messages.
 
     `decode` never raises on bad input: it returns a Rejection, or None when the unit is
-    only part of a message (the first CAN frame of a pair). It changes no freshness state;
-    `last_seq` is the receiver's last accepted counter, for encodings that send only its
-    low bits.
+    only part of a message (the first CAN frames of a message). It only reads `fresh`, the
+    receiver's freshness state (encodings that send only the low bits of the counter need the
+    last accepted value), and never changes it.
     """
 
     @abstractmethod
@@ -58,5 +59,5 @@ class Codec(ABC, Generic[U]):
         """The units that carry `message`, signed."""
 
     @abstractmethod
-    def decode(self, unit: U, last_seq: int | None) -> Authentic | Rejection | None:
+    def decode(self, unit: U, fresh: Freshness) -> Authentic | Rejection | None:
         """Parse and authenticate one unit."""

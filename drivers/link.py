@@ -138,7 +138,7 @@ class CommandLink:
 
     def _on_unit(self, unit: Any) -> None:
         # runs on the transport's thread: quick, never blocks
-        decoded = self._codec.decode(unit, self._freshness.last_seq)
+        decoded = self._codec.decode(unit, self._freshness)
         if decoded is None:
             return
         if isinstance(decoded, Rejection):

@@ -182,7 +182,7 @@ class Receiver:
             self._tick(time.monotonic())
 
     def _handle(self, unit: Any, now: float) -> None:
-        decoded = self._codec.decode(unit, self._freshness.last_seq)
+        decoded = self._codec.decode(unit, self._freshness)
         if decoded is None:
             return
         if isinstance(decoded, Rejection):

@@ -22,6 +22,7 @@ from drivers.codec import (
     Message,
     Rejection,
 )
+from drivers.freshness import Freshness
 from drivers.messages import Command, Kind, RobotState, RobotStatus
 
 VERSION = 1
@@ -70,7 +71,7 @@ class WireCodec(Codec[bytes]):
         )
         return [body + auth.tag(self._key, DOMAIN, body, TAG_SIZE)]
 
-    def decode(self, unit: bytes, last_seq: int | None) -> Authentic | Rejection | None:
+    def decode(self, unit: bytes, fresh: Freshness) -> Authentic | Rejection | None:
         """Authenticate one frame; the robot id is checked before the tag, state is never read."""
         if not MIN_FRAME <= len(unit) <= MAX_FRAME:
             return Rejection(MALFORMED, f"length {len(unit)}")

@@ -1,0 +1,1 @@
+"""The CAN encoding: the shipped DBC file (nerfoot.dbc) and its codec."""

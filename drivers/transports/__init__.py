@@ -1,0 +1,1 @@
+"""Transport backends, one module each, registered by name in `drivers.transport.TRANSPORTS`."""
