@@ -1,0 +1,285 @@
+"""`nerfoot robot listen`, `robot send` and `keygen`: the robot side of drive-by-wire.
+
+`listen` is the robot-side receiver (for robots and their simulators); `send` is a bring-up
+sender; `keygen` makes a per-robot key file. Transport options are shared by both ends and
+by `nerfoot bench transport`.
+"""
+
+from __future__ import annotations
+
+import argparse
+import logging
+import queue
+import signal
+import sys
+import threading
+import time
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
+
+from nerfoot.cli.tree import CommandTree, emit_json
+from nerfoot.errors import InputError
+
+if TYPE_CHECKING:
+    import drivers
+
+log = logging.getLogger(__name__)
+
+EXIT_FAILURE = 1
+
+
+def add_transport_options(parser: argparse.ArgumentParser) -> None:
+    """The options that pick and configure a transport, shared by listen, send and bench."""
+    parser.add_argument("--transport", choices=("zenoh", "serial", "can"), required=True)
+    parser.add_argument("--robot", required=True, help="robot id (key expressions use it)")
+    parser.add_argument("--key", required=True, type=Path, help="the robot's key file (mode 600)")
+    parser.add_argument("--v-max", type=float, default=1.0, help="clamp |v| to this (m/s)")
+    parser.add_argument("--w-max", type=float, default=1.5, help="clamp |w| to this (rad/s)")
+    zenoh = parser.add_argument_group("zenoh")
+    zenoh.add_argument("--mode", choices=("peer", "client"), default="peer")
+    zenoh.add_argument("--connect", action="append", default=[], help="endpoint, repeatable")
+    zenoh.add_argument(
+        "--listen", action="append", default=None, help="endpoint, repeatable (default loopback)"
+    )
+    zenoh.add_argument("--zenoh-config", type=Path, help="zenoh JSON5 config (TLS, ACL)")
+    zenoh.add_argument("--multicast-scouting", action="store_true", help="discover by multicast")
+    ser = parser.add_argument_group("serial")
+    ser.add_argument("--port", help="serial device or pyserial URL")
+    ser.add_argument("--baudrate", type=int, default=115200)
+    bus = parser.add_argument_group("can")
+    bus.add_argument("--interface", default="virtual", help="python-can interface")
+    bus.add_argument("--channel", default="nerfoot", help="CAN channel, e.g. can0")
+    bus.add_argument("--bitrate", type=int, help="CAN bit rate, where the interface sets it")
+    bus.add_argument(
+        "--fd",
+        action=argparse.BooleanOptionalAction,
+        default=None,
+        help="send CAN FD frames (default: when the bus supports FD)",
+    )
+
+
+def transport_options(args: argparse.Namespace) -> dict[str, Any]:
+    """The `options` mapping for the chosen transport, from the parsed command line."""
+    if args.transport == "zenoh":
+        opts: dict[str, Any] = {
+            "mode": args.mode,
+            "connect": args.connect,
+            "multicast_scouting": args.multicast_scouting,
+        }
+        if args.listen is not None:
+            opts["listen"] = args.listen
+        if args.zenoh_config is not None:
+            opts["config"] = args.zenoh_config
+        return opts
+    if args.transport == "serial":
+        if not args.port:
+            raise InputError("--port is required with --transport serial", field="--port")
+        return {"port": args.port, "baudrate": args.baudrate}
+    opts = {"interface": args.interface, "channel": args.channel, "fd": args.fd}
+    if args.bitrate is not None:
+        opts["bitrate"] = args.bitrate
+    return opts
+
+
+def load_key_arg(path: Path) -> bytes:
+    """The key from `--key`, with a key-file problem turned into bad input."""
+    import drivers  # noqa: PLC0415 (import-light registration)
+
+    try:
+        return drivers.load_key(path)
+    except drivers.KeyFileError as exc:
+        raise InputError(str(exc)) from None
+
+
+def limits_arg(args: argparse.Namespace) -> drivers.Limits:
+    """Limits from --v-max/--w-max."""
+    import drivers  # noqa: PLC0415 (import-light registration)
+
+    try:
+        return drivers.Limits(v_max=args.v_max, w_max=args.w_max)
+    except drivers.CommandError as exc:
+        raise InputError(str(exc), field="--v-max/--w-max") from None
+
+
+def register(tree: CommandTree) -> None:
+    """Add `robot listen`, `robot send` and `keygen`."""
+    listen = tree.command(
+        "listen",
+        run_listen,
+        group="robot",
+        help="robot-side receiver: verify commands, enforce the watchdog, print setpoints",
+    )
+    add_transport_options(listen)
+    listen.add_argument("--timeout", type=float, default=0.3, help="watchdog timeout (s)")
+    listen.add_argument("--duration", type=float, help="exit after this many seconds")
+    listen.add_argument("--json", action="store_true", help="one JSON line per setpoint/rejection")
+
+    send = tree.command(
+        "send", run_send, group="robot", help="bring-up sender: signed velocity commands"
+    )
+    add_transport_options(send)
+    send.add_argument("--v", type=float, default=0.0, help="linear velocity (m/s)")
+    send.add_argument("--w", type=float, default=0.0, help="angular velocity (rad/s)")
+    send.add_argument("--rate", type=float, default=20.0, help="commands per second")
+    send.add_argument("--duration", type=float, default=2.0, help="seconds to send for")
+    send.add_argument("--validity-ms", type=int, default=200, help="validity window per command")
+    send.add_argument("--wait", type=float, default=2.0, help="wait up to this for the robot (s)")
+    send.add_argument("--json", action="store_true", help="print a summary as JSON")
+
+    keygen = tree.command("keygen", run_keygen, help="write a new per-robot key file (mode 600)")
+    keygen.add_argument("--out", type=Path, required=True, help="key file to create")
+    keygen.add_argument("--force", action="store_true", help="overwrite an existing file")
+
+
+def _stop_on_sigterm() -> threading.Event:
+    stop = threading.Event()
+    signal.signal(signal.SIGTERM, lambda *_: stop.set())
+    return stop
+
+
+class _Printer:
+    """Prints events from the receiver's thread on a thread of its own, so a slow stdout
+    never delays the watchdog."""
+
+    def __init__(self, as_json: bool) -> None:
+        self._json = as_json
+        self._queue: queue.SimpleQueue[dict[str, Any] | None] = queue.SimpleQueue()
+        self._thread = threading.Thread(target=self._run, daemon=True)
+        self._thread.start()
+
+    def put(self, event: dict[str, Any]) -> None:
+        self._queue.put(event)
+
+    def close(self) -> None:
+        self._queue.put(None)
+        self._thread.join(timeout=2.0)
+
+    def _run(self) -> None:
+        while (event := self._queue.get()) is not None:
+            if self._json:
+                emit_json(event)
+            else:
+                print(" ".join(f"{k}={v}" for k, v in event.items()), flush=True)
+
+
+def run_listen(args: argparse.Namespace) -> int:
+    """Run the receiver until interrupted (or --duration)."""
+    import drivers  # noqa: PLC0415 (import-light registration)
+
+    key = load_key_arg(args.key)
+    printer = _Printer(args.json)
+
+    def on_setpoint(sp: drivers.Setpoint) -> None:
+        printer.put(
+            {
+                "t": round(sp.t, 6),
+                "v": round(sp.v, 6),
+                "w": round(sp.w, 6),
+                "reason": sp.reason,
+                "seq": sp.seq,
+            }
+        )
+
+    def on_reject(r: drivers.Rejected) -> None:
+        printer.put({"t": round(r.t, 6), "rejected": r.reason})
+
+    stop = _stop_on_sigterm()
+    try:
+        receiver = drivers.Receiver(
+            transport=args.transport,
+            robot_id=args.robot,
+            key=key,
+            options=transport_options(args),
+            limits=limits_arg(args),
+            timeout_s=args.timeout,
+            output=on_setpoint,
+            on_reject=on_reject,
+        )
+        receiver.start()
+    except drivers.ConfigError as exc:
+        raise InputError(str(exc)) from None
+    except drivers.TransportError as exc:
+        print(f"nerfoot: error: {exc}", file=sys.stderr)
+        return EXIT_FAILURE
+    log.info("listening for %s on %s", args.robot, args.transport)
+    try:
+        stop.wait(args.duration)
+    except KeyboardInterrupt:
+        log.info("interrupted")
+    finally:
+        receiver.close()
+        printer.close()
+    log.info("receiver stats: %s", receiver.stats)
+    return 0
+
+
+def run_send(args: argparse.Namespace) -> int:
+    """Send velocity commands at --rate for --duration, then a stop."""
+    import drivers  # noqa: PLC0415 (import-light registration)
+
+    key = load_key_arg(args.key)
+    if args.rate <= 0 or args.duration < 0:
+        raise InputError("--rate must be > 0 and --duration >= 0", field="--rate")
+    stop = _stop_on_sigterm()
+    try:
+        link = drivers.open_link(
+            args.transport, args.robot, key, limits_arg(args), transport_options(args)
+        )
+    except drivers.ConfigError as exc:
+        raise InputError(str(exc)) from None
+    except drivers.TransportError as exc:
+        print(f"nerfoot: error: {exc}", file=sys.stderr)
+        return EXIT_FAILURE
+    sent = failed = 0
+    with link:
+        deadline = time.monotonic() + args.wait
+        while link.status is None and time.monotonic() < deadline and not stop.is_set():
+            time.sleep(0.01)
+        if link.status is None:
+            log.warning("no status from %s yet; sending anyway", args.robot)
+        period = 1.0 / args.rate
+        start = time.monotonic()
+        try:
+            while not stop.is_set() and time.monotonic() - start < args.duration:
+                try:
+                    link.send_velocity(args.v, args.w, validity_ms=args.validity_ms)
+                    sent += 1
+                except drivers.TransportError as exc:
+                    failed += 1
+                    log.warning("send failed: %s", exc)
+                stop.wait(max(0.0, start + (sent + failed) * period - time.monotonic()))
+            link.send_stop()
+        except drivers.CommandError as exc:
+            raise InputError(str(exc), field="--v/--w/--validity-ms") from None
+        except KeyboardInterrupt:
+            link.send_stop()
+        status = link.status
+    if args.json:
+        emit_json(
+            {
+                "sent": sent,
+                "failed": failed,
+                "clamped": link.stats.clamped,
+                "status": None
+                if status is None
+                else {
+                    "state": status.state.name.lower(),
+                    "v": status.v,
+                    "w": status.w,
+                    "rejected": status.rejected,
+                },
+            }
+        )
+    return 0 if failed == 0 else EXIT_FAILURE
+
+
+def run_keygen(args: argparse.Namespace) -> int:
+    """Write a fresh random key to --out with mode 600."""
+    import drivers  # noqa: PLC0415 (import-light registration)
+
+    try:
+        drivers.write_key(args.out, drivers.generate_key(), overwrite=args.force)
+    except drivers.KeyFileError as exc:
+        raise InputError(str(exc)) from None
+    print(f"wrote {args.out} (32-byte key, mode 600): copy it to the robot and the gateway")
+    return 0
