@@ -31,6 +31,7 @@ def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="nerfoot",
         description="NeRFoot: learn a robot's footprint from CCTV and drive it safely by wire.",
+        allow_abbrev=False,  # `robot send --v` must reach the subcommand, not match --version
     )
     parser.add_argument("--version", action="version", version=f"nerfoot {__version__}")
     parser.add_argument(
