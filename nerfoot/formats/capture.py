@@ -163,7 +163,8 @@ def _iter_video(path: Path, limit: int | None = None) -> Iterator[tuple[int, Ima
         cap.release()
 
 
-def _read_json(path: Path) -> Any:
+def read_json(path: Path) -> Any:
+    """Parse a JSON file; InputError names the file when it is missing or malformed."""
     if not path.is_file():
         raise InputError("file is missing", path=path)
     try:
@@ -179,7 +180,7 @@ def _pydantic_error(path: Path, exc: ValidationError) -> InputError:
 
 
 def _parse_capture_json(path: Path) -> _CaptureModel:
-    obj = _read_json(path)
+    obj = read_json(path)
     if not isinstance(obj, dict):
         raise InputError("must be a JSON object", path=path)
     if obj.get("format") != FORMAT:
@@ -201,6 +202,33 @@ def _parse_capture_json(path: Path) -> _CaptureModel:
             "give exactly one of camera_height_m or robot_length_m", path=path, field="scale"
         )
     return model
+
+
+def _to_camera(c: _CameraModel) -> Camera:
+    return Camera(
+        width=c.width,
+        height=c.height,
+        fx=c.fx,
+        fy=c.fy,
+        cx=c.cx,
+        cy=c.cy,
+        dist=(c.dist[0], c.dist[1], c.dist[2], c.dist[3], c.dist[4]),
+        model=c.model,
+    )
+
+
+def parse_camera(obj: Any, path: Path, field: str = "camera") -> Camera:
+    """A capture.json-style `camera` object, validated; InputError names `field.sub`."""
+    try:
+        c = _CameraModel.model_validate(obj)
+    except ValidationError as exc:
+        err = exc.errors()[0]
+        raise InputError(
+            err["msg"], path=path, field=".".join([field, *(str(p) for p in err["loc"])])
+        ) from None
+    if c.model == "pinhole" and any(c.dist):
+        raise InputError("a pinhole camera has no distortion", path=path, field=f"{field}.dist")
+    return _to_camera(c)
 
 
 def _count_video(path: Path, camera: Camera, json_path: Path) -> int:
@@ -327,17 +355,7 @@ def load_capture(folder: str | Path) -> Capture:
         raise InputError("capture folder is missing", path=root)
     json_path = root / CAPTURE_JSON
     model = _parse_capture_json(json_path)
-    c = model.camera
-    camera = Camera(
-        width=c.width,
-        height=c.height,
-        fx=c.fx,
-        fy=c.fy,
-        cx=c.cx,
-        cy=c.cy,
-        dist=(c.dist[0], c.dist[1], c.dist[2], c.dist[3], c.dist[4]),
-        model=c.model,
-    )
+    camera = _to_camera(model.camera)
     video = root / model.video if model.video is not None else None
     if video is not None:
         frame_count = _count_video(video, camera, json_path)
@@ -454,7 +472,7 @@ def load_truth(folder: str | Path) -> CaptureTruth:
         root / "footprint.json",
         root / "camera.json",
     )
-    poses_obj = _read_json(poses_path)
+    poses_obj = read_json(poses_path)
     if not isinstance(poses_obj, list):
         raise InputError("must be a JSON list", path=poses_path)
     poses: dict[int, Mat4] = {}
@@ -466,12 +484,12 @@ def load_truth(folder: str | Path) -> CaptureTruth:
         except (KeyError, TypeError, ValueError):
             raise InputError("needs frame and yaw_rad", path=poses_path, field=f"[{i}]") from None
         poses[frame] = _matrix(item.get("T_cam_robot"), (4, 4), poses_path, f"[{i}].T_cam_robot")
-    fp_obj = _read_json(fp_path)
+    fp_obj = read_json(fp_path)
     try:
         footprint = Footprint.from_json(fp_obj["polygon_m"])
     except (KeyError, TypeError, ValueError) as exc:
         raise InputError(f"bad polygon ({exc})", path=fp_path, field="polygon_m") from None
-    cam_obj = _read_json(cam_path)
+    cam_obj = read_json(cam_path)
     if not isinstance(cam_obj, dict):
         raise InputError("must be a JSON object", path=cam_path)
     K = _matrix(cam_obj.get("K"), (3, 3), cam_path, "K")
