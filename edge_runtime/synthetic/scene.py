@@ -81,6 +81,12 @@ class SyntheticScene:
             self._paint(image, self._front.at(pose), MARKER_RGB)
         return image
 
+    def paint_robot(
+        self, image: npt.NDArray[np.uint8], pose: Pose2D, rgb: tuple[int, int, int]
+    ) -> None:
+        """Paint one robot's whole footprint in a single colour (fault injection)."""
+        self._paint(image, self.footprint.at(pose), rgb)
+
     def write_video(self, path: str, poses: Sequence[Pose2D], fps: float) -> None:
         """Write one frame per pose as a video file OpenCV can read back (MJPG in .avi)."""
         writer = cv2.VideoWriter(

@@ -1,0 +1,393 @@
+"""The edge daemon: cameras -> footprint -> track -> plan -> safety -> drive-by-wire.
+
+asyncio orchestrates; decoding runs on each camera's reader thread, inference and the
+pose fit on each camera's worker thread, sends on each robot's link thread, so the loop
+never blocks. A supervisor tick re-checks every robot's safety facts on its own clock,
+so a robot is sent a stop even when no frame arrives at all.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import collections
+import logging
+import time
+from collections.abc import Callable, Mapping
+from concurrent.futures import ThreadPoolExecutor
+from dataclasses import dataclass
+from typing import Any
+
+from edge_runtime.config import EdgeConfig, RobotConfig
+from edge_runtime.metrics import EdgeMetrics
+from edge_runtime.perception.handover import Handover
+from edge_runtime.perception.pose import Observation, PoseFitter
+from edge_runtime.perception.segmenter import Segmenter
+from edge_runtime.perception.tracker import Tracker
+from edge_runtime.pipeline import CameraPipeline, Perception
+from edge_runtime.planning import Planning
+from edge_runtime.robot import LinkFactory, RobotChannel
+from edge_runtime.safety import Facts, SafetySupervisor, StopReason
+from edge_runtime.sources.base import create_source
+from edge_runtime.sources.reader import CameraReader
+from nerfoot.errors import InputError
+from nerfoot.formats.bundle import Bundle, load_bundle
+
+log = logging.getLogger(__name__)
+
+_STATUS_PERIOD_S = 0.2
+_SAMPLES = 20000
+
+
+def open_robot_link(rid: str, config: RobotConfig) -> Any:
+    """The drivers' command link for one robot, from its config (key read from its file)."""
+    from drivers import Limits, load_key, open_link  # noqa: PLC0415  (zenoh etc. on demand)
+
+    limits = Limits(v_max=config.limits.v_max, w_max=config.limits.w_max)
+    return open_link(
+        config.transport,
+        robot_id=rid,
+        key=load_key(config.key_file),
+        limits=limits,
+        options=config.options,
+    )
+
+
+@dataclass(frozen=True)
+class CameraView:
+    """A robot as the latest frame of one camera showed it."""
+
+    frame_t: float
+    inference_s: float
+    observation: Observation | None
+
+
+def _notifier(loop: asyncio.AbstractEventLoop, event: asyncio.Event) -> Callable[[], None]:
+    """A thread-safe way for a reader thread to wake its camera task."""
+
+    def notify() -> None:
+        loop.call_soon_threadsafe(event.set)
+
+    return notify
+
+
+class EdgeDaemon:
+    """Runs one gateway configuration until `stop()`; `status()` is the /status document."""
+
+    def __init__(
+        self,
+        config: EdgeConfig,
+        context: Mapping[str, Any] | None = None,
+        link_factory: LinkFactory | None = None,
+    ) -> None:
+        self.config = config
+        self.context = dict(context or {})
+        self.pipelines: dict[str, CameraPipeline] = {}
+        self.metrics = EdgeMetrics(lambda: {n: p.reader for n, p in self.pipelines.items()})
+        self.supervisor = SafetySupervisor(config.safety)
+        self.channels = {
+            rid: RobotChannel(rid, rc, link_factory or open_robot_link, self.metrics)
+            for rid, rc in config.robots.items()
+        }
+        self.handover = {rid: Handover(rid) for rid in config.robots}
+        self.views: dict[str, dict[str, CameraView]] = {rid: {} for rid in config.robots}
+        self.estop = dict.fromkeys(config.robots, False)
+        self.bundle: Bundle | None = None
+        self.bundle_error: str | None = None
+        self.segmenter: Segmenter | None = None
+        self.planning: Planning | None = None
+        self.ready = False
+        self.samples: dict[str, collections.deque[float]] = collections.defaultdict(
+            lambda: collections.deque(maxlen=_SAMPLES)
+        )
+        self.bus: Any = None
+        self.http_port = 0
+        self._stopped = asyncio.Event()
+        self._tasks: list[asyncio.Task[None]] = []
+        self._started_t = time.monotonic()
+
+    # ---- start and stop -------------------------------------------------------------------
+
+    async def start(self) -> None:
+        """Load and verify the bundle, warm the model up, open links, cameras and zenoh."""
+        loop = asyncio.get_running_loop()
+        try:
+            await loop.run_in_executor(None, self._load_model)
+        except InputError as exc:
+            self.bundle_error = str(exc)
+            log.error("bundle refused, robots kept stopped: %s", exc)
+        for ch in self.channels.values():
+            await ch.ensure_link(time.monotonic())
+        if self.bundle is not None:
+            self._build_pipelines(loop)
+        if self.config.zenoh.enabled:
+            from edge_runtime.bus import EdgeBus  # noqa: PLC0415  (zenoh only when enabled)
+
+            self.bus = EdgeBus(
+                self.config.zenoh, self.config.robots, loop, self._on_goal, self._on_estop
+            )
+        self.ready = self.segmenter is not None and self.segmenter.ready
+        self.metrics.ready.set(1.0 if self.ready else 0.0)
+        self._tasks.append(loop.create_task(self._supervise(), name="supervisor"))
+        for pipe in self.pipelines.values():
+            pipe.reader.start()
+        log.info("edge daemon started (ready=%s)", self.ready)
+
+    def _load_model(self) -> None:
+        cfg = self.config.bundle
+        bundle = load_bundle(cfg.path, precisions=(cfg.precision,))
+        for name, cam in self.config.cameras.items():
+            if cam.calibration not in bundle.cameras:
+                raise InputError(
+                    f"camera {name!r} uses calibration {cam.calibration!r}, not in the bundle",
+                    path=cfg.path,
+                    field=f"cameras.{name}.calibration",
+                )
+        segmenter = Segmenter(bundle, cfg.precision, cfg.threads)
+        segmenter.warm_up()
+        self.planning = Planning(self.config.planner, bundle.footprint, bundle.spec.robot.height_m)
+        self.bundle, self.segmenter = bundle, segmenter
+
+    def _build_pipelines(self, loop: asyncio.AbstractEventLoop) -> None:
+        assert self.bundle is not None and self.planning is not None
+        safety = self.config.safety
+        for name, cam in self.config.cameras.items():
+            calib = self.bundle.camera(cam.calibration)
+            event = asyncio.Event()
+            reader = CameraReader(name, create_source(cam, self.context), _notifier(loop, event))
+            pipe = CameraPipeline(
+                name=name,
+                config=cam,
+                reader=reader,
+                calibration=calib,
+                fitter=PoseFitter(name, calib.camera, calib.T_cam_floor, self.bundle.footprint),
+                floor=self.planning.floor(cam, calib),
+                trackers={rid: Tracker(safety.gate_m, safety.track_loss_s) for rid in cam.robots},
+                pool=ThreadPoolExecutor(1, thread_name_prefix=f"infer-{name}"),
+            )
+            self.pipelines[name] = pipe
+            for rid in cam.robots:
+                self.planning.add_camera(rid, name, cam, calib)
+            self._tasks.append(loop.create_task(self._camera_loop(pipe, event), name=name))
+        for rid, rc in self.config.robots.items():
+            for goal in rc.goals:
+                self.planning.set_goal(rid, goal.camera, goal)
+
+    def stop(self) -> None:
+        """Ask `run` to shut down (safe from a signal handler)."""
+        self._stopped.set()
+
+    async def run(self) -> None:
+        """Start, run until `stop()`, then shut down (stop commands first)."""
+        await self.start()
+        try:
+            await self._stopped.wait()
+        finally:
+            await self.shutdown()
+
+    async def shutdown(self) -> None:
+        """Send stop to every robot first, then close cameras, zenoh and links."""
+        for ch in self.channels.values():
+            await ch.stop(StopReason.SHUTDOWN)
+        for task in self._tasks:
+            task.cancel()
+        await asyncio.gather(*self._tasks, return_exceptions=True)
+        for pipe in self.pipelines.values():
+            pipe.reader.stop()
+            pipe.pool.shutdown(wait=False)
+        if self.bus is not None:
+            self.bus.close()
+        for ch in self.channels.values():
+            await ch.close()
+        log.info("edge daemon stopped")
+
+    # ---- requests from zenoh --------------------------------------------------------------
+
+    def _on_goal(self, rid: str, msg: Any) -> None:
+        if self.planning is None:
+            return
+        error = self.planning.goal_from_message(rid, msg, set(self.config.cameras))
+        if error:
+            log.warning("robot %s: goal refused: %s", rid, error)
+
+    def _on_estop(self, rid: str, active: bool) -> None:
+        self.estop[rid] = active
+        ch = self.channels[rid]
+        if active:
+            asyncio.get_running_loop().create_task(ch.stop(StopReason.ESTOP, estop=True))
+        else:
+            log.info("robot %s: e-stop request cleared", rid)
+            asyncio.get_running_loop().create_task(ch.release_estop())
+
+    # ---- the per-frame path ---------------------------------------------------------------
+
+    async def _camera_loop(self, pipe: CameraPipeline, event: asyncio.Event) -> None:
+        loop = asyncio.get_running_loop()
+        assert self.segmenter is not None
+        while True:
+            await event.wait()
+            event.clear()
+            frame = pipe.reader.take()
+            if frame is None:
+                continue
+            hints = {rid: tr.predicted_yaw(frame.t) for rid, tr in pipe.trackers.items()}
+            t0 = time.monotonic()
+            self._observe("queue", t0 - frame.t)
+            perception = await loop.run_in_executor(
+                pipe.pool, pipe.perceive, self.segmenter, frame, hints
+            )
+            self._observe("inference", perception.segmentation.seconds)
+            self._observe("fit", perception.done_t - t0 - perception.segmentation.seconds)
+            await self._on_perception(pipe, perception)
+
+    def _observe(self, stage: str, seconds: float) -> None:
+        self.metrics.stage.labels(stage).observe(seconds)
+        self.samples[stage].append(seconds)
+
+    async def _on_perception(self, pipe: CameraPipeline, per: Perception) -> None:
+        now = time.monotonic()
+        pipe.latest = per
+        pipe.count_frame(now)
+        assigned = pipe.assign(per)
+        for rid, tracker in pipe.trackers.items():
+            obs = assigned.get(rid)
+            if obs is not None and not tracker.update(obs.pose, obs.t, obs.confidence):
+                obs = None
+            self.views[rid][pipe.name] = CameraView(per.frame.t, per.segmentation.seconds, obs)
+        for rid in pipe.trackers:
+            if self._controller(rid, now) == pipe.name:
+                await self._control(rid, pipe, per, now)
+
+    def _controller(self, rid: str, now: float) -> str | None:
+        trackers = {n: p.trackers[rid] for n, p in self.pipelines.items() if rid in p.trackers}
+        scores = {
+            cam: v.observation.confidence * v.observation.area_px
+            for cam, v in self.views[rid].items()
+            if v.observation is not None
+        }
+        before = self.handover[rid].handovers
+        cam = self.handover[rid].choose(trackers, scores, now)
+        if self.handover[rid].handovers != before:
+            self.metrics.handovers.labels(rid).inc()
+        return cam
+
+    def facts(self, rid: str, now: float) -> Facts:
+        """Everything the safety supervisor needs about robot `rid` now."""
+        cam = self.handover[rid].camera
+        view = self.views[rid].get(cam) if cam else None
+        track = self.pipelines[cam].trackers[rid].track if cam in self.pipelines else None
+        return Facts(
+            now=now,
+            bundle_ok=self.bundle is not None,
+            ready=self.ready,
+            estop=self.estop[rid],
+            transport_ok=self.channels[rid].transport_ok,
+            frame_t=view.frame_t if view else None,
+            inference_s=view.inference_s if view else None,
+            track_t=track.t if track else None,
+            confidence=track.confidence if track else 0.0,
+        )
+
+    async def _control(self, rid: str, pipe: CameraPipeline, per: Perception, now: float) -> None:
+        ch = self.channels[rid]
+        reason = self.supervisor.check(self.facts(rid, now))
+        track = pipe.trackers[rid].track
+        if reason is None and track is not None and self.planning is not None:
+            t0 = time.monotonic()
+            reason, command, result = self.planning.decide(
+                rid,
+                pipe.name,
+                floor=pipe.floor,
+                pose=track.pose,
+                velocity=ch.last,
+                limits=ch.config.limits,
+            )
+            self._observe("plan", time.monotonic() - t0)
+            pipe.plans[rid] = result
+            if reason is None and command is not None:
+                t1 = time.monotonic()
+                if await ch.drive(*command) is None:
+                    reason = StopReason.TRANSPORT_ERROR
+                else:
+                    done = time.monotonic()
+                    self._observe("send", done - t1)
+                    self._observe("frame_to_command", done - per.frame.t)
+                    return
+        await ch.stop(reason or StopReason.LOST_TRACK)
+
+    # ---- the supervisor's own clock -------------------------------------------------------
+
+    async def _supervise(self) -> None:
+        tick = self.config.safety.tick_ms / 1e3
+        next_status = 0.0
+        while True:
+            now = time.monotonic()
+            for pipe in self.pipelines.values():
+                pipe.reader.check_stall(now)
+                self.metrics.fps.labels(pipe.name).set(pipe.fps(now))
+            for rid, ch in self.channels.items():
+                await ch.ensure_link(now)
+                reason = self.supervisor.check(self.facts(rid, now))
+                if reason is not None:
+                    await ch.stop(reason, estop=reason is StopReason.ESTOP)
+                elif ch.stop_reason is not None:
+                    await ch.stop(ch.stop_reason)  # keep a planner stop going out: never silence
+            if self.bus is not None and now >= next_status:
+                next_status = now + _STATUS_PERIOD_S
+                for rid in self.channels:
+                    self.bus.publish(rid, self.robot_status(rid, now))
+            await asyncio.sleep(tick)
+
+    # ---- status ---------------------------------------------------------------------------
+
+    def robot_status(self, rid: str, now: float) -> dict[str, Any]:
+        """One robot's state (published on zenoh and part of /status)."""
+        ch = self.channels[rid]
+        cam = self.handover[rid].camera
+        track = self.pipelines[cam].trackers[rid].track if cam in self.pipelines else None
+        pose = None
+        if track is not None:
+            pose = {"x": track.pose.x, "y": track.pose.y, "yaw": track.pose.yaw}
+        return {
+            "robot": rid,
+            "t": now,
+            "camera": cam,
+            "pose": pose,
+            "confidence": track.confidence if track else 0.0,
+            "tracked": bool(track and now - track.t <= self.config.safety.track_loss_s),
+            "command": {"v": ch.last[0], "w": ch.last[1]},
+            "stopped": ch.stop_reason.value if ch.stop_reason else None,
+            "estop": self.estop[rid],
+            "transport_ok": ch.transport_ok,
+            "handovers": self.handover[rid].handovers,
+            "goal": self.planning.goal_json(rid, cam) if self.planning and cam else None,
+        }
+
+    def status(self) -> dict[str, Any]:
+        """The /status document."""
+        now = time.monotonic()
+        cameras = {}
+        for name, pipe in self.pipelines.items():
+            c = pipe.reader.counters
+            last = pipe.latest.frame.t if pipe.latest else None
+            cameras[name] = {
+                "connected": pipe.reader.connected,
+                "fps": pipe.fps(now),
+                "frames": c.frames,
+                "drops": c.drops,
+                "reconnects": c.reconnects,
+                "stalls": c.stalls,
+                "errors": c.errors,
+                "last_frame_age_ms": None if last is None else (now - last) * 1e3,
+            }
+        return {
+            "ready": self.ready,
+            "uptime_s": now - self._started_t,
+            "bundle": {
+                "path": str(self.config.bundle.path),
+                "precision": self.config.bundle.precision,
+                "ok": self.bundle is not None,
+                "error": self.bundle_error,
+            },
+            "cameras": cameras,
+            "robots": {rid: self.robot_status(rid, now) for rid in self.channels},
+        }

@@ -1,0 +1,1 @@
+"""Perception: segmenter (onnxruntime), mask-to-pose fit, per-robot tracker, best view."""

@@ -1,0 +1,43 @@
+"""Best-view control with handover (Robot-Relay's per-camera control is the reference).
+
+Each camera tracks the robot in its own floor frame; one camera at a time controls it.
+The controlling camera keeps control while its track is alive, unless another camera's
+view is clearly better (hysteresis, so control does not flap between equal views).
+"""
+
+from __future__ import annotations
+
+import logging
+from collections.abc import Mapping
+
+from edge_runtime.perception.tracker import Tracker
+
+log = logging.getLogger(__name__)
+
+
+class Handover:
+    """Chooses which camera controls one robot."""
+
+    def __init__(self, robot: str, hysteresis: float = 1.3) -> None:
+        self.robot = robot
+        self.hysteresis = hysteresis
+        self.camera: str | None = None
+        self.handovers = 0
+
+    def choose(
+        self, trackers: Mapping[str, Tracker], scores: Mapping[str, float], now: float
+    ) -> str | None:
+        """The controlling camera now: the current one if alive and not clearly beaten."""
+        alive = {c: scores.get(c, 0.0) for c, tr in trackers.items() if tr.alive(now)}
+        if not alive:
+            return self.camera if self.camera in trackers else None
+        best = max(alive, key=lambda c: alive[c])
+        cur = self.camera
+        if cur in alive and alive[best] <= self.hysteresis * alive[cur]:
+            return cur
+        if cur != best:
+            log.info("robot %s: control handed over %s -> %s", self.robot, cur, best)
+            if cur is not None:
+                self.handovers += 1
+            self.camera = best
+        return best

@@ -1,0 +1,97 @@
+"""The footprint segmenter: the bundle's ONNX model in onnxruntime, warmed up before use.
+
+Pre- and post-processing follow SPEC exactly: resize to the model input (no letterbox),
+channel order, [0, 1] scaling, per-channel mean/std; logits resized bilinearly to the
+camera image and thresholded at `sigmoid(logit) > threshold`.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+import time
+from dataclasses import dataclass
+
+import cv2
+import numpy as np
+import numpy.typing as npt
+
+from nerfoot.errors import InputError
+from nerfoot.formats.bundle import Bundle, Precision
+
+log = logging.getLogger(__name__)
+
+
+@dataclass(frozen=True)
+class Segmentation:
+    """One frame's model output at camera resolution."""
+
+    logits: npt.NDArray[np.float32]
+    """(H, W) footprint logits resized to the camera image"""
+    mask: npt.NDArray[np.bool_]
+    """(H, W) thresholded footprint mask"""
+    heading: float
+    """SPEC heading (radians) relative to the camera"""
+    seconds: float
+    """inference wall time (pre/post-processing included)"""
+
+
+class Segmenter:
+    """An onnxruntime session on one of the bundle's models."""
+
+    def __init__(self, bundle: Bundle, precision: Precision = "int8", threads: int = 2) -> None:
+        import onnxruntime as ort  # noqa: PLC0415  (heavy; the CLI registers without it)
+
+        options = ort.SessionOptions()
+        options.log_severity_level = 3
+        options.intra_op_num_threads = threads
+        options.inter_op_num_threads = 1
+        options.execution_mode = ort.ExecutionMode.ORT_SEQUENTIAL
+        path = bundle.model_path(precision)
+        try:
+            self._session = ort.InferenceSession(
+                str(path), sess_options=options, providers=["CPUExecutionProvider"]
+            )
+        except Exception as exc:  # onnxruntime's errors are untyped
+            raise InputError(f"onnxruntime cannot load the model ({exc})", path=path) from None
+        spec = bundle.spec.model
+        self._input_name = self._session.get_inputs()[0].name
+        self._outputs = [spec.outputs.footprint_logits, spec.outputs.heading]
+        self._size = (spec.input.width, spec.input.height)
+        self._rgb = spec.input.order == "RGB"
+        self._mean = np.asarray(spec.input.mean, np.float32).reshape(1, 1, 3)
+        self._inv_std = 1.0 / np.asarray(spec.input.std, np.float32).reshape(1, 1, 3)
+        p = spec.threshold
+        self._logit_threshold = math.log(p / (1.0 - p))
+        self.precision = precision
+        self.ready = False
+
+    def warm_up(self, runs: int = 3) -> None:
+        """Run the model a few times so the first real frame is not slow (then `ready`)."""
+        w, h = self._size
+        blank = np.zeros((h, w, 3), np.uint8)
+        for _ in range(runs):
+            self.infer(blank)
+        self.ready = True
+        log.info("segmenter (%s) warmed up", self.precision)
+
+    def _input(self, image: npt.NDArray[np.uint8]) -> npt.NDArray[np.float32]:
+        small = cv2.resize(image, self._size, interpolation=cv2.INTER_AREA)
+        if self._rgb:
+            small = cv2.cvtColor(small, cv2.COLOR_BGR2RGB)
+        x = (small.astype(np.float32) * np.float32(1.0 / 255.0) - self._mean) * self._inv_std
+        return np.ascontiguousarray(x.transpose(2, 0, 1)[None])
+
+    def infer(self, image: npt.NDArray[np.uint8]) -> Segmentation:
+        """Segment one BGR camera image."""
+        t0 = time.perf_counter()
+        logits, heading = self._session.run(self._outputs, {self._input_name: self._input(image)})
+        h, w = image.shape[:2]
+        full = cv2.resize(logits[0, 0], (w, h), interpolation=cv2.INTER_LINEAR)
+        cos_h, sin_h = float(heading[0, 0]), float(heading[0, 1])
+        return Segmentation(
+            logits=full,
+            mask=full > self._logit_threshold,
+            heading=math.atan2(sin_h, cos_h),
+            seconds=time.perf_counter() - t0,
+        )

@@ -1,0 +1,143 @@
+"""Glue between the daemon and `edge_runtime.planner`: one Planner per robot and camera.
+
+Each camera has its own floor frame, so goals, drivable floors and planners are kept per
+(robot, camera); the camera that controls a robot plans in its own frame. This module
+only adapts config to the planner's types and its verdicts to stop reasons.
+"""
+
+from __future__ import annotations
+
+import logging
+from collections.abc import Iterator
+from typing import Any
+
+import cv2
+import numpy as np
+
+from edge_runtime.config import CameraConfig, GoalConfig, LimitsConfig, PlannerConfig
+from edge_runtime.planner import DrivableFloor, Goal, Planner, PlannerParams, PlanResult
+from edge_runtime.safety import StopReason
+from nerfoot.errors import InputError
+from nerfoot.formats.bundle import BundleCamera
+from nerfoot.geometry import Footprint, Pose2D
+from nerfoot.geometry.types import Points2
+
+log = logging.getLogger(__name__)
+
+_REASONS = {
+    "goal_reached": StopReason.GOAL_REACHED,
+    "no_safe_trajectory": StopReason.NO_SAFE_PATH,
+    "start_off_floor": StopReason.NO_SAFE_PATH,
+}
+
+
+def planner_params(config: PlannerConfig, fps: float) -> PlannerParams:
+    """The planner's parameters from the config section; the control period is the
+    camera's frame period unless `options.period_s` says otherwise."""
+    values: dict[str, Any] = {
+        "footprint": config.footprint,
+        "horizon_s": config.horizon_s,
+        "steps": config.steps,
+        "n_v": config.n_v,
+        "n_w": config.n_w,
+        "margin_m": config.margin_m,
+        "period_s": 1.0 / fps,
+    }
+    values.update(config.options)
+    try:
+        return PlannerParams.from_mapping(values)
+    except (TypeError, ValueError) as exc:
+        raise InputError(str(exc), field="planner.options") from None
+
+
+def build_floor(config: CameraConfig, calib: BundleCamera) -> DrivableFloor:
+    """The camera's DrivableFloor from its polygons or mask image."""
+    f = config.floor
+    if f.mask is None:
+        return DrivableFloor.from_polygons(f.polygons, resolution=f.grid_resolution)
+    mask = cv2.imread(str(f.mask), cv2.IMREAD_GRAYSCALE)
+    if mask is None:
+        raise InputError("cannot read the mask image", path=f.mask, field="floor.mask")
+    if f.mask_frame == "floor":
+        return DrivableFloor.from_floor_mask(
+            mask, f.mask_origin, f.mask_resolution, resolution=f.grid_resolution
+        )
+    cam = calib.camera
+    if mask.shape != (cam.height, cam.width):
+        cam = cam.resized(mask.shape[1], mask.shape[0])
+    return DrivableFloor.from_image_mask(mask, cam, calib.T_cam_floor, resolution=f.grid_resolution)
+
+
+class Planning:
+    """Planners, goals and floors of every (robot, camera)."""
+
+    def __init__(self, config: PlannerConfig, footprint: Footprint, robot_height: float) -> None:
+        self.config = config
+        self.footprint = footprint
+        self.robot_height = robot_height
+        self._planners: dict[tuple[str, str], Planner] = {}
+        self._goals: dict[tuple[str, str], Goal] = {}
+
+    def floor(self, config: CameraConfig, calib: BundleCamera) -> DrivableFloor:
+        """A camera's drivable floor (built once at start)."""
+        return build_floor(config, calib)
+
+    def add_camera(self, rid: str, name: str, config: CameraConfig, calib: BundleCamera) -> None:
+        """Make the planner of robot `rid` in camera `name`'s floor frame."""
+        self._planners[(rid, name)] = Planner(
+            self.footprint,
+            planner_params(self.config, config.fps),
+            camera=calib.camera,
+            T_cam_floor=calib.T_cam_floor,
+            robot_height=self.robot_height,
+        )
+
+    def set_goal(self, rid: str, camera: str, goal: GoalConfig | Goal) -> None:
+        """Set robot `rid`'s goal in `camera`'s floor frame."""
+        self._goals[(rid, camera)] = goal if isinstance(goal, Goal) else Goal.from_config(goal)
+        planner = self._planners.get((rid, camera))
+        if planner is not None:
+            planner.reset()
+
+    def goal_from_message(self, rid: str, msg: Any, cameras: set[str]) -> str | None:
+        """A goal from zenoh; returns why it was refused, or None."""
+        try:
+            goal = Goal.from_json(msg, source=f"nerfoot/{rid}/goal")
+        except InputError as exc:
+            return str(exc)
+        if goal.camera not in cameras:
+            return f"unknown camera {goal.camera!r}"
+        self.set_goal(rid, goal.camera, goal)
+        log.info("robot %s: new goal in %s: %s", rid, goal.camera, goal.waypoints)
+        return None
+
+    def goal_json(self, rid: str, camera: str) -> dict[str, Any] | None:
+        """The goal of `rid` in `camera` as JSON (None if none)."""
+        goal = self._goals.get((rid, camera))
+        return goal.to_json() if goal else None
+
+    def decide(
+        self,
+        rid: str,
+        camera: str,
+        *,
+        floor: DrivableFloor,
+        pose: Pose2D,
+        velocity: tuple[float, float],
+        limits: LimitsConfig,
+    ) -> tuple[StopReason | None, tuple[float, float] | None, PlanResult | None]:
+        """(stop reason or None, command or None, the plan for the live view)."""
+        goal = self._goals.get((rid, camera))
+        planner = self._planners.get((rid, camera))
+        if goal is None or planner is None:
+            return StopReason.NO_GOAL, None, None
+        result = planner.plan(pose, velocity, goal, floor, limits)
+        if result.command is None:
+            return _REASONS.get(result.reason, StopReason.NO_SAFE_PATH), None, result
+        return None, result.command, result
+
+    @staticmethod
+    def arcs(result: PlanResult) -> Iterator[tuple[Points2, bool, bool]]:
+        """Each candidate's path on the floor, whether it is safe, whether it was chosen."""
+        for i, path in enumerate(result.candidates):
+            yield np.asarray(path[:, :2]), bool(result.safe[i]), i == result.chosen

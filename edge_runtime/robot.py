@@ -1,0 +1,136 @@
+"""One robot's command channel: limits, stops with reasons, and the link's own thread.
+
+Every send runs on a single worker thread per robot (a serial port or a congested
+session may block; the asyncio loop must not), in order. A failed send marks the
+transport down (the supervisor then stops the robot for `transport_error`) and the link is
+reopened with backoff on the supervisor's tick.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import logging
+import time
+from collections.abc import Callable
+from concurrent.futures import ThreadPoolExecutor
+from typing import Any
+
+from drivers import CommandLink, DriverError
+from edge_runtime.config import RobotConfig
+from edge_runtime.metrics import EdgeMetrics
+from edge_runtime.safety import Limiter, StopReason
+
+log = logging.getLogger(__name__)
+
+LinkFactory = Callable[[str, RobotConfig], CommandLink]
+_STOP_RESEND_S = 0.1
+
+
+class RobotChannel:
+    """Sends velocities (limited) and stops (with a reason) to one robot."""
+
+    def __init__(
+        self, rid: str, config: RobotConfig, factory: LinkFactory, metrics: EdgeMetrics
+    ) -> None:
+        self.rid = rid
+        self.config = config
+        self.limiter = Limiter(config.limits)
+        self.metrics = metrics
+        self._factory = factory
+        self._pool = ThreadPoolExecutor(1, thread_name_prefix=f"link-{rid}")
+        self.link: CommandLink | None = None
+        self.transport_ok = False
+        self.last = (0.0, 0.0)
+        self._last_t = time.monotonic()
+        self.stop_reason: StopReason | None = StopReason.NOT_READY
+        self._stop_sent_t = 0.0
+        self._retry_t = 0.0
+        self._backoff = 0.5
+        self.last_send_t = 0.0
+
+    async def _call(self, fn: Callable[..., Any], *args: Any) -> Any:
+        return await asyncio.get_running_loop().run_in_executor(self._pool, fn, *args)
+
+    def _open(self) -> None:
+        self.link = self._factory(self.rid, self.config)
+
+    async def ensure_link(self, now: float) -> None:
+        """Open (or reopen after an error) the link, with backoff between tries."""
+        if self.transport_ok or now < self._retry_t:
+            return
+        if self.link is not None:
+            await self._call(self.link.close)
+            self.link = None
+        try:
+            await self._call(self._open)
+        except (DriverError, OSError) as exc:
+            self._retry_t = now + self._backoff
+            self._backoff = min(self._backoff * 2.0, 10.0)
+            log.warning("robot %s: cannot open link: %s", self.rid, exc)
+            return
+        self.transport_ok = True
+        self._backoff = 0.5
+        log.info("robot %s: link open (%s)", self.rid, self.config.transport)
+
+    async def _send(self, fn_name: str, *args: Any, force: bool = False) -> bool:
+        link = self.link
+        if link is None or not (self.transport_ok or force):
+            return False
+        try:
+            await self._call(getattr(link, fn_name), *args)
+        except (DriverError, OSError) as exc:
+            if self.transport_ok:
+                log.error("robot %s: send failed: %s", self.rid, exc)
+            self.transport_ok = False
+            return False
+        self.transport_ok = True
+        self.last_send_t = time.monotonic()
+        self.metrics.commands.labels(self.rid, fn_name.removeprefix("send_")).inc()
+        return True
+
+    async def drive(self, v: float, w: float) -> tuple[float, float] | None:
+        """Send (v, w) after the limits; returns what was sent, or None if it failed."""
+        now = time.monotonic()
+        cv, cw = self.limiter.apply(v, w, self.last, now - self._last_t)
+        if not await self._send("send_velocity", cv, cw, self.config.validity_ms):
+            return None
+        if self.stop_reason is not None:
+            log.info("robot %s: driving again (was stopped: %s)", self.rid, self.stop_reason)
+        self.stop_reason = None
+        self.last, self._last_t = (cv, cw), now
+        return cv, cw
+
+    async def stop(self, reason: StopReason, estop: bool = False) -> bool:
+        """Send a stop (or an e-stop) for `reason`: at once when the reason is new, then
+        re-sent at most every 100 ms while it lasts. Logged and counted once per stop."""
+        now = time.monotonic()
+        new = reason != self.stop_reason
+        if new:
+            log.warning("robot %s: STOP (%s)", self.rid, reason.value)
+            self.metrics.stops.labels(self.rid, reason.value).inc()
+            self.stop_reason = reason
+        elif now - self._stop_sent_t < _STOP_RESEND_S:
+            return True
+        # after a transport error the stop is still tried on the link that failed: a transient
+        # fault then costs one stop, not a reconnect
+        sent = await self._send(
+            "send_estop" if estop else "send_stop", self.config.validity_ms, force=True
+        )
+        if sent:
+            self._stop_sent_t = now
+        self.last, self._last_t = (0.0, 0.0), now
+        return sent
+
+    async def release_estop(self) -> None:
+        """After an e-stop request is cleared: a plain stop (the robot's e-stop latches
+        until one), so the supervisor's other checks decide again."""
+        self.stop_reason = StopReason.NOT_READY
+        await self._send("send_stop", self.config.validity_ms, force=True)
+
+    async def close(self) -> None:
+        """Close the link and its thread."""
+        if self.link is not None:
+            await self._call(self.link.close)
+            self.link = None
+        self.transport_ok = False
+        self._pool.shutdown(wait=False)

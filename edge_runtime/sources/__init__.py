@@ -1,0 +1,1 @@
+"""Camera sources behind one interface (`CameraSource`), picked by name from a registry."""

@@ -1,0 +1,75 @@
+"""The camera source interface, its registry and the frame it yields."""
+
+from __future__ import annotations
+
+import importlib
+from abc import ABC, abstractmethod
+from collections.abc import Mapping
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+import numpy.typing as npt
+
+from edge_runtime.config import CameraConfig
+
+Image = npt.NDArray[np.uint8]
+
+SOURCES: dict[str, str] = {
+    "opencv": "edge_runtime.sources.opencv:OpenCVSource",
+    "folder": "edge_runtime.sources.folder:FolderSource",
+    "synthetic": "edge_runtime.sources.synthetic:SyntheticSource",
+    "sim": "edge_runtime.sources.sim:SimSource",
+}
+"""Backend name -> "module:Class", imported only when a camera uses it."""
+
+
+@dataclass(frozen=True)
+class Frame:
+    """One decoded camera frame: BGR image, gateway monotonic capture time, sequence."""
+
+    camera: str
+    image: Image
+    t: float
+    seq: int
+
+
+class SourceError(Exception):
+    """A source could not be opened or read (the reader reconnects with backoff)."""
+
+
+class CameraSource(ABC):
+    """A stream of BGR images. `read()` returns None at the end of a finite source.
+
+    `live` sources (RTSP, devices, simulations) never end: a failed read is an error. `paced`
+    sources make a frame whenever asked (files, folders, simulations), so the reader paces
+    them to the fps cap; unpaced ones (streams) run at their own rate and the reader skips
+    frames beyond the cap instead of queueing them.
+    """
+
+    live: bool = True
+    paced: bool = True
+
+    def __init__(self, config: CameraConfig, context: Mapping[str, Any]) -> None:
+        self.config = config
+        self.context = context
+
+    @abstractmethod
+    def open(self) -> None:
+        """Open (or reopen) the stream; raise SourceError on failure or timeout."""
+
+    @abstractmethod
+    def read(self) -> Image | None:
+        """The next image, None at the end; raise SourceError on a read failure."""
+
+    @abstractmethod
+    def close(self) -> None:
+        """Release the stream; idempotent."""
+
+
+def create_source(config: CameraConfig, context: Mapping[str, Any] | None = None) -> CameraSource:
+    """Instantiate the backend `config.kind` from the registry (imported lazily)."""
+    module_name, _, cls_name = SOURCES[config.kind].partition(":")
+    cls = getattr(importlib.import_module(module_name), cls_name)
+    source: CameraSource = cls(config, context or {})
+    return source

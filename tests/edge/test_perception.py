@@ -1,0 +1,74 @@
+"""A real bundle in onnxruntime: footprint mask -> floor -> fitted pose; tracker; handover."""
+
+from __future__ import annotations
+
+import math
+
+import pytest
+
+from edge_runtime.perception.handover import Handover
+from edge_runtime.perception.pose import PoseFitter
+from edge_runtime.perception.segmenter import Segmenter
+from edge_runtime.perception.tracker import Tracker
+from edge_runtime.synthetic.scene import SyntheticScene
+from nerfoot.formats.bundle import Bundle
+from nerfoot.geometry import Pose2D
+
+pytestmark = pytest.mark.gateway
+
+
+def _err(a: float, b: float) -> float:
+    return abs(math.atan2(math.sin(a - b), math.cos(a - b)))
+
+
+@pytest.mark.parametrize("precision", ["int8", "fp32"])
+def test_pose_from_a_real_model(bundle: Bundle, scene: SyntheticScene, precision: str) -> None:
+    seg = Segmenter(bundle, precision, threads=1)  # type: ignore[arg-type]
+    seg.warm_up()
+    assert seg.ready
+    cal = bundle.camera("cam0")
+    fitter = PoseFitter("cam0", cal.camera, cal.T_cam_floor, bundle.footprint)
+    # the same outline facing both ways: only the heading output tells them apart
+    for truth in (Pose2D(1.2, 0.3, 0.4), Pose2D(1.2, 0.3, 0.4 + math.pi), Pose2D(0.8, -0.6, -1.6)):
+        out = seg.infer(scene.render([truth]))
+        obs = fitter.observe(out.mask, out.logits, out.heading, 0.0)
+        assert len(obs) == 1
+        pose = obs[0].pose
+        assert math.hypot(pose.x - truth.x, pose.y - truth.y) < 0.04
+        assert _err(pose.yaw, truth.yaw) < math.radians(6)
+        assert obs[0].confidence > 0.8
+
+
+def test_no_robot_no_observation(bundle: Bundle, scene: SyntheticScene) -> None:
+    seg = Segmenter(bundle, "int8", threads=1)
+    cal = bundle.camera("cam0")
+    out = seg.infer(scene.render([]))
+    assert (
+        PoseFitter("cam0", cal.camera, cal.T_cam_floor, bundle.footprint).observe(
+            out.mask, out.logits, out.heading, 0.0
+        )
+        == []
+    )
+
+
+def test_tracker_gates_and_loses() -> None:
+    tr = Tracker(gate_m=0.3, loss_s=0.5)
+    for i in range(5):
+        assert tr.update(Pose2D(0.1 * i, 0.0, 0.0), t=0.1 * i, confidence=0.9)
+    assert tr.track is not None and tr.track.vx == pytest.approx(1.0, abs=0.3)
+    assert not tr.update(Pose2D(3.0, 0.0, 0.0), t=0.5, confidence=0.9)  # a jump: gated out
+    assert tr.alive(0.8) and not tr.alive(1.0)
+    assert tr.update(Pose2D(3.0, 0.0, 0.0), t=1.5, confidence=0.9)  # lost, then re-acquired
+
+
+def test_handover_with_hysteresis() -> None:
+    a, b = Tracker(0.5, 0.5), Tracker(0.5, 0.5)
+    a.update(Pose2D(0, 0, 0), 0.0, 0.9)
+    b.update(Pose2D(0, 0, 0), 0.0, 0.9)
+    h = Handover("r1")
+    assert h.choose({"a": a, "b": b}, {"a": 100.0, "b": 90.0}, 0.1) == "a"
+    assert h.choose({"a": a, "b": b}, {"a": 100.0, "b": 120.0}, 0.1) == "a"  # not clearly better
+    assert h.choose({"a": a, "b": b}, {"a": 100.0, "b": 200.0}, 0.1) == "b"
+    b.update(Pose2D(0, 0, 0), 0.4, 0.9)
+    assert h.choose({"a": a, "b": b}, {"a": 100.0, "b": 10.0}, 0.7) == "b"  # a is lost
+    assert h.handovers == 1
