@@ -1,0 +1,110 @@
+"""`nerfoot keygen`, `robot send` and `robot listen` as scripts call them."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from drivers import load_key
+from tests.drivers.conftest import ROBOT, free_port
+
+pytestmark = pytest.mark.gateway
+
+
+def nerfoot(*args: str, timeout: float = 30) -> subprocess.CompletedProcess[str]:
+    return subprocess.run(
+        [sys.executable, "-m", "nerfoot.cli", "-q", *args],
+        capture_output=True,
+        text=True,
+        timeout=timeout,
+        check=False,
+    )
+
+
+def test_keygen_writes_a_private_key(tmp_path: Path) -> None:
+    out = tmp_path / "r.key"
+    done = nerfoot("keygen", "--out", str(out))
+    assert done.returncode == 0, done.stderr
+    assert len(load_key(out)) == 32
+    assert out.read_text().strip() not in done.stdout + done.stderr
+    again = nerfoot("keygen", "--out", str(out))
+    assert again.returncode == 2 and "exists" in again.stderr
+
+
+def test_bad_key_and_options_are_bad_input(tmp_path: Path, key_file: Path) -> None:
+    key_file.chmod(0o644)
+    done = nerfoot(
+        "robot", "listen", "--transport", "can", "--robot", ROBOT, "--key", str(key_file)
+    )
+    assert done.returncode == 2
+    assert done.stderr.count("\n") == 1 and "chmod 600" in done.stderr
+    key_file.chmod(0o600)
+    done = nerfoot(
+        "robot", "send", "--transport", "serial", "--robot", ROBOT, "--key", str(key_file)
+    )
+    assert done.returncode == 2 and "--port" in done.stderr
+    done = nerfoot(
+        "robot", "send", "--transport", "zenoh", "--robot", "a/b", "--key", str(key_file)
+    )
+    assert done.returncode == 2 and "robot_id" in done.stderr
+
+
+@pytest.mark.slow
+def test_send_reaches_listen_over_zenoh(tmp_path: Path, key_file: Path) -> None:
+    """Two CLI processes, two zenoh sessions over 127.0.0.1, the documented flags."""
+    port = free_port()
+    common = ["--transport", "zenoh", "--robot", ROBOT, "--key", str(key_file)]
+    rx = subprocess.Popen(
+        [
+            sys.executable,
+            "-m",
+            "nerfoot.cli",
+            "-q",
+            "robot",
+            "listen",
+            *common,
+            "--listen",
+            f"tcp/127.0.0.1:{port}",
+            "--json",
+            "--duration",
+            "20",
+        ],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
+    try:
+        done = nerfoot(
+            "robot",
+            "send",
+            *common,
+            "--connect",
+            f"tcp/127.0.0.1:{port}",
+            "--listen",
+            "tcp/127.0.0.1:0",
+            "--v",
+            "0.2",
+            "--w",
+            "0.1",
+            "--rate",
+            "20",
+            "--duration",
+            "0.5",
+            "--wait",
+            "15",
+            "--json",
+        )
+        assert done.returncode == 0, done.stderr
+        assert '"sent": ' in done.stdout
+    finally:
+        rx.terminate()
+        out, err = rx.communicate(timeout=10)
+    lines = [json.loads(x) for x in out.splitlines()]
+    commands = [x for x in lines if x.get("reason") == "command"]
+    assert len(commands) >= 5, err
+    assert commands[0]["v"] == pytest.approx(0.2) and commands[0]["w"] == pytest.approx(0.1)
+    assert lines[-1]["reason"] == "stop"

@@ -1,0 +1,154 @@
+"""Property-based fuzzing of every decoder: random and mutated frames never raise and are
+never accepted; only the untouched frame authenticates."""
+
+from __future__ import annotations
+
+import time
+from dataclasses import replace
+
+import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+
+from drivers import Command, Kind, RobotState, RobotStatus, Role
+from drivers.can.codec import CanCodec, CanFrame
+from drivers.codec import Authentic, Rejection
+from drivers.counter import SendCounter
+from drivers.freshness import Freshness
+from drivers.serial_framing import MAX_ENCODED, Deframer, SerialCodec
+from drivers.wire import MAX_FRAME, WireCodec
+
+pytestmark = pytest.mark.gateway
+
+KEY = bytes(range(32))
+ROBOT = "husky1"
+FUZZ = settings(max_examples=300, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+counter = SendCounter()
+
+
+def command(kind: Kind = Kind.VELOCITY) -> Command:
+    return Command(kind, 0.3, -0.2, counter.next(), time.monotonic(), 200, counter.session)
+
+
+def synced() -> Freshness:
+    """Freshness state of a receiver that has accepted this session's messages so far."""
+    fresh = Freshness()
+    verdict = fresh.check(counter.session, counter.next(), time.monotonic(), 200, time.monotonic())
+    fresh.commit(verdict)
+    return fresh
+
+
+def wire_rx() -> WireCodec:
+    return WireCodec(KEY, ROBOT, Role.ROBOT.accepts)
+
+
+def mutate(data: bytes, where: int, xor: int, cut: int, extra: bytes) -> bytes:
+    """One of: flip bits of a byte, cut the tail, append bytes (never the identity)."""
+    if extra:
+        return data + extra
+    if cut:
+        return data[: max(0, len(data) - cut)]
+    i = where % len(data)
+    return data[:i] + bytes([data[i] ^ xor]) + data[i + 1 :]
+
+
+mutations = st.tuples(
+    st.integers(0, 10**6), st.integers(1, 255), st.integers(0, 3), st.binary(max_size=3)
+)
+
+
+@FUZZ
+@given(st.binary(max_size=MAX_FRAME + 20))
+def test_wire_decoder_rejects_random_bytes(data: bytes) -> None:
+    result = wire_rx().decode(data, Freshness())
+    assert isinstance(result, Rejection)
+
+
+@FUZZ
+@given(mutations, st.sampled_from(list(Kind)[:4]))
+def test_wire_decoder_rejects_mutated_frames(m: tuple[int, int, int, bytes], kind: Kind) -> None:
+    codec = wire_rx()
+    (frame,) = WireCodec(KEY, ROBOT, Role.GATEWAY.accepts).encode(command(kind))
+    assert isinstance(codec.decode(frame, Freshness()), Authentic)
+    assert isinstance(codec.decode(mutate(frame, *m), Freshness()), Rejection)
+
+
+@FUZZ
+@given(st.binary(max_size=MAX_ENCODED + 20))
+def test_serial_decoder_rejects_random_bytes(data: bytes) -> None:
+    result = SerialCodec(wire_rx()).decode(data.replace(b"\x00", b""), Freshness())
+    assert result is None or isinstance(result, Rejection)
+
+
+@FUZZ
+@given(mutations)
+def test_serial_decoder_rejects_mutated_frames(m: tuple[int, int, int, bytes]) -> None:
+    tx = SerialCodec(WireCodec(KEY, ROBOT, Role.GATEWAY.accepts))
+    (framed,) = tx.encode(command())
+    unit = framed[:-1]
+    mutated = mutate(unit, *m).replace(b"\x00", b"\x01")
+    if mutated == unit:
+        return
+    result = SerialCodec(wire_rx()).decode(mutated, Freshness())
+    assert result is None or isinstance(result, Rejection)
+
+
+@FUZZ
+@given(st.lists(st.binary(max_size=400), max_size=8))
+def test_deframer_bounds_memory_and_resynchronises(chunks: list[bytes]) -> None:
+    deframer = Deframer()
+    for chunk in chunks:
+        assert all(len(u) <= MAX_ENCODED + 1 for u in deframer.feed(chunk))
+    (framed,) = SerialCodec(WireCodec(KEY, ROBOT, Role.GATEWAY.accepts)).encode(command())
+    units = deframer.feed(b"\x00" + framed)
+    assert isinstance(SerialCodec(wire_rx()).decode(units[-1], Freshness()), Authentic)
+
+
+def can_rx() -> CanCodec:
+    return CanCodec(KEY, ROBOT, "NERFOOT_STATUS", "NERFOOT_CMD", fd=False)
+
+
+can_frames = st.lists(
+    st.builds(
+        CanFrame,
+        st.sampled_from([0x120, 0x121, 0x122, 0x140, 0x130, 0x7FF]),
+        st.binary(max_size=64),
+        st.booleans(),
+    ),
+    max_size=6,
+)
+
+
+@FUZZ
+@given(can_frames, st.booleans())
+def test_can_decoder_rejects_random_frames(frames: list[CanFrame], is_synced: bool) -> None:
+    codec, fresh = can_rx(), synced() if is_synced else Freshness()
+    for unit in frames:
+        result = codec.decode(unit, fresh)
+        assert result is None or isinstance(result, Rejection)
+
+
+@FUZZ
+@given(st.integers(0, 2), mutations, st.booleans())
+def test_can_decoder_rejects_mutated_messages(
+    which: int, m: tuple[int, int, int, bytes], fd: bool
+) -> None:
+    tx = CanCodec(KEY, ROBOT, "NERFOOT_CMD", "NERFOOT_STATUS", fd=fd)
+    frames = list(tx.encode(command(Kind.HEARTBEAT)))  # classic heartbeats carry a SYNC frame
+    i = which % len(frames)
+    frames[i] = replace(frames[i], data=mutate(frames[i].data, *m))
+    codec, fresh = can_rx(), synced()
+    results = [codec.decode(f, fresh) for f in frames]
+    assert not any(isinstance(r, Authentic) for r in results)
+
+
+@FUZZ
+@given(st.booleans())
+def test_can_status_round_trip(fd: bool) -> None:
+    tx = CanCodec(KEY, ROBOT, "NERFOOT_STATUS", "NERFOOT_CMD", fd=fd)
+    rx = CanCodec(KEY, ROBOT, "NERFOOT_CMD", "NERFOOT_STATUS", fd=fd)
+    status = RobotStatus(RobotState.MOVING, 0.5, 0.25, 7, 3, counter.next(), 0.0, counter.session)
+    results = [rx.decode(f, Freshness()) for f in tx.encode(status)]
+    assert isinstance(results[-1], Authentic)
+    got = results[-1].message
+    assert isinstance(got, RobotStatus) and got.state is RobotState.MOVING and got.v == 0.5
