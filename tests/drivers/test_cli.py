@@ -108,3 +108,22 @@ def test_send_reaches_listen_over_zenoh(tmp_path: Path, key_file: Path) -> None:
     assert len(commands) >= 5, err
     assert commands[0]["v"] == pytest.approx(0.2) and commands[0]["w"] == pytest.approx(0.1)
     assert lines[-1]["reason"] == "stop"
+
+
+def test_bench_transport_reports_latency_and_rate() -> None:
+    done = nerfoot(
+        "bench",
+        "transport",
+        "--json",
+        "--transports",
+        "can",
+        "--count",
+        "20",
+        "--burst-s",
+        "0.2",
+        timeout=60,
+    )
+    assert done.returncode == 0, done.stderr
+    can = json.loads(done.stdout)["transports"]["can"]
+    assert can["latency_ms"]["n"] == 20 and can["latency_ms"]["p50"] > 0
+    assert can["msgs_per_s"] > 0 and can["rejected"] == 0
