@@ -328,10 +328,10 @@ def _parse_boxes(path: Path, camera: Camera, frame_count: int) -> dict[int, Box]
             x1, y1, x2, y2 = (
                 _parse_number(row[k], path, f"{where}.{BOXES_HEADER[k]}") for k in range(1, 5)
             )
-            if not (x1 < x2 and y1 < y2):
-                raise InputError(
-                    "box needs x1 < x2 and y1 < y2", path=path, field=f"{where}.x1..y2"
-                )
+            if not x1 < x2:
+                raise InputError("box needs x1 < x2", path=path, field=f"{where}.x1")
+            if not y1 < y2:
+                raise InputError("box needs y1 < y2", path=path, field=f"{where}.y1")
             _check_inside(x1, x2, camera.width, path, f"{where}.x")
             _check_inside(y1, y2, camera.height, path, f"{where}.y")
             boxes[frame] = Box(x1, y1, x2, y2)

@@ -1,0 +1,1 @@
+"""World files shipped with the package (TOML)."""
