@@ -53,9 +53,15 @@ class BoxChecker:
         p = poses.reshape(-1, 3)
         c, s = np.cos(p[:, 2])[:, None], np.sin(p[:, 2])[:, None]
         cx, cy, cz = self.corners[:, 0], self.corners[:, 1], self.corners[:, 2]
-        x = cx * c - cy * s + p[:, :1]
-        world = np.stack([x, cx * s + cy * c + p[:, 1:2], np.broadcast_to(cz, x.shape)], axis=-1)
-        uv = self.camera.project_from(self.T_cam_floor, world.reshape(-1, 3)).reshape(len(p), -1, 2)
+        x = cx * c - cy * s + p[:, :1]  # (poses, corners) on the floor frame
+        y = cx * s + cy * c + p[:, 1:2]
+        # into the camera frame elementwise: a (P*C, 3) @ (3, 3) product would go through BLAS,
+        # whose threads spin and crawl on a shared gateway CPU
+        R, t = self.T_cam_floor[:3, :3], self.T_cam_floor[:3, 3]
+        cam = np.stack(
+            [R[i, 0] * x + R[i, 1] * y + (R[i, 2] * cz + t[i]) for i in range(3)], axis=-1
+        )
+        uv = self.camera.project(cam.reshape(-1, 3)).reshape(len(p), -1, 2)
         box = np.concatenate([uv.min(axis=1), uv.max(axis=1)], axis=1)
         box[np.any(np.isnan(uv), axis=(1, 2))] = np.nan
         return box.reshape(*shape, 4)

@@ -169,16 +169,27 @@ class DrivableFloor:
     def lookup(
         self, x: npt.NDArray[np.float64], y: npt.NDArray[np.float64]
     ) -> npt.NDArray[np.float32]:
-        """`clearance_at` on coordinate arrays of any shape (the planner's inner loop)."""
+        """`clearance_at` on coordinate arrays of any shape (the planner's inner loop).
+
+        Off-grid points read a border cell, which is forbidden (the grid has a forbidden pad).
+        """
         rows, cols = self.clearance.shape
         inv = 1.0 / self.resolution
-        j = np.rint((x - self.origin[0]) * inv)
-        i = np.rint((y - self.origin[1]) * inv)
-        np.clip(j, 0, cols - 1, out=j)
-        np.clip(i, 0, rows - 1, out=i)
-        flat = i.astype(np.intp) * cols + j.astype(np.intp)
-        out: npt.NDArray[np.float32] = self.clearance.ravel()[flat]
+        j = x * inv
+        j += 0.5 - self.origin[0] * inv
+        np.clip(j, 0.0, cols - 1, out=j)
+        i = y * inv
+        i += 0.5 - self.origin[1] * inv
+        np.clip(i, 0.0, rows - 1, out=i)
+        flat = i.astype(np.intp)
+        flat *= cols
+        flat += j.astype(np.intp)
+        out: npt.NDArray[np.float32] = self._flat[flat]
         return out
+
+    @property
+    def _flat(self) -> npt.NDArray[np.float32]:
+        return self.clearance.reshape(-1)
 
     def contains(self, polygon_xy: Points2) -> bool:
         """Whether the polygon (N, 2), floor frame, lies inside the drivable region (exact)."""

@@ -98,6 +98,9 @@ class Sweep:
     v: F64
     w: F64
     dt: F64
+    ramp: int
+    """Sub-steps of the first control period: `poses[:, ramp]` is where each candidate is
+    when the next command takes over."""
 
 
 def sweep(
@@ -142,7 +145,7 @@ def sweep(
         ],
         axis=1,
     )
-    return Sweep(poses=integrate(pose, v, w, dt), v=v, w=w, dt=dt)
+    return Sweep(poses=integrate(pose, v, w, dt), v=v, w=w, dt=dt, ramp=sub.ramp)
 
 
 def integrate(pose: Pose2D, v: F64, w: F64, dt: F64) -> F64:

@@ -69,6 +69,22 @@ class PlanResult:
         """Index of the stop candidate (always present, always last)."""
         return len(self.velocities) - 1
 
+    def after_period(self, index: int | None = None) -> tuple[Pose2D, tuple[float, float]]:
+        """The modelled pose and velocity one control period after following candidate
+        `index` (default: the chosen one, or the stop candidate when stopping)."""
+        if self.sweep is None:
+            raise ValueError("no candidates were made (the goal is reached)")
+        i = (
+            (self.chosen if self.chosen is not None else self.stop_index)
+            if index is None
+            else index
+        )
+        x, y, yaw = self.sweep.poses[i, self.sweep.ramp]
+        return Pose2D(float(x), float(y), float(yaw)), (
+            float(self.velocities[i, 0]),
+            float(self.velocities[i, 1]),
+        )
+
     @property
     def chosen_poses(self) -> F64 | None:
         """The chosen candidate's checked poses (K+1, 3), None when stopping."""
