@@ -1,0 +1,51 @@
+"""Foreground evidence from a frame and the background, with cast shadows suppressed.
+
+A shadow on the floor darkens the background but keeps its chromaticity (and its
+texture); the robot changes the colour. So a pixel that differs from the background only
+by a brightness ratio in a shadow's range, with the same chromaticity, is not the robot.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import numpy.typing as npt
+
+Image = npt.NDArray[np.float32]
+
+
+@dataclass(frozen=True)
+class ShadowModel:
+    """Thresholds of the shadow test (brightness ratio range, chromaticity tolerance)."""
+
+    ratio_min: float = 0.55
+    ratio_max: float = 0.92
+    chroma_tol: float = 0.02
+
+
+def evidence(
+    frame: Image, background: Image, noise: float, shadows: ShadowModel
+) -> tuple[npt.NDArray[np.float32], npt.NDArray[np.bool_]]:
+    """Per pixel: the colour difference in units of the noise level, and the shadow mask.
+
+    `frame` and `background` are (h, w, 3) float, the frame already gain-compensated.
+    """
+    diff = np.linalg.norm(frame - background, axis=2) / max(noise, 1e-3)
+    fsum = frame.sum(axis=2) + 1.0
+    bsum = background.sum(axis=2) + 1.0
+    ratio = fsum / bsum
+    chroma = np.abs(frame / fsum[..., None] - background / bsum[..., None]).max(axis=2)
+    shadow = (ratio >= shadows.ratio_min) & (ratio <= shadows.ratio_max)
+    shadow &= chroma <= shadows.chroma_tol
+    # A dark background carries no reliable chromaticity: never call it a shadow there.
+    shadow &= bsum > 60.0
+    return diff.astype(np.float32), shadow
+
+
+def noise_level(frame: Image, background: Image, outside: npt.NDArray[np.bool_]) -> float:
+    """Robust scale of the colour difference where the frame shows the background."""
+    if outside.sum() < 50:
+        return 6.0
+    d = np.linalg.norm(frame[outside] - background[outside], axis=1)
+    return float(max(2.0, 1.4826 * np.median(d) + 1.0))
