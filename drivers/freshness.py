@@ -6,6 +6,11 @@ stopped and is never locked out. The sender's timestamp is on its own monotonic 
 the receiver learns the clock offset from the least-delayed message of the sender's session
 (a min filter that may drift 200 ppm), and a message whose delay exceeds its validity window
 is stale. `check` has no side effect; only `commit` changes state, after everything passed.
+
+A receiver that has just started knows no counter yet, so it would take a recorded message
+as the start of a session. Where gateway and robot keep wall clocks in step (NTP/PTP), a
+`max_skew_s` closes that gap: the counter (wall-clock microseconds at the sender) must be
+within that many seconds of the receiver's wall clock.
 """
 
 from __future__ import annotations
@@ -30,16 +35,24 @@ class Verdict:
 class Freshness:
     """The receiving end's view of one sender: its session, last counter and clock offset."""
 
-    def __init__(self) -> None:
+    def __init__(self, max_skew_s: float | None = None) -> None:
+        self.max_skew_s = max_skew_s
         self.last_seq: int | None = None
         self.session: int | None = None
         self._offset_s = 0.0
         self._offset_at = 0.0
 
-    def check(self, session: int, seq: int, t: float, validity_ms: int, now: float) -> Verdict:
-        """Judge a message that has already passed authentication; changes nothing."""
+    def check(
+        self, session: int, seq: int, t: float, validity_ms: int, now: float, *, wall: float = 0.0
+    ) -> Verdict:
+        """Judge a message that has already passed authentication; changes nothing.
+
+        `now` is the receiver's monotonic clock, `wall` its wall clock (used with max_skew_s).
+        """
         if self.last_seq is not None and seq <= self.last_seq:
             return Verdict("replay")
+        if self.max_skew_s is not None and abs(seq / 1e6 - wall) > self.max_skew_s:
+            return Verdict("stale", age_s=wall - seq / 1e6)
         sample = now - t
         if session == self.session:
             offset = min(self._offset_s + DRIFT * (now - self._offset_at), sample)

@@ -88,7 +88,9 @@ class Receiver:
     A velocity command holds until its validity window ends or `timeout_s` passes without a
     newer valid command, whichever is first; then the receiver applies a stop (reason
     watchdog). An emergency stop latches until a stop command. Commands are clamped to
-    `limits`. Status replies go back every `status_period_s`. Call `start` (or use `with`).
+    `limits`. Status replies go back every `status_period_s`. With synchronised clocks,
+    `max_clock_skew_s` also refuses messages whose counter is that far from the robot's wall
+    clock (closing the replay window after a robot restart). Call `start` (or use `with`).
     """
 
     def __init__(
@@ -103,6 +105,7 @@ class Receiver:
         output: ActuatorOutput | Callable[[Setpoint], None] | None = None,
         on_reject: Callable[[Rejected], None] | None = None,
         status_period_s: float = 0.1,
+        max_clock_skew_s: float | None = None,
     ) -> None:
         check_robot_id(robot_id)
         if len(key) != KEY_SIZE:
@@ -123,7 +126,7 @@ class Receiver:
         self._status_period = status_period_s
         self._transport = transport_class(transport)(robot_id, Role.ROBOT, options or {})
         self._codec = self._transport.codec(key)
-        self._freshness = Freshness()
+        self._freshness = Freshness(max_clock_skew_s)
         self._counter = SendCounter()
         self._units: queue.SimpleQueue[Any] = queue.SimpleQueue()
         self._expiry: float | None = None
@@ -196,7 +199,9 @@ class Receiver:
             self._reject(now, "malformed", "status sent to a robot")
             return
         validity = min(decoded.validity_ms, self.limits.validity_ms_max)
-        verdict = self._freshness.check(decoded.session, decoded.seq, decoded.t, validity, now)
+        verdict = self._freshness.check(
+            decoded.session, decoded.seq, decoded.t, validity, now, wall=time.time()
+        )
         if verdict.reason is not None:
             self._reject(now, verdict.reason, f"age {verdict.age_s * 1000:.1f} ms")
             return

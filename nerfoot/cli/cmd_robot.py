@@ -112,6 +112,12 @@ def register(tree: CommandTree) -> None:
     add_transport_options(listen)
     listen.add_argument("--timeout", type=float, default=0.3, help="watchdog timeout (s)")
     listen.add_argument("--duration", type=float, help="exit after this many seconds")
+    listen.add_argument(
+        "--max-clock-skew",
+        type=float,
+        default=None,
+        help="with NTP-synced clocks: refuse commands whose counter is this far (s) from now",
+    )
     listen.add_argument("--json", action="store_true", help="one JSON line per setpoint/rejection")
 
     send = tree.command(
@@ -192,6 +198,7 @@ def run_listen(args: argparse.Namespace) -> int:
             options=transport_options(args),
             limits=limits_arg(args),
             timeout_s=args.timeout,
+            max_clock_skew_s=args.max_clock_skew,
             output=on_setpoint,
             on_reject=on_reject,
         )

@@ -179,3 +179,26 @@ def test_bad_commands_and_options_raise(key: bytes) -> None:
     link.close()
     with pytest.raises(TransportError):
         link.send_stop()
+
+
+def test_clock_skew_bound_refuses_old_recordings(key: bytes, tmp_path: Path) -> None:
+    """After a robot restart, a recording older than the skew bound is not a new session."""
+    from drivers import Command, Kind
+    from drivers.can.codec import CanCodec
+    from drivers.transport import Role
+    from drivers.transports.can import CanTransport
+
+    with pair("can", key, tmp_path, max_clock_skew_s=2.0) as (rx, applied, opts, _):
+        raw = CanTransport(ROBOT, Role.GATEWAY, opts)
+        raw.open(lambda unit: None)
+        try:
+            codec = CanCodec(key, ROBOT, "NERFOOT_CMD", "NERFOOT_STATUS", fd=False)
+            old_seq = (int(time.time()) - 60) * 10**6
+            recorded = Command(Kind.VELOCITY, 0.5, 0.0, old_seq, time.monotonic(), 200, 7)
+            raw.write(codec.encode(recorded))
+            wait_for(lambda: rx.stats.rejected["stale"] == 1, 5, "the stale rejection")
+        finally:
+            raw.close()
+        with open_link("can", ROBOT, key, options=opts) as link:
+            link.send_velocity(0.1, 0.0)
+            wait_for(lambda: applied, 5, "a live command")
