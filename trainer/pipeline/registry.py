@@ -18,6 +18,9 @@ SPEC_STAGES = ("masks", "poses", "nerf", "footprint", "dataset", "segmenter", "b
 STAGES: dict[str, str] = {
     "masks": "trainer.masks.stage:MasksStage",
     "poses": "trainer.poses.stage:PosesStage",
+    "dataset": "trainer.dataset.stage:DatasetStage",
+    "segmenter": "trainer.segmenter.stage:SegmenterStage",
+    "bundle": "trainer.bundle.stage:BundleStage",
 }
 
 

@@ -1,0 +1,134 @@
+"""End to end, tiny: dataset (pybullet stand-in) -> stage segmenter -> stage bundle ->
+`nerfoot eval segmenter --json`; and the written bundle refused once tampered with."""
+
+import json
+import logging
+import shutil
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from nerfoot.cli import main
+from nerfoot.errors import InputError
+from nerfoot.formats.bundle import load_bundle
+from nerfoot.formats.capture import Capture
+from nerfoot.formats.evalset import EvalSetWriter
+from nerfoot.geometry import Camera, look_at
+from trainer.bundle.stage import BundleStage
+from trainer.dataset.backgrounds import TextureBank, procedural_scene
+from trainer.dataset.build import DatasetSettings, build_dataset
+from trainer.dataset.compose import Augment, Scene, compose
+from trainer.dataset.pybullet_renderer import PybulletRenderer
+from trainer.dataset.renderer import robot_box_corners
+from trainer.dataset.sampling import sample_pose
+from trainer.dataset.store import DatasetWriter
+from trainer.pipeline.stage import Progress, StageContext
+from trainer.segmenter.stage import SegmenterStage
+
+pytestmark = pytest.mark.slow
+
+CAMERA = Camera(320, 240, 228.5, 228.5, 159.5, 119.5)
+T_CAM_FLOOR = look_at([-3.5, 0.5, 2.2], [0.0, 0.0, 0.0])
+
+
+def _scene(renderer: PybulletRenderer) -> Scene:
+    return Scene(CAMERA, T_CAM_FLOOR, renderer.footprint, renderer.height_m)
+
+
+def _ctx(work: Path, stage: str, settings: dict) -> StageContext:
+    capture = Capture(
+        root=work,
+        name="cam0",
+        camera=CAMERA,
+        fps=10.0,
+        frame_count=0,
+        boxes={},
+        camera_height_m=2.2,
+        robot_length_m=None,
+        facing_camera_frame=None,
+        video=None,
+        frames_pattern=None,
+    )
+    scratch = work / ".scratch" / stage
+    scratch.mkdir(parents=True, exist_ok=True)
+    return StageContext(
+        capture, work, "quick", settings, logging.getLogger(stage), Progress(stage, False), scratch
+    )
+
+
+def _evalset(root: Path, renderer: PybulletRenderer, n: int) -> None:
+    rng = np.random.default_rng(99)
+    bank = TextureBank(rng, count=4, size=128)
+    corners = robot_box_corners(renderer.footprint, renderer.height_m)
+    writer = EvalSetWriter(root, CAMERA, T_CAM_FLOOR)
+    for _ in range(n):
+        pose = sample_pose(rng, CAMERA, T_CAM_FLOOR, corners, min_box_px=25.0)
+        assert pose is not None
+        bg = procedural_scene(rng, bank, CAMERA, T_CAM_FLOOR)
+        s = compose(rng, renderer, _scene(renderer), pose, background=bg, aug=Augment(), bank=bank)
+        writer.add(s.image[..., ::-1], s.mask, pose.x, pose.y, pose.yaw)
+    writer.close()
+
+
+def test_tiny_training_to_bundle_and_eval(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    work = tmp_path / "work"
+    renderer = PybulletRenderer()
+    writer = DatasetWriter(work / "dataset", 320, 240)
+    build_dataset(
+        writer,
+        renderer,
+        _scene(renderer),
+        plate=None,
+        capture=[],
+        settings=DatasetSettings(count=160, min_box_px=25.0, generalise=0.0),
+    )
+    writer.finish({})
+    (work / "footprint.json").write_text(
+        json.dumps({"polygon_m": renderer.footprint.to_json(), "height_m": renderer.height_m})
+    )
+    (work / "poses.json").write_text(
+        json.dumps([{"frame": 0, "T_cam_robot": T_CAM_FLOOR.tolist()}])
+    )
+    seg = {"model": {"width": 96, "height": 64}, "train": {"epochs": 6, "batch": 16, "lr": 5e-3}}
+    m = SegmenterStage().run(_ctx(work, "segmenter", seg))
+    assert m["epochs"] == 6
+    m = BundleStage().run(
+        _ctx(work, "bundle", {"calibration": 32, "latency_runs": 20, "quant": {}})
+    )
+    assert m["int8_ccr"] > 0.4 and abs(m["int8_ccr"] - m["fp32_ccr"]) < 0.05
+    bundle = work / "bundle"
+    assert (bundle / "report" / "index.html").is_file()
+    assert load_bundle(bundle).spec.model.input.width == 96
+
+    _evalset(tmp_path / "evalset", renderer, 8)
+    assert main(["eval", "segmenter", str(bundle), str(tmp_path / "evalset"), "--json"]) == 0
+    out = json.loads(capsys.readouterr().out)
+    assert out["n"] == 8
+    for p in ("fp32", "int8"):
+        assert set(out[p]) >= {"ccr_mean", "iou_mean", "failures", "ms_median"}
+        assert out[p]["ccr_mean"] > 0.3
+    assert 0.0 < out["box_baseline"]["ccr_mean"] < 1.0
+
+    # tampered copies are refused with a clear error, and eval exits 2 with one line
+    bad = tmp_path / "bad_hash"
+    shutil.copytree(bundle, bad)
+    data = bytearray((bad / "model.int8.onnx").read_bytes())
+    data[-1] ^= 0xFF
+    (bad / "model.int8.onnx").write_bytes(bytes(data))
+    with pytest.raises(InputError, match="sha256 mismatch"):
+        load_bundle(bad)
+    assert main(["eval", "segmenter", str(bad), str(tmp_path / "evalset"), "--json"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "files.model.int8.onnx" in err[0]
+
+    bad = tmp_path / "bad_shape"
+    shutil.copytree(bundle, bad)
+    meta = json.loads((bad / "bundle.json").read_text())
+    meta["model"]["input"]["width"] = 128
+    (bad / "bundle.json").write_text(json.dumps(meta))
+    with pytest.raises(InputError, match=r"model\.input"):
+        load_bundle(bad)
+    renderer.close()

@@ -1,0 +1,98 @@
+"""Stage dataset's compositor with the pybullet stand-in renderer: labels, plate, store."""
+
+import numpy as np
+import pytest
+
+from nerfoot.geometry import Camera, Pose2D, heading_in_camera, look_at
+from nerfoot.geometry.polygon import footprint_mask
+from trainer.dataset.backgrounds import TextureBank, background_plate, procedural_scene
+from trainer.dataset.build import DatasetSettings, build_dataset
+from trainer.dataset.compose import Augment, Scene, capture_sample, compose
+from trainer.dataset.pybullet_renderer import PybulletRenderer
+from trainer.dataset.renderer import render_cropped, robot_box_corners
+from trainer.dataset.sampling import robot_transform
+from trainer.dataset.store import DatasetWriter, load_dataset
+
+CAMERA = Camera(320, 240, 228.5, 228.5, 159.5, 119.5)
+T_CAM_FLOOR = look_at([-4.0, 0.5, 2.6], [0.0, 0.0, 0.0])
+
+
+def _scene(renderer: PybulletRenderer) -> Scene:
+    return Scene(CAMERA, T_CAM_FLOOR, renderer.footprint, renderer.height_m)
+
+
+@pytest.fixture(scope="module")
+def renderer() -> PybulletRenderer:
+    r = PybulletRenderer()
+    yield r
+    r.close()
+
+
+def test_cropped_render_equals_full_render(renderer: PybulletRenderer) -> None:
+    T = T_CAM_FLOOR @ robot_transform(Pose2D(0.3, -0.2, 0.7))
+    _, full = renderer(CAMERA, T)
+    _, crop = render_cropped(
+        renderer, CAMERA, T, robot_box_corners(renderer.footprint, renderer.height_m)
+    )
+    assert full.sum() > 500
+    np.testing.assert_array_equal(full, crop)
+
+
+def test_sample_is_labelled_with_the_projected_footprint_and_heading(
+    renderer: PybulletRenderer,
+) -> None:
+    rng = np.random.default_rng(0)
+    pose = Pose2D(0.5, 0.4, 2.0)
+    bank = TextureBank(rng, count=3, size=64)
+    bg = procedural_scene(rng, bank, CAMERA, T_CAM_FLOOR)
+    s = compose(rng, renderer, _scene(renderer), pose, background=bg, aug=Augment(), bank=bank)
+    expected = footprint_mask(renderer.footprint, pose, CAMERA, T_CAM_FLOOR)
+    np.testing.assert_array_equal(s.mask, expected)
+    assert s.image.shape == (240, 320, 3) and s.image.dtype == np.uint8
+    assert s.heading == pytest.approx(heading_in_camera(T_CAM_FLOOR, 2.0))
+    # the robot's pixels are where the footprint is (the body stands on it)
+    _, alpha = renderer(CAMERA, T_CAM_FLOOR @ robot_transform(pose))
+    assert (alpha[s.mask > 0] > 0).mean() > 0.5
+
+
+def test_capture_frame_variant_labels_from_the_pose(renderer: PybulletRenderer) -> None:
+    big = CAMERA.resized(640, 480)
+    T = T_CAM_FLOOR @ robot_transform(Pose2D(0.0, 0.0, 1.0))  # the frame's T_cam_robot
+    rgb, _ = renderer(big, T)
+    s = capture_sample((rgb * 255).astype(np.uint8), big, T, renderer.footprint, (320, 240))
+    np.testing.assert_array_equal(
+        s.mask, footprint_mask(renderer.footprint, Pose2D(0, 0, 0), CAMERA, T)
+    )
+    assert s.heading == pytest.approx(heading_in_camera(T_CAM_FLOOR, 1.0))
+
+
+def test_background_plate_removes_the_robot() -> None:
+    rng = np.random.default_rng(1)
+    scene = rng.integers(0, 255, size=(60, 80, 3), dtype=np.uint8)
+    frames = []
+    for i in range(9):
+        img, mask = scene.copy(), np.zeros((60, 80), np.uint8)
+        x = 5 + 7 * i
+        img[20:40, x : x + 10] = 255
+        mask[20:40, x : x + 10] = 255
+        frames.append((img, mask))
+    plate = background_plate(frames, 80, 60)
+    assert np.abs(plate.astype(int) - scene.astype(int)).mean() < 2.0
+
+
+def test_dataset_roundtrip(tmp_path, renderer: PybulletRenderer) -> None:
+    writer = DatasetWriter(tmp_path, 320, 240)
+    metrics = build_dataset(
+        writer,
+        renderer,
+        _scene(renderer),
+        plate=None,
+        capture=[],
+        settings=DatasetSettings(count=6, val_fraction=0.5, generalise=0.5),
+    )
+    writer.finish({})
+    assert metrics["synthetic"] == 6
+    data = load_dataset(tmp_path, 96, 64)
+    assert data.images.shape == (6, 64, 96, 3) and data.masks.shape == (6, 64, 96)
+    assert (data.split == "val").sum() == 3
+    assert all(m.max() > 0 for m in data.masks)  # every image shows a footprint

@@ -1,0 +1,200 @@
+"""Stage bundle of `nerfoot train`: export, quantise, evaluate, report, write the bundle."""
+
+from __future__ import annotations
+
+import json
+import logging
+from pathlib import Path
+from typing import Any, ClassVar
+
+import numpy as np
+import numpy.typing as npt
+
+from nerfoot.formats.bundle import write_bundle
+from nerfoot.geometry import ccr, has_footprint, mask_iou
+from trainer.bundle.report import Overlay, write_report
+from trainer.bundle.views import downward_view
+from trainer.dataset.renderer import NerfRenderer
+from trainer.dataset.stage import floor_pose, read_footprint, read_poses
+from trainer.dataset.store import LoadedDataset, load_dataset, read_labels
+from trainer.pipeline.stage import Metrics, Stage, StageContext
+from trainer.segmenter.bench import compare_latency
+from trainer.segmenter.export import HEADING_NAME, LOGITS_NAME, PARITY_ATOL, export_onnx, parity
+from trainer.segmenter.infer import InputContract, OnnxSegmenter
+from trainer.segmenter.model import Segmenter
+from trainer.segmenter.quantize import QuantSettings, quantize
+from trainer.segmenter.stage import METRICS_FILE, load_segmenter
+
+log = logging.getLogger(__name__)
+
+INT8_MIN_AGREEMENT = 0.99
+"""int8 vs fp32: least fraction of held-out pixels on which both masks agree."""
+
+
+def normalised(
+    data: LoadedDataset, idx: npt.NDArray[np.int64], model: Segmenter
+) -> npt.NDArray[np.float32]:
+    """Dataset images `idx` (already at the input size) as the network's float input."""
+    cfg = model.config
+    mean = np.asarray(cfg.mean, np.float32) * 255.0
+    std = np.asarray(cfg.std, np.float32) * 255.0
+    x = (data.images[idx].astype(np.float32) - mean) / std
+    out: npt.NDArray[np.float32] = np.ascontiguousarray(x.transpose(0, 3, 1, 2), np.float32)
+    return out
+
+
+def evaluate_models(
+    models: dict[str, OnnxSegmenter], data: LoadedDataset, idx: npt.NDArray[np.int64], keep: int
+) -> tuple[dict[str, dict[str, Any]], dict[str, list[float]], list[Overlay], float]:
+    """CCR, IoU and failures of each model on dataset items `idx` (at the dataset's size);
+    the per-image CCRs, `keep` overlays of the last model, and the int8/fp32 pixel agreement."""
+    out: dict[str, dict[str, Any]] = {}
+    ccrs: dict[str, list[float]] = {}
+    samples: list[Overlay] = []
+    preds: dict[str, list[npt.NDArray[np.bool_]]] = {}
+    for name, m in models.items():
+        c, iou, fails, ms = [], [], 0, []
+        preds[name] = []
+        for k, i in enumerate(idx):
+            truth = data.masks[i] > 127
+            pred, _, t = m.predict(data.images[i])
+            found = has_footprint(pred)
+            c.append(ccr(pred, truth) if found else 0.0)
+            iou.append(mask_iou(pred, truth))
+            fails += int(not found)
+            ms.append(t)
+            preds[name].append(pred)
+            if name == list(models)[-1] and k < keep:
+                samples.append((data.images[i], truth, pred))
+        ccrs[name] = c
+        out[name] = {
+            "ccr_mean": float(np.mean(c)),
+            "iou_mean": float(np.mean(iou)),
+            "failures": fails,
+        }
+    agreement = 1.0
+    if "fp32" in preds and "int8" in preds:
+        agreement = float(
+            np.mean([np.mean(a == b) for a, b in zip(preds["fp32"], preds["int8"], strict=True)])
+        )
+    return out, ccrs, samples, agreement
+
+
+class BundleStage(Stage):
+    """fp32 + int8 ONNX models, held-out metrics, the report, and bundle.json."""
+
+    name = "bundle"
+    needs = ("poses", "nerf", "footprint", "dataset", "segmenter")
+    capture_inputs = ("camera",)
+    outputs = ("bundle",)
+    version = 1
+    profiles: ClassVar[dict[str, dict[str, Any]]] = {
+        "quick": {"calibration": 96, "latency_runs": 200, "quant": {}},
+        "full": {"calibration": 256, "latency_runs": 500, "quant": {}},
+    }
+
+    def run(self, ctx: StageContext) -> Metrics:
+        """Export, check, quantise, evaluate, report and write DIR/bundle."""
+        model = load_segmenter(ctx.path("segmenter"))
+        cfg = model.config
+        root = ctx.path("dataset")
+        at_input = load_dataset(root, cfg.width, cfg.height)
+        meta = read_labels(root)
+        at_size = load_dataset(root, int(meta["width"]), int(meta["height"]))
+        rng = np.random.default_rng(0)
+        val = np.flatnonzero(at_input.split == "val")
+        train = np.flatnonzero(at_input.split == "train")
+        calib = rng.choice(
+            train, size=min(len(train), int(ctx.settings["calibration"])), replace=False
+        )
+
+        fp32, int8 = ctx.scratch / "model.onnx", ctx.scratch / "model.int8.onnx"
+        export_onnx(model, fp32)
+        worst = parity(model, fp32, normalised(at_input, val[:8] if len(val) else calib[:8], model))
+        if worst > PARITY_ATOL:
+            raise RuntimeError(f"fp32 ONNX differs from PyTorch by {worst:.2e} > {PARITY_ATOL}")
+        quant = QuantSettings(**ctx.settings.get("quant", {}))
+        quantize(fp32, int8, normalised(at_input, calib, model), quant)
+
+        contract = InputContract(cfg.width, cfg.height, cfg.mean, cfg.std)
+        outputs = (LOGITS_NAME, HEADING_NAME)
+        models = {
+            p: OnnxSegmenter(path, contract, outputs)
+            for p, path in (("fp32", fp32), ("int8", int8))
+        }
+        held_out = val if len(val) else calib
+        quality, ccrs, samples, agreement = evaluate_models(models, at_size, held_out, keep=12)
+        if agreement < INT8_MIN_AGREEMENT:
+            raise RuntimeError(f"int8 masks agree with fp32 on only {agreement:.4f} of pixels")
+        latency = compare_latency(
+            {"fp32": fp32, "int8": int8}, runs=int(ctx.settings["latency_runs"])
+        )
+
+        footprint, height_m, fp_obj = read_footprint(ctx.path("footprint.json"))
+        T_cam_floor = floor_pose(read_poses(ctx.path("poses.json")), fp_obj)
+        seg_metrics = json.loads((ctx.path("segmenter") / METRICS_FILE).read_text())
+        field_metrics = self._field_metrics(ctx.path("field"))
+        metrics: dict[str, Any] = {
+            "held_out": {p: {**quality[p], **latency[p]} for p in quality},
+            "held_out_n": len(held_out),
+            "int8_pixel_agreement": agreement,
+            "onnx_parity_max_abs": worst,
+            "segmenter": {k: v for k, v in seg_metrics["best"].items()},
+            "quantisation": {
+                "format": quant.fmt,
+                "per_channel": quant.per_channel,
+                "op_types": list(quant.op_types),
+            },
+        }
+        try:
+            downward = downward_view(NerfRenderer(ctx.path("field")), footprint, height_m)
+        except Exception as exc:  # a figure only: the bundle does not depend on it
+            log.warning("no downward view for the report: %s", exc)
+            downward = None
+        report = ctx.scratch / "report"
+        report.mkdir(exist_ok=True)
+        write_report(
+            report,
+            metrics=metrics,
+            field_metrics=field_metrics,
+            curves=ctx.path("segmenter") / "curves.png",
+            downward=downward,
+            samples=samples,
+            ccrs=ccrs,
+        )
+        write_bundle(
+            ctx.path("bundle"),
+            robot_name=str(fp_obj.get("robot", "robot")),
+            footprint=footprint,
+            height_m=height_m,
+            cameras={ctx.capture.name: (ctx.capture.camera, T_cam_floor)},
+            fp32_model=fp32,
+            int8_model=int8,
+            input_spec={
+                "width": cfg.width,
+                "height": cfg.height,
+                "order": "RGB",
+                "layout": "NCHW",
+                "mean": list(cfg.mean),
+                "std": list(cfg.std),
+            },
+            outputs={"footprint_logits": LOGITS_NAME, "heading": HEADING_NAME},
+            threshold=0.5,
+            metrics=metrics,
+            report_dir=report,
+        )
+        return {
+            "fp32_ccr": quality["fp32"]["ccr_mean"],
+            "int8_ccr": quality["int8"]["ccr_mean"],
+            "int8_failures": quality["int8"]["failures"],
+            "fp32_ms": latency["fp32"]["ms_median"],
+            "int8_ms": latency["int8"]["ms_median"],
+        }
+
+    @staticmethod
+    def _field_metrics(field: Path) -> dict[str, Any] | None:
+        path = field / "metrics.json"
+        if not path.is_file():
+            return None
+        obj = json.loads(path.read_text())
+        return obj if isinstance(obj, dict) else None

@@ -1,0 +1,102 @@
+"""Image changes that make synthetic images look like any camera's: shadows, lighting and
+colour, blur, noise, JPEG compression, and partial occlusion (the label is untouched)."""
+
+from __future__ import annotations
+
+import cv2
+import numpy as np
+import numpy.typing as npt
+
+from trainer.dataset.backgrounds import Image, TextureBank
+
+FloatImage = npt.NDArray[np.float32]
+"""(H, W, 3) float32, 0..255"""
+
+
+def cast_shadow(
+    rng: np.random.Generator, background: FloatImage, footprint: npt.NDArray[np.uint8]
+) -> FloatImage:
+    """Darken the floor under and beside the robot: its footprint grown, shifted towards a
+    random light direction and blurred (a soft contact shadow)."""
+    h, w = footprint.shape
+    area = int(np.count_nonzero(footprint))
+    if area == 0:
+        return background
+    size = max(3, int(np.sqrt(area)))
+    grow = int(size * rng.uniform(0.05, 0.3)) * 2 + 1
+    blob = cv2.dilate(footprint, np.ones((grow, grow), np.uint8)).astype(np.float32) / 255.0
+    dx, dy = rng.normal(0.0, 0.15 * size, size=2)
+    shift = np.array([[1, 0, dx], [0, 1, dy]], np.float32)
+    blob = np.asarray(cv2.warpAffine(blob, shift, (w, h)), np.float32)
+    sigma = max(0.5, size * rng.uniform(0.05, 0.25))
+    blob = np.asarray(cv2.GaussianBlur(blob, (0, 0), sigma), np.float32)
+    strength = rng.uniform(0.15, 0.6)
+    out: FloatImage = background * (1.0 - strength * blob[..., None])
+    return out
+
+
+def lighting(rng: np.random.Generator, img: FloatImage, amount: float = 1.0) -> FloatImage:
+    """Brightness, contrast, gamma, white balance and saturation changes."""
+    gain = rng.uniform(1 - 0.35 * amount, 1 + 0.35 * amount)
+    wb = rng.uniform(1 - 0.12 * amount, 1 + 0.12 * amount, size=3).astype(np.float32)
+    x = np.clip(img * gain * wb, 0, 255) / 255.0
+    gamma = rng.uniform(1 - 0.3 * amount, 1 + 0.3 * amount)
+    x = x**gamma
+    mean = x.mean()
+    x = (x - mean) * rng.uniform(1 - 0.3 * amount, 1 + 0.3 * amount) + mean
+    grey = x.mean(axis=2, keepdims=True)
+    x = grey + (x - grey) * rng.uniform(1 - 0.5 * amount, 1 + 0.3 * amount)
+    out: FloatImage = np.clip(x * 255.0, 0, 255).astype(np.float32)
+    return out
+
+
+def occlude(
+    rng: np.random.Generator, bank: TextureBank, img: FloatImage, box: tuple[int, int, int, int]
+) -> FloatImage:
+    """Cover part of the robot's box (x0, y0, x1, y1) with a textured shape (a chair leg,
+    a person, a pillar): at most about a third of the box."""
+    x0, y0, x1, y1 = box
+    bw, bh = x1 - x0, y1 - y0
+    if bw < 4 or bh < 4:
+        return img
+    h, w = img.shape[:2]
+    tex = cv2.resize(bank.pick(rng), (w, h)).astype(np.float32)
+    shape = np.zeros((h, w), np.uint8)
+    if rng.random() < 0.5:  # a vertical bar (pillar, leg) across the box
+        bar = int(bw * rng.uniform(0.1, 0.3))
+        cx = int(rng.uniform(x0, x1))
+        shape[max(0, y0 - bh) : y1, max(0, cx - bar // 2) : cx + bar // 2 + 1] = 1
+    else:  # a blob entering from one side
+        cx = int(rng.choice([x0, x1]))
+        cy = int(rng.uniform(y0, y1))
+        axes = (int(bw * rng.uniform(0.15, 0.4)), int(bh * rng.uniform(0.15, 0.5)))
+        cv2.ellipse(shape, (cx, cy), axes, float(rng.uniform(0, 180)), 0, 360, 1, -1)
+    m = shape.astype(np.float32)[..., None]
+    out: FloatImage = img * (1 - m) + tex * m
+    return out
+
+
+def degrade(rng: np.random.Generator, img: FloatImage, amount: float = 1.0) -> Image:
+    """Camera-like degradation: defocus or motion blur, sensor noise, JPEG compression."""
+    x = img
+    r = rng.random()
+    if r < 0.35:
+        x = np.asarray(
+            cv2.GaussianBlur(x, (0, 0), rng.uniform(0.3, 1.2 * amount + 0.3)), np.float32
+        )
+    elif r < 0.5:
+        k = int(rng.integers(3, 6))
+        kernel = np.zeros((k, k), np.float32)
+        kernel[k // 2, :] = 1.0 / k
+        rot = cv2.getRotationMatrix2D((k / 2 - 0.5, k / 2 - 0.5), float(rng.uniform(0, 180)), 1.0)
+        kernel = np.asarray(cv2.warpAffine(kernel, rot, (k, k)), np.float32)
+        x = np.asarray(cv2.filter2D(x, -1, kernel / max(float(kernel.sum()), 1e-6)), np.float32)
+    sigma = rng.uniform(0.0, 6.0 * amount)
+    x = x + rng.normal(0.0, sigma, size=x.shape).astype(np.float32)
+    out = np.clip(x, 0, 255).astype(np.uint8)
+    quality = int(rng.uniform(35, 95))
+    ok, buf = cv2.imencode(".jpg", out[..., ::-1], [cv2.IMWRITE_JPEG_QUALITY, quality])
+    decoded = cv2.imdecode(buf, cv2.IMREAD_COLOR) if ok else None
+    if decoded is not None:
+        out = np.ascontiguousarray(np.asarray(decoded, np.uint8)[..., ::-1])
+    return out

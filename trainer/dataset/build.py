@@ -1,0 +1,115 @@
+"""Render, composite and write a whole dataset folder."""
+
+from __future__ import annotations
+
+import logging
+import time
+from collections.abc import Callable, Iterable
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from nerfoot.geometry import Camera
+from trainer.dataset.backgrounds import Image, TextureBank, procedural_scene
+from trainer.dataset.compose import Augment, Sample, Scene, compose
+from trainer.dataset.renderer import Renderer, robot_box_corners
+from trainer.dataset.sampling import ViewJitter, jitter_view, sample_pose
+from trainer.dataset.store import DatasetWriter
+
+log = logging.getLogger(__name__)
+
+
+@dataclass(frozen=True)
+class DatasetSettings:
+    """How many images of which kinds (a profile's `dataset` settings)."""
+
+    count: int = 1500
+    """synthetic images rendered from the field"""
+    width: int = 320
+    """image width of the dataset (height keeps the camera's aspect)"""
+    generalise: float = 0.3
+    """fraction of synthetic images from other camera heights, tilts and fields of view"""
+    plate: float = 0.6
+    """fraction composited over the capture's background plate (the rest: procedural)"""
+    val_fraction: float = 0.1
+    """fraction of synthetic images held out for validation"""
+    min_box_px: float = 10.0
+    """smallest robot (its box's height, dataset pixels) worth a sample"""
+    seed: int = 0
+    augment: Augment = field(default_factory=Augment)
+    jitter: ViewJitter = field(default_factory=ViewJitter)
+
+    @classmethod
+    def from_dict(cls, d: dict[str, Any]) -> DatasetSettings:
+        """From a profile's settings (unknown keys are an error)."""
+        d = dict(d)
+        aug = Augment(**d.pop("augment", {}))
+        jitter = ViewJitter(**d.pop("jitter", {}))
+        return cls(augment=aug, jitter=jitter, **d)
+
+
+def dataset_size(camera: Camera, width: int) -> tuple[int, int]:
+    """(width, height) of dataset images for a camera: its aspect at `width`."""
+    return width, max(8, round(width * camera.height / camera.width))
+
+
+def build_dataset(
+    writer: DatasetWriter,
+    renderer: Renderer,
+    scene: Scene,
+    *,
+    plate: Image | None,
+    capture: Iterable[Sample],
+    settings: DatasetSettings,
+    track: Callable[[range], Iterable[int]] = lambda r: r,
+) -> dict[str, float | int]:
+    """Write `settings.count` synthetic samples (and the given capture samples, as
+    training data) to `writer`; `scene.camera` is the capture camera at the dataset's size."""
+    camera, T_cam_floor = scene.camera, scene.T_cam_floor
+    rng = np.random.default_rng(settings.seed)
+    corners = robot_box_corners(scene.footprint, scene.height_m)
+    bank = TextureBank(rng)
+    t0 = time.perf_counter()
+    n_val = round(settings.count * settings.val_fraction)
+    skipped = 0
+    for i in track(range(settings.count)):
+        cam, T = camera, T_cam_floor
+        if rng.random() < settings.generalise:
+            cam, T = jitter_view(rng, camera, T_cam_floor, settings.jitter)
+        pose = sample_pose(rng, cam, T, corners, min_box_px=settings.min_box_px)
+        if pose is None:  # a jittered camera that sees too little floor: use the real one
+            cam, T = camera, T_cam_floor
+            pose = sample_pose(rng, cam, T, corners, min_box_px=settings.min_box_px)
+        if pose is None:
+            skipped += 1
+            continue
+        same_view = cam is camera
+        if plate is not None and same_view and rng.random() < settings.plate:
+            background = plate
+        else:
+            background = procedural_scene(rng, bank, cam, T)
+        view = Scene(cam, T, scene.footprint, scene.height_m)
+        sample = compose(
+            rng, renderer, view, pose, background=background, aug=settings.augment, bank=bank
+        )
+        writer.add(sample, "synthetic", "val" if i < n_val else "train")
+    render_s = time.perf_counter() - t0
+    n_capture = 0
+    for sample in capture:
+        writer.add(sample, "capture", "train")
+        n_capture += 1
+    if skipped:
+        log.warning("%d synthetic samples skipped: no robot pose in view", skipped)
+    log.info(
+        "dataset: %d synthetic (%.1f ms each), %d capture frames",
+        settings.count - skipped,
+        1000 * render_s / max(1, settings.count),
+        n_capture,
+    )
+    return {
+        "synthetic": settings.count - skipped,
+        "capture_frames": n_capture,
+        "val": n_val,
+        "ms_per_synthetic": 1000 * render_s / max(1, settings.count),
+    }

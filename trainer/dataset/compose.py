@@ -1,0 +1,92 @@
+"""One labelled sample: the rendered robot composited over a background, degraded, and
+labelled with its projected footprint and heading."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import cv2
+import numpy as np
+import numpy.typing as npt
+
+from nerfoot.geometry import Camera, Footprint, Pose2D, heading_in_camera
+from nerfoot.geometry.polygon import footprint_mask
+from nerfoot.geometry.types import Mat4
+from trainer.dataset import augment
+from trainer.dataset.backgrounds import Image, TextureBank
+from trainer.dataset.renderer import Renderer, image_box, render_cropped, robot_box_corners
+from trainer.dataset.sampling import robot_transform
+
+
+@dataclass(frozen=True)
+class Augment:
+    """Probabilities and strengths of the image changes (per profile)."""
+
+    shadow: float = 0.7
+    occlusion: float = 0.2
+    lighting: float = 1.0
+    degrade: float = 1.0
+
+
+@dataclass(frozen=True)
+class Scene:
+    """A camera over a floor and the robot that stands on it."""
+
+    camera: Camera
+    T_cam_floor: Mat4
+    footprint: Footprint
+    height_m: float
+
+
+@dataclass(frozen=True)
+class Sample:
+    """A labelled image: RGB uint8 (H, W, 3), footprint mask uint8 (H, W) 255 = footprint,
+    heading (radians, SPEC: relative to the camera's forward on the floor)."""
+
+    image: Image
+    mask: npt.NDArray[np.uint8]
+    heading: float
+
+
+def compose(
+    rng: np.random.Generator,
+    renderer: Renderer,
+    scene: Scene,
+    pose: Pose2D,
+    *,
+    background: Image,
+    aug: Augment,
+    bank: TextureBank,
+) -> Sample:
+    """Render the robot at `pose`, composite it over `background` (same size as the
+    camera) with a shadow, occlusion, lighting and degradation, and label it."""
+    camera, T_cam_floor, footprint = scene.camera, scene.T_cam_floor, scene.footprint
+    height_m = scene.height_m
+    T_cam_robot = T_cam_floor @ robot_transform(pose)
+    corners = robot_box_corners(footprint, height_m)
+    rgb, alpha = render_cropped(renderer, camera, T_cam_robot, corners)
+    label = footprint_mask(footprint, pose, camera, T_cam_floor)
+    bg = background.astype(np.float32)
+    if rng.random() < aug.shadow:
+        bg = augment.cast_shadow(rng, bg, label)
+    robot = augment.lighting(rng, rgb * 255.0, 0.4 * aug.lighting)
+    a = alpha[..., None]
+    img = bg * (1.0 - a) + robot * a
+    box = image_box(camera, T_cam_robot, corners)
+    if box is not None and rng.random() < aug.occlusion:
+        img = augment.occlude(rng, bank, img, box)
+    img = augment.lighting(rng, img, 0.6 * aug.lighting)
+    out = augment.degrade(rng, img, aug.degrade)
+    return Sample(out, label, heading_in_camera(T_cam_floor, pose.yaw))
+
+
+def capture_sample(
+    frame_rgb: Image, camera: Camera, T_cam_robot: Mat4, footprint: Footprint, size: tuple[int, int]
+) -> Sample:
+    """A capture frame labelled from its pose (the paper's other variant): the robot stands
+    at the robot frame's origin, so the frame's floor frame is the robot frame itself."""
+    width, height = size
+    small = camera.resized(width, height)
+    img = cv2.resize(frame_rgb, (width, height), interpolation=cv2.INTER_AREA)
+    label = footprint_mask(footprint, Pose2D(0.0, 0.0, 0.0), small, T_cam_robot)
+    return Sample(np.ascontiguousarray(img), label, heading_in_camera(T_cam_robot, 0.0))

@@ -1,0 +1,96 @@
+"""The renderer interface the compositor draws the robot with, and crop rendering.
+
+A renderer maps a camera and `T_cam_robot` to the robot alone: `(rgb, alpha)`, float32
+arrays (H, W, 3) and (H, W) in [0, 1]. The real one is the trained field (`NerfRenderer`);
+`trainer.dataset.pybullet_renderer` is a stand-in for development and tests.
+"""
+
+from __future__ import annotations
+
+import importlib
+import logging
+from dataclasses import replace
+from pathlib import Path
+from typing import Any, Protocol
+
+import numpy as np
+import numpy.typing as npt
+
+from nerfoot.geometry import Camera, Footprint
+from nerfoot.geometry.types import Mat4, Points3
+
+log = logging.getLogger(__name__)
+
+RGB = npt.NDArray[np.float32]
+"""(H, W, 3) float32 in [0, 1]"""
+Alpha = npt.NDArray[np.float32]
+"""(H, W) float32 in [0, 1]"""
+
+_CROP_MARGIN_PX = 4
+
+
+class Renderer(Protocol):
+    """Renders the robot alone (on black, with its opacity) for one camera."""
+
+    def __call__(self, camera: Camera, T_cam_robot: Mat4) -> tuple[RGB, Alpha]:
+        """`(rgb, alpha)` of the robot seen by `camera` at `T_cam_robot`."""
+        ...
+
+
+class NerfRenderer:
+    """The trained radiance field of stage nerf (`trainer.nerf.load_field/render_view`)."""
+
+    def __init__(self, field_dir: Path) -> None:
+        self._nerf: Any = importlib.import_module("trainer.nerf")  # torch: only when used
+        self._field = self._nerf.load_field(field_dir)
+
+    def __call__(self, camera: Camera, T_cam_robot: Mat4) -> tuple[RGB, Alpha]:
+        """Render the field at this camera."""
+        rgb, alpha = self._nerf.render_view(self._field, camera, T_cam_robot)
+        return (
+            np.clip(np.asarray(rgb, dtype=np.float32), 0.0, 1.0),
+            np.clip(np.asarray(alpha, dtype=np.float32).reshape(camera.height, camera.width), 0, 1),
+        )
+
+
+def robot_box_corners(footprint: Footprint, height_m: float) -> Points3:
+    """The 8 corners (8, 3) of the robot's box in the robot frame: footprint box x height."""
+    (x0, y0), (x1, y1) = footprint.points.min(axis=0), footprint.points.max(axis=0)
+    return np.array(
+        [[x, y, z] for x in (x0, x1) for y in (y0, y1) for z in (0.0, height_m)], dtype=np.float64
+    )
+
+
+def image_box(
+    camera: Camera, T_cam_robot: Mat4, corners: Points3, margin: int = 0
+) -> tuple[int, int, int, int] | None:
+    """The pixel box (x0, y0, x1, y1), exclusive end, of `corners` clipped to the image;
+    None when the box is behind the camera or outside the image."""
+    px = camera.project_from(T_cam_robot, corners)
+    if not np.all(np.isfinite(px)):
+        return None
+    x0 = max(0, int(np.floor(px[:, 0].min())) - margin)
+    y0 = max(0, int(np.floor(px[:, 1].min())) - margin)
+    x1 = min(camera.width, int(np.ceil(px[:, 0].max())) + 1 + margin)
+    y1 = min(camera.height, int(np.ceil(px[:, 1].max())) + 1 + margin)
+    if x1 <= x0 or y1 <= y0:
+        return None
+    return x0, y0, x1, y1
+
+
+def render_cropped(
+    renderer: Renderer, camera: Camera, T_cam_robot: Mat4, corners: Points3
+) -> tuple[RGB, Alpha]:
+    """Render only the pixels around the robot's box (a crop is a camera with a shifted
+    principal point), pasted into full-size arrays: the field is costly per ray."""
+    rgb = np.zeros((camera.height, camera.width, 3), np.float32)
+    alpha = np.zeros((camera.height, camera.width), np.float32)
+    box = image_box(camera, T_cam_robot, corners, margin=_CROP_MARGIN_PX)
+    if box is None:
+        return rgb, alpha
+    x0, y0, x1, y1 = box
+    crop = replace(camera, width=x1 - x0, height=y1 - y0, cx=camera.cx - x0, cy=camera.cy - y0)
+    c_rgb, c_alpha = renderer(crop, T_cam_robot)
+    rgb[y0:y1, x0:x1] = c_rgb
+    alpha[y0:y1, x0:x1] = c_alpha
+    return rgb, alpha

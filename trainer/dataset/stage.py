@@ -1,0 +1,104 @@
+"""Stage dataset of `nerfoot train`: synthetic images from the field, plus capture frames."""
+
+from __future__ import annotations
+
+import json
+from collections.abc import Iterator
+from pathlib import Path
+from typing import Any, ClassVar
+
+import cv2
+import numpy as np
+import numpy.typing as npt
+
+from nerfoot.errors import InputError
+from nerfoot.geometry import Footprint
+from nerfoot.geometry.types import Mat4
+from trainer.dataset.backgrounds import Image, background_plate
+from trainer.dataset.build import DatasetSettings, build_dataset, dataset_size
+from trainer.dataset.compose import Scene, capture_sample
+from trainer.dataset.renderer import NerfRenderer
+from trainer.dataset.store import DatasetWriter
+from trainer.pipeline.stage import Metrics, Stage, StageContext
+
+
+def read_poses(path: Path) -> dict[int, Mat4]:
+    """poses.json: frame -> T_cam_robot."""
+    try:
+        rows = json.loads(path.read_text(encoding="utf-8"))
+        return {int(r["frame"]): np.asarray(r["T_cam_robot"], dtype=np.float64) for r in rows}
+    except (OSError, ValueError, KeyError, TypeError) as exc:
+        raise InputError(f"unreadable poses ({exc})", path=path) from None
+
+
+def read_footprint(path: Path) -> tuple[Footprint, float, dict[str, Any]]:
+    """footprint.json: the polygon, the robot's height and the whole object."""
+    try:
+        obj = json.loads(path.read_text(encoding="utf-8"))
+        return Footprint.from_json(obj["polygon_m"]), float(obj["height_m"]), obj
+    except (OSError, ValueError, KeyError, TypeError) as exc:
+        raise InputError(f"unreadable footprint ({exc})", path=path) from None
+
+
+def floor_pose(poses: dict[int, Mat4], footprint_obj: dict[str, Any]) -> Mat4:
+    """The capture camera over its floor frame: footprint.json's `T_cam_floor` when the
+    footprint stage wrote one, else the first posed frame's `T_cam_robot` (SPEC: the floor
+    frame is the robot frame at the capture's first frame)."""
+    if "T_cam_floor" in footprint_obj:
+        return np.asarray(footprint_obj["T_cam_floor"], dtype=np.float64)
+    return poses[min(poses)]
+
+
+class DatasetStage(Stage):
+    """Labelled synthetic images rendered from the field, and the labelled capture frames."""
+
+    name = "dataset"
+    needs = ("masks", "poses", "nerf", "footprint")
+    capture_inputs = ("camera", "video")
+    outputs = ("dataset",)
+    version = 1
+    profiles: ClassVar[dict[str, dict[str, Any]]] = {
+        "quick": {"count": 1800, "capture_every": 2},
+        "full": {"count": 5000, "capture_every": 1},
+    }
+
+    def run(self, ctx: StageContext) -> Metrics:
+        """Render, composite and write DIR/dataset."""
+        settings = dict(ctx.settings)
+        capture_every = int(settings.pop("capture_every", 1))
+        ds = DatasetSettings.from_dict(settings)
+        poses = read_poses(ctx.path("poses.json"))
+        footprint, height_m, fp_obj = read_footprint(ctx.path("footprint.json"))
+        camera = ctx.capture.camera
+        width, height = dataset_size(camera, ds.width)
+        small = camera.resized(width, height)
+        frames = list(self._frames(ctx))
+        plate = background_plate(((img, m) for _, img, m in frames), width, height)
+        capture = (
+            capture_sample(img, camera, poses[i], footprint, (width, height))
+            for i, img, _ in frames[::capture_every]
+            if i in poses
+        )
+        renderer = NerfRenderer(ctx.path("field"))
+        with ctx.output_dir("dataset") as tmp:
+            writer = DatasetWriter(tmp, width, height)
+            cv2.imwrite(str(tmp / "plate.png"), plate[..., ::-1])
+            metrics = build_dataset(
+                writer,
+                renderer,
+                Scene(small, floor_pose(poses, fp_obj), footprint, height_m),
+                plate=plate,
+                capture=capture,
+                settings=ds,
+                track=lambda r: ctx.progress.track(r, total=len(r), description="rendering"),
+            )
+            writer.finish({"camera": small.to_dict()})
+        return dict(metrics)
+
+    @staticmethod
+    def _frames(ctx: StageContext) -> Iterator[tuple[int, Image, npt.NDArray[np.uint8]]]:
+        """(index, RGB frame, robot mask) for every frame with a mask."""
+        for i, bgr in ctx.capture.read_frames():
+            mask = cv2.imread(str(ctx.path(f"masks/{i:06d}.png")), cv2.IMREAD_GRAYSCALE)
+            if mask is not None:
+                yield i, np.ascontiguousarray(bgr[..., ::-1]), np.asarray(mask, np.uint8)

@@ -1,0 +1,127 @@
+"""Footprint quality of a bundle's models on an evaluation set (SPEC `eval segmenter`).
+
+Runs in onnxruntime only (no torch). For each image: the predicted mask at the image's
+size against the ground-truth footprint mask (CCR, IoU, failure = no component of at
+least 0.1 % of the image), the heading error, and the network's latency. The
+bounding-box baseline rasterises the robot's image box (its 3D box, footprint box x
+height, projected) as the mask, which is what box-based control uses.
+"""
+
+from __future__ import annotations
+
+import logging
+from collections.abc import Callable, Iterable, Sequence
+from typing import Any
+
+import numpy as np
+
+from nerfoot.formats.bundle import Bundle, Precision
+from nerfoot.formats.evalset import EvalSet
+from nerfoot.geometry import Pose2D, ccr, has_footprint, heading_in_camera, mask_iou
+from nerfoot.geometry.polygon import rasterize
+from trainer.dataset.renderer import image_box, robot_box_corners
+from trainer.dataset.sampling import robot_transform
+from trainer.segmenter.infer import DEFAULT_THREADS, InputContract, OnnxSegmenter
+
+log = logging.getLogger(__name__)
+
+
+def segmenters(
+    bundle: Bundle, precisions: Sequence[Precision], threads: int
+) -> dict[str, OnnxSegmenter]:
+    """One onnxruntime segmenter per precision of the bundle."""
+    spec = bundle.spec.model
+    contract = InputContract(
+        spec.input.width, spec.input.height, spec.input.mean, spec.input.std, spec.input.order
+    )
+    outputs = (spec.outputs.footprint_logits, spec.outputs.heading)
+    return {
+        p: OnnxSegmenter(bundle.model_path(p), contract, outputs, spec.threshold, threads)
+        for p in precisions
+    }
+
+
+def box_mask(bundle: Bundle, evalset: EvalSet, pose: Pose2D) -> np.ndarray[Any, Any]:
+    """The robot's image bounding box (its projected 3D box) filled as a mask."""
+    cam = evalset.camera
+    corners = robot_box_corners(bundle.footprint, bundle.spec.robot.height_m)
+    box = image_box(cam, evalset.T_cam_world @ robot_transform(pose), corners)
+    if box is None:
+        return np.zeros((cam.height, cam.width), np.uint8)
+    x0, y0, x1, y1 = box
+    return rasterize(
+        np.array([[x0, y0], [x1 - 1, y0], [x1 - 1, y1 - 1], [x0, y1 - 1]], float),
+        cam.width,
+        cam.height,
+    )
+
+
+def _summary(
+    ccrs: list[float], ious: list[float], fails: int, ms: list[float], herr: list[float]
+) -> dict[str, Any]:
+    return {
+        "ccr_mean": float(np.mean(ccrs)) if ccrs else 0.0,
+        "ccr_min": float(np.min(ccrs)) if ccrs else 0.0,
+        "iou_mean": float(np.mean(ious)) if ious else 0.0,
+        "failures": fails,
+        "ms_median": float(np.median(ms)) if ms else 0.0,
+        "ms_p99": float(np.percentile(ms, 99)) if ms else 0.0,
+        "heading_err_deg_median": float(np.median(herr)) if herr else 0.0,
+    }
+
+
+def evaluate_bundle(
+    bundle: Bundle,
+    evalset: EvalSet,
+    precisions: Sequence[Precision] = ("fp32", "int8"),
+    *,
+    threads: int = DEFAULT_THREADS,
+    warmup: int = 10,
+    track: Callable[[Iterable[int]], Iterable[int]] = lambda it: it,
+    keep: int = 0,
+) -> dict[str, Any]:
+    """SPEC's `eval segmenter` object: n, and per precision CCR/IoU/failures/latency;
+    plus `box_baseline` and, with `keep`, the first `keep` predictions for figures."""
+    models = segmenters(bundle, precisions, threads)
+    first = evalset.image(0)[..., ::-1]
+    for m in models.values():  # warm-up: first runs allocate and are not representative
+        for _ in range(warmup):
+            m.predict(np.ascontiguousarray(first))
+    acc: dict[str, dict[str, Any]] = {
+        p: {"ccr": [], "iou": [], "fail": 0, "ms": [], "herr": []} for p in models
+    }
+    box_ccr, box_iou, per_image, kept = [], [], [], []
+    for i in track(range(len(evalset))):
+        item = evalset.items[i]
+        rgb = np.ascontiguousarray(evalset.image(i)[..., ::-1])
+        truth = evalset.mask(i) > 0
+        pose = Pose2D(item.x, item.y, item.yaw_rad)
+        true_heading = heading_in_camera(evalset.T_cam_world, item.yaw_rad)
+        row: dict[str, Any] = {"image": item.image}
+        for p, m in models.items():
+            pred, heading, ms = m.predict(rgb)
+            found = has_footprint(pred)
+            c = ccr(pred, truth) if found else 0.0
+            a = acc[p]
+            a["ccr"].append(c)
+            a["iou"].append(mask_iou(pred, truth))
+            a["fail"] += int(not found)
+            a["ms"].append(ms)
+            d = heading - true_heading
+            a["herr"].append(abs(np.degrees(np.arctan2(np.sin(d), np.cos(d)))))
+            row[p] = c
+            if i < keep and p == precisions[-1]:
+                kept.append((rgb, truth, pred))
+        box = box_mask(bundle, evalset, pose) > 0
+        box_ccr.append(ccr(box, truth))
+        box_iou.append(mask_iou(box, truth))
+        per_image.append(row)
+    out: dict[str, Any] = {"n": len(evalset)}
+    for p, a in acc.items():
+        out[p] = _summary(a["ccr"], a["iou"], a["fail"], a["ms"], a["herr"])
+    out["box_baseline"] = {"ccr_mean": float(np.mean(box_ccr)), "iou_mean": float(np.mean(box_iou))}
+    out["threads"] = threads
+    out["per_image"] = per_image
+    if keep:
+        out["_samples"] = kept
+    return out

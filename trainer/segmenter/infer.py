@@ -1,0 +1,96 @@
+"""Run a bundle's segmenter in onnxruntime the way a gateway does: no torch.
+
+Pre-processing follows SPEC (resize to the input size, RGB, [0, 1], (x - mean) / std);
+post-processing resizes the logits bilinearly to the camera image and thresholds
+`sigmoid(logit) > threshold`, i.e. `logit > log(t / (1 - t))`.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from collections.abc import Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import cv2
+import numpy as np
+import numpy.typing as npt
+import onnxruntime as ort
+
+DEFAULT_THREADS = 2
+
+
+@dataclass(frozen=True)
+class InputContract:
+    """bundle.json `model.input` as used here."""
+
+    width: int
+    height: int
+    mean: Sequence[float]
+    std: Sequence[float]
+    order: str = "RGB"
+
+
+def preprocess(
+    image_rgb: npt.NDArray[np.uint8], contract: InputContract
+) -> npt.NDArray[np.float32]:
+    """An RGB uint8 image (H, W, 3) to the network's [1, 3, h, w] float32 input."""
+    img = cv2.resize(image_rgb, (contract.width, contract.height), interpolation=cv2.INTER_AREA)
+    if contract.order == "BGR":
+        img = img[..., ::-1]
+    x = (img.astype(np.float32) / 255.0 - np.asarray(contract.mean, np.float32)) / np.asarray(
+        contract.std, np.float32
+    )
+    return np.ascontiguousarray(x.transpose(2, 0, 1)[None])
+
+
+def session(path: Path, threads: int = DEFAULT_THREADS) -> Any:
+    """An onnxruntime CPU session with `threads` intra-op threads, fully optimised."""
+    options = ort.SessionOptions()
+    options.intra_op_num_threads = threads
+    options.inter_op_num_threads = 1
+    options.execution_mode = ort.ExecutionMode.ORT_SEQUENTIAL
+    options.graph_optimization_level = ort.GraphOptimizationLevel.ORT_ENABLE_ALL
+    # No busy-waiting between runs: with several cameras (sessions) on 2 cores, spinning
+    # idle thread pools steal the cores from the session that has work (measured 10x).
+    options.add_session_config_entry("session.intra_op.allow_spinning", "0")
+    return ort.InferenceSession(str(path), sess_options=options, providers=["CPUExecutionProvider"])
+
+
+class OnnxSegmenter:
+    """One ONNX segmenter model: image in, footprint mask (camera size) and heading out."""
+
+    def __init__(
+        self,
+        path: Path,
+        contract: InputContract,
+        outputs: tuple[str, str],
+        threshold: float = 0.5,
+        threads: int = DEFAULT_THREADS,
+    ) -> None:
+        self.session = session(path, threads)
+        self.contract = contract
+        self.outputs = list(outputs)
+        self.input_name = self.session.get_inputs()[0].name
+        self.logit_threshold = math.log(threshold / (1.0 - threshold))
+
+    def run(
+        self, x: npt.NDArray[np.float32]
+    ) -> tuple[npt.NDArray[np.float32], npt.NDArray[np.float32]]:
+        """Raw outputs (logits [1, 1, h, w], heading [1, 2]) for a pre-processed input."""
+        logits, heading = self.session.run(self.outputs, {self.input_name: x})
+        return logits, heading
+
+    def predict(
+        self, image_rgb: npt.NDArray[np.uint8]
+    ) -> tuple[npt.NDArray[np.bool_], float, float]:
+        """(footprint mask at the image's size, heading radians, network milliseconds)."""
+        x = preprocess(image_rgb, self.contract)
+        t0 = time.perf_counter()
+        logits, heading = self.run(x)
+        ms = 1000.0 * (time.perf_counter() - t0)
+        h, w = image_rgb.shape[:2]
+        up = cv2.resize(logits[0, 0], (w, h), interpolation=cv2.INTER_LINEAR)
+        return up > self.logit_threshold, float(np.arctan2(heading[0, 1], heading[0, 0])), ms

@@ -1,0 +1,103 @@
+"""Static int8 quantisation (onnxruntime, QDQ) calibrated on dataset images.
+
+`quant_pre_process` runs onnxruntime's graph optimisation and shape inference first; then
+`quantize_static` inserts QuantizeLinear/DequantizeLinear pairs with activation ranges
+from the calibration images. Which settings are fastest was measured on this CPU (see
+docs/segmenter.md): the defaults here are the measured winners.
+"""
+
+from __future__ import annotations
+
+import logging
+import tempfile
+from collections.abc import Iterator
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import numpy.typing as npt
+import onnx
+from onnxruntime.quantization import (
+    CalibrationDataReader,
+    CalibrationMethod,
+    QuantFormat,
+    QuantType,
+    quantize_static,
+)
+from onnxruntime.quantization.shape_inference import quant_pre_process
+
+from trainer.segmenter.export import INPUT_NAME
+
+log = logging.getLogger(__name__)
+
+
+@dataclass(frozen=True)
+class QuantSettings:
+    """Static quantisation choices (measured: see docs/segmenter.md)."""
+
+    per_channel: bool = True
+    fmt: str = "qdq"
+    """"qdq" (QuantizeLinear/DequantizeLinear pairs) or "qoperator" (QLinearConv...)"""
+    op_types: tuple[str, ...] = ("Conv", "Relu", "Add", "Resize", "ConvTranspose")
+    """operator types to quantise; others stay fp32"""
+    exclude_first: bool = False
+    """keep the first convolution (RGB input) in fp32"""
+    exclude_last: bool = True
+    """keep the mask head and the heading head in fp32 (their outputs are the results)"""
+    method: str = "minmax"
+    """calibration: "minmax", "percentile" or "entropy\""""
+    extra: dict[str, Any] = field(default_factory=dict)
+
+
+class _Reader(CalibrationDataReader):  # type: ignore[misc]
+    """Feeds pre-processed calibration images to the calibrator, one per call."""
+
+    def __init__(self, batch: npt.NDArray[np.float32]) -> None:
+        self._it: Iterator[npt.NDArray[np.float32]] = iter(batch)
+
+    def get_next(self) -> dict[str, npt.NDArray[np.float32]] | None:
+        x = next(self._it, None)
+        return None if x is None else {INPUT_NAME: x[None]}
+
+
+def _conv_names(model: onnx.ModelProto) -> list[str]:
+    return [n.name for n in model.graph.node if n.op_type in ("Conv", "ConvTranspose")]
+
+
+def quantize(
+    fp32_path: Path, int8_path: Path, calibration: npt.NDArray[np.float32], settings: QuantSettings
+) -> None:
+    """Write the static int8 model of `fp32_path`, calibrated on `calibration` [N, 3, H, W]."""
+    with tempfile.TemporaryDirectory() as tmp:
+        pre = Path(tmp) / "pre.onnx"
+        quant_pre_process(str(fp32_path), str(pre), skip_symbolic_shape=True)
+        model = onnx.load(str(pre))
+        convs = _conv_names(model)
+        exclude = [convs[0]] if settings.exclude_first and convs else []
+        if settings.exclude_last:
+            exclude += [convs[-1]] if convs else []
+            exclude += [
+                n.name
+                for n in model.graph.node
+                if n.op_type in ("Gemm", "MatMul", "ReduceMean", "GlobalAveragePool")
+            ]
+        method = {
+            "minmax": CalibrationMethod.MinMax,
+            "percentile": CalibrationMethod.Percentile,
+            "entropy": CalibrationMethod.Entropy,
+        }[settings.method]
+        quantize_static(
+            str(pre),
+            str(int8_path),
+            _Reader(calibration),
+            quant_format=QuantFormat.QDQ if settings.fmt == "qdq" else QuantFormat.QOperator,
+            op_types_to_quantize=list(settings.op_types),
+            per_channel=settings.per_channel,
+            activation_type=QuantType.QUInt8,
+            weight_type=QuantType.QInt8,
+            nodes_to_exclude=exclude,
+            calibrate_method=method,
+            extra_options=dict(settings.extra),
+        )
+    log.info("quantised %s -> %s (excluded: %s)", fp32_path.name, int8_path.name, exclude)

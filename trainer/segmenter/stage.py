@@ -1,0 +1,89 @@
+"""Stage segmenter of `nerfoot train`: fit the CNN on DIR/dataset, write DIR/segmenter."""
+
+from __future__ import annotations
+
+import json
+from dataclasses import asdict
+from pathlib import Path
+from typing import Any, ClassVar
+
+import torch
+
+from nerfoot.atomic import write_json
+from nerfoot.errors import InputError
+from trainer.dataset.store import load_dataset
+from trainer.pipeline.stage import Metrics, Stage, StageContext
+from trainer.segmenter.model import ModelConfig, Segmenter
+from trainer.segmenter.plots import plot_history
+from trainer.segmenter.train import TrainSettings, train
+
+MODEL_FILE = "model.pt"
+CONFIG_FILE = "config.json"
+METRICS_FILE = "metrics.json"
+
+
+def save_segmenter(
+    folder: Path, model: Segmenter, settings: TrainSettings, history: list[dict[str, Any]]
+) -> dict[str, Any]:
+    """Write the trained network, its config, its metrics and curves into `folder`."""
+    torch.save(model.state_dict(), folder / MODEL_FILE)
+    write_json(folder / CONFIG_FILE, {"model": model.config.to_dict(), "train": asdict(settings)})
+    final = {k: v for k, v in history[-1].items()} if history else {}
+    best = max(history, key=lambda h: h.get("val_ccr_mean", 0.0)) if history else {}
+    metrics = {"best": best, "final": final, "history": history}
+    write_json(folder / METRICS_FILE, metrics)
+    if history:
+        plot_history(history, folder / "curves.png")
+    return metrics
+
+
+def load_segmenter(folder: Path) -> Segmenter:
+    """The trained network of a DIR/segmenter folder (eval mode, CPU)."""
+    try:
+        cfg = ModelConfig.from_dict(json.loads((folder / CONFIG_FILE).read_text())["model"])
+        state = torch.load(folder / MODEL_FILE, map_location="cpu", weights_only=True)
+    except (OSError, ValueError, KeyError, TypeError) as exc:
+        raise InputError(f"no trained segmenter ({exc})", path=folder) from None
+    model = Segmenter(cfg)
+    model.load_state_dict(state)
+    return model.eval()
+
+
+class SegmenterStage(Stage):
+    """Trains the footprint segmenter on the dataset (CPU, or a GPU when present)."""
+
+    name = "segmenter"
+    needs = ("dataset",)
+    outputs = ("segmenter",)
+    version = 1
+    profiles: ClassVar[dict[str, dict[str, Any]]] = {
+        "quick": {
+            "model": {"width": 256, "height": 192},
+            "train": {"epochs": 14, "max_minutes": 11.0},
+        },
+        "full": {
+            "model": {"width": 256, "height": 192},
+            "train": {"epochs": 40, "max_minutes": 60.0},
+        },
+    }
+
+    def run(self, ctx: StageContext) -> Metrics:
+        """Load the dataset at the input size, train, save."""
+        cfg = ModelConfig.from_dict(ctx.settings.get("model", {}))
+        settings = TrainSettings(**ctx.settings.get("train", {}))
+        data = load_dataset(ctx.path("dataset"), cfg.width, cfg.height)
+        model, history = train(
+            data,
+            cfg,
+            settings,
+            track=lambda it, n: ctx.progress.track(it, total=n, description="epochs"),
+        )
+        with ctx.output_dir("segmenter") as tmp:
+            metrics = save_segmenter(tmp, model, settings, history)
+        best = metrics["best"]
+        return {
+            "epochs": len(history),
+            "val_ccr_mean": float(best.get("val_ccr_mean", 0.0)),
+            "val_heading_err_deg_median": float(best.get("val_heading_err_deg_median", 0.0)),
+            "train_seconds": float(history[-1]["seconds"]) if history else 0.0,
+        }

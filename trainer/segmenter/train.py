@@ -1,0 +1,182 @@
+"""Training of the segmenter on stage dataset's images (CPU, or a GPU when present).
+
+Loss: per-pixel binary cross-entropy plus soft Dice on the logits resized bilinearly to
+the input size (exactly what a consumer does before thresholding), and the squared error
+of the heading's (cos, sin). Validation on the held-out synthetic images after every
+epoch; the best epoch by validation CCR is kept.
+"""
+
+from __future__ import annotations
+
+import copy
+import logging
+import math
+import time
+from collections.abc import Callable, Iterable
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+import numpy.typing as npt
+import torch
+from torch import Tensor
+from torch.nn import functional as F  # noqa: N812 (the usual alias)
+
+from trainer.dataset.store import LoadedDataset
+from trainer.segmenter.model import ModelConfig, Segmenter
+
+log = logging.getLogger(__name__)
+
+
+@dataclass(frozen=True)
+class TrainSettings:
+    """Optimisation settings (a profile's `segmenter` settings)."""
+
+    epochs: int = 12
+    batch: int = 32
+    lr: float = 3e-3
+    weight_decay: float = 1e-4
+    heading_weight: float = 0.3
+    max_minutes: float = 12.0
+    """stop after the epoch that passes this wall time (the quick profile's budget)"""
+    threads: int = 2
+    seed: int = 0
+
+
+def device() -> torch.device:
+    """A CUDA device when present, else the CPU."""
+    return torch.device("cuda" if torch.cuda.is_available() else "cpu")
+
+
+def normalise(images: Tensor, cfg: ModelConfig) -> Tensor:
+    """uint8 images [N, H, W, 3] to the network's normalised float input [N, 3, H, W]."""
+    x = images.permute(0, 3, 1, 2).float() / 255.0
+    mean = torch.tensor(cfg.mean, device=x.device).view(1, 3, 1, 1)
+    std = torch.tensor(cfg.std, device=x.device).view(1, 3, 1, 1)
+    return (x - mean) / std
+
+
+def losses(
+    logits: Tensor, heading: Tensor, masks: Tensor, target_heading: Tensor, heading_weight: float
+) -> tuple[Tensor, dict[str, float]]:
+    """Total loss and its parts for a batch (masks soft, [N, H, W] in [0, 1])."""
+    up = F.interpolate(logits, size=masks.shape[-2:], mode="bilinear", align_corners=False)[:, 0]
+    bce = F.binary_cross_entropy_with_logits(up, masks)
+    p = torch.sigmoid(up)
+    inter = (p * masks).sum(dim=(1, 2))
+    dice = 1.0 - ((2 * inter + 1.0) / (p.sum(dim=(1, 2)) + masks.sum(dim=(1, 2)) + 1.0)).mean()
+    head = F.mse_loss(heading, target_heading)
+    total = bce + dice + heading_weight * head
+    return total, {"bce": bce.item(), "dice": dice.item(), "heading": head.item()}
+
+
+def _batch(
+    data: LoadedDataset, idx: npt.NDArray[np.int64], cfg: ModelConfig, dev: torch.device, flip: bool
+) -> tuple[Tensor, Tensor, Tensor]:
+    images = torch.from_numpy(data.images[idx]).to(dev)
+    masks = torch.from_numpy(data.masks[idx]).to(dev).float() / 255.0
+    ang = torch.from_numpy(data.headings[idx]).to(dev)
+    if flip:  # mirrored images: the mirrored robot's heading is the negated angle
+        f = torch.rand(len(idx), device=dev) < 0.5
+        images = torch.where(f.view(-1, 1, 1, 1), images.flip(2), images)
+        masks = torch.where(f.view(-1, 1, 1), masks.flip(2), masks)
+        ang = torch.where(f, -ang, ang)
+    return normalise(images, cfg), masks, torch.stack([torch.cos(ang), torch.sin(ang)], dim=1)
+
+
+def evaluate(
+    model: Segmenter, data: LoadedDataset, idx: npt.NDArray[np.int64], batch: int = 64
+) -> dict[str, float]:
+    """Mean CCR (threshold 0.5) and median heading error (degrees) over items `idx`."""
+    dev = next(model.parameters()).device
+    model.eval()
+    ccrs, errs = [], []
+    with torch.no_grad():
+        for start in range(0, len(idx), batch):
+            b = idx[start : start + batch]
+            x, masks, target = _batch(data, b, model.config, dev, flip=False)
+            logits, heading = model(x)
+            up = F.interpolate(logits, size=masks.shape[-2:], mode="bilinear", align_corners=False)
+            pred = (up[:, 0] > 0).float()
+            truth = (masks > 0.5).float()
+            inter = (pred * truth).sum(dim=(1, 2))
+            denom = torch.sqrt(pred.sum(dim=(1, 2)) * truth.sum(dim=(1, 2)))
+            ccrs.append(torch.where(denom > 0, inter / denom.clamp(min=1e-9), 0.0).cpu())
+            a = torch.atan2(heading[:, 1], heading[:, 0]) - torch.atan2(target[:, 1], target[:, 0])
+            errs.append(torch.rad2deg(torch.atan2(torch.sin(a), torch.cos(a)).abs()).cpu())
+    ccr = torch.cat(ccrs) if ccrs else torch.zeros(0)
+    err = torch.cat(errs) if errs else torch.zeros(0)
+    return {
+        "ccr_mean": float(ccr.mean()) if len(ccr) else 0.0,
+        "heading_err_deg_median": float(err.median()) if len(err) else 0.0,
+    }
+
+
+def train(
+    data: LoadedDataset,
+    cfg: ModelConfig,
+    settings: TrainSettings,
+    track: Callable[[Iterable[int], int], Iterable[int]] = lambda it, n: it,
+) -> tuple[Segmenter, list[dict[str, Any]]]:
+    """Fit a segmenter; returns the best model (by validation CCR) and per-epoch history."""
+    torch.manual_seed(settings.seed)
+    torch.set_num_threads(settings.threads)
+    rng = np.random.default_rng(settings.seed)
+    dev = device()
+    train_idx = np.flatnonzero(data.split == "train")
+    val_idx = np.flatnonzero(data.split == "val")
+    if len(train_idx) == 0:
+        raise ValueError("the dataset has no training images")
+    model = Segmenter(cfg).to(dev)
+    opt = torch.optim.AdamW(model.parameters(), lr=settings.lr, weight_decay=settings.weight_decay)
+    steps_per_epoch = max(1, math.ceil(len(train_idx) / settings.batch))
+    sched = torch.optim.lr_scheduler.OneCycleLR(
+        opt, max_lr=settings.lr, total_steps=settings.epochs * steps_per_epoch, pct_start=0.15
+    )
+    history: list[dict[str, Any]] = []
+    best: tuple[float, dict[str, Any]] = (-1.0, {})
+    t0 = time.perf_counter()
+    log.info(
+        "training on %s: %d train / %d val images at %dx%d, %d epochs",
+        dev,
+        len(train_idx),
+        len(val_idx),
+        cfg.width,
+        cfg.height,
+        settings.epochs,
+    )
+    for epoch in track(range(settings.epochs), settings.epochs):
+        model.train()
+        order = rng.permutation(train_idx)
+        sums: dict[str, float] = {}
+        for start in range(0, len(order), settings.batch):
+            x, masks, target = _batch(data, order[start : start + settings.batch], cfg, dev, True)
+            logits, heading = model(x)
+            loss, parts = losses(logits, heading, masks, target, settings.heading_weight)
+            opt.zero_grad(set_to_none=True)
+            loss.backward()  # type: ignore[no-untyped-call]
+            opt.step()
+            sched.step()
+            for k, v in parts.items():
+                sums[k] = sums.get(k, 0.0) + v / steps_per_epoch
+        val = evaluate(model, data, val_idx) if len(val_idx) else {}
+        row = {
+            "epoch": epoch + 1,
+            "seconds": time.perf_counter() - t0,
+            **sums,
+            **{f"val_{k}": v for k, v in val.items()},
+        }
+        history.append(row)
+        log.info("epoch %d: %s", epoch + 1, {k: round(float(v), 4) for k, v in row.items()})
+        score = val.get("ccr_mean", -sums.get("dice", 0.0))
+        if score > best[0]:
+            best = (score, copy.deepcopy(model.state_dict()))
+        if time.perf_counter() - t0 > 60.0 * settings.max_minutes:
+            log.warning(
+                "segmenter: time budget of %.1f min reached after epoch %d",
+                settings.max_minutes,
+                epoch + 1,
+            )
+            break
+    model.load_state_dict(best[1])
+    return model.cpu().eval(), history
