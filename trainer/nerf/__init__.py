@@ -1,0 +1,28 @@
+"""Stage nerf: a compact radiance field of the robot, trained on CPU in minutes.
+
+The API other stages use (stable):
+- `load_field(dir)`: a trained field from a work folder (or its `field/` folder);
+- `render_view(field, camera, T_cam_robot) -> (rgb (H, W, 3), alpha (H, W))`: the robot
+  alone, on black, float32 in [0, 1], for any `nerfoot.geometry.Camera` and pose in the
+  robot frame of the work folder's poses;
+- `load_refined_poses(dir)`: {frame: T_cam_robot} after joint refinement;
+- `train_field(views, settings)`: training from (frames, masks, poses, camera) in memory.
+"""
+
+from trainer.nerf.config import NerfSettings
+from trainer.nerf.field import RadianceField
+from trainer.nerf.store import load_field, load_refined_poses
+from trainer.nerf.train import TrainResult, train_field
+from trainer.nerf.view import render_view
+from trainer.nerf.views import Views
+
+__all__ = [
+    "NerfSettings",
+    "RadianceField",
+    "TrainResult",
+    "Views",
+    "load_field",
+    "load_refined_poses",
+    "render_view",
+    "train_field",
+]

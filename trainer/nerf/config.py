@@ -1,0 +1,100 @@
+"""Settings of the radiance field and its training, with the two profiles of `nerfoot train`."""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass, fields, replace
+from typing import Any
+
+REFINE_MODES = ("off", "se3", "plane")
+
+
+@dataclass(frozen=True)
+class NerfSettings:
+    """What the field looks like and how it is trained (every field is hashed by the runner)."""
+
+    density_res: int = 128
+    """Density voxels along the robot box's longest side (the others scale with the box)."""
+    feature_res: int = 64
+    """Feature voxels along the longest side (colour varies slower than occupancy)."""
+    feature_dim: int = 12
+    """Channels of the feature grid, fed to the view-dependent colour MLP."""
+    hidden: int = 64
+    """Width of the colour MLP's hidden layers."""
+    iterations: int = 3000
+    """Gradient steps of training."""
+    max_seconds: float = 300.0
+    """Training stops at this wall time even before `iterations` (0 = no limit)."""
+    batch_rays: int = 4096
+    """Rays per gradient step."""
+    lr_grid: float = 0.1
+    """Adam learning rate of the density and feature grids (decays x0.1 over training)."""
+    lr_mlp: float = 3e-3
+    """Adam learning rate of the colour MLP."""
+    lr_pose: float = 1e-3
+    """Adam learning rate of the pose corrections (radians and metres)."""
+    init_opacity: float = 0.01
+    """Opacity of one voxel-length of the hull at the start (low: empty until proven full)."""
+    sparsity: float = 1e-3
+    """Weight of the penalty on mean sample opacity (clears floaters inside the hull)."""
+    mask_weight: float = 0.1
+    """Weight of the loss pulling accumulated opacity to the mask (silhouette supervision)."""
+    tv_weight: float = 1e-5
+    """Weight of total variation on the density grid (smooth, hole-free surfaces)."""
+    coarse_scale: float = 0.25
+    """Training starts with grids at this fraction of their resolution (coarse to fine)."""
+    upsample_at: tuple[float, ...] = (0.08, 0.2)
+    """Fractions of `iterations` at which the grids double, up to their full resolution."""
+    step_ratio: float = 0.5
+    """Ray-march step as a fraction of a density voxel."""
+    refine: str = "se3"
+    """Joint pose refinement: "off", "se3" (free correction per frame) or "plane"."""
+    pose_warmup: int = 100
+    """Iterations before pose corrections start to move (the field first gets coarse shape)."""
+    holdout_every: int = 8
+    """Every k-th posed frame is held out for the metrics, never trained on."""
+    eval_frames: int = 6
+    """Held-out frames rendered for PSNR/SSIM (evenly spread over the held-out ones)."""
+    test_pose_iterations: int = 150
+    """Steps aligning held-out poses to the frozen field before the metrics (refine != off)."""
+    hull_dilate_px: int = 3
+    """Mask dilation before carving the visual hull (tolerates pose and mask errors)."""
+    hull_tolerance: float = 0.1
+    """Fraction of views that may see a hull voxel outside their mask (robust to outliers)."""
+    hull_views: int = 60
+    """At most this many training views carve the hull."""
+    box_margin: float = 0.03
+    """Metres added around the carved hull's box."""
+    checkpoint_every: int = 250
+    """Iterations between checkpoints (an interrupted training resumes from the last)."""
+    seed: int = 0
+    """Random seed of initialisation and ray sampling."""
+
+    def to_dict(self) -> dict[str, Any]:
+        """A JSON-ready dict."""
+        return asdict(self)
+
+    @classmethod
+    def from_dict(cls, obj: dict[str, Any]) -> NerfSettings:
+        """Settings from a dict; unknown keys are an error (typos must not pass silently)."""
+        known = {f.name for f in fields(cls)}
+        unknown = sorted(set(obj) - known)
+        if unknown:
+            raise ValueError(f"unknown nerf settings: {', '.join(unknown)}")
+        values: dict[str, Any] = {k: tuple(v) if isinstance(v, list) else v for k, v in obj.items()}
+        settings = replace(cls(), **values)
+        if settings.refine not in REFINE_MODES:
+            raise ValueError(f"refine must be one of {REFINE_MODES}, not {settings.refine!r}")
+        return settings
+
+
+PROFILES: dict[str, dict[str, Any]] = {
+    "quick": {"iterations": 3000, "max_seconds": 300.0},
+    "full": {
+        "density_res": 160,
+        "feature_res": 80,
+        "iterations": 12000,
+        "max_seconds": 0.0,
+        "eval_frames": 16,
+    },
+}
+"""Overrides of the defaults per `nerfoot train --profile`."""

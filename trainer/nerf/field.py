@@ -1,0 +1,155 @@
+"""The radiance field: a dense density grid, a coarser feature grid and a tiny colour MLP.
+
+A pure-PyTorch hash grid is too slow on a laptop CPU; dense grids sampled with
+`grid_sample` are a handful of fused kernels per step and train in minutes on 2 cores
+(DVGO-style). Density is an optical depth per voxel length, so it does not depend on the
+ray-march step; colour is view-dependent through a degree-2 spherical-harmonics encoding.
+"""
+
+from __future__ import annotations
+
+import math
+
+import torch
+from torch import Tensor, nn
+from torch.nn import functional
+
+SH_DIM = 9
+
+Shape3 = tuple[int, int, int]
+
+
+def grid_shape(extent: tuple[float, float, float], res: int) -> tuple[int, int, int]:
+    """Voxels (nx, ny, nz) with `res` along the longest side, the others in proportion."""
+    longest = max(extent)
+    nx, ny, nz = (max(4, round(res * e / longest)) for e in extent)
+    return nx, ny, nz
+
+
+def sh_encoding(dirs: Tensor) -> Tensor:
+    """Real spherical harmonics up to degree 2 of unit directions (M, 3) -> (M, 9)."""
+    x, y, z = dirs.unbind(-1)
+    return torch.stack(
+        [
+            torch.full_like(x, 0.28209479),
+            0.48860251 * y,
+            0.48860251 * z,
+            0.48860251 * x,
+            1.09254843 * x * y,
+            1.09254843 * y * z,
+            0.31539157 * (3.0 * z * z - 1.0),
+            1.09254843 * x * z,
+            0.54627421 * (x * x - y * y),
+        ],
+        dim=-1,
+    )
+
+
+class RadianceField(nn.Module):
+    """Density and view-dependent colour inside an axis-aligned box of the robot frame.
+
+    `box_min`/`box_max` are the centres of the first and last voxels (grid_sample's
+    `align_corners=True`); `occupancy` is the visual hull at full density resolution:
+    samples outside it are never evaluated.
+    """
+
+    box_min: Tensor
+    box_max: Tensor
+    occupancy: Tensor
+
+    def __init__(
+        self,
+        box_min: Tensor,
+        box_max: Tensor,
+        *,
+        density_res: int,
+        feature_res: int,
+        feature_dim: int,
+        hidden: int,
+        init_opacity: float = 0.01,
+        step_ratio: float = 0.5,
+    ) -> None:
+        super().__init__()
+        self.step_ratio = step_ratio
+        """Ray-march step as a fraction of `voxel_length`."""
+        self.register_buffer("box_min", box_min.to(torch.float32).clone())
+        self.register_buffer("box_max", box_max.to(torch.float32).clone())
+        extent = tuple(float(e) for e in (box_max - box_min))
+        nx, ny, nz = grid_shape((extent[0], extent[1], extent[2]), density_res)
+        fx, fy, fz = grid_shape((extent[0], extent[1], extent[2]), feature_res)
+        raw0 = math.log(math.expm1(-math.log1p(-init_opacity)))
+        self.density = nn.Parameter(torch.full((1, 1, nz, ny, nx), raw0))
+        self.features = nn.Parameter(torch.zeros(1, feature_dim, fz, fy, fx))
+        self.mlp = nn.Sequential(
+            nn.Linear(feature_dim + SH_DIM, hidden),
+            nn.ReLU(inplace=True),
+            nn.Linear(hidden, hidden),
+            nn.ReLU(inplace=True),
+            nn.Linear(hidden, 3),
+        )
+        self.register_buffer("occupancy", torch.ones(nz, ny, nx, dtype=torch.bool))
+        self.unit_length = float(self.voxel.min())
+        """Optical depth is per this length (the full-resolution voxel), whatever the grid."""
+
+    @property
+    def voxel(self) -> Tensor:
+        """Density voxel size (3,) in metres."""
+        n = torch.tensor(
+            self.density.shape[4:1:-1], dtype=torch.float32, device=self.box_min.device
+        )
+        return (self.box_max - self.box_min) / (n - 1)
+
+    @property
+    def voxel_length(self) -> float:
+        """The smallest side of a density voxel of the current grid, metres."""
+        return float(self.voxel.min())
+
+    def _grid_coords(self, pts: Tensor) -> Tensor:
+        """Points (M, 3) to grid_sample coordinates (1, 1, 1, M, 3) in [-1, 1]."""
+        g = (pts - self.box_min) / (self.box_max - self.box_min) * 2.0 - 1.0
+        return g.view(1, 1, 1, -1, 3)
+
+    def optical_depth(self, pts: Tensor) -> Tensor:
+        """Optical depth per `unit_length` (M,) at points (M, 3): softplus of the density grid."""
+        raw = functional.grid_sample(self.density, self._grid_coords(pts), align_corners=True)
+        return functional.softplus(raw.view(-1))
+
+    def color(self, pts: Tensor, dirs: Tensor) -> Tensor:
+        """RGB (M, 3) in [0, 1] at points (M, 3) seen along unit directions (M, 3)."""
+        feat = functional.grid_sample(self.features, self._grid_coords(pts), align_corners=True)
+        feat = feat.view(self.features.shape[1], -1).t()
+        return torch.sigmoid(self.mlp(torch.cat([feat, sh_encoding(dirs)], dim=-1)))
+
+    def occupied(self, pts: Tensor) -> Tensor:
+        """Whether points (M, 3) fall in an occupied hull voxel (nearest), False outside."""
+        nz, ny, nx = self.occupancy.shape
+        n = torch.tensor([nx, ny, nz], dtype=torch.float32, device=pts.device)
+        cell = (self.box_max - self.box_min) / (n - 1)
+        idx = torch.round((pts - self.box_min) / cell).long()
+        size = torch.tensor([nx, ny, nz], device=pts.device)
+        inside = ((idx >= 0) & (idx < size)).all(dim=-1)
+        idx = torch.minimum(idx.clamp(min=0), size - 1)
+        return inside & self.occupancy[idx[:, 2], idx[:, 1], idx[:, 0]]
+
+    def resize(
+        self, density_shape: tuple[int, int, int], feature_shape: tuple[int, int, int]
+    ) -> None:
+        """Resample both grids (trilinear) to new (nz, ny, nx) shapes: coarse-to-fine training."""
+        with torch.no_grad():
+            d = functional.interpolate(
+                self.density, size=density_shape, mode="trilinear", align_corners=True
+            )
+            f = functional.interpolate(
+                self.features, size=feature_shape, mode="trilinear", align_corners=True
+            )
+        self.density = nn.Parameter(d.contiguous())
+        self.features = nn.Parameter(f.contiguous())
+
+    def total_variation(self) -> Tensor:
+        """Mean squared difference of neighbouring density values (a smoothness prior)."""
+        d = self.density
+        return (
+            (d[:, :, 1:] - d[:, :, :-1]).pow(2).mean()
+            + (d[:, :, :, 1:] - d[:, :, :, :-1]).pow(2).mean()
+            + (d[..., 1:] - d[..., :-1]).pow(2).mean()
+        )

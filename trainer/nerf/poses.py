@@ -1,0 +1,191 @@
+"""Joint pose refinement: camera poses as differentiable functions of a few parameters.
+
+Three modes (`NerfSettings.refine`):
+- `off`: the poses as given;
+- `se3`: a free correction per frame, applied in the camera frame (nerfstudio's SO3xR3,
+  the paper's "default optimiser");
+- `plane`: the spin constraint (the paper's "plane opt."): one camera pose over a floor
+  frame shared by all frames, a shared correction of the spin axis in the robot frame,
+  and one spin angle per frame: `T_cam_robot_i = T_cam_floor @ Rz(yaw_i) @ T_axis_robot`.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import numpy.typing as npt
+import torch
+from torch import Tensor, nn
+
+from nerfoot.geometry.transforms import invert, make_transform, rot_z
+from nerfoot.geometry.types import Mat4
+
+Poses = npt.NDArray[np.float64]
+"""(N, 4, 4) stack of T_cam_robot"""
+
+
+def so3_exp(w: Tensor) -> Tensor:
+    """Rotation matrices (B, 3, 3) of axis-angle vectors (B, 3) (exact, smooth at zero)."""
+    zero = torch.zeros_like(w[:, 0])
+    skew = torch.stack(
+        [zero, -w[:, 2], w[:, 1], w[:, 2], zero, -w[:, 0], -w[:, 1], w[:, 0], zero], dim=-1
+    ).view(-1, 3, 3)
+    out: Tensor = torch.linalg.matrix_exp(skew)
+    return out
+
+
+def _rz(yaw: Tensor) -> Tensor:
+    c, s = torch.cos(yaw), torch.sin(yaw)
+    o, z = torch.ones_like(yaw), torch.zeros_like(yaw)
+    return torch.stack([c, -s, z, s, c, z, z, z, o], dim=-1).view(-1, 3, 3)
+
+
+def _yaw_of(R: npt.NDArray[np.float64]) -> float:
+    """The rotation angle about z of a rotation that is (nearly) about z."""
+    return float(np.arctan2(R[1, 0] - R[0, 1], R[0, 0] + R[1, 1]))
+
+
+def _mean_rotation(Rs: npt.NDArray[np.float64]) -> npt.NDArray[np.float64]:
+    """Chordal mean of rotations (N, 3, 3): the nearest rotation to their average."""
+    U, _, Vt = np.linalg.svd(Rs.mean(axis=0))
+    R: npt.NDArray[np.float64] = U @ np.diag([1.0, 1.0, np.linalg.det(U @ Vt)]) @ Vt
+    return R
+
+
+def fit_plane(poses: Poses, iterations: int = 5) -> tuple[Mat4, npt.NDArray[np.float64]]:
+    """The shared camera pose `T_cam_floor` and spin angles (N,) that best explain `poses`
+    as a camera circling the robot frame's z axis (alternating averages, from frame 0)."""
+    T_cf = poses[0].copy()
+    yaws = np.zeros(len(poses))
+    for _ in range(iterations):
+        for i, T in enumerate(poses):
+            yaws[i] = _yaw_of(T_cf[:3, :3].T @ T[:3, :3])
+        unspun = np.stack(
+            [T @ make_transform(rot_z(-y), np.zeros(3)) for T, y in zip(poses, yaws, strict=True)]
+        )
+        T_cf = make_transform(_mean_rotation(unspun[:, :3, :3]), unspun[:, :3, 3].mean(axis=0))
+    return T_cf, yaws
+
+
+class PoseModel(nn.Module):
+    """Camera poses of N frames; `forward()` gives `(R_robot_cam (N,3,3), t_robot_cam (N,3))`."""
+
+    mode = "off"
+    base_robot_cam: Tensor
+
+    def __init__(self, poses: Poses) -> None:
+        super().__init__()
+        base = torch.as_tensor(np.stack([invert(T) for T in poses]), dtype=torch.float32)
+        self.register_buffer("base_robot_cam", base)
+
+    def forward(self) -> tuple[Tensor, Tensor]:
+        """Camera-to-robot rotations and camera centres in the robot frame."""
+        return self.base_robot_cam[:, :3, :3], self.base_robot_cam[:, :3, 3]
+
+    def poses(self) -> Poses:
+        """The current T_cam_robot (N, 4, 4), float64."""
+        with torch.no_grad():
+            R, t = self()
+        T = np.tile(np.eye(4), (R.shape[0], 1, 1))
+        T[:, :3, :3] = R.double().cpu().numpy()
+        T[:, :3, 3] = t.double().cpu().numpy()
+        return np.stack([invert(x) for x in T])
+
+    def regularizer(self) -> Tensor:
+        """A penalty on the corrections (none by default)."""
+        return torch.zeros((), device=self.base_robot_cam.device)
+
+
+class SE3Poses(PoseModel):
+    """A free 6-DoF correction per frame, right-multiplied onto camera-to-robot."""
+
+    mode = "se3"
+
+    def __init__(self, poses: Poses) -> None:
+        super().__init__(poses)
+        self.delta = nn.Parameter(torch.zeros(len(poses), 6))
+
+    def forward(self) -> tuple[Tensor, Tensor]:
+        """Corrected camera-to-robot rotations and camera centres."""
+        R0, t0 = self.base_robot_cam[:, :3, :3], self.base_robot_cam[:, :3, 3]
+        R = R0 @ so3_exp(self.delta[:, :3])
+        t = t0 + (R0 @ self.delta[:, 3:, None]).squeeze(-1)
+        return R, t
+
+
+class PlanePoses(PoseModel):
+    """The spin constraint: shared camera-over-floor pose and axis, one spin angle per frame."""
+
+    mode = "plane"
+    T_cam_floor0: Tensor
+
+    def __init__(self, poses: Poses) -> None:
+        super().__init__(poses)
+        T_cf, yaws = fit_plane(poses)
+        self.register_buffer("T_cam_floor0", torch.as_tensor(T_cf, dtype=torch.float32))
+        self.yaw = nn.Parameter(torch.as_tensor(yaws, dtype=torch.float32))
+        self.camera_delta = nn.Parameter(torch.zeros(6))
+        self.axis_delta = nn.Parameter(torch.zeros(4))
+        """Tilt (about x, y) and offset (x, y) of the spin axis in the robot frame."""
+
+    def share_from(self, other: PlanePoses) -> None:
+        """Take the camera and axis of `other` (frozen): only the spin angles stay free."""
+        self.T_cam_floor0.copy_(other.T_cam_floor0)
+        with torch.no_grad():
+            self.camera_delta.copy_(other.camera_delta)
+            self.axis_delta.copy_(other.axis_delta)
+        self.camera_delta.requires_grad_(False)
+        self.axis_delta.requires_grad_(False)
+        with torch.no_grad():
+            R_cf, _ = self.cam_floor()
+            R_ax = self._axis()[0]
+            R_cr = self.base_robot_cam[:, :3, :3].transpose(1, 2)
+            rel = (R_cf.t()[None] @ R_cr @ R_ax.t()[None]).double().cpu().numpy()
+            self.yaw.copy_(torch.as_tensor([_yaw_of(R) for R in rel], dtype=torch.float32))
+
+    def _axis(self) -> tuple[Tensor, Tensor]:
+        """The shared axis correction: rotation (3, 3) and offset (3,) in the robot frame."""
+        zero = torch.zeros_like(self.axis_delta[:1])
+        R_ax = so3_exp(torch.cat([self.axis_delta[:2], zero])[None])[0]
+        return R_ax, torch.cat([self.axis_delta[2:], zero])
+
+    def cam_floor(self) -> tuple[Tensor, Tensor]:
+        """The shared camera pose over the floor frame: rotation (3, 3), translation (3,)."""
+        dR = so3_exp(self.camera_delta[None, :3])[0]
+        R = dR @ self.T_cam_floor0[:3, :3]
+        t = dR @ self.T_cam_floor0[:3, 3] + self.camera_delta[3:]
+        return R, t
+
+    def forward(self) -> tuple[Tensor, Tensor]:
+        """Camera-to-robot rotations and camera centres of the constrained poses."""
+        R_cf, t_cf = self.cam_floor()
+        R_ax, t_ax = self._axis()
+        R_cr = R_cf[None] @ _rz(self.yaw) @ R_ax[None]
+        t_cr = (R_cf[None] @ _rz(self.yaw) @ t_ax[None, :, None]).squeeze(-1) + t_cf[None]
+        R_rc = R_cr.transpose(1, 2)
+        return R_rc, -(R_rc @ t_cr[:, :, None]).squeeze(-1)
+
+
+MODELS: dict[str, type[PoseModel]] = {"off": PoseModel, "se3": SE3Poses, "plane": PlanePoses}
+
+
+def make_pose_model(mode: str, poses: Poses) -> PoseModel:
+    """The pose model of refinement mode `mode` ("off", "se3" or "plane")."""
+    if mode not in MODELS:
+        raise ValueError(f"unknown pose refinement {mode!r}; modes: {', '.join(MODELS)}")
+    return MODELS[mode](poses)
+
+
+def rotation_errors_deg(
+    estimated: Poses, truth: Poses, align: bool = True
+) -> npt.NDArray[np.float64]:
+    """Per-frame rotation error (degrees) between two pose stacks (N, 4, 4).
+
+    With `align`, a single global rotation is first removed (the gauge freedom of a field
+    and its poses turning together), as trajectory evaluations do.
+    """
+    Re, Rt = estimated[:, :3, :3], truth[:, :3, :3]
+    G = _mean_rotation(np.einsum("nji,njk->nik", Rt, Re)) if align else np.eye(3)
+    rel = np.einsum("nij,jk,nlk->nil", Re, G.T, Rt)
+    cos = np.clip((np.trace(rel, axis1=1, axis2=2) - 1.0) / 2.0, -1.0, 1.0)
+    out: npt.NDArray[np.float64] = np.degrees(np.arccos(cos))
+    return out

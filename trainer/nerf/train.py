@@ -1,0 +1,371 @@
+"""Training the field on masked rays, jointly refining the poses, with checkpoints.
+
+Every ray gets a random background colour: a pixel outside the mask must then render
+as that colour, so the field can only explain it by being empty, and learns the robot
+alone. Held-out views (every k-th frame) are never trained on; with pose refinement their
+poses are first aligned to the frozen field (as pose-refining NeRFs are evaluated), then
+rendered for PSNR/SSIM.
+"""
+
+from __future__ import annotations
+
+import logging
+import time
+from collections.abc import Callable, Iterable, Iterator
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import numpy.typing as npt
+import torch
+from torch.nn import functional
+
+from nerfoot import atomic
+from trainer.nerf.config import NerfSettings
+from trainer.nerf.field import RadianceField, grid_shape
+from trainer.nerf.hull import visual_hull
+from trainer.nerf.metrics import view_metrics
+from trainer.nerf.poses import PlanePoses, PoseModel, Poses, make_pose_model
+from trainer.nerf.render import RayBatch, render_rays
+from trainer.nerf.store import default_device, new_field
+from trainer.nerf.view import render_view
+from trainer.nerf.views import RayPool, Views, camera_dirs, ray_pool
+
+log = logging.getLogger(__name__)
+
+Track = Callable[[Iterable[int], int], Iterator[int]]
+"""A progress wrapper: `track(items, total)` yields the items."""
+
+CHECKPOINT_FORMAT = 1
+_PRUNE_OPACITY = 1e-3
+
+
+@dataclass
+class TrainResult:
+    """The trained field, every frame's refined pose, and the held-out metrics."""
+
+    field: RadianceField
+    poses: dict[int, npt.NDArray[np.float64]]
+    metrics: dict[str, Any]
+    heldout: list[int]
+    previews: list[tuple[int, npt.NDArray[np.float32], npt.NDArray[np.float32]]] = field(
+        default_factory=list
+    )
+    """(frame, masked truth, render) of the evaluated held-out views."""
+
+
+def split_views(n: int, every: int) -> tuple[npt.NDArray[np.int64], npt.NDArray[np.int64]]:
+    """Positions of the training and held-out views: every `every`-th view is held out."""
+    idx = np.arange(n)
+    held = (idx % every == every // 2) if every > 1 else np.zeros(n, bool)
+    return idx[~held], idx[held]
+
+
+def build_field(train: Views, pose_model: PoseModel, settings: NerfSettings) -> RadianceField:
+    """A field over the visual hull carved from the training views at their initial poses."""
+    hull = visual_hull(
+        train.masks,
+        pose_model.poses(),
+        train.camera,
+        shape_res=max(16, settings.density_res // 2),
+        dilate_px=settings.hull_dilate_px,
+        tolerance=settings.hull_tolerance,
+        margin=settings.box_margin,
+        max_views=settings.hull_views,
+    )
+    fld = new_field(torch.as_tensor(hull.box_min), torch.as_tensor(hull.box_max), settings)
+    occ = torch.as_tensor(hull.occupancy, dtype=torch.float32)[None, None]
+    occ = functional.interpolate(occ, size=tuple(fld.density.shape[2:]), mode="nearest")
+    occ = functional.max_pool3d(occ, 3, stride=1, padding=1)
+    fld.occupancy.copy_(occ[0, 0] > 0)
+    return fld
+
+
+def _batch_loss(
+    fld: RadianceField,
+    poses: PoseModel,
+    pool: RayPool,
+    dirs: torch.Tensor,
+    idx: torch.Tensor,
+    *,
+    settings: NerfSettings,
+    gen: torch.Generator,
+) -> tuple[torch.Tensor, torch.Tensor]:
+    """Loss of one ray batch (photometric on a random background, mask, sparsity)."""
+    R, t = poses()
+    view = pool.view[idx]
+    d = (R[view] @ dirs[pool.pixel[idx]][:, :, None]).squeeze(-1)
+    out = render_rays(fld, RayBatch(t[view], d), jitter=True)
+    bg = torch.rand(len(idx), 3, generator=gen, device=idx.device)
+    inside = pool.inside[idx]
+    pred = out.rgb + (1.0 - out.opacity)[:, None] * bg
+    target = inside[:, None] * pool.rgb[idx] + (1.0 - inside[:, None]) * bg
+    mse = (pred - target).pow(2).mean()
+    loss = mse + settings.mask_weight * (out.opacity - inside).pow(2).mean()
+    if out.sample_alpha.numel():
+        loss = loss + settings.sparsity * out.sample_alpha.mean()
+    return loss, mse
+
+
+class Trainer:
+    """The optimisation of one field and its training poses; resumable from a checkpoint."""
+
+    def __init__(self, train: Views, settings: NerfSettings, device: torch.device) -> None:
+        self.settings = settings
+        self.device = device
+        self.poses = make_pose_model(settings.refine, train.poses).to(device)
+        self.field = build_field(train, self.poses, settings).to(device)
+        self.pool = ray_pool(train, device)
+        self.dirs = camera_dirs(train.camera).to(device)
+        self.gen = torch.Generator(device=device).manual_seed(settings.seed)
+        self.iteration = 0
+        self.seconds = 0.0
+        self.schedule = _resolution_schedule(self.field, settings)
+        self.field.resize(*self.schedule[0][1:])
+        self.optimizer = self._make_optimizer(None)
+
+    def _groups(self) -> list[dict[str, Any]]:
+        s = self.settings
+        groups: list[dict[str, Any]] = [
+            {"params": [self.field.density, self.field.features], "lr": s.lr_grid},
+            {"params": list(self.field.mlp.parameters()), "lr": s.lr_mlp},
+        ]
+        pose_params = [p for p in self.poses.parameters() if p.requires_grad]
+        if pose_params:
+            groups.append({"params": pose_params, "lr": s.lr_pose})
+        return groups
+
+    def _make_optimizer(self, old: torch.optim.Adam | None) -> torch.optim.Adam:
+        """A fused Adam over grids, MLP and poses; keeps `old`'s moments of unchanged params."""
+        groups = self._groups()
+        self.base_lrs = [g["lr"] for g in groups]
+        opt = torch.optim.Adam(groups, betas=(0.9, 0.99), eps=1e-15, fused=True)
+        if old is not None:
+            for p, st in old.state.items():
+                if any(p is q for g in groups for q in g["params"]):
+                    opt.state[p] = st
+        return opt
+
+    def _maybe_upsample(self) -> None:
+        for at, density_shape, feature_shape in self.schedule[1:]:
+            if self.iteration == at:
+                self.field.resize(density_shape, feature_shape)
+                self.optimizer = self._make_optimizer(self.optimizer)
+                log.info("grids upsampled to %s / %s", density_shape, feature_shape)
+
+    def _set_lr(self) -> None:
+        s = self.settings
+        decay = 0.1 ** (self.iteration / max(1, s.iterations))
+        for i, (group, base) in enumerate(
+            zip(self.optimizer.param_groups, self.base_lrs, strict=True)
+        ):
+            frozen = i == 2 and self.iteration < s.pose_warmup
+            group["lr"] = 0.0 if frozen else base * decay
+
+    def step(self) -> float:
+        """One gradient step on a random ray batch; returns the photometric MSE."""
+        s = self.settings
+        self._maybe_upsample()
+        self._set_lr()
+        idx = torch.randint(
+            len(self.pool.view), (s.batch_rays,), generator=self.gen, device=self.device
+        )
+        loss, mse = _batch_loss(
+            self.field, self.poses, self.pool, self.dirs, idx, settings=s, gen=self.gen
+        )
+        if s.tv_weight > 0:
+            loss = loss + s.tv_weight * self.field.total_variation()
+        self.optimizer.zero_grad(set_to_none=True)
+        loss.backward()  # type: ignore[no-untyped-call]
+        self.optimizer.step()
+        self.iteration += 1
+        return float(mse.detach())
+
+    def prune(self) -> int:
+        """Drop hull voxels the field has left empty (faster marching); returns voxels kept."""
+        with torch.no_grad():
+            opacity = 1.0 - torch.exp(-functional.softplus(self.field.density))
+            busy = functional.max_pool3d((opacity > _PRUNE_OPACITY).float(), 3, stride=1, padding=1)
+            busy = functional.interpolate(
+                busy, size=tuple(self.field.occupancy.shape), mode="nearest"
+            )
+            self.field.occupancy &= busy[0, 0] > 0
+        return int(self.field.occupancy.sum())
+
+    def state(self) -> dict[str, Any]:
+        """Everything needed to resume."""
+        return {
+            "format": CHECKPOINT_FORMAT,
+            "settings": self.settings.to_dict(),
+            "iteration": self.iteration,
+            "seconds": self.seconds,
+            "field": self.field.state_dict(),
+            "poses": self.poses.state_dict(),
+            "optimizer": self.optimizer.state_dict(),
+            "generator": self.gen.get_state(),
+        }
+
+    def save_checkpoint(self, path: Path) -> None:
+        """Write a checkpoint atomically."""
+        with atomic.atomic_path(path) as tmp:
+            torch.save(self.state(), tmp)
+
+    def load_checkpoint(self, path: Path) -> bool:
+        """Resume from `path` when it exists and was made with the same settings."""
+        if not path.exists():
+            return False
+        state = torch.load(path, map_location=self.device, weights_only=False)
+        if state.get("format") != CHECKPOINT_FORMAT or state["settings"] != self.settings.to_dict():
+            log.info("checkpoint %s is from other settings; starting afresh", path)
+            return False
+        fs = state["field"]
+        self.field.resize(tuple(fs["density"].shape[2:]), tuple(fs["features"].shape[2:]))
+        self.field.load_state_dict(fs)
+        self.poses.load_state_dict(state["poses"])
+        self.optimizer = self._make_optimizer(None)
+        self.optimizer.load_state_dict(state["optimizer"])
+        self.gen.set_state(state["generator"])
+        self.iteration = int(state["iteration"])
+        self.seconds = float(state["seconds"])
+        log.info("resumed from %s at iteration %d", path, self.iteration)
+        return True
+
+    def fit(self, checkpoint: Path | None, track: Track | None = None) -> None:
+        """Train until `iterations` or `max_seconds`, checkpointing on the way."""
+        s = self.settings
+        if checkpoint is not None:
+            self.load_checkpoint(checkpoint)
+        steps: Iterable[int] = range(self.iteration, s.iterations)
+        if track is not None:
+            steps = track(steps, s.iterations - self.iteration)
+        mse = float("nan")
+        for _ in steps:
+            t0 = time.perf_counter()
+            mse = self.step()
+            self.seconds += time.perf_counter() - t0
+            if self.iteration == s.iterations // 2:
+                log.info("pruned hull to %d voxels", self.prune())
+            if self.iteration % 100 == 0:
+                log.info(
+                    "iteration %d: psnr(batch) %.2f dB, %.1f it/s",
+                    self.iteration,
+                    -10 * np.log10(max(mse, 1e-10)),
+                    self.iteration / max(self.seconds, 1e-9),
+                )
+            if checkpoint is not None and self.iteration % s.checkpoint_every == 0:
+                self.save_checkpoint(checkpoint)
+            if s.max_seconds > 0 and self.seconds >= s.max_seconds:
+                log.info(
+                    "time budget of %.0f s reached at iteration %d", s.max_seconds, self.iteration
+                )
+                break
+        self.prune()
+
+
+def _resolution_schedule(
+    fld: RadianceField, settings: NerfSettings
+) -> list[tuple[int, tuple[int, int, int], tuple[int, int, int]]]:
+    """(iteration, density shape, feature shape): where each resolution of the grids starts."""
+    extent = tuple(float(e) for e in (fld.box_max - fld.box_min))
+    ext3 = (extent[0], extent[1], extent[2])
+    marks = [0, *(int(f * settings.iterations) for f in settings.upsample_at)]
+    out = []
+    for k, at in enumerate(marks):
+        scale = min(1.0, settings.coarse_scale * 2**k) if k < len(marks) - 1 else 1.0
+        d = grid_shape(ext3, max(8, round(settings.density_res * scale)))
+        f = grid_shape(ext3, max(8, round(settings.feature_res * scale)))
+        out.append((at, (d[2], d[1], d[0]), (f[2], f[1], f[0])))
+    return out
+
+
+def align_heldout(
+    fld: RadianceField,
+    trained: PoseModel,
+    held: Views,
+    settings: NerfSettings,
+    device: torch.device,
+) -> Poses:
+    """Held-out poses aligned photometrically to the frozen field (in the trained mode)."""
+    model = make_pose_model(trained.mode, held.poses).to(device)
+    if isinstance(model, PlanePoses) and isinstance(trained, PlanePoses):
+        model.share_from(trained)
+    params = [p for p in model.parameters() if p.requires_grad]
+    if not params or settings.test_pose_iterations <= 0:
+        return model.poses()
+    pool = ray_pool(held, device)
+    dirs = camera_dirs(held.camera).to(device)
+    gen = torch.Generator(device=device).manual_seed(settings.seed + 1)
+    opt = torch.optim.Adam(params, lr=settings.lr_pose)
+    fld.requires_grad_(False)
+    for _ in range(settings.test_pose_iterations):
+        idx = torch.randint(len(pool.view), (settings.batch_rays,), generator=gen, device=device)
+        loss, _ = _batch_loss(fld, model, pool, dirs, idx, settings=settings, gen=gen)
+        opt.zero_grad(set_to_none=True)
+        loss.backward()  # type: ignore[no-untyped-call]
+        opt.step()
+    fld.requires_grad_(True)
+    return model.poses()
+
+
+def evaluate(
+    fld: RadianceField, held: Views, poses: Poses, count: int
+) -> tuple[dict[str, float], list[tuple[int, npt.NDArray[np.float32], npt.NDArray[np.float32]]]]:
+    """Mean PSNR/SSIM of `count` held-out views (spread evenly) against the masked truth."""
+    if len(held.frames) == 0 or count <= 0:
+        return {}, []
+    pick = np.unique(np.linspace(0, len(held.frames) - 1, min(count, len(held.frames))).round())
+    rows: list[dict[str, float]] = []
+    previews = []
+    for i in pick.astype(int):
+        rgb, _ = render_view(fld, held.camera, poses[i])
+        truth = held.images[i].astype(np.float32) / 255.0 * held.masks[i][:, :, None]
+        rows.append(view_metrics(rgb, truth, held.masks[i]))
+        previews.append((held.frames[i], truth, rgb))
+    keys = sorted({k for r in rows for k in r})
+    return {k: float(np.mean([r[k] for r in rows if k in r])) for k in keys}, previews
+
+
+def train_field(
+    views: Views,
+    settings: NerfSettings,
+    checkpoint: Path | None = None,
+    track: Track | None = None,
+    device: torch.device | None = None,
+) -> TrainResult:
+    """Train the field on `views`, refine their poses, and measure held-out quality.
+
+    `checkpoint` (a file path) makes the training resumable; `track` wraps the step loop
+    (a progress bar). Returns refined poses for every view (held-out ones aligned)."""
+    dev = device if device is not None else default_device()
+    torch.manual_seed(settings.seed)
+    train_idx, held_idx = split_views(len(views.frames), settings.holdout_every)
+    train, held = views.subset(train_idx), views.subset(held_idx)
+    trainer = Trainer(train, settings, dev)
+    trainer.fit(checkpoint, track)
+    fld = trainer.field
+    fld.eval()
+    poses = {f: T for f, T in zip(train.frames, trainer.poses.poses(), strict=True)}
+    held_poses = held.poses
+    t0 = time.perf_counter()
+    if len(held.frames):
+        held_poses = align_heldout(fld, trainer.poses, held, settings, dev)
+        poses.update({f: T for f, T in zip(held.frames, held_poses, strict=True)})
+    scores, previews = evaluate(fld, held, held_poses, settings.eval_frames)
+    metrics: dict[str, Any] = dict(scores)
+    metrics.update(
+        {
+            "iterations": trainer.iteration,
+            "train_seconds": round(trainer.seconds, 2),
+            "iterations_per_s": round(trainer.iteration / max(trainer.seconds, 1e-9), 2),
+            "eval_seconds": round(time.perf_counter() - t0, 2),
+            "train_views": len(train.frames),
+            "heldout_views": len(held.frames),
+            "train_rays": len(trainer.pool.view),
+            "hull_voxels": int(fld.occupancy.sum()),
+            "refine": settings.refine,
+            "device": str(dev),
+        }
+    )
+    log.info("field trained: %s", metrics)
+    return TrainResult(fld, dict(sorted(poses.items())), metrics, list(held.frames), previews)

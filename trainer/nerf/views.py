@@ -1,0 +1,101 @@
+"""The training input of the field: posed, masked views of one camera, and their rays."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import numpy.typing as npt
+import torch
+from torch import Tensor
+
+from nerfoot.geometry import Camera
+from nerfoot.geometry.types import Mat4
+from trainer.nerf.metrics import mask_box
+from trainer.nerf.poses import Poses
+from trainer.nerf.render import RayBatch
+
+RAY_MARGIN_PX = 12
+"""Rays are drawn from each mask's box grown by this much (the rest is background anyway)."""
+
+
+@dataclass
+class Views:
+    """Frames of a capture with their masks and camera poses (T_cam_robot, robot frame)."""
+
+    camera: Camera
+    frames: list[int]
+    images: npt.NDArray[np.uint8]
+    """(N, H, W, 3) RGB"""
+    masks: npt.NDArray[np.bool_]
+    """(N, H, W)"""
+    poses: Poses
+
+    def __post_init__(self) -> None:
+        n = len(self.frames)
+        if not (len(self.images) == len(self.masks) == len(self.poses) == n) or n == 0:
+            raise ValueError("views need as many images, masks and poses as frames (and some)")
+
+    def subset(self, index: npt.NDArray[np.int64]) -> Views:
+        """The views at positions `index`."""
+        return Views(
+            self.camera,
+            [self.frames[i] for i in index],
+            self.images[index],
+            self.masks[index],
+            self.poses[index],
+        )
+
+
+def camera_dirs(camera: Camera) -> Tensor:
+    """Unit ray directions (H*W, 3) in the camera frame for every pixel, distortion included."""
+    v, u = np.mgrid[0 : camera.height, 0 : camera.width]
+    d = camera.unproject(np.stack([u.ravel(), v.ravel()], axis=1))
+    d /= np.linalg.norm(d, axis=1, keepdims=True)
+    return torch.as_tensor(d, dtype=torch.float32)
+
+
+def camera_rays(camera: Camera, T_cam_robot: Mat4, dirs: Tensor, pixel: Tensor) -> RayBatch:
+    """Rays in the robot frame of the pixels `pixel` (flat indices) of a camera at a pose."""
+    T = torch.as_tensor(np.linalg.inv(T_cam_robot), dtype=torch.float32, device=dirs.device)
+    d = dirs[pixel] @ T[:3, :3].t()
+    return RayBatch(T[:3, 3].expand_as(d).contiguous(), d)
+
+
+@dataclass
+class RayPool:
+    """Every training ray: its view and flat pixel index, with colour and mask target."""
+
+    view: Tensor
+    pixel: Tensor
+    rgb: Tensor
+    """(R, 3) float in [0, 1]"""
+    inside: Tensor
+    """(R,) float, 1 where the mask says robot"""
+
+
+def ray_pool(views: Views, device: torch.device) -> RayPool:
+    """Rays of all views from the pixels around each mask's box."""
+    h, w = views.camera.height, views.camera.width
+    view_ids, pixels = [], []
+    for i, mask in enumerate(views.masks):
+        box = mask_box(mask, RAY_MARGIN_PX)
+        if box is None:
+            continue
+        x0, y0, x1, y1 = box
+        vv, uu = np.mgrid[y0:y1, x0:x1]
+        pixels.append((vv * w + uu).ravel())
+        view_ids.append(np.full(vv.size, i))
+    if not pixels:
+        raise ValueError("no view has a mask to train on")
+    view = np.concatenate(view_ids)
+    pixel = np.concatenate(pixels)
+    flat_images = views.images.reshape(len(views.frames), h * w, 3)
+    rgb = flat_images[view, pixel].astype(np.float32) / 255.0
+    inside = views.masks.reshape(len(views.frames), h * w)[view, pixel].astype(np.float32)
+    return RayPool(
+        torch.as_tensor(view, device=device),
+        torch.as_tensor(pixel, device=device),
+        torch.as_tensor(rgb, device=device),
+        torch.as_tensor(inside, device=device),
+    )
