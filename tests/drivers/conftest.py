@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import json
 import os
-import socket
 import subprocess
 import sys
 import threading
@@ -16,8 +15,10 @@ from typing import Any
 import pytest
 
 from drivers import generate_key, write_key
+from nerfoot.cli.cmd_bench_transport import free_port
 
 ROBOT = "husky1"
+__all__ = ["ROBOT", "Listener", "free_port", "wait_for"]
 
 
 @pytest.fixture
@@ -32,14 +33,6 @@ def key_file(tmp_path: Path, key: bytes) -> Path:
     path = tmp_path / "robot.key"
     write_key(path, key)
     return path
-
-
-def free_port() -> int:
-    """A TCP port on 127.0.0.1 that nothing listens on right now."""
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        port: int = s.getsockname()[1]
-        return port
 
 
 def wait_for(predicate: Callable[[], Any], timeout: float = 10.0, what: str = "condition") -> Any:
