@@ -187,6 +187,8 @@ class EdgeDaemon:
     async def shutdown(self) -> None:
         """Send stop to every robot first, then close cameras, zenoh and links."""
         for ch in self.channels.values():
+            ch.halted = True
+        for ch in self.channels.values():
             await ch.stop(StopReason.SHUTDOWN)
         for task in self._tasks:
             task.cancel()
@@ -312,7 +314,8 @@ class EdgeDaemon:
                     self._observe("send", done - t1)
                     self._observe("frame_to_command", done - per.frame.t)
                     return
-        await ch.stop(reason or StopReason.LOST_TRACK)
+        if await ch.stop(reason or StopReason.LOST_TRACK):
+            self._observe("frame_to_command", time.monotonic() - per.frame.t)
 
     # ---- the supervisor's own clock -------------------------------------------------------
 

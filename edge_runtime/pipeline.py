@@ -55,9 +55,7 @@ class CameraPipeline:
         """Segment a frame and fit up to one footprint per watched robot (worker thread)."""
         seg = segmenter.infer(frame.image)
         obs = self.fitter.observe(
-            seg.mask,
-            seg.logits,
-            seg.heading,
+            seg,
             frame.t,
             max_robots=len(self.trackers),
             yaw_hints=[hints.get(r) for r in self.trackers] if len(self.trackers) > 1 else None,

@@ -47,6 +47,8 @@ class RobotChannel:
         self._retry_t = 0.0
         self._backoff = 0.5
         self.last_send_t = 0.0
+        self.halted = False
+        """set at shutdown: from then on only stops go out"""
 
     async def _call(self, fn: Callable[..., Any], *args: Any) -> Any:
         return await asyncio.get_running_loop().run_in_executor(self._pool, fn, *args)
@@ -90,6 +92,8 @@ class RobotChannel:
 
     async def drive(self, v: float, w: float) -> tuple[float, float] | None:
         """Send (v, w) after the limits; returns what was sent, or None if it failed."""
+        if self.halted:
+            return None
         now = time.monotonic()
         cv, cw = self.limiter.apply(v, w, self.last, now - self._last_t)
         if not await self._send("send_velocity", cv, cw, self.config.validity_ms):
@@ -102,7 +106,8 @@ class RobotChannel:
 
     async def stop(self, reason: StopReason, estop: bool = False) -> bool:
         """Send a stop (or an e-stop) for `reason`: at once when the reason is new, then
-        re-sent at most every 100 ms while it lasts. Logged and counted once per stop."""
+        re-sent at most every 100 ms while it lasts. Logged and counted once per stop.
+        Returns whether a command went out now."""
         now = time.monotonic()
         new = reason != self.stop_reason
         if new:
@@ -110,7 +115,7 @@ class RobotChannel:
             self.metrics.stops.labels(self.rid, reason.value).inc()
             self.stop_reason = reason
         elif now - self._stop_sent_t < _STOP_RESEND_S:
-            return True
+            return False  # sent moments ago and still valid
         # after a transport error the stop is still tried on the link that failed: a transient
         # fault then costs one stop, not a reconnect
         sent = await self._send(

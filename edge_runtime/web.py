@@ -25,7 +25,8 @@ _PAGE = """<!doctype html>
 <style>body{{font-family:sans-serif;background:#111;color:#ddd}} img{{max-width:100%}}
 pre{{background:#222;padding:8px}}</style></head>
 <body><h1>camera {cam}</h1>
-<img id="frame" alt="live view of {cam}" src="/live/{cam}/stream.mjpg">
+<img id="frame" alt="live view of {cam}" src="/live/{cam}/stream.mjpg"
+ onload="document.body.dataset.frame = this.naturalWidth + 'x' + this.naturalHeight">
 <p>green: drivable floor; yellow: segmented footprint; magenta: fitted footprint;
 grey/red: safe/unsafe candidate arcs; blue: chosen arc</p>
 <pre id="state">loading...</pre>

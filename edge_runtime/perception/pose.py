@@ -18,6 +18,7 @@ import numpy as np
 import numpy.typing as npt
 from shapely.geometry import Polygon as ShapelyPolygon
 
+from edge_runtime.perception.segmenter import Segmentation
 from nerfoot.geometry import Camera, Footprint, Pose2D, camera_yaw_on_floor, image_to_floor
 from nerfoot.geometry.masks import MIN_COMPONENT_FRACTION
 from nerfoot.geometry.types import Mat4, Pixels, Points2
@@ -81,40 +82,52 @@ class PoseFitter:
 
     def observe(
         self,
-        mask: npt.NDArray[np.bool_],
-        logits: npt.NDArray[np.float32],
-        heading: float,
+        seg: Segmentation,
         t: float,
         *,
         max_robots: int = 1,
         yaw_hints: list[float | None] | None = None,
     ) -> list[Observation]:
         """Up to `max_robots` observations, largest component first. `yaw_hints[i]`
-        (a tracker's prediction) replaces the heading output for the i-th component."""
-        h, w = mask.shape
-        camera = self.for_size(w, h)
-        _, labels, stats, _ = cv2.connectedComponentsWithStats(
-            mask.astype(np.uint8), connectivity=8
-        )
+        (a tracker's prediction) replaces the heading output for the i-th component.
+
+        Components are found on the model-resolution mask, then each one's window is
+        resized to camera pixels and its outline traced there."""
+        width, height = seg.image_size
+        camera = self.for_size(width, height)
+        low = (seg.logits > seg.logit_threshold).astype(np.uint8)
+        h, w = low.shape
+        sx, sy = width / w, height / h
+        _, _, stats, _ = cv2.connectedComponentsWithStats(low, connectivity=8)
         order = np.argsort(-stats[1:, cv2.CC_STAT_AREA]) + 1
+        min_area = MIN_COMPONENT_FRACTION * width * height
         out: list[Observation] = []
         for label in order:
-            if len(out) >= max_robots:
+            if len(out) >= max_robots or stats[label, cv2.CC_STAT_AREA] * sx * sy < 0.5 * min_area:
                 break
-            area = int(stats[label, cv2.CC_STAT_AREA])
-            if area < MIN_COMPONENT_FRACTION * mask.size:
-                break
-            hint = yaw_hints[len(out)] if yaw_hints and len(yaw_hints) > len(out) else None
-            yaw_hint = hint if hint is not None else self._camera_yaw + heading
             x0, y0 = stats[label, cv2.CC_STAT_LEFT], stats[label, cv2.CC_STAT_TOP]
             x1 = x0 + stats[label, cv2.CC_STAT_WIDTH]
             y1 = y0 + stats[label, cv2.CC_STAT_HEIGHT]
+            u0, v0 = max(0, int((x0 - 1) * sx)), max(0, int((y0 - 1) * sy))
+            u1 = min(width, int(np.ceil((x1 + 1) * sx)))
+            v1 = min(height, int(np.ceil((y1 + 1) * sy)))
+            logits = seg.roi(u0, v0, u1, v1)
+            n, labels, roi_stats, _ = cv2.connectedComponentsWithStats(
+                (logits > seg.logit_threshold).astype(np.uint8), connectivity=8
+            )
+            if n < 2:
+                continue
+            best = int(np.argmax(roi_stats[1:, cv2.CC_STAT_AREA])) + 1
+            area = int(roi_stats[best, cv2.CC_STAT_AREA])
+            if area < min_area:
+                continue
+            hint = yaw_hints[len(out)] if yaw_hints and len(yaw_hints) > len(out) else None
             obs = self._fit(
-                labels[y0:y1, x0:x1] == label,
-                logits[y0:y1, x0:x1],
+                labels == best,
+                logits,
                 camera,
-                offset=(int(x0), int(y0)),
-                yaw_hint=yaw_hint,
+                offset=(u0, v0),
+                yaw_hint=hint if hint is not None else self._camera_yaw + seg.heading,
                 t=t,
                 area=area,
             )

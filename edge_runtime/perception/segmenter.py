@@ -24,16 +24,40 @@ log = logging.getLogger(__name__)
 
 @dataclass(frozen=True)
 class Segmentation:
-    """One frame's model output at camera resolution."""
+    """One frame's model output. The logits stay at the model's resolution; `roi` resizes
+    a window of them to camera pixels (SPEC's bilinear resize, computed only where a
+    component was found, which is most of the saving on a 640x480 stream)."""
 
     logits: npt.NDArray[np.float32]
-    """(H, W) footprint logits resized to the camera image"""
-    mask: npt.NDArray[np.bool_]
-    """(H, W) thresholded footprint mask"""
+    """(h, w) footprint logits at the model's output resolution"""
+    image_size: tuple[int, int]
+    """(width, height) of the camera image"""
+    logit_threshold: float
+    """`logit(model.threshold)`: a pixel is footprint when its logit is above"""
     heading: float
     """SPEC heading (radians) relative to the camera"""
     seconds: float
-    """inference wall time (pre/post-processing included)"""
+    """inference wall time (pre-processing included)"""
+
+    def roi(self, u0: int, v0: int, u1: int, v1: int) -> npt.NDArray[np.float32]:
+        """Logits resized to camera pixels [v0:v1, u0:u1] (as `cv2.resize` INTER_LINEAR
+        would give them: pixel centres aligned, borders replicated)."""
+        h, w = self.logits.shape
+        sx, sy = w / self.image_size[0], h / self.image_size[1]
+        M = np.array([[sx, 0.0, (u0 + 0.5) * sx - 0.5], [0.0, sy, (v0 + 0.5) * sy - 0.5]])
+        out = cv2.warpAffine(
+            self.logits,
+            M,
+            (u1 - u0, v1 - v0),
+            flags=cv2.INTER_LINEAR | cv2.WARP_INVERSE_MAP,
+            borderMode=cv2.BORDER_REPLICATE,
+        )
+        return np.asarray(out, dtype=np.float32)
+
+    def full_mask(self) -> npt.NDArray[np.bool_]:
+        """The thresholded mask over the whole camera image."""
+        w, h = self.image_size
+        return self.roi(0, 0, w, h) > self.logit_threshold
 
 
 class Segmenter:
@@ -87,11 +111,11 @@ class Segmenter:
         t0 = time.perf_counter()
         logits, heading = self._session.run(self._outputs, {self._input_name: self._input(image)})
         h, w = image.shape[:2]
-        full = cv2.resize(logits[0, 0], (w, h), interpolation=cv2.INTER_LINEAR)
         cos_h, sin_h = float(heading[0, 0]), float(heading[0, 1])
         return Segmentation(
-            logits=full,
-            mask=full > self._logit_threshold,
+            logits=np.ascontiguousarray(logits[0, 0], dtype=np.float32),
+            image_size=(w, h),
+            logit_threshold=self._logit_threshold,
             heading=math.atan2(sin_h, cos_h),
             seconds=time.perf_counter() - t0,
         )

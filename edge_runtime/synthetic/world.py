@@ -26,8 +26,14 @@ FAINT_RGB = (150, 120, 110)
 class SyntheticWorld:
     """Robots (poses in the shared floor frame of the scenes) and the cameras that see them."""
 
-    def __init__(self, scenes: Mapping[str, SyntheticScene], poses: Mapping[str, Pose2D]) -> None:
+    def __init__(
+        self,
+        scenes: Mapping[str, SyntheticScene],
+        poses: Mapping[str, Pose2D],
+        visible: Mapping[str, set[str]] | None = None,
+    ) -> None:
         self.scenes = dict(scenes)
+        self.visible = {cam: set(visible[cam]) if visible else set(poses) for cam in scenes}
         self._poses = dict(poses)
         self._vel = dict.fromkeys(poses, (0.0, 0.0))
         self._t = dict.fromkeys(poses, time.monotonic())
@@ -75,7 +81,7 @@ class SyntheticWorld:
         """What `camera` sees now (blocks while `frozen`, like a stalled stream)."""
         while self.frozen.is_set():
             time.sleep(0.01)
-        poses = self.poses()
+        poses = {rid: p for rid, p in self.poses().items() if rid in self.visible[camera]}
         scene = self.scenes[camera]
         shown = [p for rid, p in poses.items() if rid not in self.hidden and rid not in self.faint]
         image = scene.render(shown)

@@ -88,52 +88,20 @@ def config(raw: dict[str, Any]) -> EdgeConfig:
     return EdgeConfig.model_validate(raw)
 
 
-class DaemonThread:
-    """Runs an EdgeDaemon (with its HTTP server) on an event loop in a thread."""
+def _toml(value: Any) -> str:
+    if isinstance(value, str):
+        return '"' + value.replace("\\", "\\\\").replace('"', '\\"') + '"'
+    if isinstance(value, bool):
+        return "true" if value else "false"
+    if isinstance(value, list | tuple):
+        return "[" + ", ".join(_toml(v) for v in value) + "]"
+    if isinstance(value, dict):
+        return "{" + ", ".join(f'"{k}" = {_toml(v)}' for k, v in value.items()) + "}"
+    return repr(value)
 
-    def __init__(self, daemon: Any, http: bool = False) -> None:
-        import asyncio
 
-        self.daemon = daemon
-        self.http = http
-        self.loop = asyncio.new_event_loop()
-        self.error: BaseException | None = None
-        self._thread = threading.Thread(target=self._main, daemon=True)
-
-    def _main(self) -> None:
-        import asyncio
-
-        from edge_runtime.web import start_http
-
-        async def body() -> None:
-            runner = await start_http(self.daemon) if self.http else None
-            try:
-                await self.daemon.run()
-            finally:
-                if runner is not None:
-                    await runner.cleanup()
-
-        asyncio.set_event_loop(self.loop)
-        try:
-            self.loop.run_until_complete(body())
-        except BaseException as exc:
-            self.error = exc
-        finally:
-            self.loop.close()
-
-    def __enter__(self) -> DaemonThread:
-        self._thread.start()
-        wait(
-            lambda: self.daemon.ready or self.daemon.bundle_error or self.error, what="daemon start"
-        )
-        return self
-
-    def __exit__(self, *exc: object) -> None:
-        self.stop()
-
-    def stop(self) -> None:
-        if self._thread.is_alive():
-            self.loop.call_soon_threadsafe(self.daemon.stop)
-            self._thread.join(10)
-        if self.error is not None:
-            raise self.error
+def write_toml(path: Path, cfg: dict[str, Any]) -> Path:
+    """A TOML file of `cfg` (one table per top-level section)."""
+    lines = [f"{k} = {_toml(v)}" for k, v in cfg.items()]
+    path.write_text("\n".join(lines) + "\n")
+    return path

@@ -12,29 +12,11 @@ import pytest
 
 from edge_runtime.config import EdgeConfig, config_errors, load_config
 from nerfoot.errors import InputError
+from tests.edge.harness import write_toml
 
 pytestmark = pytest.mark.gateway
 
 ROOT = Path(__file__).resolve().parents[2]
-
-
-def _toml(value: Any) -> str:
-    if isinstance(value, str):
-        return '"' + value.replace("\\", "\\\\").replace('"', '\\"') + '"'
-    if isinstance(value, bool):
-        return "true" if value else "false"
-    if isinstance(value, list | tuple):
-        return "[" + ", ".join(_toml(v) for v in value) + "]"
-    if isinstance(value, dict):
-        return "{" + ", ".join(f'"{k}" = {_toml(v)}' for k, v in value.items()) + "}"
-    return repr(value)
-
-
-def write_toml(path: Path, cfg: dict[str, Any]) -> Path:
-    """A TOML file of `cfg` (one table per top-level section)."""
-    lines = [f"{k} = {_toml(v)}" for k, v in cfg.items()]
-    path.write_text("\n".join(lines) + "\n")
-    return path
 
 
 def test_valid_config_loads(tmp_path: Path, make_config: Callable[..., dict[str, Any]]) -> None:

@@ -31,7 +31,7 @@ def test_pose_from_a_real_model(bundle: Bundle, scene: SyntheticScene, precision
     # the same outline facing both ways: only the heading output tells them apart
     for truth in (Pose2D(1.2, 0.3, 0.4), Pose2D(1.2, 0.3, 0.4 + math.pi), Pose2D(0.8, -0.6, -1.6)):
         out = seg.infer(scene.render([truth]))
-        obs = fitter.observe(out.mask, out.logits, out.heading, 0.0)
+        obs = fitter.observe(out, 0.0)
         assert len(obs) == 1
         pose = obs[0].pose
         assert math.hypot(pose.x - truth.x, pose.y - truth.y) < 0.04
@@ -43,12 +43,20 @@ def test_no_robot_no_observation(bundle: Bundle, scene: SyntheticScene) -> None:
     seg = Segmenter(bundle, "int8", threads=1)
     cal = bundle.camera("cam0")
     out = seg.infer(scene.render([]))
-    assert (
-        PoseFitter("cam0", cal.camera, cal.T_cam_floor, bundle.footprint).observe(
-            out.mask, out.logits, out.heading, 0.0
-        )
-        == []
-    )
+    fitter = PoseFitter("cam0", cal.camera, cal.T_cam_floor, bundle.footprint)
+    assert fitter.observe(out, 0.0) == []
+    assert not out.full_mask().any()
+
+
+def test_roi_matches_a_full_resize(bundle: Bundle, scene: SyntheticScene) -> None:
+    import cv2
+    import numpy as np
+
+    out = Segmenter(bundle, "fp32", threads=1).infer(scene.render([Pose2D(1.0, 0.0, 0.3)]))
+    full = cv2.resize(out.logits, out.image_size, interpolation=cv2.INTER_LINEAR)
+    tol = 0.02 * float(np.abs(full).max())
+    np.testing.assert_allclose(out.roi(0, 0, 640, 480), full, atol=tol)
+    np.testing.assert_allclose(out.roi(100, 50, 300, 200), full[50:200, 100:300], atol=tol)
 
 
 def test_tracker_gates_and_loses() -> None:

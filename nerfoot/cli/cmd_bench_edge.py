@@ -1,0 +1,86 @@
+"""`nerfoot bench edge`: N simulated streams through the full daemon path to receivers."""
+
+from __future__ import annotations
+
+import argparse
+import logging
+import resource
+import time
+
+from nerfoot.cli.tree import CommandTree, emit_json
+
+log = logging.getLogger(__name__)
+
+_WARMUP_S = 2.0
+
+
+def _bench(args: argparse.Namespace) -> int:
+    from edge_runtime.synthetic.closedloop import STAGES, ClosedLoop  # noqa: PLC0415
+
+    loop = ClosedLoop(cameras=args.cameras, fps=args.fps, footprint=args.footprint)
+    with loop.running():
+        time.sleep(_WARMUP_S)
+        assert loop.daemon is not None
+        skip = {s: len(loop.daemon.samples[s]) for s in STAGES}
+        start = {n: p.reader.counters.frames for n, p in loop.daemon.pipelines.items()}
+        drops0 = {n: p.reader.counters.drops for n, p in loop.daemon.pipelines.items()}
+        cpu0 = _cpu()
+        t0 = time.monotonic()
+        time.sleep(args.seconds)
+        wall = time.monotonic() - t0
+        cpu = _cpu() - cpu0
+        report = loop.report(wall, skip)
+        frames = {n: p.reader.counters.frames - start[n] for n, p in loop.daemon.pipelines.items()}
+        drops = {n: p.reader.counters.drops - drops0[n] for n, p in loop.daemon.pipelines.items()}
+    total, dropped = sum(frames.values()), sum(drops.values())
+    report.update(
+        {
+            "cameras": args.cameras,
+            "fps_target": args.fps,
+            "seconds": wall,
+            "fps_per_camera": {n: f / wall for n, f in frames.items()},
+            "frames": total,
+            "drops": dropped,
+            "drop_pct": 100.0 * dropped / total if total else None,
+            "cpu_pct_of_one_core": 100.0 * cpu / wall,
+        }
+    )
+    f2c = report["stages"]["frame_to_command"]
+    log.info(
+        "%d cameras at %.0f fps: frame-to-command p50 %.1f ms p99 %.1f ms, drops %.2f %%",
+        args.cameras,
+        args.fps,
+        f2c["p50_ms"] or -1,
+        f2c["p99_ms"] or -1,
+        report["drop_pct"] or 0,
+    )
+    if args.json:
+        emit_json(report)
+    else:
+        for stage, v in report["stages"].items():
+            print(f"{stage:18s} n={v['n']:6d} p50={v['p50_ms']} ms p99={v['p99_ms']} ms")
+        print(
+            f"drops {report['drop_pct']} %  cpu {report['cpu_pct_of_one_core']:.0f} %  "
+            f"rss {report['rss_mb']:.0f} MB"
+        )
+    return 0
+
+
+def _cpu() -> float:
+    usage = resource.getrusage(resource.RUSAGE_SELF)
+    return usage.ru_utime + usage.ru_stime
+
+
+def register(tree: CommandTree) -> None:
+    """Add `nerfoot bench edge`."""
+    p = tree.command(
+        "edge",
+        _bench,
+        help="edge daemon benchmark: per-stage and frame-to-command latency, fps, drops, CPU, RSS",
+        group="bench",
+    )
+    p.add_argument("--cameras", type=int, default=4, help="simulated camera streams")
+    p.add_argument("--fps", type=float, default=15.0, help="frame rate of each stream")
+    p.add_argument("--seconds", type=float, default=10.0, help="measured time (after warm-up)")
+    p.add_argument("--footprint", choices=["footprint", "box"], default="footprint")
+    p.add_argument("--json", action="store_true", help="one JSON object on stdout")

@@ -1,0 +1,67 @@
+"""`nerfoot soak`: closed loop on simulated streams for a while, with optional faults."""
+
+from __future__ import annotations
+
+import argparse
+import logging
+import random
+import time
+
+from nerfoot.cli.tree import CommandTree, emit_json
+
+log = logging.getLogger(__name__)
+
+
+def _soak(args: argparse.Namespace) -> int:
+    from edge_runtime.synthetic.closedloop import ClosedLoop  # noqa: PLC0415
+
+    rng = random.Random(args.seed)
+    loop = ClosedLoop(cameras=args.cameras, fps=args.fps, footprint=args.footprint)
+    faults = 0
+    with loop.running():
+        world = loop.world
+        assert world is not None
+        t0 = time.monotonic()
+        end = t0 + args.seconds
+        while time.monotonic() < end:
+            time.sleep(min(1.0, max(0.0, end - time.monotonic())))
+            if args.faults and rng.random() < 0.2:
+                faults += 1
+                rid = f"r{rng.randrange(args.cameras)}"
+                kind = rng.choice(["hidden", "faint", "frozen"])
+                log.info("fault: %s %s", kind, rid)
+                if kind == "frozen":
+                    world.frozen.set()
+                else:
+                    getattr(world, kind).add(rid)
+                time.sleep(0.6)
+                world.frozen.clear()
+                world.hidden.discard(rid)
+                world.faint.discard(rid)
+        report = loop.report(time.monotonic() - t0)
+    watchdog = sum(s.get("watchdog", 0) for s in report["robot_setpoints"].values())
+    report.update({"seconds": args.seconds, "faults_injected": faults, "watchdog_stops": watchdog})
+    ok = report["max_off_floor_m2"] < 1e-3 and watchdog == 0
+    report["ok"] = ok
+    if args.json:
+        emit_json(report)
+    else:
+        print(f"soak {'ok' if ok else 'FAILED'}: {report}")
+    return 0 if ok else 1
+
+
+def register(tree: CommandTree) -> None:
+    """Add `nerfoot soak`."""
+    p = tree.command(
+        "soak",
+        _soak,
+        help="closed-loop soak on simulated streams: robots patrol, faults injected; "
+        "fails if a footprint leaves the floor or a robot's watchdog had to stop it",
+    )
+    p.add_argument("--cameras", type=int, default=2, help="simulated cameras (one robot each)")
+    p.add_argument("--fps", type=float, default=15.0, help="frame rate of each stream")
+    p.add_argument("--seconds", type=float, default=60.0, help="how long to run")
+    p.add_argument("--faults", action="store_true", help="inject stalls, lost and faint robots")
+    p.add_argument("--footprint", choices=["footprint", "box"], default="footprint")
+    p.add_argument("--seed", type=int, default=0, help="fault schedule seed")
+    p.add_argument("--json", action="store_true", help="one JSON object on stdout")

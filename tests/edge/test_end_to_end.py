@@ -1,0 +1,117 @@
+"""`nerfoot edge run` as a process: a video file through OpenCV, the bundle in onnxruntime,
+commands over zenoh on 127.0.0.1 to the drivers' Receiver, HTTP status/metrics/live view,
+and SIGTERM sending a stop before the process exits."""
+
+from __future__ import annotations
+
+import json
+import shutil
+import signal
+import subprocess
+import sys
+import time
+import urllib.request
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+import pytest
+
+from edge_runtime.synthetic.scene import SyntheticScene
+from nerfoot.geometry import Pose2D
+from tests.edge.harness import free_port, link_options, receiver, wait, write_toml
+
+pytestmark = [pytest.mark.gateway, pytest.mark.slow]
+
+
+def _get(url: str) -> bytes:
+    with urllib.request.urlopen(url, timeout=5) as r:
+        data: bytes = r.read()
+        return data
+
+
+def _chromium() -> str | None:
+    return shutil.which("chromium") or shutil.which("chromium-browser")
+
+
+def test_daemon_process(
+    tmp_path: Path,
+    scene: SyntheticScene,
+    key_file: Path,
+    make_config: Callable[..., dict[str, Any]],
+) -> None:
+    video = tmp_path / "hall.avi"
+    scene.write_video(str(video), [Pose2D(0.8 + 0.01 * i, 0.0, 0.0) for i in range(30)], fps=15)
+    port, http = free_port(), free_port()
+    raw = make_config(str(video), http__port=http)
+    raw["cameras"]["cam0"]["loop"] = True
+    raw["robots"]["r1"]["options"] = link_options(port)
+    cfg = write_toml(tmp_path / "edge.toml", raw)
+    base = f"http://127.0.0.1:{http}"
+    with receiver("r1", key_file, port) as robot:
+        proc = subprocess.Popen(
+            [sys.executable, "-m", "nerfoot.cli", "edge", "run", "--config", str(cfg)],
+            stderr=subprocess.PIPE,
+            text=True,
+        )
+        try:
+            wait(lambda: robot.driving(0.0), timeout=20, what="velocity commands")
+            status = json.loads(_get(f"{base}/status"))
+            assert status["ready"] and status["bundle"]["ok"]
+            assert status["cameras"]["cam0"]["frames"] > 0
+            assert status["robots"]["r1"]["tracked"]
+            metrics = _get(f"{base}/metrics").decode()
+            assert 'nerfoot_edge_stage_seconds_bucket{le="0.005",stage="inference"}' in metrics
+            assert "nerfoot_edge_camera_frames_total" in metrics
+            assert _get(f"{base}/live/cam0/frame.jpg")[:2] == b"\xff\xd8"
+            t_term = time.monotonic()
+            proc.send_signal(signal.SIGTERM)
+            assert proc.wait(timeout=15) == 0
+            assert robot.first({"stop"}, t_term) is not None
+            assert not robot.driving(robot.first({"stop"}, t_term).t + 0.01)
+        finally:
+            if proc.poll() is None:
+                proc.kill()
+            _, err = proc.communicate()
+    assert "STOP (shutdown)" in err
+
+
+@pytest.mark.skipif(_chromium() is None, reason="chromium is not installed")
+def test_live_view_in_headless_chromium(
+    tmp_path: Path, scene: SyntheticScene, make_config: Callable[..., dict[str, Any]]
+) -> None:
+    from edge_runtime.daemon import EdgeDaemon
+    from edge_runtime.synthetic.closedloop import DaemonThread
+    from edge_runtime.synthetic.world import SyntheticWorld
+    from tests.edge.harness import config
+
+    world = SyntheticWorld({"cam0": scene}, {"r1": Pose2D(1.0, 0.2, 0.5)})
+    raw = make_config("cam0")
+    raw["cameras"]["cam0"]["kind"] = "synthetic"
+    raw["robots"]["r1"]["options"] = link_options(free_port())  # nobody listens: fine
+    daemon = EdgeDaemon(config(raw), context={"world": world})
+    shot = tmp_path / "live.png"
+    with DaemonThread(daemon, http=True):
+        wait(lambda: daemon.http_port and daemon.pipelines["cam0"].latest, what="a frame")
+        url = f"http://127.0.0.1:{daemon.http_port}/live/cam0"
+        args = [
+            str(_chromium()),
+            "--headless",
+            "--no-sandbox",
+            "--disable-gpu",
+            "--virtual-time-budget=3000",
+        ]
+        dom = subprocess.run(
+            [*args, "--dump-dom", url], capture_output=True, text=True, timeout=90, check=False
+        )
+        assert 'data-frame="640x480"' in dom.stdout, dom.stderr[-2000:]
+        subprocess.run(
+            [*args, "--window-size=700,900", f"--screenshot={shot}", url],
+            capture_output=True,
+            timeout=90,
+            check=False,
+        )
+    import cv2
+
+    image = cv2.imread(str(shot))
+    assert image is not None and image.std() > 10  # a picture, not a blank page
