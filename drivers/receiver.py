@@ -180,8 +180,14 @@ class Receiver:
             except queue.Empty:
                 unit = None
             now = time.monotonic()
-            if unit is not None:
-                self._handle(unit, now)
+            try:
+                if unit is not None:
+                    self._handle(unit, now)
+            except Exception:
+                # a bug must never kill the watchdog: count it, stop the robot, carry on
+                log.exception("receiver for %s failed on a message; stopping", self.robot_id)
+                self.stats.rejected["internal"] += 1
+                self._expiry = now
             self._tick(time.monotonic())
 
     def _handle(self, unit: Any, now: float) -> None:

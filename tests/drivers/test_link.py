@@ -202,3 +202,36 @@ def test_clock_skew_bound_refuses_old_recordings(key: bytes, tmp_path: Path) -> 
         with open_link("can", ROBOT, key, options=opts) as link:
             link.send_velocity(0.1, 0.0)
             wait_for(lambda: applied, 5, "a live command")
+
+
+def test_receiver_survives_a_failing_decoder(key: bytes, tmp_path: Path) -> None:
+    """Even a bug in decoding must not silence the watchdog."""
+    with (
+        pair("can", key, tmp_path) as (rx, applied, opts, _),
+        open_link("can", ROBOT, key, options=opts) as link,
+    ):
+        link.send_velocity(0.3, 0.0, validity_ms=1000)
+        wait_for(lambda: applied)
+        rx._codec.decode = None  # type: ignore[assignment,method-assign]
+        link.send_velocity(0.3, 0.0, validity_ms=1000)
+        wait_for(lambda: len(applied) >= 2, 5, "the stop")
+        assert applied[1].reason == "watchdog" and applied[1].t - applied[0].t < 0.1
+        assert rx.stats.rejected["internal"] >= 1
+
+
+@pytest.mark.slow
+def test_zenoh_gateway_reconnects_to_a_restarted_robot(key: bytes) -> None:
+    port = free_port()
+    rx_opts = {"listen": [f"tcp/127.0.0.1:{port}"]}
+    with open_link("zenoh", ROBOT, key, options={"connect": [f"tcp/127.0.0.1:{port}"]}) as link:
+        assert not link.connected  # the robot is not up yet: the gateway still starts
+        for v in (0.1, 0.2):
+            applied: list[Setpoint] = []
+            with Receiver(
+                transport="zenoh", robot_id=ROBOT, key=key, options=rx_opts, output=applied.append
+            ):
+                wait_for(lambda: link.connected, 15, "zenoh to (re)connect")
+                link.send_velocity(v, 0.0)
+                wait_for(lambda applied=applied: applied, 5, "the command")
+                assert applied[0].v == pytest.approx(v)
+            wait_for(lambda: not link.connected, 5, "the gateway to notice")
