@@ -22,12 +22,12 @@ log = logging.getLogger(__name__)
 NEAR_M = 0.05
 FAR_M = 40.0
 _CV_TO_GL = np.diag([1.0, -1.0, -1.0, 1.0])
-# Where the tiny renderer samples pixel (i, j), in OpenCV pixels, measured by rendering flat
-# boxes and comparing the segmentation's centroid with our projection (tests/sim/test_render):
-# x at i + 0.25, y at j + 0.75 (rows are flipped after rasterising, and its coverage rule
-# is not centre-sampling). These offsets make both agree to < 0.1 px.
-_SAMPLE_OFFSET_U = 0.25
-_SAMPLE_OFFSET_V = 0.75
+# Where the tiny renderer samples pixel (i, j), in OpenCV pixels: at (i, j + 1) (it samples
+# integer OpenGL coordinates and flips the rows). Measured by rendering random flat boxes and
+# comparing the silhouettes' centroids with our projection (tests/sim/test_robots_render):
+# the mean offset is < 0.05 px; single shapes scatter by ~0.2 px (its vertices snap to pixels).
+_SAMPLE_OFFSET_U = 0.0
+_SAMPLE_OFFSET_V = 1.0
 
 
 @dataclass(frozen=True)

@@ -3,8 +3,9 @@
 The footprint is measured, not assumed: the robot is rendered alone from 1 km above with a
 telephoto lens (1 mm per pixel, parallax < 0.05 %), so every visual part counts, wheels,
 bumpers and overhangs included, whatever meshes or primitives the URDF uses. The outline
-of the silhouette is the footprint, in the SPEC robot frame: origin on the floor under the
-URDF root link's origin (the spin axis), x forward, y left.
+of the silhouette, with slots narrower than `GAP_M` closed, is the footprint, in the SPEC
+robot frame: origin on the floor under the URDF root link's origin (the spin axis), x
+forward, y left.
 """
 
 from __future__ import annotations
@@ -36,6 +37,8 @@ _PIXEL_M = 0.001
 _COARSE_PIXEL_M = 0.005
 _COARSE_SIZE = 800
 _MAX_PIXELS = 2400
+GAP_M = 0.05
+"""Gaps narrower than this between parts seen from above count as part of the footprint."""
 
 
 @dataclass(frozen=True)
@@ -115,6 +118,11 @@ def _extent(
 
 def _outline(mask: npt.NDArray[np.bool_], camera: Camera, T: Mat4, pixel_m: float) -> Footprint:
     m = mask.astype(np.uint8) * 255
+    # Close slots narrower than GAP_M (between wheels and chassis, under bumper mounts): the
+    # outline a person draws around the robot, and one that does not flip with a pixel.
+    r = max(1, round(GAP_M / 2.0 / pixel_m))
+    kernel = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * r + 1, 2 * r + 1))
+    m = np.asarray(cv2.morphologyEx(m, cv2.MORPH_CLOSE, kernel), dtype=np.uint8)
     contours, _ = cv2.findContours(m, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_NONE)
     if len(contours) > 1:
         log.warning(
@@ -185,7 +193,7 @@ def _measure(name: str, urdf: Path, mtime: float) -> RobotModel:
             pixel *= 2.0
         x0, x1, y0, y1 = _extent(mask, cam, T)
         center = ((x0 + x1) / 2.0, (y0 + y1) / 2.0)
-        span = max(x1 - x0, y1 - y0) + 4.0 * pixel
+        span = max(x1 - x0, y1 - y0) + 4.0 * pixel + 2.0 * GAP_M
         fine_pixel = max(_PIXEL_M, span / _MAX_PIXELS)
         fine_size = int(np.ceil(span / fine_pixel)) + 8
         mask, cam, T = _silhouette(client, body, center, fine_pixel, fine_size, z_sign=1.0)

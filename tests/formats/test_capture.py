@@ -1,10 +1,11 @@
-"""nerfoot-capture/1 loading: a valid capture loads; every malformed case is one clear line, exit 2."""
+"""nerfoot-capture/1 loading: a valid capture loads; each malformed case is one line, exit 2."""
 
 from __future__ import annotations
 
 import json
 from collections.abc import Callable
 from pathlib import Path
+from typing import Any
 
 import cv2
 import numpy as np
@@ -211,19 +212,11 @@ CASES = [
 ]
 
 
-@pytest.mark.parametrize(
-    ("edit", "filename", "field", "reason"),
-    [c[1:] for c in CASES],
-    ids=[c[0] for c in CASES],
-)
+@pytest.mark.parametrize("case", CASES, ids=[c[0] for c in CASES])
 def test_malformed_capture_is_one_line_exit_2(
-    tmp_path: Path,
-    capsys: pytest.CaptureFixture[str],
-    edit: Callable[[Path], None],
-    filename: str,
-    field: str | None,
-    reason: str,
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], case: tuple[Any, ...]
 ) -> None:
+    _, edit, filename, field, reason = case
     root = make_capture(tmp_path / "cap")
     edit(root)
     with pytest.raises(InputError) as info:
