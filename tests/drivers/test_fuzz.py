@@ -152,3 +152,28 @@ def test_can_status_round_trip(fd: bool) -> None:
     assert isinstance(results[-1], Authentic)
     got = results[-1].message
     assert isinstance(got, RobotStatus) and got.state is RobotState.MOVING and got.v == 0.5
+
+
+@FUZZ
+@given(
+    st.lists(
+        st.tuples(st.integers(1, 3), st.integers(0, 50), st.floats(0, 0.5), st.integers(1, 300)),
+        max_size=30,
+    )
+)
+def test_freshness_accepts_only_increasing_counters_and_rejections_change_nothing(
+    msgs: list[tuple[int, int, float, int]],
+) -> None:
+    """Whatever arrives, accepted counters strictly increase, and a rejected message leaves
+    the state exactly as it was."""
+    fresh, accepted, now = Freshness(), [], 100.0
+    for session, seq, delay, validity in msgs:
+        now += 0.01
+        before = (fresh.last_seq, fresh.session, fresh._offset_s, fresh._offset_at)
+        verdict = fresh.check(session, seq, now - delay, validity, now)
+        if verdict.reason is None:
+            fresh.commit(verdict)
+            accepted.append(seq)
+        else:
+            assert (fresh.last_seq, fresh.session, fresh._offset_s, fresh._offset_at) == before
+    assert accepted == sorted(set(accepted))
