@@ -229,9 +229,14 @@ def test_zenoh_gateway_reconnects_to_a_restarted_robot(key: bytes) -> None:
             applied: list[Setpoint] = []
             with Receiver(
                 transport="zenoh", robot_id=ROBOT, key=key, options=rx_opts, output=applied.append
-            ):
+            ) as rx:
                 wait_for(lambda: link.connected, 15, "zenoh to (re)connect")
+                wait_for(lambda rx=rx: rx.connected, 5, "the robot to see the gateway's token")
                 link.send_velocity(v, 0.0)
                 wait_for(lambda applied=applied: applied, 5, "the command")
                 assert applied[0].v == pytest.approx(v)
             wait_for(lambda: not link.connected, 5, "the gateway to notice")
+        with Receiver(transport="zenoh", robot_id=ROBOT, key=key, options=rx_opts) as rx:
+            wait_for(lambda: rx.connected, 15, "the gateway's token")
+            link.close()
+            wait_for(lambda: not rx.connected, 5, "the token to go away with the gateway")
