@@ -1,7 +1,8 @@
 """One robot's command channel: limits, stops with reasons, and the link's own thread.
 
-Every send runs on a single worker thread per robot (a serial port or a congested
-session may block; the asyncio loop must not), in order. A failed send marks the
+Serial and CAN sends run in order on a worker thread per robot (a write may block; the
+asyncio loop must not); zenoh puts, which never block, go out from the loop; opening and
+closing links always use the thread. A failed send marks the
 transport down (the supervisor then stops the robot for `transport_error`) and the link is
 reopened with backoff on the supervisor's tick.
 """
@@ -38,6 +39,9 @@ class RobotChannel:
         self.metrics = metrics
         self._factory = factory
         self._pool = ThreadPoolExecutor(1, thread_name_prefix=f"link-{rid}")
+        # a zenoh put never blocks (congestion control DROP): sent from the loop, saving a
+        # thread hop per command; serial and CAN writes may block, so they get the thread
+        self._inline = config.transport == "zenoh"
         self.link: CommandLink | None = None
         self.transport_ok = False
         self.last = (0.0, 0.0)
@@ -51,20 +55,28 @@ class RobotChannel:
         """set at shutdown: from then on only stops go out"""
 
     async def _call(self, fn: Callable[..., Any], *args: Any) -> Any:
-        return await asyncio.get_running_loop().run_in_executor(self._pool, fn, *args)
+        if self._inline:
+            return fn(*args)
+        return await self._in_thread(lambda: fn(*args))
 
     def _open(self) -> None:
         self.link = self._factory(self.rid, self.config)
+
+    async def _in_thread(self, fn: Callable[[], Any]) -> Any:
+        return await asyncio.get_running_loop().run_in_executor(self._pool, fn)
+
+    async def _open_link(self) -> None:
+        await self._in_thread(self._open)
 
     async def ensure_link(self, now: float) -> None:
         """Open (or reopen after an error) the link, with backoff between tries."""
         if self.transport_ok or now < self._retry_t:
             return
         if self.link is not None:
-            await self._call(self.link.close)
+            await self._in_thread(self.link.close)
             self.link = None
         try:
-            await self._call(self._open)
+            await self._open_link()
         except (DriverError, OSError) as exc:
             self._retry_t = now + self._backoff
             self._backoff = min(self._backoff * 2.0, 10.0)
@@ -135,7 +147,7 @@ class RobotChannel:
     async def close(self) -> None:
         """Close the link and its thread."""
         if self.link is not None:
-            await self._call(self.link.close)
+            await self._in_thread(self.link.close)
             self.link = None
         self.transport_ok = False
         self._pool.shutdown(wait=False)

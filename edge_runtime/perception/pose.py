@@ -149,7 +149,8 @@ class PoseFitter:
         contours, _ = cv2.findContours(
             component.astype(np.uint8), cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_SIMPLE
         )
-        outline = max(contours, key=cv2.contourArea).reshape(-1, 2).astype(np.float64) + offset
+        contour = cv2.approxPolyDP(max(contours, key=cv2.contourArea), 0.7, closed=True)
+        outline = contour.reshape(-1, 2).astype(np.float64) + offset
         if len(outline) < 3:
             return None
         floor = image_to_floor(camera, self.T_cam_floor, outline)
@@ -170,8 +171,9 @@ class PoseFitter:
         c, s = math.cos(yaw), math.sin(yaw)
         pose = Pose2D(cx - (c * fx - s * fy), cy - (s * fx + c * fy), _wrap(yaw))
         fitted = ShapelyPolygon(self.footprint.at(pose))
-        union = fitted.union(observed).area
-        iou = fitted.intersection(observed).area / union if union > 0 else 0.0
+        inter = fitted.intersection(observed).area
+        union = fitted.area + observed.area - inter
+        iou = inter / union if union > 0 else 0.0
         sure = float(np.mean(1.0 / (1.0 + np.exp(-logits[component]))))
         return Observation(
             camera=self.camera_name,

@@ -1,14 +1,18 @@
-"""Simulated-world source: the pybullet `SimWorld` rendered live (pybullet imported lazily).
+"""Simulated-world source: a camera of the pybullet `SimWorld`, rendered live.
 
-Options: `world` (the world TOML), `camera` (its camera name), `seed`. When the daemon
-context holds a `poses` callable (robot id -> Pose2D), robots are moved there before
-each render, so commands applied elsewhere show up in the images.
+Options: `world` (a world TOML; the shipped default when absent), `camera` (its camera
+name; default the source string after `sim:`), `robots` ({name: robot model}), `seed`.
+A daemon context may hold a shared `sim_world` (one world for all cameras) and a
+`poses` callable (robot name -> world-frame Pose2D); robots are moved there before each
+render, so commands applied elsewhere show in the images. pybullet is imported lazily.
 """
 
 from __future__ import annotations
 
 from collections.abc import Callable
 from typing import Any
+
+import numpy as np
 
 from edge_runtime.sources.base import CameraSource, Image, SourceError
 
@@ -17,29 +21,38 @@ class SimSource(CameraSource):
     """Renders one camera of a `nerfoot.sim.world.SimWorld`."""
 
     live = True
+    paced = True
 
     def open(self) -> None:
-        """Load the world (pybullet) once."""
+        """Find or load the world (once; it stays loaded across reconnects)."""
         if getattr(self, "_world", None) is not None:
             return
-        try:
-            from nerfoot.sim.world import SimWorld  # noqa: PLC0415  (pybullet: sim extra only)
-        except ImportError as exc:
-            raise SourceError(f"sim source needs the sim extra: {exc}") from None
         opts = self.config.options
-        self._world: Any = SimWorld.load(
-            opts["world"], robots=opts.get("robots", {}), seed=int(opts.get("seed", 0))
-        )
-        self._camera = opts.get("camera", self.config.source.removeprefix("sim:"))
+        self._camera = str(opts.get("camera", self.config.source.removeprefix("sim:")))
         self._poses: Callable[[], dict[str, Any]] | None = self.context.get("poses")
+        world = self.context.get("sim_world")
+        if world is None:
+            try:
+                from nerfoot.sim.world import SimWorld  # noqa: PLC0415  (sim extra only)
+            except ImportError as exc:
+                raise SourceError(f"sim source needs the sim extra (pybullet): {exc}") from None
+            world = SimWorld.load(
+                opts.get("world"), robots=opts.get("robots", {}), seed=int(opts.get("seed", 0))
+            )
+            self._owned = True
+        if self._camera not in world.cameras:
+            raise SourceError(f"sim world has no camera {self._camera!r}")
+        self._world: Any = world
 
     def read(self) -> Image | None:
         """Render the camera with the robots at their current poses."""
         if self._poses is not None:
-            for rid, pose in self._poses().items():
-                self._world.set_robot_pose(rid, pose)
-        image: Image = self._world.render(self._camera)
-        return image
+            for name, pose in self._poses().items():
+                self._world.set_robot_pose(name, pose)
+        return np.asarray(self._world.render(self._camera), dtype=np.uint8)
 
     def close(self) -> None:
-        """The world stays loaded across reconnects."""
+        """Release a world this source loaded itself (only at daemon shutdown)."""
+        if getattr(self, "_owned", False) and getattr(self, "_world", None) is not None:
+            self._world.close()
+            self._world = None

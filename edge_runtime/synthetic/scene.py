@@ -70,8 +70,17 @@ class SyntheticScene:
         self, image: npt.NDArray[np.uint8], floor_poly: Points2, rgb: tuple[int, ...]
     ) -> None:
         px = floor_to_image(self.camera, self.T_cam_floor, _densify(floor_poly, _STEP_M))
-        mask = rasterize(px, self.camera.width, self.camera.height)
-        image[mask > 0] = rgb[::-1]
+        px = px[np.all(np.isfinite(px), axis=1)]
+        if len(px) < 3:
+            return
+        # rasterise only the polygon's bounding window: a robot is a small part of the image
+        u0, v0 = np.maximum(np.floor(px.min(axis=0)).astype(int) - 1, 0)
+        u1 = min(int(np.ceil(px[:, 0].max())) + 2, self.camera.width)
+        v1 = min(int(np.ceil(px[:, 1].max())) + 2, self.camera.height)
+        if u1 <= u0 or v1 <= v0:
+            return
+        mask = rasterize(px - (u0, v0), u1 - u0, v1 - v0)
+        image[v0:v1, u0:u1][mask > 0] = rgb[::-1]
 
     def render(self, poses: Sequence[Pose2D]) -> npt.NDArray[np.uint8]:
         """A BGR image with a robot at each of `poses`."""
