@@ -30,7 +30,7 @@ from shapely.geometry.base import BaseGeometry
 
 from nerfoot.errors import InputError
 from nerfoot.geometry import Camera, Footprint, Pose2D, invert, look_at, make_transform, rot_z
-from nerfoot.geometry.floor import pixel_rays
+from nerfoot.geometry.floor import image_to_floor, pixel_rays
 from nerfoot.geometry.polygon import rasterize
 from nerfoot.geometry.types import Mat4
 from nerfoot.sim.config import CameraSpec, Furniture, Surface, WorldConfig, load_world_config
@@ -316,6 +316,24 @@ class SimWorld:
             raise ValueError(f"frame must be 'floor' or 'world', not {frame!r}")
         polys = list(region.geoms) if isinstance(region, MultiPolygon) else [region]
         return [g for g in polys if isinstance(g, Polygon) and g.area > 1e-6]
+
+    def drivable_mask(self, camera_name: str) -> npt.NDArray[np.uint8]:
+        """The drivable floor as the camera sees it: uint8 image, 255 = free floor.
+
+        Per pixel (lens distortion included): the pixel's ray meets the floor on free space.
+        Floor hidden behind furniture still counts; the planner checks footprints on it.
+        """
+        camera, T_cam_world = self._camera(camera_name)
+        vs, us = np.mgrid[0 : camera.height, 0 : camera.width]
+        uv = np.stack([us.ravel(), vs.ravel()], axis=1).astype(np.float64)
+        xy = image_to_floor(camera, T_cam_world, uv)
+        ok = np.all(np.isfinite(xy), axis=1)
+        inside = np.zeros(len(uv), dtype=bool)
+        inside[ok] = shapely.contains_xy(self.free_space(), xy[ok, 0], xy[ok, 1])
+        mask: npt.NDArray[np.uint8] = (inside.reshape(camera.height, camera.width) * 255).astype(
+            np.uint8
+        )
+        return mask
 
     # ------------------------------------------------------------------ robots
     def add_robot(self, name: str, robot: str) -> RobotModel:

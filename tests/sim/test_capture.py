@@ -132,6 +132,16 @@ def test_cli_bad_input_is_exit_2(tmp_path: Path, capsys: pytest.CaptureFixture[s
     assert (tmp_path / "mine" / "thesis.tex").exists()
 
 
+def test_json_stdout_is_clean(
+    box_urdf: Path, tmp_path: Path, capfd: pytest.CaptureFixture[str]
+) -> None:
+    """pybullet prints URDF warnings from C; --json stdout must hold only the JSON object."""
+    args = ["sim", "capture", "--robot", str(box_urdf), "--out", str(tmp_path / "j")]
+    assert main([*args, "--frames", "2", "--resolution", "160x120", "--json"]) == 0
+    out = capfd.readouterr().out
+    assert json.loads(out)["frames"] == 2
+
+
 def test_evalset_masks_are_the_projected_footprint(box_urdf: Path, tmp_path: Path) -> None:
     generate_evalset(tmp_path / "ev", robot=str(box_urdf), count=4, seed=2)
     ev = load_evalset(tmp_path / "ev")

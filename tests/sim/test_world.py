@@ -64,6 +64,19 @@ def test_floor_frames_and_drivable_floor(world: SimWorld) -> None:
     np.testing.assert_allclose(world.T_cam_floor("cam2"), T_cam_world @ T)
 
 
+def test_drivable_mask(world: SimWorld) -> None:
+    mask = world.drivable_mask("cam1")
+    cam, T_cam_world = world.cameras["cam1"]
+    assert mask.shape == (cam.height, cam.width)
+    spot = world.config.camera("cam1").spin_spot
+    u, v = cam.project_from(T_cam_world, [[spot.x, spot.y, 0.0]])[0]
+    assert mask[round(v), round(u)] == 255
+    table = world.config.furniture[0]
+    u, v = cam.project_from(T_cam_world, [[*table.position_m, 0.0]])[0]
+    assert 0 <= u < cam.width and 0 <= v < cam.height and mask[round(v), round(u)] == 0
+    assert 0.2 < (mask > 0).mean() < 0.95
+
+
 def test_poses_in_floor_frame_round_trip(world: SimWorld) -> None:
     world.set_robot_pose("box", Pose2D(0.3, -0.2, 1.0), frame="cam2")
     back = world.robot_pose("box", frame="cam2")
