@@ -10,7 +10,10 @@ How the bound is built (docs/planner.md):
 - `cv2.distanceTransform` (exact L2) gives each cell centre its distance to the nearest
   cleared centre; subtracting sqrt(2) r + r/16 (point to its cell centre, boundary point to
   a cleared centre) makes it a lower bound of the distance to the forbidden floor, and <= 0
-  anywhere off the floor.
+  anywhere off the floor;
+- within `_EXACT_BAND_M` of the boundary, where tightness matters, free cells get the exact
+  distance of their centre to the boundary (shapely, via an STRtree of its segments) minus
+  r/sqrt(2) instead, which halves the bound's slack there.
 """
 
 from __future__ import annotations
@@ -36,7 +39,10 @@ log = logging.getLogger(__name__)
 
 _BOUNDARY_STEP = 1.0 / 8.0  # boundary samples per cell when clearing boundary cells
 _PAD_CELLS = 3
-_NEAR_M = 0.05  # floor points closer than this in front of a camera are not drawn in its image
+_NEAR_M = 0.05
+_EXACT_BAND_M = (
+    0.12  # floor points closer than this in front of a camera are not drawn in its image
+)
 
 PolygonLike: TypeAlias = BaseGeometry | Sequence[Sequence[float]] | npt.NDArray[np.float64]
 
@@ -147,9 +153,12 @@ class DrivableFloor:
         boundary = _densify_rings(region, r * _BOUNDARY_STEP)
         ij = np.rint(_to_grid(boundary, ox, oy, r)).astype(np.intp)
         free[np.clip(ij[:, 1], 0, rows - 1), np.clip(ij[:, 0], 0, cols - 1)] = 0
-        dist = cv2.distanceTransform(free, cv2.DIST_L2, cv2.DIST_MASK_PRECISE)
+        dist: npt.NDArray[np.float32] = cv2.distanceTransform(
+            free, cv2.DIST_L2, cv2.DIST_MASK_PRECISE
+        ).astype(np.float32)
         bound = math.sqrt(2.0) * r + 0.5 * r * _BOUNDARY_STEP
-        clearance = (dist.astype(np.float32) * np.float32(r) - np.float32(bound)).astype(np.float32)
+        clearance = (dist * np.float32(r) - np.float32(bound)).astype(np.float32)
+        _tighten_near_boundary(clearance, dist, region, (ox, oy), r)
         log.debug("floor grid %dx%d at %.3f m, area %.2f m^2", cols, rows, r, region.area)
         return cls(
             region=region, resolution=r, origin=(ox, oy), clearance=clearance, source_mask=source
@@ -169,17 +178,19 @@ class DrivableFloor:
     def lookup(
         self, x: npt.NDArray[np.float64], y: npt.NDArray[np.float64]
     ) -> npt.NDArray[np.float32]:
-        """`clearance_at` on coordinate arrays of any shape (the planner's inner loop).
+        """`clearance_at` on coordinate arrays of any shape."""
+        inv = 1.0 / self.resolution
+        return self.lookup_grid((x - self.origin[0]) * inv + 1j * ((y - self.origin[1]) * inv))
+
+    def lookup_grid(self, z: npt.NDArray[np.complex128]) -> npt.NDArray[np.float32]:
+        """Clearance at grid coordinates `col + 1j * row` (the planner's inner loop).
 
         Off-grid points read a border cell, which is forbidden (the grid has a forbidden pad).
         """
         rows, cols = self.clearance.shape
-        inv = 1.0 / self.resolution
-        j = x * inv
-        j += 0.5 - self.origin[0] * inv
+        j = z.real + 0.5
         np.clip(j, 0.0, cols - 1, out=j)
-        i = y * inv
-        i += 0.5 - self.origin[1] * inv
+        i = z.imag + 0.5
         np.clip(i, 0.0, rows - 1, out=i)
         flat = i.astype(np.intp)
         flat *= cols
@@ -208,6 +219,31 @@ class DrivableFloor:
             cached = _draw_in_image(self.region, camera, T_cam_floor, self.resolution)
             self._image_masks[key] = cached
         return cached
+
+
+def _tighten_near_boundary(
+    clearance: npt.NDArray[np.float32],
+    dist: npt.NDArray[np.float32],
+    region: MultiPolygon,
+    origin: tuple[float, float],
+    r: float,
+) -> None:
+    """Exact centre-to-boundary distances (minus the half cell diagonal) near the boundary."""
+    ii, jj = np.nonzero((dist > 0) & (dist * r <= _EXACT_BAND_M))
+    if ii.size == 0:
+        return
+    xs, ys = origin[0] + jj * r, origin[1] + ii * r
+    rings = [poly.exterior for poly in region.geoms] + [
+        h for p in region.geoms for h in p.interiors
+    ]
+    segments = np.concatenate(
+        [np.stack([c[:-1], c[1:]], axis=1) for c in (np.asarray(ring.coords) for ring in rings)]
+    )
+    tree = shapely.STRtree(shapely.linestrings(segments))
+    _, d = tree.query_nearest(shapely.points(xs, ys), return_distance=True, all_matches=False)
+    inside = shapely.contains_xy(region, xs, ys)
+    exact = (np.where(inside, d, -d) - r / math.sqrt(2.0)).astype(np.float32)
+    clearance[ii, jj] = np.maximum(clearance[ii, jj], exact)
 
 
 def _as_region(polygons: Iterable[PolygonLike]) -> MultiPolygon:

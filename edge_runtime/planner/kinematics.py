@@ -5,9 +5,10 @@ has three phases, each cut into sub-steps of constant velocity (so the motion is
 chain of circular arcs, which the checker's margins are computed for):
 1. ramp: velocity goes linearly from the current (v0, w0) to (v1, w1) over `period_s`;
 2. hold: (v1, w1) for `horizon_s` (0 for the stop candidate);
-3. brake: v and w fall linearly to zero together, as fast as the limits allow, which keeps
-   the curvature: the path of "brake now" from any point of phases 2-3 is a prefix of the
-   path already checked, so the stop candidate of the next plan stays on checked floor.
+3. brake: v and w fall linearly to zero together, as fast as the limits allow (in sub-steps
+   of equal distance), which keeps the curvature: the path of "brake now" from any point of
+   phases 2-3 is a prefix of the path already checked, so the stop candidate of the next
+   plan stays on checked floor.
 """
 
 from __future__ import annotations
@@ -119,7 +120,10 @@ def sweep(
     """The three-phase trajectories of candidates (v1, w1); `hold` scales phase 2 (0 or 1)."""
     n = v1.shape[0]
     f_ramp = (np.arange(sub.ramp) + 0.5) / sub.ramp
-    f_brake = 1.0 - (np.arange(sub.brake) + 0.5) / sub.brake
+    # braking sub-steps of equal distance, not equal time, so the first (fastest) one is not
+    # the one that sets the margin: boundaries at 1 - sqrt(1 - k/K) of the braking time
+    edges = 1.0 - np.sqrt(1.0 - np.arange(sub.brake + 1) / sub.brake)
+    f_brake = 1.0 - 0.5 * (edges[:-1] + edges[1:])  # velocity fraction at each mid-time
     v = np.concatenate(
         [
             v0 + np.outer(v1 - v0, f_ramp),
@@ -141,7 +145,7 @@ def sweep(
         [
             np.full((n, sub.ramp), period_s / sub.ramp),
             np.repeat((hold * horizon_s / sub.hold)[:, None], sub.hold, 1),
-            np.repeat((t_brake / sub.brake)[:, None], sub.brake, 1),
+            np.outer(t_brake, np.diff(edges)),
         ],
         axis=1,
     )

@@ -31,7 +31,8 @@ _TOP_GROUP = 64
 
 @dataclass(frozen=True)
 class _Level:
-    children: F64  # (parents, branching, 3): centre x, y (robot frame), radius
+    centres: npt.NDArray[np.complex128]  # (parents, branching): x + iy, robot frame
+    radii: F64  # (parents, branching)
     is_sample: bool  # the centre is itself a boundary sample (its failure is final)
 
 
@@ -67,13 +68,13 @@ class SweepChecker:
         step_gap = np.zeros((n, k1))
         step_gap[:, :-1] = motion
         step_gap[:, 1:] = np.maximum(step_gap[:, 1:], motion)
-        # one row per pose: x, y, cos, sin, geometric gap (gathered once per level)
-        table = np.empty((n * k1, 5))
-        table[:, 0] = poses[..., 0].ravel()
-        table[:, 1] = poses[..., 1].ravel()
-        table[:, 2] = np.cos(poses[..., 2]).ravel()
-        table[:, 3] = np.sin(poses[..., 2]).ravel()
-        table[:, 4] = (0.5 * (self.spacing + step_gap)).ravel()
+        # per pose, in grid units (complex numbers: a rotation and a shift is one multiply-add)
+        inv = 1.0 / floor.resolution
+        shift = ((poses[..., 0] - floor.origin[0]) + 1j * (poses[..., 1] - floor.origin[1])) * inv
+        shift = shift.ravel()
+        turn = np.exp(1j * poses[..., 2]).ravel()
+        geo = (0.5 * (self.spacing + step_gap)).ravel()  # sampling gaps, metres
+        thr = geo + margin
         cand_of = np.repeat(np.arange(n), k1)
         alive = np.ones(n, dtype=bool)
         clearance = np.full(n, np.inf)
@@ -84,26 +85,26 @@ class SweepChecker:
         for level in self.levels:
             if pidx.size == 0:
                 break
-            rows = table[pidx]
-            node = level.children[parent]  # (M, b, 3)
-            cx, cy = node[..., 0], node[..., 1]
-            ca, sa = rows[:, 2:3], rows[:, 3:4]
-            d = floor.lookup(cx * ca - cy * sa + rows[:, 0:1], cx * sa + cy * ca + rows[:, 1:2])
+            centre = level.centres[parent] * inv  # (M, b) complex, grid units
+            radius = level.radii[parent]
+            d = floor.lookup_grid(centre * turn[pidx, None] + shift[pidx, None])
             lookups += d.size
-            geo = rows[:, 4:5]
-            bound = d - node[..., 2] - geo
-            ok = bound > margin
+            t = thr[pidx, None]
+            excess = d - radius
+            ok = excess > t
             cand = cand_of[pidx]
-            np.minimum.at(clearance, np.broadcast_to(cand[:, None], ok.shape)[ok], bound[ok])
+            np.minimum.at(
+                clearance, cand, np.where(ok, excess - geo[pidx, None], np.inf).min(axis=1)
+            )
             if level.is_sample:
-                bad = d <= geo + margin
+                bad = d <= t
                 alive[cand[bad.any(axis=1)]] = False
                 split = ~(ok | bad) & alive[cand][:, None]
             else:
                 split = ~ok
             r, c = np.nonzero(split)
             pidx = pidx[r]
-            parent = parent[r] * level.children.shape[1] + c
+            parent = parent[r] * level.centres.shape[1] + c
         clearance[~alive] = -np.inf
         return CheckResult(safe=alive, clearance=clearance, lookups=lookups)
 
@@ -118,13 +119,13 @@ def _build_levels(samples: F64) -> list[_Level]:
     lo, hi = samples.min(axis=0), samples.max(axis=0)
     root = 0.5 * (lo + hi)
     root_radius = float(np.max(np.linalg.norm(samples - root, axis=1)))
-    levels = [_Level(np.array([[[root[0], root[1], root_radius]]]), False)]
+    levels = [_Level(np.array([[root[0] + 1j * root[1]]]), np.array([[root_radius]]), False)]
     group, parents = top, 1
     while group >= 1:
         chunks = padded.reshape(-1, group, 2)
         centres = chunks[:, group // 2]
         radii = np.max(np.linalg.norm(chunks - centres[:, None, :], axis=2), axis=1)
-        table = np.column_stack([centres, radii])
-        levels.append(_Level(table.reshape(parents, -1, 3), True))
-        group, parents = group // _BRANCH, len(table)
+        z = (centres[:, 0] + 1j * centres[:, 1]).reshape(parents, -1)
+        levels.append(_Level(z, radii.reshape(parents, -1), True))
+        group, parents = group // _BRANCH, len(radii)
     return levels

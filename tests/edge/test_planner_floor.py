@@ -41,6 +41,8 @@ def test_clearance_is_a_lower_bound_of_the_exact_distance(res: float, seed: int)
     assert np.all(bound[exact <= 0.0] <= 0.0)  # off the floor reads as not drivable
     inside = exact > 0.0
     assert np.all(bound[inside] >= exact[inside] - 3.0 * res)  # and not much tighter than needed
+    near = inside & (exact < 0.1)  # where it matters, exact centre distances: sqrt(2) r slack
+    assert np.all(bound[near] >= exact[near] - np.sqrt(2.0) * res - 1e-6)
 
 
 def test_polygon_inputs_merge_and_keep_holes() -> None:
