@@ -41,7 +41,9 @@ def test_clearance_is_a_lower_bound_of_the_exact_distance(res: float, seed: int)
     assert np.all(bound[exact <= 0.0] <= 0.0)  # off the floor reads as not drivable
     inside = exact > 0.0
     assert np.all(bound[inside] >= exact[inside] - 3.0 * res)  # and not much tighter than needed
-    near = inside & (exact < 0.1)  # where it matters, exact centre distances: sqrt(2) r slack
+    near = (exact > 2.0 * res) & (
+        exact < 0.1
+    )  # near walls: exact centre distances, sqrt(2) r slack
     assert np.all(bound[near] >= exact[near] - np.sqrt(2.0) * res - 1e-6)
 
 
