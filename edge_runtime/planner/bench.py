@@ -1,7 +1,7 @@
 """`nerfoot bench planner`: how long planning takes, on fixed scenes that stress the check.
 
 Scenes (a Husky-sized footprint, 1 cm grid): `open` (mid-room, nothing near), `wall` (a wall
-0.3 m ahead), `clutter` (brushing past a pillar) and `corridor` (0.80 m wide for a 0.67 m
+0.6 m ahead), `clutter` (brushing past a pillar) and `corridor` (0.80 m wide for a 0.67 m
 robot: every pose is within 7 cm of a wall, the check's worst case). They run in turn, so
 CPU contention hits them alike; wall time and the thread's CPU time are both reported.
 """
@@ -67,13 +67,13 @@ def scenes(resolution: float = 0.01) -> list[Scene]:
     open_floor = DrivableFloor.from_polygons([room], resolution)
     return [
         Scene("open", open_floor, Pose2D(2.0, 0.0, 0.3), (0.5, 0.2), Goal.pose(6.0, 2.0)),
-        Scene("wall", open_floor, Pose2D(6.1, 0.5, 0.0), (0.4, 0.0), Goal.pose(9.0, 0.5)),
+        Scene("wall", open_floor, Pose2D(5.8, 0.5, 0.0), (0.4, 0.0), Goal.pose(9.0, 0.5)),
         Scene(
             "clutter",
             DrivableFloor.from_polygons([pillars], resolution),
-            Pose2D(1.6, 0.0, 0.2),
-            (0.5, 0.1),
-            Goal.pose(6.0, 1.0),
+            Pose2D(1.3, -0.15, 0.0),
+            (0.5, 0.0),
+            Goal.pose(6.0, 0.0),
         ),
         Scene(
             "corridor",

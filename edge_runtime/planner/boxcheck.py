@@ -61,9 +61,13 @@ class BoxChecker:
         cam = np.stack(
             [R[i, 0] * x + R[i, 1] * y + (R[i, 2] * cz + t[i]) for i in range(3)], axis=-1
         )
-        uv = self.camera.project(cam.reshape(-1, 3)).reshape(len(p), -1, 2)
-        box = np.concatenate([uv.min(axis=1), uv.max(axis=1)], axis=1)
-        box[np.any(np.isnan(uv), axis=(1, 2))] = np.nan
+        uv = self.camera.project(cam.reshape(-1, 3))
+        # (2, poses, corners), contiguous, so the min/max run along the last axis
+        per = np.ascontiguousarray(uv.reshape(len(p), -1, 2).transpose(2, 0, 1))
+        box = np.stack(
+            [per[0].min(axis=1), per[1].min(axis=1), per[0].max(axis=1), per[1].max(axis=1)], axis=1
+        )
+        box[np.isnan(box).any(axis=1)] = np.nan
         return box.reshape(*shape, 4)
 
     def check(self, poses: F64, drivable: npt.NDArray[np.uint8]) -> BoxCheckResult:

@@ -268,3 +268,16 @@ def test_every_safe_candidate_keeps_the_swept_footprint_on_the_floor(
         exact = np.where(inside, shapely.distance(region.boundary, polys), 0.0).min()
         motion = (np.abs(out.sweep.v[i]) + np.abs(out.sweep.w[i]) * 0.7) * out.sweep.dt[i]
         assert exact <= 3.0 * res + 0.5 * res + motion.max() + 1e-9
+
+
+def test_bench_planner_cli_prints_one_json_object(capsys: pytest.CaptureFixture[str]) -> None:
+    import json
+
+    from nerfoot.cli import main
+
+    assert main(["bench", "planner", "--iterations", "2", "--json"]) == 0
+    out = json.loads(capsys.readouterr().out)
+    assert out["candidates"] == 257 and out["steps"] == 20 and out["poses_per_candidate"] == 21
+    assert out["p50_ms"] > 0 and out["p99_ms"] >= out["p50_ms"]
+    assert set(out["scenes"]) == {"open", "wall", "clutter", "corridor"}
+    assert main(["bench", "planner", "--steps", "2"]) == 2  # bad input: one line, exit 2
