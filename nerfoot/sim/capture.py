@@ -26,6 +26,7 @@ from nerfoot.geometry import Camera, Pose2D
 from nerfoot.geometry.types import Mat4
 from nerfoot.sim.config import CameraSpec, WorldConfig, load_world_config
 from nerfoot.sim.noise import DetectorNoise, SensorNoise, smooth_noise
+from nerfoot.sim.outputs import check_replaceable
 from nerfoot.sim.world import SimWorld, camera_from_spec, pose_matrix
 
 log = logging.getLogger(__name__)
@@ -148,15 +149,6 @@ def _facing_frame(spin: Spin, T_cam_world: Mat4) -> int:
     return int(np.argmax(cos))
 
 
-def _check_out(out: Path) -> None:
-    if out.exists() and (
-        not out.is_dir() or (any(out.iterdir()) and not (out / "capture.json").exists())
-    ):
-        raise InputError(
-            "exists and is not a capture; choose another folder", path=out, field="--out"
-        )
-
-
 def generate_capture(
     out: str | Path,
     *,
@@ -174,7 +166,7 @@ def generate_capture(
     """Write a simulated `nerfoot-capture/1` folder with `truth/`; returns a summary."""
     started = time.perf_counter()
     out = Path(out)
-    _check_out(out)
+    check_replaceable(out, "capture.json")
     if frames < 2 or spins <= 0:
         raise InputError("need at least 2 frames and a positive number of spins", field="--frames")
     config = world if isinstance(world, WorldConfig) else load_world_config(world)

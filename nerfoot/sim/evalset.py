@@ -26,6 +26,7 @@ from nerfoot.geometry.polygon import footprint_mask, footprint_pixels
 from nerfoot.geometry.types import Mat4
 from nerfoot.sim.config import WorldConfig, load_world_config
 from nerfoot.sim.noise import SensorNoise
+from nerfoot.sim.outputs import check_replaceable
 from nerfoot.sim.world import SimWorld
 
 log = logging.getLogger(__name__)
@@ -82,6 +83,7 @@ def generate_evalset(
 ) -> dict[str, Any]:
     """Write a simulated `nerfoot-evalset/1` folder; returns a summary."""
     started = time.perf_counter()
+    check_replaceable(Path(out), "meta.json")
     config = world if isinstance(world, WorldConfig) else load_world_config(world)
     spec = config.camera(camera) if camera is not None else config.cameras[0]
     rng = np.random.default_rng(seed)

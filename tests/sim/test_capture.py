@@ -128,7 +128,9 @@ def test_cli_bad_input_is_exit_2(tmp_path: Path, capsys: pytest.CaptureFixture[s
     (tmp_path / "mine").mkdir()
     (tmp_path / "mine" / "thesis.tex").write_text("precious")
     assert main(["sim", "capture", "--out", str(tmp_path / "mine")]) == 2
-    assert "is not a capture" in capsys.readouterr().err
+    assert "is not an earlier output" in capsys.readouterr().err
+    assert main(["sim", "evalset", "--out", str(tmp_path / "mine"), "--count", "1"]) == 2
+    assert "mine: --out: exists and is not an earlier output" in capsys.readouterr().err
     assert (tmp_path / "mine" / "thesis.tex").exists()
 
 
