@@ -14,7 +14,7 @@ from nerfoot.formats.bundle import write_bundle
 from nerfoot.geometry import ccr, has_footprint, mask_iou
 from trainer.bundle.report import Overlay, write_report
 from trainer.bundle.views import downward_view
-from trainer.dataset.renderer import NerfRenderer
+from trainer.dataset.nerf_renderer import NerfRenderer
 from trainer.dataset.stage import floor_pose, read_footprint, read_poses
 from trainer.dataset.store import LoadedDataset, load_dataset, read_labels
 from trainer.pipeline.stage import Metrics, Stage, StageContext

@@ -23,7 +23,6 @@ log = logging.getLogger(__name__)
 Image = npt.NDArray[np.uint8]
 """(H, W, 3) uint8 RGB"""
 
-_PLATE_DILATE_PX = 9
 _TEXTURE_PX_PER_M = 100
 
 
@@ -31,17 +30,21 @@ def background_plate(
     frames: Iterable[tuple[Image, npt.NDArray[np.uint8]]], width: int, height: int
 ) -> Image:
     """The static scene without the robot at `width` x `height`: the masks stage's
-    background model over the frames (resized), excluding each frame's dilated robot mask;
-    the floor the robot always covers (under its spin) is inpainted."""
-    stack, valid = [], []
-    kernel = np.ones((_PLATE_DILATE_PX, _PLATE_DILATE_PX), np.uint8)
+    background model over the frames (resized), inpainted wherever the robot ever stood
+    or cast its shadow: the union of all its masks, grown by a quarter of its size (the
+    robot spins in place, so its shadow is in every frame and a median would keep it)."""
+    stack, union = [], np.zeros((height, width), np.uint8)
     for img, mask in frames:
         stack.append(cv2.resize(img, (width, height), interpolation=cv2.INTER_AREA))
         m = cv2.resize(mask, (width, height), interpolation=cv2.INTER_NEAREST)
-        valid.append(cv2.dilate((m > 0).astype(np.uint8), kernel) == 0)
+        union |= (m > 0).astype(np.uint8)
     if not stack:
         raise ValueError("no frames for the background plate")
-    bg = estimate_background(np.stack(stack), np.stack(valid))
+    ys, xs = np.nonzero(union)
+    grow = 2 * int(0.25 * max(np.ptp(xs), np.ptp(ys))) + 1 if len(xs) else 1
+    hidden = cv2.dilate(union, cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (grow, grow))) > 0
+    valid = np.broadcast_to(~hidden, (len(stack), height, width))
+    bg = estimate_background(np.stack(stack), np.ascontiguousarray(valid))
     log.info(
         "background plate from %d frames, %.1f %% inpainted", len(stack), 100 * (1 - bg.seen.mean())
     )

@@ -1,7 +1,8 @@
 """The renderer interface the compositor draws the robot with, and crop rendering.
 
 A renderer maps a camera and `T_cam_robot` to the robot alone: `(rgb, alpha)`, float32
-arrays (H, W, 3) and (H, W) in [0, 1]. The real one is the trained field (`NerfRenderer`);
+arrays (H, W, 3) and (H, W) in [0, 1]. The real one is the trained field
+(`trainer.dataset.nerf_renderer.NerfRenderer`);
 `trainer.dataset.pybullet_renderer` is a stand-in for development and tests.
 """
 
@@ -11,11 +12,12 @@ import importlib
 import logging
 from dataclasses import replace
 from pathlib import Path
-from typing import Any, Protocol
+from typing import Protocol
 
 import numpy as np
 import numpy.typing as npt
 
+from nerfoot.errors import InputError
 from nerfoot.geometry import Camera, Footprint
 from nerfoot.geometry.types import Mat4, Points3
 
@@ -37,20 +39,20 @@ class Renderer(Protocol):
         ...
 
 
-class NerfRenderer:
-    """The trained radiance field of stage nerf (`trainer.nerf.load_field/render_view`)."""
+RENDERERS = {
+    "nerf": "trainer.dataset.nerf_renderer:NerfRenderer",
+    "pybullet": "trainer.dataset.pybullet_renderer:PybulletRenderer",
+}
+"""Renderer backends by name (stage dataset's `renderer` setting), imported lazily."""
 
-    def __init__(self, field_dir: Path) -> None:
-        self._nerf: Any = importlib.import_module("trainer.nerf")  # torch: only when used
-        self._field = self._nerf.load_field(field_dir)
 
-    def __call__(self, camera: Camera, T_cam_robot: Mat4) -> tuple[RGB, Alpha]:
-        """Render the field at this camera."""
-        rgb, alpha = self._nerf.render_view(self._field, camera, T_cam_robot)
-        return (
-            np.clip(np.asarray(rgb, dtype=np.float32), 0.0, 1.0),
-            np.clip(np.asarray(alpha, dtype=np.float32).reshape(camera.height, camera.width), 0, 1),
-        )
+def make_renderer(name: str, work: Path) -> Renderer:
+    """The renderer `name` for a work folder (its `for_work(work)` constructor)."""
+    if name not in RENDERERS:
+        raise InputError(f"unknown renderer {name!r}; known: {', '.join(RENDERERS)}")
+    module, _, cls = RENDERERS[name].partition(":")
+    renderer: Renderer = getattr(importlib.import_module(module), cls).for_work(work)
+    return renderer
 
 
 def robot_box_corners(footprint: Footprint, height_m: float) -> Points3:

@@ -17,8 +17,9 @@ from nerfoot.geometry.types import Mat4
 from trainer.dataset.backgrounds import Image, background_plate
 from trainer.dataset.build import DatasetSettings, build_dataset, dataset_size
 from trainer.dataset.compose import Scene, capture_sample
-from trainer.dataset.renderer import NerfRenderer
+from trainer.dataset.renderer import make_renderer
 from trainer.dataset.store import DatasetWriter
+from trainer.nerf.store import POSES_FILE, load_refined_poses
 from trainer.pipeline.stage import Metrics, Stage, StageContext
 
 
@@ -66,8 +67,12 @@ class DatasetStage(Stage):
         """Render, composite and write DIR/dataset."""
         settings = dict(ctx.settings)
         capture_every = int(settings.pop("capture_every", 1))
+        renderer = make_renderer(str(settings.pop("renderer", "nerf")), ctx.work)
         ds = DatasetSettings.from_dict(settings)
         poses = read_poses(ctx.path("poses.json"))
+        # capture frames are labelled with the field's jointly refined poses when it has them
+        refined = ctx.path("field") / POSES_FILE
+        labels = load_refined_poses(ctx.path("field")) if refined.is_file() else poses
         footprint, height_m, fp_obj = read_footprint(ctx.path("footprint.json"))
         camera = ctx.capture.camera
         width, height = dataset_size(camera, ds.width)
@@ -75,11 +80,10 @@ class DatasetStage(Stage):
         frames = list(self._frames(ctx))
         plate = background_plate(((img, m) for _, img, m in frames), width, height)
         capture = (
-            capture_sample(img, camera, poses[i], footprint, (width, height))
+            capture_sample(img, camera, labels[i], footprint, (width, height))
             for i, img, _ in frames[::capture_every]
-            if i in poses
+            if i in labels
         )
-        renderer = NerfRenderer(ctx.path("field"))
         with ctx.output_dir("dataset") as tmp:
             writer = DatasetWriter(tmp, width, height)
             cv2.imwrite(str(tmp / "plate.png"), plate[..., ::-1])

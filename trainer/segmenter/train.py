@@ -41,6 +41,11 @@ class TrainSettings:
     """stop after the epoch that passes this wall time (the quick profile's budget)"""
     threads: int = 2
     seed: int = 0
+    crop: float = 0.5
+    """training crops are this fraction of the input's width and height (1 = whole images):
+    a fully convolutional network learns the same from crops, several times faster"""
+    robot_crops: float = 0.8
+    """fraction of crops placed around the robot (the others anywhere: background too)"""
 
 
 def device() -> torch.device:
@@ -70,18 +75,57 @@ def losses(
     return total, {"bce": bce.item(), "dice": dice.item(), "heading": head.item()}
 
 
+def _crops(
+    data: LoadedDataset,
+    idx: npt.NDArray[np.int64],
+    size: tuple[int, int],
+    robot_fraction: float,
+    rng: np.random.Generator,
+) -> tuple[npt.NDArray[np.uint8], npt.NDArray[np.uint8]]:
+    """Crops (w, h) of the images and masks `idx`: most contain the robot somewhere
+    (its footprint centre uniformly inside the crop), the rest are anywhere."""
+    w, h = size
+    H, W = data.masks.shape[1:]
+    images = np.empty((len(idx), h, w, 3), np.uint8)
+    masks = np.empty((len(idx), h, w), np.uint8)
+    for k, i in enumerate(idx):
+        ys, xs = np.nonzero(data.masks[i] > 127)
+        if len(xs) and rng.random() < robot_fraction:
+            cx, cy = int(xs.mean()), int(ys.mean())
+            x0 = int(np.clip(cx - rng.integers(w // 8, w - w // 8), 0, W - w))
+            y0 = int(np.clip(cy - rng.integers(h // 8, h - h // 8), 0, H - h))
+        else:
+            x0, y0 = int(rng.integers(0, W - w + 1)), int(rng.integers(0, H - h + 1))
+        images[k] = data.images[i, y0 : y0 + h, x0 : x0 + w]
+        masks[k] = data.masks[i, y0 : y0 + h, x0 : x0 + w]
+    return images, masks
+
+
+def _tensors(
+    images: npt.NDArray[np.uint8],
+    masks: npt.NDArray[np.uint8],
+    angles: npt.NDArray[np.float32],
+    cfg: ModelConfig,
+    dev: torch.device,
+    *,
+    flip: bool,
+) -> tuple[Tensor, Tensor, Tensor]:
+    """Network input, soft mask targets and (cos, sin) targets of a batch."""
+    img = torch.from_numpy(images).to(dev)
+    m = torch.from_numpy(masks).to(dev).float() / 255.0
+    ang = torch.from_numpy(angles).to(dev)
+    if flip:  # mirrored images: the mirrored robot's heading is the negated angle
+        f = torch.rand(len(ang), device=dev) < 0.5
+        img = torch.where(f.view(-1, 1, 1, 1), img.flip(2), img)
+        m = torch.where(f.view(-1, 1, 1), m.flip(2), m)
+        ang = torch.where(f, -ang, ang)
+    return normalise(img, cfg), m, torch.stack([torch.cos(ang), torch.sin(ang)], dim=1)
+
+
 def _batch(
     data: LoadedDataset, idx: npt.NDArray[np.int64], cfg: ModelConfig, dev: torch.device, flip: bool
 ) -> tuple[Tensor, Tensor, Tensor]:
-    images = torch.from_numpy(data.images[idx]).to(dev)
-    masks = torch.from_numpy(data.masks[idx]).to(dev).float() / 255.0
-    ang = torch.from_numpy(data.headings[idx]).to(dev)
-    if flip:  # mirrored images: the mirrored robot's heading is the negated angle
-        f = torch.rand(len(idx), device=dev) < 0.5
-        images = torch.where(f.view(-1, 1, 1, 1), images.flip(2), images)
-        masks = torch.where(f.view(-1, 1, 1), masks.flip(2), masks)
-        ang = torch.where(f, -ang, ang)
-    return normalise(images, cfg), masks, torch.stack([torch.cos(ang), torch.sin(ang)], dim=1)
+    return _tensors(data.images[idx], data.masks[idx], data.headings[idx], cfg, dev, flip=flip)
 
 
 def evaluate(
@@ -133,6 +177,12 @@ def train(
     sched = torch.optim.lr_scheduler.OneCycleLR(
         opt, max_lr=settings.lr, total_steps=settings.epochs * steps_per_epoch, pct_start=0.15
     )
+    crop_size = None
+    if settings.crop < 1.0:
+        crop_size = (
+            max(16, int(cfg.width * settings.crop) // 16 * 16),
+            max(16, int(cfg.height * settings.crop) // 16 * 16),
+        )
     history: list[dict[str, Any]] = []
     best: tuple[float, dict[str, Any]] = (-1.0, {})
     t0 = time.perf_counter()
@@ -150,7 +200,12 @@ def train(
         order = rng.permutation(train_idx)
         sums: dict[str, float] = {}
         for start in range(0, len(order), settings.batch):
-            x, masks, target = _batch(data, order[start : start + settings.batch], cfg, dev, True)
+            b = order[start : start + settings.batch]
+            if crop_size is None:
+                x, masks, target = _batch(data, b, cfg, dev, flip=True)
+            else:
+                ci, cm = _crops(data, b, crop_size, settings.robot_crops, rng)
+                x, masks, target = _tensors(ci, cm, data.headings[b], cfg, dev, flip=True)
             logits, heading = model(x)
             loss, parts = losses(logits, heading, masks, target, settings.heading_weight)
             opt.zero_grad(set_to_none=True)
