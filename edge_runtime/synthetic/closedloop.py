@@ -3,7 +3,7 @@
 N synthetic cameras each watch one robot; the full daemon path runs (reader threads,
 the bundle in onnxruntime, pose fit, tracker, planner, safety) and sends over real zenoh
 on 127.0.0.1 to one drivers `Receiver` per robot, whose setpoints move the robots. Robots
-patrol between two waypoints (the goal flips when reached), so commands never stop.
+drive laps of a loop of waypoints (a new lap when one ends), so commands never stop.
 """
 
 from __future__ import annotations
@@ -34,7 +34,9 @@ from nerfoot.geometry import Footprint, Pose2D
 
 FOOTPRINT = Footprint.rectangle(-0.3, 0.4, -0.25, 0.25)
 FLOOR = [(-0.5, -1.5), (3.0, -1.5), (3.0, 1.5), (-0.5, 1.5)]
-PATROL = ((0.9, 0.0), (2.4, 0.0))
+PATROL = ((2.2, 0.0), (2.0, 0.7), (1.2, 0.8), (0.9, 0.0), (1.2, -0.8), (2.0, -0.7))
+"""A loop of waypoints, none more than a right angle off the way there, driven round and
+round (a goal straight behind a stopped robot is a standstill for a dynamic window)."""
 STAGES = ("queue", "inference", "fit", "plan", "send", "frame_to_command")
 
 
@@ -75,7 +77,7 @@ def _config(tmp: Path, cameras: int, fps: float, ports: list[int], footprint: st
             "key_file": str(key),
             "options": {"connect": [f"tcp/127.0.0.1:{ports[i]}"], "listen": []},
             "limits": {"v_max": 0.5, "w_max": 1.2},
-            "goals": [{"camera": cam, "waypoints": [PATROL[1]]}],
+            "goals": [{"camera": cam, "waypoints": [list(p) for p in PATROL], "tolerance_m": 0.2}],
         }
     return EdgeConfig.model_validate(
         {
@@ -112,7 +114,7 @@ class ClosedLoop:
             ids = [f"r{i}" for i in range(self.cameras)]
             self.world = world = SyntheticWorld(
                 {f"cam{i}": scene for i in range(self.cameras)},
-                {rid: Pose2D(PATROL[0][0], 0.0, 0.0) for rid in ids},
+                {rid: Pose2D(1.0, 0.0, 0.0) for rid in ids},
                 visible={f"cam{i}": {rid} for i, rid in enumerate(ids)},
             )
             ports = [_free_port() for _ in ids]
@@ -165,10 +167,9 @@ class ClosedLoop:
             return
         ch = daemon.channels[rid]
         if ch.stop_reason is not None and ch.stop_reason.value == "goal_reached":
-            far = max(PATROL, key=lambda p: math.hypot(p[0] - pose.x, p[1] - pose.y))
             cam = f"cam{rid[1:]}"
-            goal = {"camera": cam, "waypoints": [list(far)]}
-            ch.stop_reason = None  # one new goal per arrival
+            goal = {"camera": cam, "waypoints": [list(p) for p in PATROL], "tolerance_m": 0.2}
+            ch.stop_reason = None  # one new lap per arrival
             if self._thread is not None:
                 self._thread.call(daemon.planning.goal_from_message, rid, goal, {cam})
 

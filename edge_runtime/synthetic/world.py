@@ -19,7 +19,7 @@ import numpy.typing as npt
 from edge_runtime.synthetic.scene import SyntheticScene
 from nerfoot.geometry import Pose2D
 
-FAINT_RGB = (150, 120, 110)
+FAINT_RGB = (200, 95, 95)
 """A robot colour the synthetic model is unsure about (logit near 0)."""
 
 

@@ -11,6 +11,9 @@ from nerfoot.cli.tree import CommandTree, emit_json
 
 log = logging.getLogger(__name__)
 
+_FAULT_PERIOD_S = 3.0
+_FAULT_S = 0.6
+
 
 def _soak(args: argparse.Namespace) -> int:
     from edge_runtime.synthetic.closedloop import ClosedLoop  # noqa: PLC0415
@@ -23,21 +26,23 @@ def _soak(args: argparse.Namespace) -> int:
         assert world is not None
         t0 = time.monotonic()
         end = t0 + args.seconds
+        kinds = ["hidden", "faint", "frozen"]
         while time.monotonic() < end:
-            time.sleep(min(1.0, max(0.0, end - time.monotonic())))
-            if args.faults and rng.random() < 0.2:
-                faults += 1
-                rid = f"r{rng.randrange(args.cameras)}"
-                kind = rng.choice(["hidden", "faint", "frozen"])
-                log.info("fault: %s %s", kind, rid)
-                if kind == "frozen":
-                    world.frozen.set()
-                else:
-                    getattr(world, kind).add(rid)
-                time.sleep(0.6)
-                world.frozen.clear()
-                world.hidden.discard(rid)
-                world.faint.discard(rid)
+            time.sleep(min(_FAULT_PERIOD_S, max(0.0, end - time.monotonic())))
+            if not args.faults or time.monotonic() >= end:
+                continue
+            rid = f"r{rng.randrange(args.cameras)}"
+            kind = kinds[faults % len(kinds)]
+            faults += 1
+            log.info("fault %d: %s (%s)", faults, kind, rid)
+            if kind == "frozen":
+                world.frozen.set()
+            else:
+                getattr(world, kind).add(rid)
+            time.sleep(_FAULT_S)
+            world.frozen.clear()
+            world.hidden.discard(rid)
+            world.faint.discard(rid)
         report = loop.report(time.monotonic() - t0)
     watchdog = sum(s.get("watchdog", 0) for s in report["robot_setpoints"].values())
     report.update({"seconds": args.seconds, "faults_injected": faults, "watchdog_stops": watchdog})
@@ -61,7 +66,9 @@ def register(tree: CommandTree) -> None:
     p.add_argument("--cameras", type=int, default=2, help="simulated cameras (one robot each)")
     p.add_argument("--fps", type=float, default=15.0, help="frame rate of each stream")
     p.add_argument("--seconds", type=float, default=60.0, help="how long to run")
-    p.add_argument("--faults", action="store_true", help="inject stalls, lost and faint robots")
+    p.add_argument(
+        "--faults", action="store_true", help="every 3 s: a stall, a lost or a faint robot"
+    )
     p.add_argument("--footprint", choices=["footprint", "box"], default="footprint")
-    p.add_argument("--seed", type=int, default=0, help="fault schedule seed")
+    p.add_argument("--seed", type=int, default=0, help="seed of which robot gets each fault")
     p.add_argument("--json", action="store_true", help="one JSON object on stdout")

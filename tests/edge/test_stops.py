@@ -92,7 +92,8 @@ def test_low_confidence(running: tuple[DaemonThread, Robot], world: SyntheticWor
     t0 = time.monotonic()
     world.faint.add("r1")
     assert _stopped_within(robot, t0) <= DEADLINE_S + 0.1  # one frame period + the stop
-    assert d.daemon.channels["r1"].stop_reason.value in ("low_confidence", "lost_track")
+    wait(lambda: d.daemon.channels["r1"].stop_reason is not None)
+    assert d.daemon.channels["r1"].stop_reason.value == "low_confidence"
 
 
 def test_inference_overrun(running: tuple[DaemonThread, Robot]) -> None:
