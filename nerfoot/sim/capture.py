@@ -192,6 +192,7 @@ def generate_capture(
         sink = _Frames(tmp, spec.fps, cam)
         boxes: dict[int, Box] = {}
         poses = []
+        cut = 0
         try:
             for i in range(frames):
                 pose = spin.pose(i)
@@ -200,6 +201,7 @@ def generate_capture(
                 light = sim.lit(1.0 + float(flicker[i]), nudge)
                 frame = sim.render_frame(spec.name, light)
                 mask = frame.segmentation == body
+                cut += int(mask[0].any() or mask[-1].any() or mask[:, 0].any() or mask[:, -1].any())
                 cv2.imwrite(
                     str(tmp / "truth" / "masks" / f"{i:06d}.png"), mask.astype(np.uint8) * 255
                 )
@@ -218,6 +220,8 @@ def generate_capture(
                 )
         finally:
             sink.close()
+        if cut:
+            log.warning("the robot is cut off by the image border in %d of %d frames", cut, frames)
         write_boxes(tmp / "boxes.csv", boxes)
         facing = _facing_frame(spin, T_cam_world)
         cam_height = float(np.linalg.inv(T_cam_world)[2, 3])

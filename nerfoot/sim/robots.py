@@ -25,7 +25,7 @@ from shapely.geometry import MultiPoint, Polygon
 from nerfoot.errors import InputError
 from nerfoot.geometry import Camera, Footprint, image_to_floor, look_at
 from nerfoot.geometry.types import Mat4
-from nerfoot.sim.quiet import stdout_to_stderr
+from nerfoot.sim.quiet import c_stdout_to_log
 from nerfoot.sim.render import Light, projection_matrix, render, view_matrix
 
 log = logging.getLogger(__name__)
@@ -78,7 +78,7 @@ def resolve_urdf(robot: str) -> tuple[str, Path]:
 def load_body(client: int, urdf: Path, position: tuple[float, float, float] = (0, 0, 0)) -> int:
     """Load a URDF into a pybullet client as a fixed, kinematic body."""
     try:
-        with stdout_to_stderr():
+        with c_stdout_to_log():
             body = p.loadURDF(
                 str(urdf), basePosition=position, useFixedBase=True, physicsClientId=client
             )
