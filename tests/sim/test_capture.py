@@ -7,6 +7,7 @@ import json
 import time
 from pathlib import Path
 
+import cv2
 import numpy as np
 import pytest
 from shapely.geometry import Polygon
@@ -117,6 +118,30 @@ def test_camera_placement_and_distortion(box_urdf: Path, tmp_path: Path) -> None
     cam_pos = invert(truth.T_cam_world)[:3, 3]
     np.testing.assert_allclose(cam_pos, [0.0, -2.0, 1.8], atol=1e-9)
     assert min(_coverage(tmp_path / "d")) > 0.93
+
+
+def test_frames_folder_when_no_mp4_codec(
+    box_urdf: Path, tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    class NoCodec:
+        fourcc = staticmethod(cv2.VideoWriter.fourcc)
+
+        def __init__(self, *args: object) -> None:
+            pass
+
+        def isOpened(self) -> bool:
+            return False
+
+        def release(self) -> None:
+            pass
+
+    monkeypatch.setattr(cv2, "VideoWriter", NoCodec)
+    generate_capture(
+        tmp_path / "f", robot=str(box_urdf), frames=3, placement=Placement(width=160, height=120)
+    )
+    cap = load_capture(tmp_path / "f")
+    assert cap.video is None and cap.frames_pattern == "frames/%06d.jpg"
+    assert cap.frame_count == 3 and cap.load_frames().shape == (3, 120, 160, 3)
 
 
 def test_cli_bad_input_is_exit_2(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
