@@ -7,7 +7,7 @@ GBIN := $(GATEWAY_VENV)/bin
 DEMO_DIR ?= demo-out
 PYTEST_ARGS ?=
 
-.PHONY: setup demo test lint typecheck pytest gateway-test clean
+.PHONY: setup demo test lint typecheck pytest gateway-test clean chromium
 
 # The full developer environment: gateway, trainer, simulator and dev tools.
 setup: $(VENV)/.installed
@@ -35,8 +35,13 @@ lint: setup
 typecheck: setup
 	$(BIN)/mypy
 
-pytest: setup
+pytest: setup chromium
 	$(BIN)/pytest $(PYTEST_ARGS)
+
+# Headless Chromium for the edge live-view test (Debian package; the test skips without it).
+chromium:
+	@command -v chromium >/dev/null || (apt-get update -qq && apt-get install -y -qq chromium) \
+		|| echo "chromium not installed: the live-view browser test will be skipped"
 
 # Drivers and edge tests again, where torch is not installed at all.
 gateway-test: $(GATEWAY_VENV)/.installed
