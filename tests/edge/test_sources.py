@@ -2,11 +2,16 @@
 
 from __future__ import annotations
 
+import asyncio
+import threading
 import time
 from pathlib import Path
 
 import cv2
+import numpy as np
+import numpy.typing as npt
 import pytest
+from aiohttp import web
 
 from edge_runtime.config import CameraConfig, FloorConfig
 from edge_runtime.sources.base import create_source
@@ -88,3 +93,70 @@ def test_stall_is_detected_once(tmp_path: Path, scene: SyntheticScene) -> None:
     assert reader.check_stall(now + 1.0)
     assert reader.check_stall(now + 1.1)
     assert reader.counters.stalls == 1
+
+
+class _MjpegServer:
+    """An HTTP MJPEG stream (what IP cameras serve) on 127.0.0.1, that can go away."""
+
+    def __init__(self, image: npt.NDArray[np.uint8]) -> None:
+        ok, buf = cv2.imencode(".jpg", image)
+        assert ok
+        self.jpeg = buf.tobytes()
+        self.loop = asyncio.new_event_loop()
+        self.runner: web.AppRunner | None = None
+        threading.Thread(target=self.loop.run_forever, daemon=True).start()
+
+    async def _stream(self, request: web.Request) -> web.StreamResponse:
+        r = web.StreamResponse(
+            headers={"Content-Type": "multipart/x-mixed-replace; boundary=frame"}
+        )
+        await r.prepare(request)
+        head = f"--frame\r\nContent-Type: image/jpeg\r\nContent-Length: {len(self.jpeg)}\r\n\r\n"
+        while True:
+            await r.write(head.encode() + self.jpeg + b"\r\n")
+            await asyncio.sleep(0.03)
+
+    def start(self, port: int) -> None:
+        async def up() -> None:
+            app = web.Application()
+            app.router.add_get("/stream.mjpg", self._stream)
+            self.runner = web.AppRunner(app, shutdown_timeout=0.1)
+            await self.runner.setup()
+            await web.TCPSite(self.runner, "127.0.0.1", port).start()
+
+        asyncio.run_coroutine_threadsafe(up(), self.loop).result(5)
+
+    def stop(self) -> None:
+        assert self.runner is not None
+        asyncio.run_coroutine_threadsafe(self.runner.cleanup(), self.loop).result(5)
+
+
+@pytest.mark.slow
+def test_http_stream_reconnects(scene: SyntheticScene) -> None:
+    from tests.edge.harness import free_port
+
+    server = _MjpegServer(scene.render([Pose2D(1.0, 0.0, 0.0)]))
+    port = free_port()
+    server.start(port)
+    cfg = _camera(
+        f"http://127.0.0.1:{port}/stream.mjpg",
+        read_timeout_s=0.5,
+        open_timeout_s=0.5,
+        backoff_min_s=0.1,
+        backoff_max_s=0.2,
+    )
+    reader = CameraReader("cam0", create_source(cfg))
+    reader.start()
+    try:
+        _wait(lambda: reader.counters.frames >= 5)
+        assert reader.source.live and not reader.source.paced
+        server.stop()  # the camera goes away
+        _wait(lambda: reader.counters.errors >= 1)
+        server.start(port)  # and comes back
+        seen = reader.counters.frames
+        _wait(lambda: reader.counters.frames > seen + 5, timeout=10)
+        assert reader.counters.reconnects >= 1
+        assert reader.take() is not None
+    finally:
+        reader.stop()
+        server.loop.call_soon_threadsafe(server.loop.stop)
