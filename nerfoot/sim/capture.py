@@ -167,8 +167,10 @@ def generate_capture(
     started = time.perf_counter()
     out = Path(out)
     check_replaceable(out, "capture.json")
-    if frames < 2 or spins <= 0:
-        raise InputError("need at least 2 frames and a positive number of spins", field="--frames")
+    if frames < 2:
+        raise InputError("need at least 2 frames", field="--frames")
+    if spins <= 0:
+        raise InputError("must be positive", field="--spins")
     config = world if isinstance(world, WorldConfig) else load_world_config(world)
     spec = config.camera(camera) if camera is not None else config.cameras[0]
     if placement is not None:

@@ -128,7 +128,7 @@ class WorldConfig(_Strict):
             if cam.name == name:
                 return cam
         raise InputError(
-            f"no camera {name!r}; the world has {[c.name for c in self.cameras]}", field="camera"
+            f"no camera {name!r}; the world has {[c.name for c in self.cameras]}", field="--camera"
         )
 
 
