@@ -43,8 +43,9 @@ log = logging.getLogger(__name__)
 
 _FAR_FLOOR_M = 60.0
 _BORDER_SAMPLES = 48
-_WINDOW_MARGIN_PX = 4
+_WINDOW_MARGIN_PX = 16  # > 3 sigma of the shadow blur: no seam at the window edge
 _SHADOW_BLUR_PX = 4.0
+_MIN_LIGHT_Z = 0.2
 
 
 @dataclass
@@ -399,13 +400,17 @@ class SimWorld:
             self._backgrounds[camera_name] = render(self._client, camera, T_cam_world, self.light)
         return self._backgrounds[camera_name]
 
-    def _robot_window(self, camera: Camera, T_cam_world: Mat4) -> tuple[int, int, int, int]:
-        """Pixel window (u0, v0, u1, v1) that holds every robot; the whole image if unsure."""
+    def _robot_window(
+        self, camera: Camera, T_cam_world: Mat4, light: Light
+    ) -> tuple[int, int, int, int]:
+        """Pixel window (u0, v0, u1, v1) holding every robot and its shadow; all if unsure."""
         pts = []
+        d = np.asarray(light.direction, dtype=np.float64)
         for robot in self._robots.values():
             box = robot.model.footprint.bounding_box().at(robot.pose)
-            for z in (0.0, robot.model.height_m):
-                pts.append(np.column_stack([box, np.full(len(box), z)]))
+            cast = box - robot.model.height_m * d[:2] / max(d[2], _MIN_LIGHT_Z)
+            for xy, z in ((box, 0.0), (box, robot.model.height_m), (cast, 0.0)):
+                pts.append(np.column_stack([xy, np.full(len(xy), z)]))
         if not pts:
             return (0, 0, 0, 0)
         px = camera.project_from(T_cam_world, np.concatenate(pts))
@@ -427,7 +432,7 @@ class SimWorld:
         d = np.asarray(light.direction, dtype=np.float64)
         for robot in self._robots.values():
             base = robot.model.footprint.at(robot.pose)
-            cast = base - robot.model.height_m * d[:2] / max(d[2], 0.2)
+            cast = base - robot.model.height_m * d[:2] / max(d[2], _MIN_LIGHT_Z)
             hull = MultiPoint(np.concatenate([base, cast])).convex_hull
             px = camera.project_from(
                 T_cam_world,
@@ -450,25 +455,27 @@ class SimWorld:
         warp = self._warps[camera_name]
         camera = warp.render_camera
         bg = self._background(camera_name)
-        bgr = bg.bgr.astype(np.float32)
+        out = bg.bgr.copy()
         seg = np.full(bg.segmentation.shape, -1, np.int32)
         depth = bg.depth.copy()
-        u0, v0, u1, v1 = self._robot_window(camera, T_cam_world)
+        u0, v0, u1, v1 = self._robot_window(camera, T_cam_world, light)
         if u1 > u0 and v1 > v0:
-            if self.config.lighting.shadows > 0:
-                bgr *= self._shadow(camera, T_cam_world, light)[:, :, None]
+            # Everything a robot changes (its pixels, its shadow) lies in this window.
             window = replace(
                 camera, width=u1 - u0, height=v1 - v0, cx=camera.cx - u0, cy=camera.cy - v0
             )
-            fg = render(self._actors, window, T_cam_world, light)
             sub = (slice(v0, v1), slice(u0, u1))
+            region = out[sub].astype(np.float32)
+            if self.config.lighting.shadows > 0:
+                region *= self._shadow(window, T_cam_world, light)[:, :, None]
+            fg = render(self._actors, window, T_cam_world, light)
             near = (fg.segmentation >= 0) & (fg.depth < depth[sub])
-            bgr[sub][near] = fg.bgr[near]
+            region[near] = fg.bgr[near]
+            out[sub] = np.clip(region + 0.5, 0, 255).astype(np.uint8)
             seg[sub][near] = fg.segmentation[near]
             depth[sub][near] = fg.depth[near]
         if light.gain != 1.0:
-            bgr *= light.gain
-        out = np.clip(bgr + 0.5, 0, 255).astype(np.uint8)
+            out = np.asarray(cv2.convertScaleAbs(out, alpha=light.gain), dtype=np.uint8)
         return Frame(bgr=warp.image(out), segmentation=warp.labels(seg), depth=depth)
 
     def render(self, camera_name: str, light: Light | None = None) -> npt.NDArray[np.uint8]:
