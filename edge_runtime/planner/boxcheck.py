@@ -5,7 +5,8 @@ The robot is a prism (its footprint, `height_m` tall); at each pose its eight-or
 corners are projected into the camera and their axis-aligned box taken, as a detector's box
 would be. The box swept between two consecutive poses is covered by the box around both,
 and that box must hold no pixel outside the drivable image region (one lookup in an
-integral image of the forbidden pixels per box) and lie inside the image.
+integral image of the forbidden pixels per box) and lie inside the image. The drivable image
+region is eroded by one pixel first, so pixel quantisation cannot let the box through.
 """
 
 from __future__ import annotations
@@ -100,7 +101,12 @@ class BoxChecker:
         cached = self._integral.get(id(drivable))
         if cached is not None and cached[0] is drivable:
             return cached[1]
-        forbidden = (drivable == 0).astype(np.uint8)
+        # a pixel counts as drivable only with all its neighbours: the box test works in
+        # whole pixels, and this keeps a sub-pixel sliver of the robot off the floor's edge
+        eroded = cv2.erode(
+            (drivable > 0).astype(np.uint8), np.ones((3, 3), np.uint8), borderValue=0
+        )
+        forbidden = (eroded == 0).astype(np.uint8)
         integral: npt.NDArray[np.int64] = cv2.integral(forbidden, sdepth=cv2.CV_32S).astype(
             np.int64
         )

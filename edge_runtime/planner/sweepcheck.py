@@ -25,7 +25,7 @@ from edge_runtime.planner.floor import DrivableFloor
 from nerfoot.geometry import Footprint
 
 F64 = npt.NDArray[np.float64]
-_BRANCH = 2
+_BRANCH = 4
 _TOP_GROUP = 64
 
 

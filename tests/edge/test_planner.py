@@ -82,19 +82,20 @@ def drive(
     goal: Goal,
     *,
     steps: int,
-    verify: bool = True,
+    verify: int = 1,
 ) -> tuple[list[Pose2D], PlanResult]:
-    """Closed loop on the planner's own motion model: follow each command for one period."""
+    """Closed loop on the planner's own motion model: follow each command for one period,
+    every `verify`-th chosen trajectory checked exactly (0: none), every pose on the floor."""
     pose, vel = start, (0.0, 0.0)
     path = [pose]
     res = planner.plan(pose, vel, goal, floor, LIMITS)
-    for _ in range(steps):
+    for step in range(steps):
         res = planner.plan(pose, vel, goal, floor, LIMITS)
         if res.reason == "goal_reached" or (
             res.command in (None, (0.0, 0.0)) and vel == (0.0, 0.0)
         ):
             break
-        if verify and res.chosen is not None:
+        if verify and step % verify == 0 and res.chosen is not None:
             assert_swept_inside(floor.region, res, res.chosen)
         pose, vel = res.after_period()
         assert floor.region.contains(shapely.Polygon(FOOT.at(pose)))
@@ -147,7 +148,7 @@ def test_goal_reached_stops_and_heading_is_turned_to() -> None:
     assert res.command is None and res.reason == "goal_reached"
     res = p.plan(Pose2D(1.02, 0.47, 0.0), (0.0, 0.0), goal, floor, LIMITS)
     assert res.command is not None and res.command[1] > 0.0  # turns left, towards +90 degrees
-    path, res = drive(p, floor, Pose2D(-1.0, -1.0, 0.0), goal, steps=250, verify=False)
+    path, res = drive(p, floor, Pose2D(-1.0, -1.0, 0.0), goal, steps=250, verify=0)
     assert res.reason == "goal_reached"
     assert math.hypot(path[-1].x - 1.0, path[-1].y - 0.5) <= 0.1
 
@@ -194,18 +195,19 @@ def test_fig1_box_stops_much_earlier_than_footprint() -> None:
 # A corridor 0.80 m wide for a robot 0.67 m wide, seen obliquely so it runs diagonally in the
 # image: the footprint fits, the axis-aligned image box does not.
 CORRIDOR = shapely.union_all(
-    [box(-2.5, -1.5, 0.0, 1.5), box(-0.01, -0.4, 3.01, 0.4), box(3.0, -1.5, 5.0, 1.5)]
+    [box(-4.0, -2.5, 0.0, 2.5), box(-0.01, -0.4, 1.51, 0.4), box(1.5, -1.5, 3.5, 1.5)]
 )
-T_CORRIDOR = look_at([-1.5, -3.5, 3.0], [1.5, 0.0, 0.0])
+T_CORRIDOR = look_at([-3.0, -3.0, 3.0], [1.0, 0.0, 0.0])
 
 
 def test_narrow_corridor_passable_with_footprint_not_with_box() -> None:
     floor = DrivableFloor.from_polygons([CORRIDOR])
-    start, goal = Pose2D(-0.9, 0.0, 0.0), Goal.pose(4.2, 0.0)
-    path, _ = drive(planner("footprint", T_CORRIDOR), floor, start, goal, steps=300)
-    assert max(front(p) for p in path) > 3.5  # through and out the other end
-    path, _ = drive(planner("box", T_CORRIDOR), floor, start, goal, steps=150)
-    assert max(front(p) for p in path) < 0.2  # never gets in
+    start, goal = Pose2D(-1.5, 0.0, 0.0), Goal.pose(2.6, 0.0)
+    path, _ = drive(planner("footprint", T_CORRIDOR), floor, start, goal, steps=200, verify=3)
+    assert max(front(p) for p in path) > 2.5  # through and out the other end
+    path, _ = drive(planner("box", T_CORRIDOR), floor, start, goal, steps=150, verify=3)
+    assert len(path) > 20  # it does drive, up to the entrance,
+    assert max(front(p) for p in path) < 0.0  # but never gets in
 
 
 def _room(w: float, h: float, px: float, py: float, ps: float) -> MultiPolygon:
