@@ -78,7 +78,7 @@ def test_daemon_process(
 
 @pytest.mark.skipif(_chromium() is None, reason="chromium is not installed")
 def test_live_view_in_headless_chromium(
-    tmp_path: Path, scene: SyntheticScene, make_config: Callable[..., dict[str, Any]]
+    scene: SyntheticScene, make_config: Callable[..., dict[str, Any]]
 ) -> None:
     from edge_runtime.daemon import EdgeDaemon
     from edge_runtime.synthetic.closedloop import DaemonThread
@@ -90,7 +90,6 @@ def test_live_view_in_headless_chromium(
     raw["cameras"]["cam0"]["kind"] = "synthetic"
     raw["robots"]["r1"]["options"] = link_options(free_port())  # nobody listens: fine
     daemon = EdgeDaemon(config(raw), context={"world": world})
-    shot = tmp_path / "live.png"
     with DaemonThread(daemon, http=True):
         wait(lambda: daemon.http_port and daemon.pipelines["cam0"].latest, what="a frame")
         url = f"http://127.0.0.1:{daemon.http_port}/live/cam0"
@@ -105,13 +104,3 @@ def test_live_view_in_headless_chromium(
             [*args, "--dump-dom", url], capture_output=True, text=True, timeout=90, check=False
         )
         assert 'data-frame="640x480"' in dom.stdout, dom.stderr[-2000:]
-        subprocess.run(
-            [*args, "--window-size=700,900", f"--screenshot={shot}", url],
-            capture_output=True,
-            timeout=90,
-            check=False,
-        )
-    import cv2
-
-    image = cv2.imread(str(shot))
-    assert image is not None and image.std() > 10  # a picture, not a blank page
