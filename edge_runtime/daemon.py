@@ -27,7 +27,7 @@ from edge_runtime.pipeline import CameraPipeline, Perception
 from edge_runtime.planning import Planning
 from edge_runtime.robot import LinkFactory, RobotChannel
 from edge_runtime.safety import Facts, SafetySupervisor, StopReason
-from edge_runtime.sources.base import create_source
+from edge_runtime.sources.base import Frame, create_source
 from edge_runtime.sources.reader import CameraReader
 from nerfoot.errors import InputError
 from nerfoot.formats.bundle import Bundle, load_bundle
@@ -104,6 +104,7 @@ class EdgeDaemon:
         self._stopped = asyncio.Event()
         self._tasks: list[asyncio.Task[None]] = []
         self._started_t = time.monotonic()
+        self._next_status = 0.0
 
     # ---- start and stop -------------------------------------------------------------------
 
@@ -223,23 +224,28 @@ class EdgeDaemon:
     # ---- the per-frame path ---------------------------------------------------------------
 
     async def _camera_loop(self, pipe: CameraPipeline, event: asyncio.Event) -> None:
-        loop = asyncio.get_running_loop()
-        assert self.segmenter is not None
         while True:
             await event.wait()
             event.clear()
             frame = pipe.reader.take()
             if frame is None:
                 continue
-            hints = {rid: tr.predicted_yaw(frame.t) for rid, tr in pipe.trackers.items()}
-            t0 = time.monotonic()
-            self._observe("queue", t0 - frame.t)
-            perception = await loop.run_in_executor(
-                pipe.pool, pipe.perceive, self.segmenter, frame, hints
-            )
-            self._observe("inference", perception.segmentation.seconds)
-            self._observe("fit", perception.done_t - t0 - perception.segmentation.seconds)
-            await self._on_perception(pipe, perception)
+            try:
+                await self._process(pipe, frame)
+            except Exception:  # a bad frame must not end the camera: its robots go stale
+                log.exception("camera %s: frame %d failed", pipe.name, frame.seq)
+
+    async def _process(self, pipe: CameraPipeline, frame: Frame) -> None:
+        assert self.segmenter is not None
+        hints = {rid: tr.predicted_yaw(frame.t) for rid, tr in pipe.trackers.items()}
+        t0 = time.monotonic()
+        self._observe("queue", t0 - frame.t)
+        perception = await asyncio.get_running_loop().run_in_executor(
+            pipe.pool, pipe.perceive, self.segmenter, frame, hints
+        )
+        self._observe("inference", perception.segmentation.seconds)
+        self._observe("fit", perception.done_t - t0 - perception.segmentation.seconds)
+        await self._on_perception(pipe, perception)
 
     def _observe(self, stage: str, seconds: float) -> None:
         self.metrics.stage.labels(stage).observe(seconds)
@@ -321,24 +327,28 @@ class EdgeDaemon:
 
     async def _supervise(self) -> None:
         tick = self.config.safety.tick_ms / 1e3
-        next_status = 0.0
         while True:
-            now = time.monotonic()
-            for pipe in self.pipelines.values():
-                pipe.reader.check_stall(now)
-                self.metrics.fps.labels(pipe.name).set(pipe.fps(now))
-            for rid, ch in self.channels.items():
-                await ch.ensure_link(now)
-                reason = self.supervisor.check(self.facts(rid, now))
-                if reason is not None:
-                    await ch.stop(reason, estop=reason is StopReason.ESTOP)
-                elif ch.stop_reason is not None:
-                    await ch.stop(ch.stop_reason)  # keep a planner stop going out: never silence
-            if self.bus is not None and now >= next_status:
-                next_status = now + _STATUS_PERIOD_S
-                for rid in self.channels:
-                    self.bus.publish(rid, self.robot_status(rid, now))
+            try:
+                await self._tick(time.monotonic())
+            except Exception:  # the supervisor must outlive any one failure
+                log.exception("supervisor tick failed")
             await asyncio.sleep(tick)
+
+    async def _tick(self, now: float) -> None:
+        for pipe in self.pipelines.values():
+            pipe.reader.check_stall(now)
+            self.metrics.fps.labels(pipe.name).set(pipe.fps(now))
+        for rid, ch in self.channels.items():
+            await ch.ensure_link(now)
+            reason = self.supervisor.check(self.facts(rid, now))
+            if reason is not None:
+                await ch.stop(reason, estop=reason is StopReason.ESTOP)
+            elif ch.stop_reason is not None:
+                await ch.stop(ch.stop_reason)  # keep a planner stop going out: never silence
+        if self.bus is not None and now >= self._next_status:
+            self._next_status = now + _STATUS_PERIOD_S
+            for rid in self.channels:
+                self.bus.publish(rid, self.robot_status(rid, now))
 
     # ---- status ---------------------------------------------------------------------------
 

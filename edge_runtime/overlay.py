@@ -15,7 +15,7 @@ from nerfoot.geometry.polygon import footprint_pixels
 if TYPE_CHECKING:
     from edge_runtime.daemon import EdgeDaemon
 
-_GREEN, _YELLOW, _MAGENTA = (0, 200, 0), (0, 230, 230), (230, 0, 230)
+_GREEN, _CYAN, _MAGENTA = (0, 200, 0), (230, 230, 0), (230, 0, 230)
 _GREY, _RED, _BLUE = (170, 170, 170), (0, 0, 230), (255, 80, 0)
 
 
@@ -51,7 +51,7 @@ def draw(daemon: EdgeDaemon, camera: str) -> npt.NDArray[np.uint8]:
     per = pipe.latest
     if per is not None:
         for obs in per.observations:
-            _poly(img, obs.outline_px, _YELLOW, True)
+            _poly(img, obs.outline_px, _CYAN, True)
     y = 18
     for rid, tracker in pipe.trackers.items():
         status = daemon.robot_status(rid, frame.t)

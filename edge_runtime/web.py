@@ -27,7 +27,7 @@ pre{{background:#222;padding:8px}}</style></head>
 <body><h1>camera {cam}</h1>
 <img id="frame" alt="live view of {cam}" src="/live/{cam}/stream.mjpg"
  onload="document.body.dataset.frame = this.naturalWidth + 'x' + this.naturalHeight">
-<p>green: drivable floor; yellow: segmented footprint; magenta: fitted footprint;
+<p>green: drivable floor; cyan: segmented footprint; magenta: fitted footprint;
 grey/red: safe/unsafe candidate arcs; blue: chosen arc</p>
 <pre id="state">loading...</pre>
 <script>
