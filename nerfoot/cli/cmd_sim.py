@@ -113,7 +113,11 @@ def register(tree: CommandTree) -> None:
     cap.add_argument("--look-height", type=float, help="height of the point the camera aims at, m")
     cap.add_argument("--fov", type=float, help="horizontal field of view, degrees")
     cap.add_argument("--resolution", type=_resolution, help="image size WIDTHxHEIGHT")
-    cap.add_argument("--dist", type=_dist, help="lens distortion k1,k2,p1,p2,k3 (OpenCV model); write --dist=-0.2,0.05 for negatives")
+    cap.add_argument(
+        "--dist",
+        type=_dist,
+        help="lens distortion k1,k2,p1,p2,k3 (OpenCV model); negatives as --dist=-0.2,0.05",
+    )
     cap.add_argument(
         "--scale",
         choices=["camera_height", "robot_length"],
