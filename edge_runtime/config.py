@@ -226,6 +226,8 @@ def config_errors(path: Path) -> tuple[EdgeConfig | None, list[str]]:
     errors = []
     if not (base / config.bundle.path / "bundle.json").is_file():
         errors.append(f"bundle.path: no bundle.json in {base / config.bundle.path}")
+    else:
+        errors += _bundle_errors(config, base / config.bundle.path)
     for rid, robot in config.robots.items():
         if not (base / robot.key_file).is_file():
             errors.append(f"robots.{rid}.key_file: no such file {base / robot.key_file}")
@@ -233,6 +235,23 @@ def config_errors(path: Path) -> tuple[EdgeConfig | None, list[str]]:
         if cam.floor.mask is not None and not (base / cam.floor.mask).is_file():
             errors.append(f"cameras.{name}.floor.mask: no such file {base / cam.floor.mask}")
     return config, errors
+
+
+def _bundle_errors(config: EdgeConfig, root: Path) -> list[str]:
+    """The bundle's own problems (format, hashes; models are not opened here) and
+    calibrations the cameras name that it does not hold."""
+    from nerfoot.formats.bundle import load_bundle  # noqa: PLC0415  (hashes the model files)
+
+    try:
+        bundle = load_bundle(root, precisions=(config.bundle.precision,), verify_models=False)
+    except InputError as exc:
+        return [f"bundle.path: {exc}"]
+    known = ", ".join(sorted(bundle.cameras))
+    return [
+        f"cameras.{name}.calibration: {cam.calibration!r} is not in the bundle (has: {known})"
+        for name, cam in config.cameras.items()
+        if cam.calibration not in bundle.cameras
+    ]
 
 
 def resolve(config: EdgeConfig, base: Path) -> EdgeConfig:

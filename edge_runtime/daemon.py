@@ -224,6 +224,7 @@ class EdgeDaemon:
     # ---- the per-frame path ---------------------------------------------------------------
 
     async def _camera_loop(self, pipe: CameraPipeline, event: asyncio.Event) -> None:
+        failing = False
         while True:
             await event.wait()
             event.clear()
@@ -233,7 +234,15 @@ class EdgeDaemon:
             try:
                 await self._process(pipe, frame)
             except Exception:  # a bad frame must not end the camera: its robots go stale
-                log.exception("camera %s: frame %d failed", pipe.name, frame.seq)
+                if not failing:
+                    log.exception(
+                        "camera %s: frame %d failed (robots go stale)", pipe.name, frame.seq
+                    )
+                failing = True
+                continue
+            if failing:
+                log.info("camera %s: frames processed again", pipe.name)
+                failing = False
 
     async def _process(self, pipe: CameraPipeline, frame: Frame) -> None:
         assert self.segmenter is not None

@@ -3,7 +3,7 @@
 Unicycle robots move with the setpoints their robot-side `drivers.Receiver` applies;
 cameras render them with `SyntheticScene`. Faults can be switched on to exercise the
 safety supervisor: a frozen stream (reads block), a hidden robot, a faint one (a
-low-confidence mask).
+low-confidence mask), frames the pipeline cannot process.
 """
 
 from __future__ import annotations
@@ -39,6 +39,8 @@ class SyntheticWorld:
         self._t = dict.fromkeys(poses, time.monotonic())
         self._lock = threading.Lock()
         self.frozen = threading.Event()
+        self.corrupt = threading.Event()
+        """frames come out single-channel: the pipeline fails on each of them"""
         self.hidden: set[str] = set()
         self.faint: set[str] = set()
 
@@ -81,6 +83,9 @@ class SyntheticWorld:
         """What `camera` sees now (blocks while `frozen`, like a stalled stream)."""
         while self.frozen.is_set():
             time.sleep(0.01)
+        if self.corrupt.is_set():
+            cam = self.scenes[camera].camera
+            return np.zeros((cam.height, cam.width), np.uint8)
         poses = {rid: p for rid, p in self.poses().items() if rid in self.visible[camera]}
         scene = self.scenes[camera]
         shown = [p for rid, p in poses.items() if rid not in self.hidden and rid not in self.faint]

@@ -58,6 +58,10 @@ def test_missing_files_and_references(
     assert any(e.startswith("bundle.path:") for e in errors)
     assert any(e.startswith("robots.r1.key_file:") for e in errors)
     cfg = make_config("video.avi")
+    cfg["cameras"]["cam0"]["calibration"] = "hall"
+    _, errors = config_errors(write_toml(tmp_path / "edge1.toml", cfg))
+    assert errors == ["cameras.cam0.calibration: 'hall' is not in the bundle (has: cam0)"]
+    cfg = make_config("video.avi")
     cfg["cameras"]["cam0"]["robots"] = ["r9"]
     _, errors = config_errors(write_toml(tmp_path / "edge2.toml", cfg))
     assert "unknown robot 'r9'" in errors[0]

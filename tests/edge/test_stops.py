@@ -78,6 +78,19 @@ def test_stale_frame(running: tuple[DaemonThread, Robot], world: SyntheticWorld)
     assert d.daemon.channels["r1"].stop_reason is not None
 
 
+def test_failing_frames_stop_then_recover(
+    running: tuple[DaemonThread, Robot], world: SyntheticWorld
+) -> None:
+    d, robot = running
+    t0 = time.monotonic()
+    world.corrupt.set()  # every frame now raises inside the pipeline
+    dt = _stopped_within(robot, t0)
+    assert dt <= d.daemon.config.safety.frame_budget_ms / 1e3 + DEADLINE_S
+    world.corrupt.clear()
+    t1 = time.monotonic()
+    wait(lambda: robot.driving(t1), what="driving again once frames are good")
+
+
 def test_lost_track(running: tuple[DaemonThread, Robot], world: SyntheticWorld) -> None:
     d, robot = running
     t0 = time.monotonic()
