@@ -245,6 +245,7 @@ def _verify_model(path: Path, spec: BundleSpec, meta: Path) -> None:
 
     options = ort.SessionOptions()
     options.graph_optimization_level = ort.GraphOptimizationLevel.ORT_DISABLE_ALL
+    options.log_severity_level = 3  # no warnings about unused initialisers
     options.intra_op_num_threads = 1
     try:
         session = ort.InferenceSession(
