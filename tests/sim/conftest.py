@@ -2,13 +2,9 @@
 
 from __future__ import annotations
 
-import importlib.util
 from pathlib import Path
 
 import pytest
-
-# The gateway environment has no pybullet (nothing here is a gateway test): skip collecting.
-collect_ignore_glob = [] if importlib.util.find_spec("pybullet") else ["test_*.py"]
 
 BOX_URDF = """<?xml version="1.0"?>
 <robot name="boxbot">
