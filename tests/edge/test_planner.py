@@ -170,7 +170,7 @@ T_ROOM = look_at([-3.0, 0.0, 2.6], [2.5, 0.0, 0.0])
 def test_fig1_robot_at_a_wall_stops_before_leaving_the_floor(mode: str) -> None:
     floor = DrivableFloor.from_polygons([ROOM])
     p = planner(mode, T_ROOM)
-    path, res = drive(p, floor, Pose2D(1.5, 0.0, 0.0), Goal.pose(6.0, 0.0), steps=300)
+    path, res = drive(p, floor, Pose2D(1.5, 0.0, 0.0), Goal.pose(6.0, 0.0), steps=300, verify=2)
     gap = 4.0 - front(path[-1])
     assert res.command in (None, (0.0, 0.0))  # it came to a stop
     assert len(path) > 20 and abs(path[-1].y) < 0.3
@@ -195,16 +195,16 @@ def test_fig1_box_stops_much_earlier_than_footprint() -> None:
 # A corridor 0.80 m wide for a robot 0.67 m wide, seen obliquely so it runs diagonally in the
 # image: the footprint fits, the axis-aligned image box does not.
 CORRIDOR = shapely.union_all(
-    [box(-4.0, -2.5, 0.0, 2.5), box(-0.01, -0.4, 1.51, 0.4), box(1.5, -1.5, 3.5, 1.5)]
+    [box(-4.0, -2.5, 0.0, 2.5), box(-0.01, -0.4, 1.01, 0.4), box(1.0, -1.5, 3.0, 1.5)]
 )
 T_CORRIDOR = look_at([-3.0, -3.0, 3.0], [1.0, 0.0, 0.0])
 
 
 def test_narrow_corridor_passable_with_footprint_not_with_box() -> None:
     floor = DrivableFloor.from_polygons([CORRIDOR])
-    start, goal = Pose2D(-1.5, 0.0, 0.0), Goal.pose(2.6, 0.0)
+    start, goal = Pose2D(-1.5, 0.0, 0.0), Goal.pose(2.2, 0.0)
     path, _ = drive(planner("footprint", T_CORRIDOR), floor, start, goal, steps=200, verify=3)
-    assert max(front(p) for p in path) > 2.5  # through and out the other end
+    assert max(float(FOOT.at(p)[:, 0].min()) for p in path) > 1.0  # all of it out the far end
     path, _ = drive(planner("box", T_CORRIDOR), floor, start, goal, steps=150, verify=3)
     assert len(path) > 20  # it does drive, up to the entrance,
     assert max(front(p) for p in path) < 0.0  # but never gets in
