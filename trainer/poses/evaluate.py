@@ -1,0 +1,112 @@
+"""Masks and poses of a work folder against a simulated capture's truth (`nerfoot eval poses`).
+
+- mask IoU per frame (mean, min) against `truth/masks`;
+- spin-angle error: per frame, the rotation about the true up axis between the estimated
+  and the true robot frame, after removing the one free global offset (RMS, degrees);
+- spin-axis position error: the horizontal distance between the estimated and the true
+  axis on the floor, with the estimate brought to the true scale first (a pure scale
+  error is reported as the height error, and does not blur a reconstruction); the raw
+  metric distance is reported too (`axis_error_raw_m`);
+- camera height error (percent) and camera tilt error: the angle between the estimated
+  and the true floor normal in the camera frame (degrees).
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+from typing import Any
+
+import cv2
+import numpy as np
+import numpy.typing as npt
+
+from nerfoot.errors import InputError
+from nerfoot.formats.capture import load_truth
+from nerfoot.geometry import mask_iou
+from nerfoot.geometry.types import Mat4
+
+POSES_JSON = "poses.json"
+
+
+def read_poses(path: Path) -> dict[int, Mat4]:
+    """`poses.json` of a work folder: frame -> T_cam_robot."""
+    try:
+        obj = json.loads(path.read_text(encoding="utf-8"))
+    except FileNotFoundError:
+        raise InputError("file is missing (run `nerfoot train --until poses`)", path=path) from None
+    except (OSError, ValueError) as exc:
+        raise InputError(f"not valid JSON ({exc})", path=path) from None
+    if not isinstance(obj, list):
+        raise InputError("must be a JSON list", path=path)
+    out: dict[int, Mat4] = {}
+    for i, item in enumerate(obj):
+        try:
+            T = np.asarray(item["T_cam_robot"], dtype=np.float64)
+            frame = int(item["frame"])
+        except (KeyError, TypeError, ValueError):
+            raise InputError("needs frame and T_cam_robot", path=path, field=f"[{i}]") from None
+        if T.shape != (4, 4) or not np.all(np.isfinite(T)):
+            raise InputError("not a finite 4x4 matrix", path=path, field=f"[{i}].T_cam_robot")
+        out[frame] = T
+    return out
+
+
+def _mask_ious(work: Path, truth_masks: Path) -> npt.NDArray[np.float64]:
+    ious = []
+    for truth_path in sorted(truth_masks.glob("*.png")):
+        est_path = work / "masks" / truth_path.name
+        est = cv2.imread(str(est_path), cv2.IMREAD_GRAYSCALE)
+        if est is None:
+            raise InputError("mask is missing (run `nerfoot train --until masks`)", path=est_path)
+        truth = np.asarray(cv2.imread(str(truth_path), cv2.IMREAD_GRAYSCALE))
+        ious.append(mask_iou(np.asarray(est) > 0, truth > 0))
+    return np.asarray(ious)
+
+
+def _height(T: Mat4) -> float:
+    """Camera centre above the floor of a T_cam_robot (robot origin on the floor)."""
+    return float(-(T[:3, 2] @ T[:3, 3]))
+
+
+def evaluate_poses(work: Path, truth_dir: Path) -> dict[str, Any]:
+    """The `nerfoot eval poses --json` object."""
+    truth = load_truth(truth_dir)
+    ious = _mask_ious(work, truth.root / "masks")
+    est = read_poses(work / POSES_JSON)
+    common = sorted(set(est) & set(truth.poses))
+    if not common:
+        raise InputError("no frame in common with the truth", path=work / POSES_JSON)
+    up_true = np.mean([truth.poses[f][:3, 2] for f in common], axis=0)
+    up_true /= np.linalg.norm(up_true)
+    up_est = np.mean([est[f][:3, 2] for f in common], axis=0)
+    up_est /= np.linalg.norm(up_est)
+    h_true = float(np.mean([_height(truth.poses[f]) for f in common]))
+    h_est = float(np.mean([_height(est[f]) for f in common]))
+    # Spin angle: rotation about z between the true and the estimated robot frames.
+    deltas = []
+    for f in common:
+        R = truth.poses[f][:3, :3].T @ est[f][:3, :3]
+        deltas.append(np.arctan2(R[1, 0] - R[0, 1], R[0, 0] + R[1, 1]))
+    d = np.asarray(deltas)
+    offset = float(np.angle(np.mean(np.exp(1j * d))))
+    resid = np.angle(np.exp(1j * (d - offset)))
+    o_true = np.mean([truth.poses[f][:3, 3] for f in common], axis=0)
+    o_est = np.mean([est[f][:3, 3] for f in common], axis=0)
+
+    def horizontal(v: npt.NDArray[np.float64]) -> float:
+        return float(np.linalg.norm(v - (v @ up_true) * up_true))
+
+    tilt = float(np.degrees(np.arccos(np.clip(up_est @ up_true, -1.0, 1.0))))
+    return {
+        "frames": len(truth.poses),
+        "posed": len(common),
+        "mask_iou_mean": round(float(ious.mean()), 4),
+        "mask_iou_min": round(float(ious.min()), 4),
+        "spin_angle_rms_deg": round(float(np.degrees(np.sqrt(np.mean(resid**2)))), 4),
+        "axis_error_m": round(horizontal(o_est * (h_true / h_est) - o_true), 4),
+        "axis_error_raw_m": round(horizontal(o_est - o_true), 4),
+        "camera_height_m": round(h_est, 4),
+        "camera_height_error_pct": round(100.0 * abs(h_est - h_true) / h_true, 3),
+        "camera_tilt_error_deg": round(tilt, 4),
+    }

@@ -1,0 +1,160 @@
+"""Joint refinement of the spin model on all frames by silhouette coherence.
+
+The geometry (camera tilt and roll, the axis position on the floor) is fitted by
+Powell's method on the coherence penalty of a set of views, the camera height held at
+its anchored value; each frame's heading is then searched on a grid about its current
+value against the hull of the views, and the headings are smoothed in time (the spin
+rate varies smoothly). The floor is re-anchored after each geometry fit.
+"""
+
+from __future__ import annotations
+
+import logging
+from collections.abc import Callable, Sequence
+from dataclasses import replace
+from typing import Any
+
+import numpy as np
+import numpy.typing as npt
+from scipy.optimize import minimize
+from scipy.signal import savgol_filter
+
+from nerfoot.geometry import rot_z
+from trainer.pipeline.stage import Progress
+from trainer.poses.anchor import robot_radius
+from trainer.poses.coherence import Coherence
+from trainer.poses.silhouettes import Silhouettes
+from trainer.poses.spin import SpinModel
+
+log = logging.getLogger(__name__)
+
+Array = npt.NDArray[np.float64]
+
+
+def geometry_params(model: SpinModel) -> Array:
+    """(tilt, roll, forward, side): camera pitch and roll, axis floor point on the floor.
+
+    forward/side are the axis point's offsets from the floor point under the camera, along
+    the optical axis' horizontal direction and to its left.
+    """
+    up = model.up
+    tilt = float(np.arcsin(np.clip(-up[2], -1.0, 1.0)))
+    roll = float(np.arctan2(up[0], -up[1]))
+    e_fwd, e_side = _floor_basis(up)
+    rel = model.axis_floor + model.camera_height * up
+    return np.array([tilt, roll, rel @ e_fwd, rel @ e_side])
+
+
+def model_from_params(params: Array, height: float, angles: dict[int, float]) -> SpinModel:
+    """The spin model of `geometry_params` values at camera height `height`."""
+    tilt, roll, fwd, side = (float(x) for x in params)
+    up = rot_z(roll) @ np.array([0.0, -np.cos(tilt), -np.sin(tilt)])
+    e_fwd, e_side = _floor_basis(up)
+    axis_floor = -height * up + fwd * e_fwd + side * e_side
+    return SpinModel(up=up, axis_floor=axis_floor, angles=angles)
+
+
+def _floor_basis(up: Array) -> tuple[Array, Array]:
+    z = np.array([0.0, 0.0, 1.0])
+    fwd = z - (z @ up) * up
+    fwd /= np.linalg.norm(fwd)
+    return fwd, np.cross(up, fwd)
+
+
+def coherence_for(model: SpinModel, sil: Silhouettes, views: list[int]) -> Coherence:
+    """A coherence measure over `views` with the robot region sized from the silhouettes."""
+    radius = robot_radius(model, sil, views)
+    return Coherence(sil, views, radius=radius, top=min(0.9 * model.camera_height, 2 * radius))
+
+
+def fit_geometry(model: SpinModel, coh: Coherence, iters: int) -> SpinModel:
+    """Powell's method on (tilt, roll, axis position), camera height and headings fixed."""
+    height = model.camera_height
+    x0 = geometry_params(model)
+    scale = np.array([np.deg2rad(1.0), np.deg2rad(1.0), 0.02 * height, 0.02 * height])
+
+    def cost(z: Array) -> float:
+        return coh.penalty(model_from_params(x0 + z * scale, height, model.angles))
+
+    res = minimize(cost, np.zeros(4), method="Powell", options={"maxfev": iters, "xtol": 0.05})
+    log.debug(
+        "geometry fit: penalty %.4f -> %.4f in %d evaluations", cost(np.zeros(4)), res.fun, res.nfev
+    )
+    return model_from_params(x0 + res.x * scale, height, model.angles)
+
+
+def search_headings(
+    model: SpinModel,
+    coh: Coherence,
+    frames: Sequence[int],
+    *,
+    half_range: float,
+    steps: int,
+    track: Callable[[Sequence[int]], Any],
+) -> dict[int, float]:
+    """Best heading of each frame on a grid of `steps` within +-`half_range` of its own."""
+    points, owner = coh.all_rays(model)
+    table = coh.depth_table(model, points)
+    grid = np.linspace(-half_range, half_range, steps)
+    out: dict[int, float] = {}
+    for f in track(frames):
+        cand = (model.angles[f] + grid).tolist()
+        pen = coh.frame_penalties(model, f, cand, table=table, owner=owner, points=points)
+        k = int(np.argmin(pen))
+        best = cand[k]
+        if 0 < k < steps - 1:
+            a, b, c = pen[k - 1], pen[k], pen[k + 1]
+            denom = a - 2 * b + c
+            if denom > 1e-12:
+                best += float(0.5 * (a - c) / denom) * (grid[1] - grid[0])
+        out[f] = best
+    return out
+
+
+def smooth_headings(angles: dict[int, float], n: int, window: int) -> dict[int, float]:
+    """Headings for all `n` frames: measured ones smoothed in time, others interpolated."""
+    known = sorted(angles)
+    a = np.unwrap([angles[f] for f in known])
+    if len(known) == n and n > window:
+        a = savgol_filter(a, window, 2)
+    full = np.interp(np.arange(n), known, a)
+    return dict(enumerate(full.tolist()))
+
+
+def refine(
+    model: SpinModel,
+    sil: Silhouettes,
+    views: list[int],
+    *,
+    iters: int,
+    progress: Progress,
+    anchor: Callable[[SpinModel], SpinModel] | None = None,
+) -> tuple[SpinModel, dict[str, Any]]:
+    """Geometry fit, heading search on every frame, geometry fit again; figures of it."""
+    n = len(sil.masks)
+    coh = coherence_for(model, sil, views)
+    before = coh.penalty(model)
+    model = fit_geometry(model, coh, iters)
+    if anchor is not None:
+        model = anchor(model)
+    for degrees, steps in ((3.0, 7), (1.0, 5)):
+        label = f"headings +-{degrees:.0f} deg"
+
+        def track(fs: Sequence[int], label: str = label) -> Any:
+            return progress.track(fs, len(fs), label)
+
+        found = search_headings(
+            model,
+            coh,
+            list(range(n)),
+            half_range=float(np.deg2rad(degrees)),
+            steps=steps,
+            track=track,
+        )
+        model = replace(model, angles=smooth_headings(found, n, 7))
+    model = fit_geometry(model, coh, iters)
+    if anchor is not None:
+        model = anchor(model)
+    after = coh.penalty(model)
+    log.info("refinement: coherence penalty %.4f -> %.4f", before, after)
+    return model, {"coherence_before": round(before, 5), "coherence_after": round(after, 5)}

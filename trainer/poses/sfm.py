@@ -1,0 +1,190 @@
+"""Structure from motion on the masked robot with pycolmap (COLMAP), intrinsics fixed.
+
+Only features inside the (eroded) robot mask are extracted, so the reconstruction is the
+robot's: its frame turns with the robot, and the camera appears to circle around it.
+Pairs are matched sequentially (neighbouring frames) plus across spins (frames one full
+turn apart, when the turn period is known), which closes the loop.
+"""
+
+from __future__ import annotations
+
+import logging
+import shutil
+from collections.abc import Iterable
+from dataclasses import dataclass
+from pathlib import Path
+
+import cv2
+import numpy as np
+import numpy.typing as npt
+import pycolmap
+
+from nerfoot.geometry import Camera
+from nerfoot.geometry.types import Mat3
+
+log = logging.getLogger(__name__)
+
+IMAGE_NAME = "{:06d}.png"
+
+
+@dataclass(frozen=True)
+class SfmResult:
+    """Registered frames: `R[f]`, `t[f]` map SfM-world points into camera f (x_c = R x + t)."""
+
+    R: dict[int, Mat3]
+    t: dict[int, npt.NDArray[np.float64]]
+    points: npt.NDArray[np.float64]
+    """(M, 3) triangulated robot points in the SfM world frame."""
+
+    @property
+    def frames(self) -> list[int]:
+        """Registered frame indices, in order."""
+        return sorted(self.R)
+
+    def center(self, frame: int) -> npt.NDArray[np.float64]:
+        """Camera centre of `frame` in the SfM world frame."""
+        out: npt.NDArray[np.float64] = -self.R[frame].T @ self.t[frame]
+        return out
+
+
+class SfmError(RuntimeError):
+    """SfM cannot work on this capture (too few features); the message says why."""
+
+
+def _camera_reader_options(camera: Camera, x0: int, y0: int) -> pycolmap.ImageReaderOptions:
+    """Fixed intrinsics of the crop whose top-left pixel is (x0, y0) (COLMAP: corner origin)."""
+    opts = pycolmap.ImageReaderOptions()
+    cx, cy = camera.cx - x0 + 0.5, camera.cy - y0 + 0.5
+    if camera.distorted:
+        k1, k2, p1, p2, _ = camera.dist
+        opts.camera_model = "OPENCV"
+        params = [camera.fx, camera.fy, cx, cy, k1, k2, p1, p2]
+    else:
+        opts.camera_model = "PINHOLE"
+        params = [camera.fx, camera.fy, cx, cy]
+    opts.camera_params = ",".join(f"{p:.10g}" for p in params)
+    return opts
+
+
+def pair_list(frames: list[int], overlap: int, period: float | None) -> list[tuple[int, int]]:
+    """Sequential pairs within `overlap` frames, plus pairs about one turn apart."""
+    pairs: set[tuple[int, int]] = set()
+    for a_idx, a in enumerate(frames):
+        for b in frames[a_idx + 1 : a_idx + 1 + overlap]:
+            pairs.add((a, b))
+    if period and period > 2 * overlap:
+        index = set(frames)
+        for a in frames:
+            for turns in (1, 2, 3):
+                centre = round(a + turns * period)
+                for b in range(centre - 1, centre + 2):
+                    if b in index and b > a:
+                        pairs.add((a, b))
+    return sorted(pairs)
+
+
+def run_sfm(
+    frames: npt.NDArray[np.uint8],
+    masks: npt.NDArray[np.bool_],
+    camera: Camera,
+    scratch: Path,
+    *,
+    overlap: int = 8,
+    period: float | None = None,
+    max_features: int = 2048,
+    threads: int = 2,
+    erode_px: int = 3,
+    min_features: int = 100,
+    use: Iterable[int] | None = None,
+) -> SfmResult | None:
+    """Reconstruct the robot from masked frames; None when COLMAP registers nothing.
+
+    Frames are cropped to the region the robot covers (the crop's principal point is
+    shifted accordingly), which makes feature extraction several times faster. Raises
+    `SfmError` when the frames have too few features to be worth matching.
+    """
+    work = scratch / "sfm"
+    shutil.rmtree(work, ignore_errors=True)
+    images, mask_dir = work / "images", work / "masks"
+    images.mkdir(parents=True)
+    mask_dir.mkdir()
+    chosen = sorted(use) if use is not None else list(range(len(frames)))
+    kernel = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * erode_px + 1,) * 2)
+    ys, xs = np.nonzero(masks[chosen].any(axis=0))
+    if len(xs) == 0:
+        raise SfmError("the masks are empty")
+    x0, y0 = max(0, int(xs.min()) - 16), max(0, int(ys.min()) - 16)
+    x1, y1 = int(xs.max()) + 17, int(ys.max()) + 17
+    names = []
+    for f in chosen:
+        name = IMAGE_NAME.format(f)
+        cv2.imwrite(str(images / name), frames[f][y0:y1, x0:x1])
+        m = cv2.erode(masks[f][y0:y1, x0:x1].astype(np.uint8) * 255, kernel)
+        cv2.imwrite(str(mask_dir / f"{name}.png"), m)
+        names.append(name)
+    database = work / "database.db"
+    reader = _camera_reader_options(camera, x0, y0)
+    reader.mask_path = mask_dir
+    extraction = pycolmap.FeatureExtractionOptions()
+    extraction.num_threads = threads
+    extraction.use_gpu = False
+    extraction.sift.max_num_features = max_features
+    pycolmap.extract_features(
+        database,
+        images,
+        image_names=names,
+        camera_mode=pycolmap.CameraMode.SINGLE,
+        reader_options=reader,
+        extraction_options=extraction,
+        device=pycolmap.Device.cpu,
+    )
+    db = pycolmap.Database.open(database)
+    try:
+        counts = [db.num_keypoints_for_image(im.image_id) for im in db.read_all_images()]
+    finally:
+        db.close()
+    median = float(np.median(counts)) if counts else 0.0
+    if median < min_features:
+        raise SfmError(
+            f"too few features on the robot ({median:.0f} per frame, needs {min_features})"
+        )
+    pairs_file = work / "pairs.txt"
+    pairs = pair_list(chosen, overlap, period)
+    pairs_file.write_text(
+        "".join(f"{IMAGE_NAME.format(a)} {IMAGE_NAME.format(b)}\n" for a, b in pairs)
+    )
+    matching = pycolmap.FeatureMatchingOptions()
+    matching.num_threads = threads
+    matching.use_gpu = False
+    pairing = pycolmap.ImportedPairingOptions()
+    pairing.match_list_path = pairs_file
+    pycolmap.match_image_pairs(
+        database, matching_options=matching, pairing_options=pairing, device=pycolmap.Device.cpu
+    )
+    options = pycolmap.IncrementalPipelineOptions()
+    options.num_threads = threads
+    options.ba_refine_focal_length = False
+    options.ba_refine_principal_point = False
+    options.ba_refine_extra_params = False
+    options.multiple_models = False
+    options.extract_colors = False
+    options.random_seed = 0
+    out = work / "sparse"
+    out.mkdir()
+    models = pycolmap.incremental_mapping(database, images, out, options)
+    if not models:
+        return None
+    recon = max(models.values(), key=lambda r: r.num_reg_images())
+    R: dict[int, Mat3] = {}
+    t: dict[int, npt.NDArray[np.float64]] = {}
+    for image in recon.images.values():
+        if not image.has_pose:
+            continue
+        pose = image.cam_from_world()
+        # Back from the crop's camera to the full frame's: same pose, same camera centre.
+        f = int(Path(image.name).stem)
+        R[f] = np.asarray(pose.rotation.matrix(), dtype=np.float64)
+        t[f] = np.asarray(pose.translation, dtype=np.float64)
+    points = np.array([p.xyz for p in recon.points3D.values()], dtype=np.float64).reshape(-1, 3)
+    log.info("sfm: %d of %d frames registered, %d points", len(R), len(chosen), len(points))
+    return SfmResult(R=R, t=t, points=points)

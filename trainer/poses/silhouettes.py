@@ -1,0 +1,129 @@
+"""Silhouettes as signed distance fields, and visual-hull queries against a spin model.
+
+A 3D point is inside the visual hull when it projects inside every silhouette. With
+signed distances (pixels, positive inside) the test becomes a smooth score: the minimum
+signed distance over the views, which the floor search and the refinement both use.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import cv2
+import numpy as np
+import numpy.typing as npt
+
+from nerfoot.geometry import Camera, apply, invert
+from trainer.poses.spin import SpinModel
+
+Points = npt.NDArray[np.float64]
+
+
+def signed_distance(mask: npt.NDArray[np.bool_]) -> npt.NDArray[np.float32]:
+    """Signed distance to the silhouette's edge, pixels: positive inside, negative outside."""
+    m = mask.astype(np.uint8)
+    inside = cv2.distanceTransform(m, cv2.DIST_L2, 5)
+    outside = cv2.distanceTransform(1 - m, cv2.DIST_L2, 5)
+    out: npt.NDArray[np.float32] = (inside - outside).astype(np.float32)
+    # The edge lies half a pixel beyond the last pixel inside.
+    out -= np.float32(0.5) * np.sign(out)
+    return out
+
+
+@dataclass
+class Silhouettes:
+    """The masks of a capture, with signed distance fields built on demand."""
+
+    masks: npt.NDArray[np.bool_]
+    camera: Camera
+
+    def __post_init__(self) -> None:
+        self._sdf: dict[int, npt.NDArray[np.float32]] = {}
+
+    def sdf(self, frame: int) -> npt.NDArray[np.float32]:
+        """Signed distance field of `frame`'s silhouette."""
+        if frame not in self._sdf:
+            self._sdf[frame] = signed_distance(self.masks[frame])
+        return self._sdf[frame]
+
+    def sample(self, frame: int, uv: Points) -> npt.NDArray[np.float32]:
+        """Signed distance at pixels `uv` (N, 2), bilinear; very negative off the image.
+
+        Hand-written bilinear lookup: `cv2.remap` limits maps to 32767 rows.
+        """
+        field = self.sdf(frame)
+        h, w = field.shape
+        u = uv[:, 0]
+        v = uv[:, 1]
+        ok = np.isfinite(u) & np.isfinite(v) & (u >= 0) & (v >= 0) & (u <= w - 1) & (v <= h - 1)
+        uc = np.clip(np.nan_to_num(u), 0, w - 1.001)
+        vc = np.clip(np.nan_to_num(v), 0, h - 1.001)
+        x0 = uc.astype(np.int64)
+        y0 = vc.astype(np.int64)
+        fx = (uc - x0).astype(np.float32)
+        fy = (vc - y0).astype(np.float32)
+        top = field[y0, x0] * (1 - fx) + field[y0, x0 + 1] * fx
+        bottom = field[y0 + 1, x0] * (1 - fx) + field[y0 + 1, x0 + 1] * fx
+        out = (top * (1 - fy) + bottom * fy).astype(np.float32)
+        out[~ok] = -float(max(h, w))
+        return out
+
+    def bottom_pixels(self, frame: int, columns: int = 48) -> Points:
+        """The lowest silhouette pixel of evenly spaced image columns: where it meets the floor."""
+        m = self.masks[frame]
+        cols = np.flatnonzero(m.any(axis=0))
+        if len(cols) == 0:
+            return np.zeros((0, 2))
+        pick = cols[np.linspace(0, len(cols) - 1, min(columns, len(cols))).astype(int)]
+        rows = m.shape[0] - 1 - np.argmax(m[::-1, pick], axis=0)
+        return np.column_stack([pick, rows + 0.5]).astype(np.float64)
+
+    def contour_pixels(self, frame: int, count: int = 120) -> Points:
+        """About `count` points evenly spaced along the silhouette's outer contour (pixels)."""
+        m = self.masks[frame].astype(np.uint8)
+        contours, _ = cv2.findContours(m, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_NONE)
+        if not contours:
+            return np.zeros((0, 2))
+        c = np.asarray(max(contours, key=cv2.contourArea), dtype=np.float64).reshape(-1, 2)
+        pick = np.linspace(0, len(c) - 1, min(count, len(c))).astype(int)
+        out: Points = c[pick]
+        return out
+
+
+def hull_depth(
+    points_robot: Points, model: SpinModel, sil: Silhouettes, views: Sequence[int]
+) -> npt.NDArray[np.float32]:
+    """For robot-frame points (N, 3): the minimum signed distance over the views (pixels)."""
+    depth = np.full(len(points_robot), np.inf, dtype=np.float32)
+    for v in views:
+        uv = sil.camera.project(apply(model.T_cam_robot(v), points_robot))
+        depth = np.minimum(depth, sil.sample(v, uv))
+    return depth
+
+
+def pixel_rays_robot(
+    model: SpinModel, camera: Camera, frame: int, uv: Points
+) -> tuple[Points, Points]:
+    """Origin (3,) and unit directions (N, 3) in the robot frame of rays through pixels."""
+    T = invert(model.T_cam_robot(frame))
+    dirs: Points = camera.unproject(uv) @ T[:3, :3].T
+    dirs /= np.linalg.norm(dirs, axis=1, keepdims=True)
+    origin: Points = T[:3, 3].copy()
+    return origin, dirs
+
+
+def ray_cylinder_span(
+    origin: Points, dirs: Points, radius: float
+) -> tuple[npt.NDArray[np.float64], npt.NDArray[np.float64]]:
+    """Where rays enter and leave the vertical cylinder of `radius` about the robot's z axis."""
+    a = dirs[:, 0] ** 2 + dirs[:, 1] ** 2
+    b = 2.0 * (origin[0] * dirs[:, 0] + origin[1] * dirs[:, 1])
+    c = origin[0] ** 2 + origin[1] ** 2 - radius**2
+    disc = np.maximum(b * b - 4 * a * c, 0.0)
+    root = np.sqrt(disc)
+    t0 = (-b - root) / (2 * a)
+    t1 = (-b + root) / (2 * a)
+    near: npt.NDArray[np.float64] = np.maximum(t0, 0.0)
+    far: npt.NDArray[np.float64] = np.maximum(t1, 0.0)
+    return near, far

@@ -1,0 +1,207 @@
+"""Stage poses: `DIR/poses.json` (T_cam_robot per frame) and `DIR/transforms.json`."""
+
+from __future__ import annotations
+
+from typing import Any, ClassVar
+
+import cv2
+import numpy as np
+import numpy.typing as npt
+
+from nerfoot.errors import InputError
+from trainer.masks.stage import MASK_NAME
+from trainer.nerfstudio import write_transforms
+from trainer.pipeline.stage import Metrics, Stage, StageContext
+from trainer.poses.anchor import (
+    extent_along,
+    hull_points,
+    longer_axis_heading,
+    place_floor,
+    set_forward,
+)
+from trainer.poses.circle import fit_circle
+from trainer.poses.fallback import circular_motion
+from trainer.poses.refine import refine
+from trainer.poses.sfm import SfmError, run_sfm
+from trainer.poses.silhouettes import Silhouettes
+from trainer.poses.spin import SpinModel
+
+
+class PosesStage(Stage):
+    """Camera poses relative to the robot: SfM + spin model, or the silhouette fallback."""
+
+    name = "poses"
+    needs = ("masks",)
+    capture_inputs = ("camera", "fps", "video", "scale", "facing_camera_frame")
+    outputs = ("poses.json", "transforms.json", "images")
+    version = 1
+    profiles: ClassVar = {
+        "quick": {
+            "sfm_features": 2048,
+            "sfm_overlap": 8,
+            "min_registered": 0.3,
+            "views": 30,
+            "refine_iters": 60,
+        },
+        "full": {
+            "sfm_features": 4096,
+            "sfm_overlap": 12,
+            "min_registered": 0.3,
+            "views": 48,
+            "refine_iters": 200,
+        },
+    }
+
+    def run(self, ctx: StageContext) -> Metrics:
+        """Estimate, anchor and refine the spin model; write the poses atomically."""
+        capture = ctx.capture
+        s = ctx.settings
+        masks = _read_masks(ctx)
+        sil = Silhouettes(masks, capture.camera)
+        frames = capture.load_frames()
+        n = capture.frame_count
+        views = _views(masks, s["views"])
+        model, path, figures = self._initial(ctx, frames, masks, sil, views)
+        model = _fill_angles(model, n)
+        model = self._anchor(ctx, model, sil, views)
+        hull = hull_points(model, sil, views)
+        forward = None
+        if capture.facing_camera_frame is None:
+            forward = longer_axis_heading(hull)
+            ctx.note("no facing_camera_frame: forward is the hull's longer horizontal axis")
+        model = set_forward(model, capture.facing_camera_frame, forward)
+        model = self._scale_by_length(ctx, model, sil, views)
+        model, refined = refine(
+            model,
+            sil,
+            views,
+            iters=s["refine_iters"],
+            progress=ctx.progress,
+            anchor=lambda m: self._scale_by_length(
+                ctx, self._anchor(ctx, m, sil, views), sil, views
+            ),
+        )
+        figures.update(refined)
+        poses = [{"frame": f, "T_cam_robot": model.T_cam_robot(f).tolist()} for f in range(n)]
+        ctx.write_json("poses.json", poses)
+        with ctx.output_dir("images") as tmp:
+            for f in range(n):
+                cv2.imwrite(str(tmp / MASK_NAME.format(f)), frames[f])
+        write_transforms(ctx.path("transforms.json"), capture, model, MASK_NAME)
+        figures.update(
+            {
+                "path": path,
+                "posed": len(poses),
+                "camera_height_m": round(model.camera_height, 4),
+                "tilt_deg": round(float(np.degrees(model.tilt)), 3),
+            }
+        )
+        return figures
+
+    @staticmethod
+    def _anchor(
+        ctx: StageContext, model: SpinModel, sil: Silhouettes, views: list[int]
+    ) -> SpinModel:
+        """Floor through the robot's lowest point; metric scale from the camera height."""
+        model = place_floor(model, sil, views)
+        height = ctx.capture.camera_height_m
+        return model.scaled(height / model.camera_height) if height is not None else model
+
+    @staticmethod
+    def _scale_by_length(
+        ctx: StageContext, model: SpinModel, sil: Silhouettes, views: list[int]
+    ) -> SpinModel:
+        """Metric scale from the robot's length along its forward axis, where given."""
+        length_m = ctx.capture.robot_length_m
+        if length_m is None:
+            return model
+        return model.scaled(length_m / extent_along(hull_points(model, sil, views), 0.0))
+
+    def _initial(
+        self,
+        ctx: StageContext,
+        frames: npt.NDArray[np.uint8],
+        masks: npt.NDArray[np.bool_],
+        sil: Silhouettes,
+        views: list[int],
+    ) -> tuple[SpinModel, str, dict[str, Any]]:
+        """The spin model before anchoring: from SfM when it registers enough, else fallback."""
+        s = ctx.settings
+        n = len(frames)
+        figures: dict[str, Any] = {}
+        why = ""
+        try:
+            sfm = run_sfm(
+                frames,
+                masks,
+                ctx.capture.camera,
+                ctx.scratch,
+                overlap=s["sfm_overlap"],
+                max_features=s["sfm_features"],
+            )
+        except SfmError as exc:
+            sfm, why = None, str(exc)
+        registered = len(sfm.frames) if sfm else 0
+        figures["sfm_registered"] = registered
+        if sfm is not None and registered >= s["min_registered"] * n:
+            try:
+                fit = fit_circle(sfm)
+            except ValueError as exc:
+                why = str(exc)
+            else:
+                if fit.residual_rel < 0.05 and fit.arc_deg >= 60.0:
+                    ctx.note(
+                        f"poses from SfM: {registered}/{n} frames registered, circle residual "
+                        f"{100 * fit.residual_rel:.2f} % of radius over {fit.arc_deg:.0f} deg"
+                    )
+                    figures["circle_residual_pct"] = round(100 * fit.residual_rel, 3)
+                    return fit.model, "sfm", figures
+                why = (
+                    f"the SfM cameras do not lie on a circle (residual "
+                    f"{100 * fit.residual_rel:.1f} %, arc {fit.arc_deg:.0f} deg)"
+                )
+        elif not why:
+            why = f"SfM registered {registered} of {n} frames (needs {s['min_registered']:.0%})"
+        ctx.note(f"poses from the feature-free circular-motion fallback: {why}")
+        height = ctx.capture.camera_height_m or 1.0
+        model = circular_motion(masks, sil, views, height=height, progress=ctx.progress)
+        return model, "fallback", figures
+
+
+def _read_masks(ctx: StageContext) -> npt.NDArray[np.bool_]:
+    cam = ctx.capture.camera
+    out = np.zeros((ctx.capture.frame_count, cam.height, cam.width), dtype=bool)
+    for f in range(ctx.capture.frame_count):
+        path = ctx.path("masks") / MASK_NAME.format(f)
+        m = cv2.imread(str(path), cv2.IMREAD_GRAYSCALE)
+        if m is None or m.shape != out.shape[1:]:
+            raise InputError("mask is missing or has the wrong size", path=path)
+        out[f] = m > 0
+    return out
+
+
+def _views(masks: npt.NDArray[np.bool_], count: int) -> list[int]:
+    """Evenly spaced frames with a usable silhouette, for the visual-hull computations."""
+    usable = [f for f in range(len(masks)) if masks[f].sum() > 50]
+    if len(usable) < 4:
+        raise InputError("fewer than 4 frames have a robot mask: cannot estimate poses")
+    pick = np.linspace(0, len(usable) - 1, min(count, len(usable))).round().astype(int)
+    return sorted({usable[i] for i in pick})
+
+
+def _fill_angles(model: SpinModel, n: int) -> SpinModel:
+    """Headings for every frame: unposed frames interpolated (or extrapolated) in time."""
+    known = sorted(model.angles)
+    if len(known) == n:
+        return model
+    a = np.unwrap([model.angles[f] for f in known])
+    frames = np.arange(n, dtype=np.float64)
+    filled = np.interp(frames, known, a)
+    if len(known) >= 2:
+        k = min(5, len(known))
+        head, tail = frames < known[0], frames > known[-1]
+        slope = np.polyfit(known[:k], a[:k], 1)[0]
+        filled[head] = a[0] + slope * (frames[head] - known[0])
+        slope = np.polyfit(known[-k:], a[-k:], 1)[0]
+        filled[tail] = a[-1] + slope * (frames[tail] - known[-1])
+    return SpinModel(up=model.up, axis_floor=model.axis_floor, angles=dict(enumerate(filled)))
