@@ -85,7 +85,7 @@ class SweepChecker:
         for level in self.levels:
             if pidx.size == 0:
                 break
-            centre = level.centres[parent] * inv  # (M, b) complex, grid units
+            centre = (level.centres * inv)[parent]  # (M, b) complex, grid units
             radius = level.radii[parent]
             d = floor.lookup_grid(centre * turn[pidx, None] + shift[pidx, None])
             lookups += d.size
