@@ -30,6 +30,7 @@ from edge_runtime.daemon import EdgeDaemon
 from edge_runtime.synthetic.model import make_synthetic_bundle
 from edge_runtime.synthetic.scene import SyntheticScene, default_camera
 from edge_runtime.synthetic.world import SyntheticWorld
+from nerfoot.cli.cmd_bench_transport import free_port
 from nerfoot.geometry import Footprint, Pose2D
 
 FOOTPRINT = Footprint.rectangle(-0.3, 0.4, -0.25, 0.25)
@@ -38,15 +39,6 @@ PATROL = ((2.2, 0.0), (2.0, 0.7), (1.2, 0.8), (0.9, 0.0), (1.2, -0.8), (2.0, -0.
 """A loop of waypoints, none more than a right angle off the way there, driven round and
 round (a goal straight behind a stopped robot is a standstill for a dynamic window)."""
 STAGES = ("queue", "inference", "fit", "plan", "send", "frame_to_command")
-
-
-def _free_port() -> int:
-    import socket  # noqa: PLC0415  (only here)
-
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        port: int = s.getsockname()[1]
-        return port
 
 
 @dataclass
@@ -117,7 +109,7 @@ class ClosedLoop:
                 {rid: Pose2D(1.0, 0.0, 0.0) for rid in ids},
                 visible={f"cam{i}": {rid} for i, rid in enumerate(ids)},
             )
-            ports = [_free_port() for _ in ids]
+            ports = [free_port() for _ in ids]
             config = _config(tmp, self.cameras, self.fps, ports, self.footprint)
             for rid, port in zip(ids, ports, strict=True):
                 stack.enter_context(self._receiver(rid, config, port))

@@ -18,8 +18,9 @@ from typing import Any
 import pytest
 
 from edge_runtime.synthetic.scene import SyntheticScene
+from nerfoot.cli.cmd_bench_transport import free_port
 from nerfoot.geometry import Pose2D
-from tests.edge.harness import free_port, link_options, receiver, wait, write_toml
+from tests.edge.harness import link_options, receiver, wait, write_toml
 
 pytestmark = [pytest.mark.gateway, pytest.mark.slow]
 

@@ -20,9 +20,10 @@ from edge_runtime.daemon import EdgeDaemon
 from edge_runtime.synthetic.closedloop import DaemonThread
 from edge_runtime.synthetic.scene import SyntheticScene
 from edge_runtime.synthetic.world import SyntheticWorld
+from nerfoot.cli.cmd_bench_transport import free_port
 from nerfoot.geometry import Pose2D
 from tests.edge.conftest import FLOOR, FOOTPRINT
-from tests.edge.harness import config, free_port, link_options, receiver, wait
+from tests.edge.harness import config, link_options, receiver, wait
 
 pytestmark = [pytest.mark.gateway, pytest.mark.slow]
 
