@@ -380,6 +380,7 @@ class EdgeDaemon:
             "stopped": ch.stop_reason.value if ch.stop_reason else None,
             "estop": self.estop[rid],
             "transport_ok": ch.transport_ok,
+            "link_connected": bool(ch.link is not None and ch.link.connected),
             "handovers": self.handover[rid].handovers,
             "goal": self.planning.goal_json(rid, cam) if self.planning and cam else None,
         }

@@ -60,7 +60,7 @@ def test_daemon_process(
             status = json.loads(_get(f"{base}/status"))
             assert status["ready"] and status["bundle"]["ok"]
             assert status["cameras"]["cam0"]["frames"] > 0
-            assert status["robots"]["r1"]["tracked"]
+            assert status["robots"]["r1"]["tracked"] and status["robots"]["r1"]["link_connected"]
             metrics = _get(f"{base}/metrics").decode()
             assert 'nerfoot_edge_stage_seconds_bucket{le="0.005",stage="inference"}' in metrics
             assert "nerfoot_edge_camera_frames_total" in metrics
