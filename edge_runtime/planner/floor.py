@@ -159,6 +159,7 @@ class DrivableFloor:
         bound = math.sqrt(2.0) * r + 0.5 * r * _BOUNDARY_STEP
         clearance = (dist * np.float32(r) - np.float32(bound)).astype(np.float32)
         _tighten_near_boundary(clearance, dist, region, (ox, oy), r)
+        shapely.prepare(region)  # `contains` runs on every plan
         log.debug("floor grid %dx%d at %.3f m, area %.2f m^2", cols, rows, r, region.area)
         return cls(
             region=region, resolution=r, origin=(ox, oy), clearance=clearance, source_mask=source
