@@ -182,6 +182,22 @@ def test_fig1_robot_at_a_wall_stops_before_leaving_the_floor(mode: str) -> None:
         assert gap > 1.0
 
 
+def test_fig1_with_the_floor_given_as_a_camera_mask() -> None:
+    # the drivable region as an operator would paint it over the camera image
+    mask = DrivableFloor.from_polygons([ROOM]).image_mask(CAMERA, T_ROOM)
+    floor = DrivableFloor.from_image_mask(mask, CAMERA, T_ROOM)
+    assert floor.region.area == pytest.approx(ROOM.area, rel=0.02)
+    path, res = drive(
+        planner("footprint", T_ROOM),
+        floor,
+        Pose2D(2.5, 0.0, 0.0),
+        Goal.pose(6.0, 0.0),
+        steps=200,
+        verify=4,
+    )
+    assert res.command in (None, (0.0, 0.0)) and 0.0 < 4.0 - front(path[-1]) < 0.1
+
+
 def test_fig1_box_stops_much_earlier_than_footprint() -> None:
     floor = DrivableFloor.from_polygons([ROOM])
     pose = Pose2D(2.0, 0.0, 0.0)  # 1.4 m from the wall: box already blocked
@@ -283,3 +299,19 @@ def test_bench_planner_cli_prints_one_json_object(capsys: pytest.CaptureFixture[
     assert out["p50_ms"] > 0 and out["p99_ms"] >= out["p50_ms"]
     assert set(out["scenes"]) == {"open", "wall", "clutter", "corridor"}
     assert main(["bench", "planner", "--steps", "2"]) == 2  # bad input: one line, exit 2
+
+
+def test_params_and_limits_from_config_shapes() -> None:
+    params = PlannerParams.from_mapping({"footprint": "box", "horizon_s": 2.0, "n_v": 5})
+    assert params.footprint == "box" and params.n_v == 5
+    with pytest.raises(ValueError, match="unknown planner parameters: colour"):
+        PlannerParams.from_mapping({"colour": 1})
+    with pytest.raises(ValueError):
+        PlannerParams(footprint="circle")  # type: ignore[arg-type]
+
+    class LimitsConfig:  # what the edge config carries
+        v_max, w_max, a_max, alpha_max = 0.5, 1.0, 0.7, 2.0
+
+    assert Limits.of(LimitsConfig()) == Limits(0.5, 1.0, 0.7, 2.0)
+    with pytest.raises(ValueError):
+        Planner(FOOT, PlannerParams(footprint="box"))  # the box needs a camera and a height
