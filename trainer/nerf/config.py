@@ -18,8 +18,8 @@ class NerfSettings:
     """Feature voxels along the longest side (colour varies slower than occupancy)."""
     feature_dim: int = 12
     """Channels of the feature grid, fed to the view-dependent colour MLP."""
-    hidden: int = 64
-    """Width of the colour MLP's hidden layers."""
+    hidden: int = 32
+    """Width of the colour MLP's one hidden layer (on 2 CPU cores the MLP dominates a step)."""
     iterations: int = 3000
     """Gradient steps of training."""
     max_seconds: float = 300.0
@@ -36,7 +36,7 @@ class NerfSettings:
     """Opacity of one voxel-length of the hull at the start (low: empty until proven full)."""
     sparsity: float = 1e-3
     """Weight of the penalty on mean sample opacity (clears floaters inside the hull)."""
-    mask_weight: float = 0.1
+    mask_weight: float = 0.5
     """Weight of the loss pulling accumulated opacity to the mask (silhouette supervision)."""
     tv_weight: float = 1e-5
     """Weight of total variation on the density grid (smooth, hole-free surfaces)."""
@@ -60,10 +60,12 @@ class NerfSettings:
     """Mask dilation before carving the visual hull (tolerates pose and mask errors)."""
     hull_tolerance: float = 0.1
     """Fraction of views that may see a hull voxel outside their mask (robust to outliers)."""
-    hull_views: int = 60
+    hull_views: int = 40
     """At most this many training views carve the hull."""
     box_margin: float = 0.03
     """Metres added around the carved hull's box."""
+    prune_every: int = 200
+    """Iterations between dropping hull voxels the field has emptied (faster marching)."""
     checkpoint_every: int = 250
     """Iterations between checkpoints (an interrupted training resumes from the last)."""
     seed: int = 0

@@ -83,8 +83,6 @@ class RadianceField(nn.Module):
         self.mlp = nn.Sequential(
             nn.Linear(feature_dim + SH_DIM, hidden),
             nn.ReLU(inplace=True),
-            nn.Linear(hidden, hidden),
-            nn.ReLU(inplace=True),
             nn.Linear(hidden, 3),
         )
         self.register_buffer("occupancy", torch.ones(nz, ny, nx, dtype=torch.bool))

@@ -16,7 +16,7 @@ import numpy as np
 import numpy.typing as npt
 
 from nerfoot.geometry import Camera
-from trainer.nerf.poses import Poses
+from trainer.nerf.plane import Poses
 
 log = logging.getLogger(__name__)
 

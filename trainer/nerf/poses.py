@@ -12,15 +12,11 @@ Three modes (`NerfSettings.refine`):
 from __future__ import annotations
 
 import numpy as np
-import numpy.typing as npt
 import torch
 from torch import Tensor, nn
 
-from nerfoot.geometry.transforms import invert, make_transform, rot_z
-from nerfoot.geometry.types import Mat4
-
-Poses = npt.NDArray[np.float64]
-"""(N, 4, 4) stack of T_cam_robot"""
+from nerfoot.geometry.transforms import invert
+from trainer.nerf.plane import Poses, fit_plane, yaw_of
 
 
 def so3_exp(w: Tensor) -> Tensor:
@@ -37,33 +33,6 @@ def _rz(yaw: Tensor) -> Tensor:
     c, s = torch.cos(yaw), torch.sin(yaw)
     o, z = torch.ones_like(yaw), torch.zeros_like(yaw)
     return torch.stack([c, -s, z, s, c, z, z, z, o], dim=-1).view(-1, 3, 3)
-
-
-def _yaw_of(R: npt.NDArray[np.float64]) -> float:
-    """The rotation angle about z of a rotation that is (nearly) about z."""
-    return float(np.arctan2(R[1, 0] - R[0, 1], R[0, 0] + R[1, 1]))
-
-
-def _mean_rotation(Rs: npt.NDArray[np.float64]) -> npt.NDArray[np.float64]:
-    """Chordal mean of rotations (N, 3, 3): the nearest rotation to their average."""
-    U, _, Vt = np.linalg.svd(Rs.mean(axis=0))
-    R: npt.NDArray[np.float64] = U @ np.diag([1.0, 1.0, np.linalg.det(U @ Vt)]) @ Vt
-    return R
-
-
-def fit_plane(poses: Poses, iterations: int = 5) -> tuple[Mat4, npt.NDArray[np.float64]]:
-    """The shared camera pose `T_cam_floor` and spin angles (N,) that best explain `poses`
-    as a camera circling the robot frame's z axis (alternating averages, from frame 0)."""
-    T_cf = poses[0].copy()
-    yaws = np.zeros(len(poses))
-    for _ in range(iterations):
-        for i, T in enumerate(poses):
-            yaws[i] = _yaw_of(T_cf[:3, :3].T @ T[:3, :3])
-        unspun = np.stack(
-            [T @ make_transform(rot_z(-y), np.zeros(3)) for T, y in zip(poses, yaws, strict=True)]
-        )
-        T_cf = make_transform(_mean_rotation(unspun[:, :3, :3]), unspun[:, :3, 3].mean(axis=0))
-    return T_cf, yaws
 
 
 class PoseModel(nn.Module):
@@ -140,7 +109,7 @@ class PlanePoses(PoseModel):
             R_ax = self._axis()[0]
             R_cr = self.base_robot_cam[:, :3, :3].transpose(1, 2)
             rel = (R_cf.t()[None] @ R_cr @ R_ax.t()[None]).double().cpu().numpy()
-            self.yaw.copy_(torch.as_tensor([_yaw_of(R) for R in rel], dtype=torch.float32))
+            self.yaw.copy_(torch.as_tensor([yaw_of(R) for R in rel], dtype=torch.float32))
 
     def _axis(self) -> tuple[Tensor, Tensor]:
         """The shared axis correction: rotation (3, 3) and offset (3,) in the robot frame."""
@@ -173,19 +142,3 @@ def make_pose_model(mode: str, poses: Poses) -> PoseModel:
     if mode not in MODELS:
         raise ValueError(f"unknown pose refinement {mode!r}; modes: {', '.join(MODELS)}")
     return MODELS[mode](poses)
-
-
-def rotation_errors_deg(
-    estimated: Poses, truth: Poses, align: bool = True
-) -> npt.NDArray[np.float64]:
-    """Per-frame rotation error (degrees) between two pose stacks (N, 4, 4).
-
-    With `align`, a single global rotation is first removed (the gauge freedom of a field
-    and its poses turning together), as trajectory evaluations do.
-    """
-    Re, Rt = estimated[:, :3, :3], truth[:, :3, :3]
-    G = _mean_rotation(np.einsum("nji,njk->nik", Rt, Re)) if align else np.eye(3)
-    rel = np.einsum("nij,jk,nlk->nil", Re, G.T, Rt)
-    cos = np.clip((np.trace(rel, axis1=1, axis2=2) - 1.0) / 2.0, -1.0, 1.0)
-    out: npt.NDArray[np.float64] = np.degrees(np.arccos(cos))
-    return out

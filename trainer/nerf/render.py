@@ -16,7 +16,7 @@ from torch import Tensor
 
 from trainer.nerf.field import RadianceField
 
-CULL_WEIGHT = 1e-4
+CULL_WEIGHT = 5e-4
 """Samples contributing less than this to their pixel are skipped in the gradient pass."""
 
 
@@ -84,8 +84,14 @@ def _weights(
     return torch.exp(-before[ray_idx, step_idx]) * alpha, alpha
 
 
-def render_rays(field: RadianceField, rays: RayBatch, jitter: bool = False) -> Rendered:
-    """Render rays (gradients flow to the field and, through the rays, to the poses)."""
+def render_rays(
+    field: RadianceField, rays: RayBatch, jitter: bool = False, colour: Tensor | None = None
+) -> Rendered:
+    """Render rays (gradients flow to the field and, through the rays, to the poses).
+
+    `colour` (R,) bool limits colour to some rays (the others render opacity only, black):
+    the colour MLP is the costliest part of a step on a CPU.
+    """
     n_rays = rays.origins.shape[0]
     step = field.voxel_length * field.step_ratio
     scale = step / field.unit_length
@@ -97,8 +103,10 @@ def render_rays(field: RadianceField, rays: RayBatch, jitter: bool = False) -> R
     ray_idx, step_idx, pts = ray_idx[keep], step_idx[keep], pts[keep]
     depth = field.optical_depth(pts) * scale
     w, alpha = _weights(depth, ray_idx, step_idx, n_rays, steps)
-    rgb = field.color(pts, rays.dirs[ray_idx])
-    out_rgb = torch.zeros(n_rays, 3, device=pts.device).index_add(0, ray_idx, w[:, None] * rgb)
+    out_rgb = torch.zeros(n_rays, 3, device=pts.device)
+    lit = slice(None) if colour is None else colour[ray_idx]
+    rgb = field.color(pts[lit], rays.dirs[ray_idx[lit]])
+    out_rgb = out_rgb.index_add(0, ray_idx[lit], w[lit, None] * rgb)
     opacity = torch.zeros(n_rays, device=pts.device).index_add(0, ray_idx, w)
     return Rendered(out_rgb, opacity, alpha)
 

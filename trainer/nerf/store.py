@@ -14,7 +14,7 @@ from nerfoot.errors import InputError
 from nerfoot.geometry.types import Mat4
 from trainer.nerf.config import NerfSettings
 from trainer.nerf.field import RadianceField
-from trainer.nerf.inputs import read_poses, write_poses
+from trainer.nerf.posefile import read_poses, write_poses
 
 if TYPE_CHECKING:
     from trainer.nerf.train import TrainResult

@@ -26,7 +26,8 @@ from trainer.nerf.config import NerfSettings
 from trainer.nerf.field import RadianceField, grid_shape
 from trainer.nerf.hull import visual_hull
 from trainer.nerf.metrics import view_metrics
-from trainer.nerf.poses import PlanePoses, PoseModel, Poses, make_pose_model
+from trainer.nerf.plane import Poses
+from trainer.nerf.poses import PlanePoses, PoseModel, make_pose_model
 from trainer.nerf.render import RayBatch, render_rays
 from trainer.nerf.store import default_device, new_field
 from trainer.nerf.view import render_view
@@ -96,12 +97,14 @@ def _batch_loss(
     R, t = poses()
     view = pool.view[idx]
     d = (R[view] @ dirs[pool.pixel[idx]][:, :, None]).squeeze(-1)
-    out = render_rays(fld, RayBatch(t[view], d), jitter=True)
-    bg = torch.rand(len(idx), 3, generator=gen, device=idx.device)
     inside = pool.inside[idx]
-    pred = out.rgb + (1.0 - out.opacity)[:, None] * bg
-    target = inside[:, None] * pool.rgb[idx] + (1.0 - inside[:, None]) * bg
-    mse = (pred - target).pow(2).mean()
+    robot = inside > 0.5
+    out = render_rays(fld, RayBatch(t[view], d), jitter=True, colour=robot)
+    # Robot rays: colour over a random background (opacity must reach 1 to hide it).
+    # Background rays would only teach "be empty": the mask term says that without colour.
+    bg = torch.rand(int(robot.sum()), 3, generator=gen, device=idx.device)
+    pred = out.rgb[robot] + (1.0 - out.opacity[robot])[:, None] * bg
+    mse = (pred - pool.rgb[idx][robot]).pow(2).mean()
     loss = mse + settings.mask_weight * (out.opacity - inside).pow(2).mean()
     if out.sample_alpha.numel():
         loss = loss + settings.sparsity * out.sample_alpha.mean()
@@ -244,7 +247,7 @@ class Trainer:
             t0 = time.perf_counter()
             mse = self.step()
             self.seconds += time.perf_counter() - t0
-            if self.iteration == s.iterations // 2:
+            if s.prune_every > 0 and self.iteration % s.prune_every == 0:
                 log.info("pruned hull to %d voxels", self.prune())
             if self.iteration % 100 == 0:
                 log.info(

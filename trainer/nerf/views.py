@@ -12,7 +12,7 @@ from torch import Tensor
 from nerfoot.geometry import Camera
 from nerfoot.geometry.types import Mat4
 from trainer.nerf.metrics import mask_box
-from trainer.nerf.poses import Poses
+from trainer.nerf.plane import Poses
 from trainer.nerf.render import RayBatch
 
 RAY_MARGIN_PX = 12

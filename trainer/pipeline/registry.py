@@ -18,6 +18,8 @@ SPEC_STAGES = ("masks", "poses", "nerf", "footprint", "dataset", "segmenter", "b
 STAGES: dict[str, str] = {
     "masks": "trainer.masks.stage:MasksStage",
     "poses": "trainer.poses.stage:PosesStage",
+    "nerf": "trainer.nerf.stage:NerfStage",
+    "footprint": "trainer.footprint.stage:FootprintStage",
     "dataset": "trainer.dataset.stage:DatasetStage",
     "segmenter": "trainer.segmenter.stage:SegmenterStage",
     "bundle": "trainer.bundle.stage:BundleStage",

@@ -1,0 +1,134 @@
+"""Stage nerf: pose models, and the field trained end to end on a tiny analytic capture."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+import torch
+
+from nerfoot.cli import main
+from nerfoot.geometry import mask_iou
+from nerfoot.geometry.transforms import make_transform, rot_z
+from tests.trainer.nerf_scene import Scene, make_scene
+from trainer.nerf import load_field, load_refined_poses, render_view
+from trainer.nerf.config import NerfSettings
+from trainer.nerf.plane import fit_plane, rotation_errors_deg
+from trainer.nerf.poses import PlanePoses, SE3Poses
+from trainer.nerf.store import save_result
+from trainer.nerf.train import Trainer, TrainResult, split_views, train_field
+
+TINY = {
+    "density_res": 40,
+    "feature_res": 20,
+    "iterations": 240,
+    "batch_rays": 1024,
+    "holdout_every": 6,
+    "eval_frames": 2,
+    "test_pose_iterations": 20,
+    "hull_views": 20,
+    "checkpoint_every": 60,
+    "prune_every": 80,
+}
+
+
+@pytest.fixture(scope="module")
+def scene() -> Scene:
+    return make_scene(frames=24, width=80, height=60)
+
+
+@pytest.fixture(scope="module")
+def trained(scene: Scene) -> TrainResult:
+    torch.set_num_threads(2)
+    return train_field(scene.views, NerfSettings.from_dict({**TINY, "refine": "se3"}))
+
+
+def test_plane_fit_recovers_a_spin(scene: Scene) -> None:
+    T_cf, yaws = fit_plane(scene.truth_poses)
+    np.testing.assert_allclose(T_cf, scene.truth_poses[0], atol=1e-9)
+    rebuilt = np.stack([T_cf @ make_transform(rot_z(y), np.zeros(3)) for y in yaws])
+    np.testing.assert_allclose(rebuilt, scene.truth_poses, atol=1e-9)
+
+
+def test_pose_models_start_at_the_given_poses(scene: Scene) -> None:
+    for model in (SE3Poses(scene.truth_poses), PlanePoses(scene.truth_poses)):
+        errors = rotation_errors_deg(model.poses(), scene.truth_poses, align=False)
+        assert errors.max() < 0.05  # float32 poses
+        np.testing.assert_allclose(model.poses()[:, :3, 3], scene.truth_poses[:, :3, 3], atol=1e-5)
+
+
+def test_plane_model_shares_camera_and_axis(scene: Scene) -> None:
+    trained = PlanePoses(scene.truth_poses[::2])
+    held = PlanePoses(scene.truth_poses[1::2])
+    held.share_from(trained)
+    assert not held.camera_delta.requires_grad and held.yaw.requires_grad
+    errors = rotation_errors_deg(held.poses(), scene.truth_poses[1::2], align=False)
+    assert errors.max() < 0.05
+
+
+def test_holdout_split_is_every_kth() -> None:
+    train, held = split_views(24, 6)
+    assert held.tolist() == [3, 9, 15, 21]
+    assert len(train) + len(held) == 24
+
+
+def test_field_trains_renders_and_saves(trained: TrainResult, scene: Scene, tmp_path: Path) -> None:
+    m = trained.metrics
+    assert m["psnr_box"] > 20.0 and m["ssim_box"] > 0.6, m
+    assert m["psnr_frame"] > m["psnr_box"]
+    assert set(trained.poses) == set(scene.views.frames)
+    save_result(tmp_path, trained, NerfSettings.from_dict({**TINY, "refine": "se3"}))
+    fld = load_field(tmp_path)
+    assert not any(p.requires_grad for p in fld.parameters())
+    frame = trained.heldout[0]
+    rgb, alpha = render_view(fld, scene.views.camera, scene.truth_poses[frame])
+    assert rgb.shape == (60, 80, 3) and alpha.shape == (60, 80)
+    assert rgb.dtype == np.float32 and rgb.min() >= 0.0 and rgb.max() <= 1.0
+    assert mask_iou(alpha > 0.5, scene.views.masks[frame]) > 0.8
+    refined = load_refined_poses(tmp_path)
+    assert (
+        rotation_errors_deg(
+            np.stack([refined[f] for f in sorted(refined)]), scene.truth_poses
+        ).max()
+        < 2.0
+    )
+    assert (tmp_path / "metrics.json").exists()
+    assert list(tmp_path.glob("heldout_*.png"))
+
+
+def test_training_resumes_from_its_checkpoint(scene: Scene, tmp_path: Path) -> None:
+    settings = NerfSettings.from_dict({**TINY, "iterations": 60, "refine": "plane"})
+    ckpt = tmp_path / "checkpoint.pt"
+    first = Trainer(scene.views, settings, torch.device("cpu"))
+    first.fit(ckpt)
+    assert ckpt.exists()
+    second = Trainer(scene.views, settings, torch.device("cpu"))
+    assert second.load_checkpoint(ckpt) and second.iteration == 60
+    for a, b in zip(first.field.parameters(), second.field.parameters(), strict=True):
+        assert torch.equal(a, b)
+    other = NerfSettings.from_dict({**TINY, "iterations": 61, "refine": "plane"})
+    assert not Trainer(scene.views, other, torch.device("cpu")).load_checkpoint(ckpt)
+
+
+def test_render_cli(trained: TrainResult, scene: Scene, tmp_path: Path) -> None:
+    save_result(tmp_path / "work" / "field", trained, NerfSettings.from_dict(TINY))
+    cams = [
+        {
+            "name": "front",
+            "K": scene.views.camera.K.tolist(),
+            "width": 80,
+            "height": 60,
+            "T_cam_robot": scene.truth_poses[0].tolist(),
+        }
+    ]
+    (tmp_path / "cams.json").write_text(json.dumps(cams))
+    args = ["render", str(tmp_path / "work"), "--poses", str(tmp_path / "cams.json")]
+    assert main([*args, "--out", str(tmp_path / "img")]) == 0
+    assert (tmp_path / "img" / "front.png").exists()
+    assert (tmp_path / "img" / "front_alpha.png").exists()
+    cams[0]["K"] = [[1, 0], [0, 1]]
+    (tmp_path / "cams.json").write_text(json.dumps(cams))
+    assert main([*args, "--out", str(tmp_path / "img2")]) == 2
+    assert not (tmp_path / "img2").exists()
