@@ -17,8 +17,8 @@ import numpy as np
 import torch
 
 from nerfoot import atomic
-from trainer.footprint.extract import FootprintResult, FootprintSettings, extract_footprint
 from nerfoot.geometry.types import Mat4
+from trainer.footprint.extract import FootprintResult, FootprintSettings, extract_footprint
 from trainer.nerf import load_field
 from trainer.nerf.plane import fit_plane
 from trainer.nerf.posefile import read_poses
