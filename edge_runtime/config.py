@@ -278,5 +278,5 @@ def load_config(path: str | Path) -> EdgeConfig:
     config, errors = config_errors(path)
     if errors or config is None:
         key, _, msg = errors[0].partition(": ")
-        raise InputError(msg, path=path, field=key)
+        raise InputError(msg, path=path, field=None if key == "(file)" else key)
     return resolve(config, path.parent)
