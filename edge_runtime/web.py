@@ -101,8 +101,8 @@ async def _stream(request: web.Request) -> web.StreamResponse:
             head = f"--frame\r\nContent-Type: image/jpeg\r\nContent-Length: {len(jpeg)}\r\n\r\n"
             await response.write(head.encode() + jpeg + b"\r\n")
             await asyncio.sleep(period)
-    except (ConnectionResetError, asyncio.CancelledError):
-        pass
+    except ConnectionResetError:
+        log.debug("live view client of %s went away", cam)
     return response
 
 
