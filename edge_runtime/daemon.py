@@ -12,7 +12,7 @@ import asyncio
 import collections
 import logging
 import time
-from collections.abc import Callable, Mapping
+from collections.abc import Callable, Coroutine, Mapping
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 from typing import Any
@@ -105,6 +105,7 @@ class EdgeDaemon:
         self._tasks: list[asyncio.Task[None]] = []
         self._started_t = time.monotonic()
         self._next_status = 0.0
+        self._pending: set[asyncio.Task[Any]] = set()
 
     # ---- start and stop -------------------------------------------------------------------
 
@@ -216,10 +217,16 @@ class EdgeDaemon:
         self.estop[rid] = active
         ch = self.channels[rid]
         if active:
-            asyncio.get_running_loop().create_task(ch.stop(StopReason.ESTOP, estop=True))
+            self._background(ch.stop(StopReason.ESTOP, estop=True))
         else:
             log.info("robot %s: e-stop request cleared", rid)
-            asyncio.get_running_loop().create_task(ch.release_estop())
+            self._background(ch.release_estop())
+
+    def _background(self, coro: Coroutine[Any, Any, Any]) -> None:
+        # the loop keeps only weak references to tasks: hold one until it is done
+        task = asyncio.get_running_loop().create_task(coro)
+        self._pending.add(task)
+        task.add_done_callback(self._pending.discard)
 
     # ---- the per-frame path ---------------------------------------------------------------
 
