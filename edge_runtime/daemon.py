@@ -180,8 +180,8 @@ class EdgeDaemon:
 
     async def run(self) -> None:
         """Start, run until `stop()`, then shut down (stop commands first)."""
-        await self.start()
         try:
+            await self.start()
             await self._stopped.wait()
         finally:
             await self.shutdown()
