@@ -59,7 +59,8 @@ class CameraReader:
     def stop(self, timeout: float = 2.0) -> None:
         """Stop the thread and release the source."""
         self._stop.set()
-        self._thread.join(timeout)
+        if self._thread.is_alive():
+            self._thread.join(timeout)
         self.source.close()
 
     def take(self) -> Frame | None:
