@@ -40,7 +40,7 @@ class SyntheticWorld:
         self._lock = threading.Lock()
         self.frozen = threading.Event()
         self.corrupt = threading.Event()
-        """frames come out single-channel: the pipeline fails on each of them"""
+        """frames come out empty (a broken decoder): the pipeline fails on each of them"""
         self.hidden: set[str] = set()
         self.faint: set[str] = set()
 
@@ -84,8 +84,7 @@ class SyntheticWorld:
         while self.frozen.is_set():
             time.sleep(0.01)
         if self.corrupt.is_set():
-            cam = self.scenes[camera].camera
-            return np.zeros((cam.height, cam.width), np.uint8)
+            return np.zeros((0, 0, 3), np.uint8)
         poses = {rid: p for rid, p in self.poses().items() if rid in self.visible[camera]}
         scene = self.scenes[camera]
         shown = [p for rid, p in poses.items() if rid not in self.hidden and rid not in self.faint]

@@ -65,6 +65,7 @@ def running(
 def _stopped_within(robot: Robot, t0: float) -> float:
     sp = wait(lambda: robot.first(STOPS, t0), timeout=2.0, what="a stop")
     assert sp.reason != "watchdog", "the robot stopped by its own watchdog: the gateway was silent"
+    print(f"fault -> stop applied by the robot: {(sp.t - t0) * 1e3:.0f} ms")
     return sp.t - t0
 
 
@@ -87,6 +88,7 @@ def test_failing_frames_stop_then_recover(
     world.corrupt.set()  # every frame now raises inside the pipeline
     dt = _stopped_within(robot, t0)
     assert dt <= d.daemon.config.safety.frame_budget_ms / 1e3 + DEADLINE_S
+    assert d.daemon.channels["r1"].stop_reason.value == "stale_frame"
     world.corrupt.clear()
     t1 = time.monotonic()
     wait(lambda: robot.driving(t1), what="driving again once frames are good")
