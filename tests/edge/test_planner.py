@@ -18,29 +18,14 @@ from hypothesis import strategies as st
 from shapely.geometry import MultiPolygon, box
 
 from edge_runtime.planner import DrivableFloor, Goal, Limits, Planner, PlannerParams, PlanResult
+from edge_runtime.planner.bench import CAMERA, HUSKY, HUSKY_HEIGHT_M
 from edge_runtime.planner.kinematics import integrate
-from nerfoot.geometry import Camera, Footprint, Pose2D, look_at
+from nerfoot.geometry import Pose2D, look_at
 
 pytestmark = pytest.mark.gateway
 
-# a Husky-sized robot, corners cut, its spin axis behind the middle
-FOOT = Footprint(
-    np.array(
-        [
-            [-0.40, -0.335],
-            [0.50, -0.335],
-            [0.59, -0.25],
-            [0.59, 0.25],
-            [0.50, 0.335],
-            [-0.40, 0.335],
-            [-0.45, 0.28],
-            [-0.45, -0.28],
-        ]
-    )
-)
-HEIGHT = 0.4
+FOOT, HEIGHT = HUSKY, HUSKY_HEIGHT_M  # 0.99 x 0.67 m, corners cut, 0.4 m tall
 LIMITS = Limits(v_max=0.6, w_max=1.2, a_max=0.8, alpha_max=2.5)
-CAMERA = Camera(640, 480, 457.0, 457.0, 319.5, 239.5)
 STEP = 0.005
 
 
