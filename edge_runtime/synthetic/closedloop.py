@@ -50,13 +50,16 @@ class RobotLog:
     min_gap_m: float = math.inf
 
 
-def _config(tmp: Path, cameras: int, fps: float, ports: list[int], footprint: str) -> EdgeConfig:
+def _config(
+    tmp: Path, *, cameras: int, fps: float, ports: list[int], footprint: str, video: Path | None
+) -> EdgeConfig:
     cams, robots = {}, {}
     for i in range(cameras):
         cam, rid = f"cam{i}", f"r{i}"
         cams[cam] = {
-            "source": cam,
-            "kind": "synthetic",
+            "source": cam if video is None else str(video),
+            "kind": "synthetic" if video is None else "opencv",
+            "loop": video is not None,
             "calibration": "cam0",
             "floor": {"polygons": [FLOOR]},
             "robots": [rid],
@@ -86,9 +89,14 @@ def _config(tmp: Path, cameras: int, fps: float, ports: list[int], footprint: st
 class ClosedLoop:
     """The world, the receivers and the daemon (on its own event loop thread)."""
 
-    def __init__(self, cameras: int, fps: float, footprint: str = "footprint") -> None:
+    def __init__(
+        self, cameras: int, fps: float, footprint: str = "footprint", recorded: bool = False
+    ) -> None:
+        """`recorded`: the cameras replay a recorded video file through OpenCV (decoding
+        included, open loop: the robots' motion does not change what the cameras see)."""
         self.cameras, self.fps = cameras, fps
         self.footprint = footprint
+        self.recorded = recorded
         self.logs = {f"r{i}": RobotLog() for i in range(cameras)}
         self.daemon: EdgeDaemon | None = None
         self._thread: DaemonThread | None = None
@@ -110,7 +118,19 @@ class ClosedLoop:
                 visible={f"cam{i}": {rid} for i, rid in enumerate(ids)},
             )
             ports = [free_port() for _ in ids]
-            config = _config(tmp, self.cameras, self.fps, ports, self.footprint)
+            video = None
+            if self.recorded:
+                video = tmp / "recorded.avi"
+                lap = [Pose2D(1.0 + 0.02 * k, 0.1 * math.sin(k / 8.0), 0.0) for k in range(60)]
+                scene.write_video(str(video), lap, fps=self.fps)
+            config = _config(
+                tmp,
+                cameras=self.cameras,
+                fps=self.fps,
+                ports=ports,
+                footprint=self.footprint,
+                video=video,
+            )
             for rid, port in zip(ids, ports, strict=True):
                 stack.enter_context(self._receiver(rid, config, port))
             self.daemon = EdgeDaemon(config, context={"world": world})

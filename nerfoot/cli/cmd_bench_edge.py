@@ -11,15 +11,15 @@ from nerfoot.cli.tree import CommandTree, emit_json
 
 log = logging.getLogger(__name__)
 
-_WARMUP_S = 2.0
-
 
 def _bench(args: argparse.Namespace) -> int:
     from edge_runtime.synthetic.closedloop import STAGES, ClosedLoop  # noqa: PLC0415
 
-    loop = ClosedLoop(cameras=args.cameras, fps=args.fps, footprint=args.footprint)
+    loop = ClosedLoop(
+        cameras=args.cameras, fps=args.fps, footprint=args.footprint, recorded=args.recorded
+    )
     with loop.running():
-        time.sleep(_WARMUP_S)
+        time.sleep(args.warmup)
         assert loop.daemon is not None
         skip = {s: len(loop.daemon.samples[s]) for s in STAGES}
         start = {n: p.reader.counters.frames for n, p in loop.daemon.pipelines.items()}
@@ -36,6 +36,7 @@ def _bench(args: argparse.Namespace) -> int:
     report.update(
         {
             "cameras": args.cameras,
+            "streams": "recorded" if args.recorded else "simulated",
             "fps_target": args.fps,
             "seconds": wall,
             "fps_per_camera": {n: f / wall for n, f in frames.items()},
@@ -82,5 +83,12 @@ def register(tree: CommandTree) -> None:
     p.add_argument("--cameras", type=int, default=4, help="simulated camera streams")
     p.add_argument("--fps", type=float, default=15.0, help="frame rate of each stream")
     p.add_argument("--seconds", type=float, default=10.0, help="measured time (after warm-up)")
+    p.add_argument("--warmup", type=float, default=2.0, help="seconds run before measuring")
     p.add_argument("--footprint", choices=["footprint", "box"], default="footprint")
+    p.add_argument(
+        "--recorded",
+        action="store_true",
+        help="replay a recorded video file per camera through OpenCV (decoding included; open "
+        "loop) instead of live simulated streams",
+    )
     p.add_argument("--json", action="store_true", help="one JSON object on stdout")

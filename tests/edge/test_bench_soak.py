@@ -12,7 +12,11 @@ pytestmark = [pytest.mark.gateway, pytest.mark.slow]
 
 
 def test_bench_edge_json(capsys: pytest.CaptureFixture[str]) -> None:
-    assert main(["bench", "edge", "--cameras", "1", "--fps", "15", "--seconds", "1", "--json"]) == 0
+    fast = ["--seconds", "1", "--warmup", "0.3", "--json"]
+    assert main(["bench", "edge", "--cameras", "1", "--fps", "15", *fast]) == 0
+    report = json.loads(capsys.readouterr().out)
+    assert report["streams"] == "simulated"
+    assert main(["bench", "edge", "--cameras", "1", "--recorded", *fast]) == 0
     report = json.loads(capsys.readouterr().out)
     assert report["frames"] >= 10
     f2c = report["stages"]["frame_to_command"]
