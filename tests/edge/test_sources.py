@@ -18,6 +18,7 @@ from edge_runtime.sources.base import create_source
 from edge_runtime.sources.reader import CameraReader
 from edge_runtime.synthetic.scene import SyntheticScene
 from nerfoot.geometry import Pose2D
+from tests.edge.harness import wait
 
 pytestmark = pytest.mark.gateway
 
@@ -34,15 +35,6 @@ def _camera(source: str, **kw: object) -> CameraConfig:
     )
 
 
-def _wait(pred: object, timeout: float = 5.0) -> None:
-    end = time.monotonic() + timeout
-    while time.monotonic() < end:
-        if pred():  # type: ignore[operator]
-            return
-        time.sleep(0.01)
-    raise AssertionError("timed out")
-
-
 def test_video_file_newest_frame_and_drops(tmp_path: Path, scene: SyntheticScene) -> None:
     video = tmp_path / "walk.avi"
     poses = [Pose2D(0.5 + 0.05 * i, 0.0, 0.0) for i in range(20)]
@@ -50,7 +42,7 @@ def test_video_file_newest_frame_and_drops(tmp_path: Path, scene: SyntheticScene
     reader = CameraReader("cam0", create_source(_camera(str(video), fps=60.0)))
     reader.start()
     try:
-        _wait(lambda: reader.finished)
+        wait(lambda: reader.finished)
     finally:
         reader.stop()
     c = reader.counters
@@ -68,7 +60,7 @@ def test_folder_source_loops(tmp_path: Path, scene: SyntheticScene) -> None:
     reader = CameraReader("cam0", create_source(cfg))
     reader.start()
     try:
-        _wait(lambda: reader.counters.frames >= 7)
+        wait(lambda: reader.counters.frames >= 7)
     finally:
         reader.stop()
     assert reader.counters.reconnects >= 2  # a looped source is reopened at its end
@@ -79,7 +71,7 @@ def test_missing_source_retries_with_backoff(tmp_path: Path) -> None:
     reader = CameraReader("cam0", create_source(cfg))
     reader.start()
     try:
-        _wait(lambda: reader.counters.errors >= 3)
+        wait(lambda: reader.counters.errors >= 3)
         assert not reader.connected
     finally:
         reader.stop()
@@ -148,13 +140,13 @@ def test_http_stream_reconnects(scene: SyntheticScene) -> None:
     reader = CameraReader("cam0", create_source(cfg))
     reader.start()
     try:
-        _wait(lambda: reader.counters.frames >= 5)
+        wait(lambda: reader.counters.frames >= 5)
         assert reader.source.live and not reader.source.paced
         server.stop()  # the camera goes away
-        _wait(lambda: reader.counters.errors >= 1)
+        wait(lambda: reader.counters.errors >= 1)
         server.start(port)  # and comes back
         seen = reader.counters.frames
-        _wait(lambda: reader.counters.frames > seen + 5, timeout=10)
+        wait(lambda: reader.counters.frames > seen + 5, timeout=10)
         assert reader.counters.reconnects >= 1
         assert reader.take() is not None
     finally:
