@@ -19,6 +19,7 @@ from collections.abc import Callable, Iterable
 from typing import Any
 
 from edge_runtime.config import ZenohConfig
+from nerfoot.errors import InputError
 
 log = logging.getLogger(__name__)
 
@@ -36,13 +37,19 @@ class EdgeBus:
     ) -> None:
         import zenoh  # noqa: PLC0415  (only when the daemon opens its session)
 
-        zconf = zenoh.Config()
-        zconf.insert_json5("mode", json.dumps(config.mode))
-        zconf.insert_json5("scouting/multicast/enabled", json.dumps(config.multicast_scouting))
-        if config.connect:
-            zconf.insert_json5("connect/endpoints", json.dumps(config.connect))
-        zconf.insert_json5("listen/endpoints", json.dumps(config.listen or ["tcp/127.0.0.1:0"]))
-        self._session = zenoh.open(zconf)
+        try:
+            zconf = zenoh.Config.from_file(str(config.config)) if config.config else zenoh.Config()
+            zconf.insert_json5("mode", json.dumps(config.mode))
+            zconf.insert_json5("scouting/multicast/enabled", json.dumps(config.multicast_scouting))
+            if config.connect:
+                zconf.insert_json5("connect/endpoints", json.dumps(config.connect))
+            if config.listen or config.config is None:
+                listen = config.listen or ["tcp/127.0.0.1:0"]
+                zconf.insert_json5("listen/endpoints", json.dumps(listen))
+            self._session = zenoh.open(zconf)
+        except zenoh.ZError as exc:
+            # no e-stop channel, no daemon: a config problem the operator must fix
+            raise InputError(f"cannot open the zenoh session: {exc}", field="zenoh") from None
         self._declared: list[Any] = []
         self._publishers: dict[str, Any] = {}
         for rid in robots:

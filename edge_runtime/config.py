@@ -164,6 +164,9 @@ class ZenohConfig(_Section):
     connect: list[str] = Field(default_factory=list, description="endpoints to connect to")
     listen: list[str] = Field(default_factory=list, description="endpoints to listen on")
     multicast_scouting: bool = Field(default=False, description="multicast scouting")
+    config: Path | None = Field(
+        default=None, description="zenoh JSON5 config file (TLS, access control), applied first"
+    )
 
 
 class HttpConfig(_Section):
@@ -231,6 +234,8 @@ def config_errors(path: Path) -> tuple[EdgeConfig | None, list[str]]:
     for rid, robot in config.robots.items():
         if not (base / robot.key_file).is_file():
             errors.append(f"robots.{rid}.key_file: no such file {base / robot.key_file}")
+    if config.zenoh.config is not None and not (base / config.zenoh.config).is_file():
+        errors.append(f"zenoh.config: no such file {base / config.zenoh.config}")
     for name, cam in config.cameras.items():
         if cam.floor.mask is not None and not (base / cam.floor.mask).is_file():
             errors.append(f"cameras.{name}.floor.mask: no such file {base / cam.floor.mask}")
@@ -260,6 +265,8 @@ def resolve(config: EdgeConfig, base: Path) -> EdgeConfig:
     data["bundle"]["path"] = base / config.bundle.path
     for rid in config.robots:
         data["robots"][rid]["key_file"] = base / config.robots[rid].key_file
+    if config.zenoh.config is not None:
+        data["zenoh"]["config"] = base / config.zenoh.config
     for name, cam in config.cameras.items():
         if cam.floor.mask is not None:
             data["cameras"][name]["floor"]["mask"] = base / cam.floor.mask
