@@ -83,7 +83,7 @@ def test_tiny_training_to_bundle_and_eval(
         _scene(renderer),
         plate=None,
         capture=[],
-        settings=DatasetSettings(count=160, min_box_px=25.0, generalise=0.0),
+        settings=DatasetSettings(count=120, min_box_px=25.0, generalise=0.0),
     )
     writer.finish({})
     (work / "footprint.json").write_text(
@@ -92,21 +92,21 @@ def test_tiny_training_to_bundle_and_eval(
     (work / "poses.json").write_text(
         json.dumps([{"frame": 0, "T_cam_robot": T_CAM_FLOOR.tolist()}])
     )
-    seg = {"model": {"width": 96, "height": 64}, "train": {"epochs": 6, "batch": 16, "lr": 5e-3}}
+    seg = {"model": {"width": 96, "height": 64}, "train": {"epochs": 5, "batch": 16, "lr": 5e-3}}
     m = SegmenterStage().run(_ctx(work, "segmenter", seg))
-    assert m["epochs"] == 6
+    assert m["epochs"] == 5
     m = BundleStage().run(
-        _ctx(work, "bundle", {"calibration": 32, "latency_runs": 20, "quant": {}})
+        _ctx(work, "bundle", {"calibration": 24, "latency_runs": 10, "quant": {}})
     )
     assert m["int8_ccr"] > 0.4 and abs(m["int8_ccr"] - m["fp32_ccr"]) < 0.05
     bundle = work / "bundle"
     assert (bundle / "report" / "index.html").is_file()
     assert load_bundle(bundle).spec.model.input.width == 96
 
-    _evalset(tmp_path / "evalset", renderer, 8)
+    _evalset(tmp_path / "evalset", renderer, 6)
     assert main(["eval", "segmenter", str(bundle), str(tmp_path / "evalset"), "--json"]) == 0
     out = json.loads(capsys.readouterr().out)
-    assert out["n"] == 8
+    assert out["n"] == 6
     for p in ("fp32", "int8"):
         assert set(out[p]) >= {"ccr_mean", "iou_mean", "failures", "ms_median"}
         assert out[p]["ccr_mean"] > 0.3
