@@ -51,7 +51,14 @@ class RobotLog:
 
 
 def _config(
-    tmp: Path, *, cameras: int, fps: float, ports: list[int], footprint: str, video: Path | None
+    tmp: Path,
+    *,
+    cameras: int,
+    fps: float,
+    ports: list[int],
+    footprint: str,
+    video: Path | None,
+    http_port: int,
 ) -> EdgeConfig:
     cams, robots = {}, {}
     for i in range(cameras):
@@ -81,7 +88,7 @@ def _config(
             "robots": robots,
             "planner": {"footprint": footprint},
             "zenoh": {"enabled": False},
-            "http": {"port": 0},
+            "http": {"port": http_port},
         }
     )
 
@@ -90,13 +97,20 @@ class ClosedLoop:
     """The world, the receivers and the daemon (on its own event loop thread)."""
 
     def __init__(
-        self, cameras: int, fps: float, footprint: str = "footprint", recorded: bool = False
+        self,
+        cameras: int,
+        fps: float,
+        footprint: str = "footprint",
+        recorded: bool = False,
+        http_port: int | None = None,
     ) -> None:
         """`recorded`: the cameras replay a recorded video file through OpenCV (decoding
-        included, open loop: the robots' motion does not change what the cameras see)."""
+        included, open loop: the robots' motion does not change what the cameras see).
+        `http_port`: serve /status, /metrics and the live view there while running."""
         self.cameras, self.fps = cameras, fps
         self.footprint = footprint
         self.recorded = recorded
+        self.http_port = http_port
         self.logs = {f"r{i}": RobotLog() for i in range(cameras)}
         self.daemon: EdgeDaemon | None = None
         self._thread: DaemonThread | None = None
@@ -130,11 +144,12 @@ class ClosedLoop:
                 ports=ports,
                 footprint=self.footprint,
                 video=video,
+                http_port=self.http_port or 0,
             )
             for rid, port in zip(ids, ports, strict=True):
                 stack.enter_context(self._receiver(rid, config, port))
             self.daemon = EdgeDaemon(config, context={"world": world})
-            self._thread = thread = DaemonThread(self.daemon)
+            self._thread = thread = DaemonThread(self.daemon, http=self.http_port is not None)
             stack.callback(thread.stop)
             thread.start()
             truth = threading.Thread(target=self._watch_truth, daemon=True)

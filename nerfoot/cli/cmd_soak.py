@@ -19,7 +19,9 @@ def _soak(args: argparse.Namespace) -> int:
     from edge_runtime.synthetic.closedloop import ClosedLoop  # noqa: PLC0415
 
     rng = random.Random(args.seed)
-    loop = ClosedLoop(cameras=args.cameras, fps=args.fps, footprint=args.footprint)
+    loop = ClosedLoop(
+        cameras=args.cameras, fps=args.fps, footprint=args.footprint, http_port=args.http
+    )
     faults = 0
     with loop.running():
         world = loop.world
@@ -71,4 +73,11 @@ def register(tree: CommandTree) -> None:
     )
     p.add_argument("--footprint", choices=["footprint", "box"], default="footprint")
     p.add_argument("--seed", type=int, default=0, help="seed of which robot gets each fault")
+    p.add_argument(
+        "--http",
+        type=int,
+        default=None,
+        metavar="PORT",
+        help="serve the live view, /status and /metrics on 127.0.0.1:PORT while soaking",
+    )
     p.add_argument("--json", action="store_true", help="one JSON object on stdout")
