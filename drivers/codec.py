@@ -5,10 +5,12 @@ from __future__ import annotations
 from abc import ABC, abstractmethod
 from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import Generic, TypeVar
+from typing import TYPE_CHECKING, Generic, TypeVar
 
-from drivers.freshness import Freshness
 from drivers.messages import Command, RobotStatus
+
+if TYPE_CHECKING:
+    from drivers.freshness import Freshness  # which imports the reasons below
 
 U = TypeVar("U")
 Message = Command | RobotStatus
@@ -21,6 +23,7 @@ WRONG_ROBOT = "wrong_robot"
 REPLAY = "replay"
 STALE = "stale"
 UNSYNCED = "unsynced"
+INTERNAL = "internal"  # the receiver failed on a message (a bug); it stopped the robot
 
 
 @dataclass(frozen=True)

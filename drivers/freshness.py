@@ -17,6 +17,8 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+from drivers.codec import REPLAY, STALE
+
 DRIFT = 200e-6  # clock drift allowed between sender and receiver, as a fraction of elapsed time
 
 
@@ -50,9 +52,9 @@ class Freshness:
         `now` is the receiver's monotonic clock, `wall` its wall clock (used with max_skew_s).
         """
         if self.last_seq is not None and seq <= self.last_seq:
-            return Verdict("replay")
+            return Verdict(REPLAY)
         if self.max_skew_s is not None and abs(seq / 1e6 - wall) > self.max_skew_s:
-            return Verdict("stale", age_s=wall - seq / 1e6)
+            return Verdict(STALE, age_s=wall - seq / 1e6)
         sample = now - t
         if session == self.session:
             offset = min(self._offset_s + DRIFT * (now - self._offset_at), sample)
@@ -60,7 +62,7 @@ class Freshness:
             offset = sample  # first message of a new session: it defines zero delay
         age = sample - offset
         if age * 1000.0 > validity_ms:
-            return Verdict("stale", age_s=age)
+            return Verdict(STALE, age_s=age)
         return Verdict(None, age_s=age, session=session, seq=seq, offset_s=offset, now=now)
 
     def commit(self, verdict: Verdict) -> None:

@@ -8,10 +8,10 @@ import time
 from collections import Counter
 from collections.abc import Mapping
 from dataclasses import dataclass, field
-from types import TracebackType
 from typing import Any
 
-from drivers.codec import Authentic, Rejection
+from drivers.closing import Closing
+from drivers.codec import MALFORMED, Authentic, Rejection
 from drivers.counter import SendCounter
 from drivers.errors import CommandError, ConfigError, TransportError
 from drivers.freshness import Freshness
@@ -35,7 +35,7 @@ class LinkStats:
     rejected: Counter[str] = field(default_factory=Counter)
 
 
-class CommandLink:
+class CommandLink(Closing):
     """Sends signed commands to one robot over one transport and keeps its latest status.
 
     The public send methods do everything once (validate, clamp to `limits`, number, sign,
@@ -98,17 +98,6 @@ class CommandLink:
         self._transport.close()
         log.debug("link to %s closed", self.robot_id)
 
-    def __enter__(self) -> CommandLink:
-        return self
-
-    def __exit__(
-        self,
-        exc_type: type[BaseException] | None,
-        exc: BaseException | None,
-        tb: TracebackType | None,
-    ) -> None:
-        self.close()
-
     def _send(self, kind: Kind, v: float, w: float, validity_ms: int) -> Command:
         if not 1 <= validity_ms <= self.limits.validity_ms_max:
             raise CommandError(
@@ -151,7 +140,7 @@ class CommandLink:
             decoded.session, decoded.seq, decoded.t, decoded.validity_ms, time.monotonic()
         )
         if verdict.reason is not None or not isinstance(decoded.message, RobotStatus):
-            self.stats.rejected[verdict.reason or "malformed"] += 1
+            self.stats.rejected[verdict.reason or MALFORMED] += 1
             return
         self._freshness.commit(verdict)
         with self._status_lock:

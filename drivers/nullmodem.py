@@ -13,12 +13,13 @@ import select
 import threading
 import tty
 from pathlib import Path
-from types import TracebackType
+
+from drivers.closing import Closing
 
 log = logging.getLogger(__name__)
 
 
-class NullModem:
+class NullModem(Closing):
     """Relays bytes between two pty pairs; ends appear as `folder`/a and `folder`/b."""
 
     def __init__(self, folder: str | os.PathLike[str]) -> None:
@@ -57,17 +58,6 @@ class NullModem:
             link.unlink(missing_ok=True)
 
     close = unplug
-
-    def __enter__(self) -> NullModem:
-        return self
-
-    def __exit__(
-        self,
-        exc_type: type[BaseException] | None,
-        exc: BaseException | None,
-        tb: TracebackType | None,
-    ) -> None:
-        self.unplug()
 
     def _relay(self, x: int, y: int) -> None:
         peer = {x: y, y: x}

@@ -14,10 +14,10 @@ from abc import ABC, abstractmethod
 from collections import Counter
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
-from types import TracebackType
-from typing import Any
+from typing import Any, Self
 
-from drivers.codec import Authentic, Rejection
+from drivers.closing import Closing
+from drivers.codec import INTERNAL, MALFORMED, Authentic, Rejection
 from drivers.counter import SendCounter
 from drivers.errors import ConfigError, TransportError
 from drivers.freshness import Freshness
@@ -82,7 +82,7 @@ class ReceiverStats:
     rejected: Counter[str] = field(default_factory=Counter)
 
 
-class Receiver:
+class Receiver(Closing):
     """Receives commands for `robot_id` and drives `output`, stopping on its own when it must.
 
     A velocity command holds until its validity window ends or `timeout_s` passes without a
@@ -136,7 +136,7 @@ class Receiver:
         self._thread = threading.Thread(target=self._run, name=f"receiver-{robot_id}", daemon=True)
         self._started = False
 
-    def start(self) -> Receiver:
+    def start(self) -> Self:
         """Open the transport and start the worker thread."""
         if not self._started:
             self._started = True
@@ -160,16 +160,8 @@ class Receiver:
                 self._apply(time.monotonic(), 0.0, 0.0, "stop", 0)
         self._transport.close()
 
-    def __enter__(self) -> Receiver:
+    def __enter__(self) -> Self:
         return self.start()
-
-    def __exit__(
-        self,
-        exc_type: type[BaseException] | None,
-        exc: BaseException | None,
-        tb: TracebackType | None,
-    ) -> None:
-        self.close()
 
     def _run(self) -> None:
         while not self._stop.is_set():
@@ -186,7 +178,7 @@ class Receiver:
             except Exception:
                 # a bug must never kill the watchdog: count it, stop the robot, carry on
                 log.exception("receiver for %s failed on a message; stopping", self.robot_id)
-                self.stats.rejected["internal"] += 1
+                self.stats.rejected[INTERNAL] += 1
                 self._expiry = now
             self._tick(time.monotonic())
 
@@ -202,7 +194,7 @@ class Receiver:
     def _act(self, decoded: Authentic, now: float) -> None:
         command = decoded.message
         if not isinstance(command, Command):
-            self._reject(now, "malformed", "status sent to a robot")
+            self._reject(now, MALFORMED, "status sent to a robot")
             return
         validity = min(decoded.validity_ms, self.limits.validity_ms_max)
         verdict = self._freshness.check(

@@ -10,12 +10,13 @@ from __future__ import annotations
 import enum
 import importlib
 import re
-from abc import ABC, abstractmethod
+from abc import abstractmethod
 from collections.abc import Callable, Mapping, Sequence
 from typing import Any, Generic, TypeVar
 
 import pydantic
 
+from drivers.closing import Closing
 from drivers.codec import Codec
 from drivers.errors import ConfigError
 from drivers.messages import COMMAND_KINDS, Kind
@@ -44,7 +45,7 @@ class Role(enum.Enum):
         return COMMAND_KINDS if self is Role.ROBOT else frozenset({Kind.STATUS})
 
 
-class Transport(ABC, Generic[U]):
+class Transport(Closing, Generic[U]):
     """Moves units between a gateway and one robot.
 
     `open` starts delivering every received unit to `on_unit`, from a backend thread that the
@@ -72,10 +73,6 @@ class Transport(ABC, Generic[U]):
     @abstractmethod
     def connected(self) -> bool:
         """Whether the transport believes it can reach the other end now."""
-
-    @abstractmethod
-    def close(self) -> None:
-        """Release everything; safe to call more than once."""
 
 
 def transport_class(name: str) -> type[Transport[Any]]:

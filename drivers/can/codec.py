@@ -31,7 +31,7 @@ from drivers.codec import (
     Rejection,
 )
 from drivers.freshness import Freshness
-from drivers.messages import Command, Kind, RobotState, RobotStatus
+from drivers.messages import COMMAND_KINDS, Command, Kind, RobotState, RobotStatus
 from drivers.wire import STATUS_VALIDITY_MS
 
 DOMAIN = b"nerfoot/can/1"
@@ -253,7 +253,7 @@ class CanCodec(Codec[CanFrame]):
         v, w = float(fields["V"]), float(fields["W"])
         if self._kind_in is Command:
             kind = int(fields["Kind"])
-            if kind not in {int(k) for k in Kind} - {int(Kind.STATUS)}:
+            if kind not in {int(k) for k in COMMAND_KINDS}:
                 return Rejection(MALFORMED, f"kind {kind}")
             validity = int(fields["ValidityMs"])
             message: Message = Command(Kind(kind), v, w, seq, t, validity, session)
