@@ -67,6 +67,7 @@ class Applied:
         self.ready = threading.Event()
 
     def record(self, event: dict[str, Any]) -> None:
+        """Take one `robot listen --json` event (a setpoint or a rejection)."""
         if "rejected" in event:
             self.rejected += 1
         elif event.get("reason") == "command":

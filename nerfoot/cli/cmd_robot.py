@@ -137,6 +137,12 @@ def register(tree: CommandTree) -> None:
     keygen.add_argument("--force", action="store_true", help="overwrite an existing file")
 
 
+def _failure(exc: Exception) -> int:
+    """A transport that cannot be opened is not bad input: one line, exit status 1."""
+    print(f"nerfoot: error: {exc}", file=sys.stderr)
+    return EXIT_FAILURE
+
+
 def _stop_on_sigterm() -> threading.Event:
     stop = threading.Event()
     signal.signal(signal.SIGTERM, lambda *_: stop.set())
@@ -206,8 +212,7 @@ def run_listen(args: argparse.Namespace) -> int:
     except drivers.ConfigError as exc:
         raise InputError(str(exc)) from None
     except drivers.TransportError as exc:
-        print(f"nerfoot: error: {exc}", file=sys.stderr)
-        return EXIT_FAILURE
+        return _failure(exc)
     log.info("listening for %s on %s", args.robot, args.transport)
     try:
         stop.wait(args.duration)
@@ -227,16 +232,20 @@ def run_send(args: argparse.Namespace) -> int:
     key = load_key_arg(args.key)
     if args.rate <= 0 or args.duration < 0:
         raise InputError("--rate must be > 0 and --duration >= 0", field="--rate")
-    stop = _stop_on_sigterm()
+    limits = limits_arg(args)
+    if not 1 <= args.validity_ms <= limits.validity_ms_max:
+        raise InputError(f"must be in 1..{limits.validity_ms_max}", field="--validity-ms")
     try:
-        link = drivers.open_link(
-            args.transport, args.robot, key, limits_arg(args), transport_options(args)
-        )
+        limits.clamp(args.v, args.w)
+    except drivers.CommandError as exc:
+        raise InputError(str(exc), field="--v/--w") from None
+    try:
+        link = drivers.open_link(args.transport, args.robot, key, limits, transport_options(args))
     except drivers.ConfigError as exc:
         raise InputError(str(exc)) from None
     except drivers.TransportError as exc:
-        print(f"nerfoot: error: {exc}", file=sys.stderr)
-        return EXIT_FAILURE
+        return _failure(exc)
+    stop = _stop_on_sigterm()
     sent = failed = 0
     with link:
         deadline = time.monotonic() + args.wait
@@ -255,17 +264,17 @@ def run_send(args: argparse.Namespace) -> int:
                     failed += 1
                     log.warning("send failed: %s", exc)
                 stop.wait(max(0.0, start + (sent + failed) * period - time.monotonic()))
-            link.send_stop()
-        except drivers.CommandError as exc:
-            raise InputError(str(exc), field="--v/--w/--validity-ms") from None
         except KeyboardInterrupt:
-            link.send_stop()
+            log.info("interrupted")
+        finally:
+            stopped = _send_stop(link)
         status = link.status
     if args.json:
         emit_json(
             {
                 "sent": sent,
                 "failed": failed,
+                "stopped": stopped,
                 "clamped": link.stats.clamped,
                 "status": None
                 if status is None
@@ -277,7 +286,19 @@ def run_send(args: argparse.Namespace) -> int:
                 },
             }
         )
-    return 0 if failed == 0 else EXIT_FAILURE
+    return 0 if failed == 0 and stopped else EXIT_FAILURE
+
+
+def _send_stop(link: drivers.CommandLink) -> bool:
+    """Send the final stop; False (and an error logged) when it could not go out."""
+    import drivers  # noqa: PLC0415 (import-light registration)
+
+    try:
+        link.send_stop()
+    except drivers.TransportError as exc:
+        log.error("final stop not sent (the robot's watchdog will stop it): %s", exc)
+        return False
+    return True
 
 
 def run_keygen(args: argparse.Namespace) -> int:

@@ -53,6 +53,22 @@ def test_bad_key_and_options_are_bad_input(tmp_path: Path, key_file: Path) -> No
     assert done.returncode == 2 and "robot_id" in done.stderr
 
 
+def test_send_refuses_bad_commands_before_opening_a_link(
+    key_file: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    from nerfoot.cli import main
+
+    # serial on a port that does not exist: a link that opened would be exit 1, not 2
+    base = ["robot", "send", "--transport", "serial", "--port", "/nonexistent/tty"]
+    base += ["--robot", ROBOT, "--key", str(key_file)]
+    assert main([*base, "--validity-ms", "5000"]) == 2
+    assert "--validity-ms: must be in 1..1000" in capsys.readouterr().err
+    assert main([*base, "--v", "nan"]) == 2
+    assert "--v/--w: velocity must be finite" in capsys.readouterr().err
+    assert main([*base]) == 1
+    assert "serial: cannot open /nonexistent/tty" in capsys.readouterr().err
+
+
 @pytest.mark.slow
 def test_send_reaches_listen_over_zenoh(tmp_path: Path, key_file: Path) -> None:
     """Two CLI processes, two zenoh sessions over 127.0.0.1, the documented flags."""
