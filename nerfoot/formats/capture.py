@@ -173,12 +173,6 @@ def read_json(path: Path) -> Any:
         raise InputError(f"not valid JSON ({exc})", path=path) from None
 
 
-def _pydantic_error(path: Path, exc: ValidationError) -> InputError:
-    err = exc.errors()[0]
-    field = ".".join(str(p) for p in err["loc"]) or None
-    return InputError(err["msg"], path=path, field=field)
-
-
 def _parse_capture_json(path: Path) -> _CaptureModel:
     obj = read_json(path)
     if not isinstance(obj, dict):
@@ -190,10 +184,8 @@ def _parse_capture_json(path: Path) -> _CaptureModel:
     try:
         model = _CaptureModel.model_validate(obj)
     except ValidationError as exc:
-        raise _pydantic_error(path, exc) from None
-    cam = model.camera
-    if cam.model == "pinhole" and any(cam.dist):
-        raise InputError("a pinhole camera has no distortion", path=path, field="camera.dist")
+        raise InputError.from_validation(exc, path=path) from None
+    _check_pinhole(model.camera, path, "camera")
     if (model.video is None) == (model.frames is None):
         raise InputError("give exactly one of 'video' or 'frames'", path=path, field="video")
     s = model.scale
@@ -202,6 +194,11 @@ def _parse_capture_json(path: Path) -> _CaptureModel:
             "give exactly one of camera_height_m or robot_length_m", path=path, field="scale"
         )
     return model
+
+
+def _check_pinhole(c: _CameraModel, path: Path, field: str) -> None:
+    if c.model == "pinhole" and any(c.dist):
+        raise InputError("a pinhole camera has no distortion", path=path, field=f"{field}.dist")
 
 
 def _to_camera(c: _CameraModel) -> Camera:
@@ -222,12 +219,8 @@ def parse_camera(obj: Any, path: Path, field: str = "camera") -> Camera:
     try:
         c = _CameraModel.model_validate(obj)
     except ValidationError as exc:
-        err = exc.errors()[0]
-        raise InputError(
-            err["msg"], path=path, field=".".join([field, *(str(p) for p in err["loc"])])
-        ) from None
-    if c.model == "pinhole" and any(c.dist):
-        raise InputError("a pinhole camera has no distortion", path=path, field=f"{field}.dist")
+        raise InputError.from_validation(exc, path=path, prefix=field) from None
+    _check_pinhole(c, path, field)
     return _to_camera(c)
 
 
@@ -452,7 +445,10 @@ class CaptureTruth:
         return np.asarray(img, dtype=np.uint8)
 
 
-def _matrix(value: Any, shape: tuple[int, int], path: Path, field: str) -> npt.NDArray[np.float64]:
+def parse_matrix(
+    value: Any, shape: tuple[int, int], path: Path, field: str
+) -> npt.NDArray[np.float64]:
+    """`value` as a finite float matrix of `shape`; InputError names `path` and `field`."""
     try:
         m = np.asarray(value, dtype=np.float64)
     except (TypeError, ValueError):
@@ -483,7 +479,9 @@ def load_truth(folder: str | Path) -> CaptureTruth:
             yaw[frame] = float(item["yaw_rad"])
         except (KeyError, TypeError, ValueError):
             raise InputError("needs frame and yaw_rad", path=poses_path, field=f"[{i}]") from None
-        poses[frame] = _matrix(item.get("T_cam_robot"), (4, 4), poses_path, f"[{i}].T_cam_robot")
+        poses[frame] = parse_matrix(
+            item.get("T_cam_robot"), (4, 4), poses_path, f"[{i}].T_cam_robot"
+        )
     fp_obj = read_json(fp_path)
     try:
         footprint = Footprint.from_json(fp_obj["polygon_m"])
@@ -492,10 +490,10 @@ def load_truth(folder: str | Path) -> CaptureTruth:
     cam_obj = read_json(cam_path)
     if not isinstance(cam_obj, dict):
         raise InputError("must be a JSON object", path=cam_path)
-    K = _matrix(cam_obj.get("K"), (3, 3), cam_path, "K")
-    T_cam_world = _matrix(cam_obj.get("T_cam_world"), (4, 4), cam_path, "T_cam_world")
+    K = parse_matrix(cam_obj.get("K"), (3, 3), cam_path, "K")
+    T_cam_world = parse_matrix(cam_obj.get("T_cam_world"), (4, 4), cam_path, "T_cam_world")
     T_cam_floor = (
-        _matrix(cam_obj["T_cam_floor"], (4, 4), cam_path, "T_cam_floor")
+        parse_matrix(cam_obj["T_cam_floor"], (4, 4), cam_path, "T_cam_floor")
         if "T_cam_floor" in cam_obj
         else None
     )

@@ -21,7 +21,7 @@ import numpy.typing as npt
 
 from nerfoot.atomic import atomic_path, write_json
 from nerfoot.errors import InputError
-from nerfoot.formats.capture import parse_camera, read_json
+from nerfoot.formats.capture import parse_camera, parse_matrix, read_json
 from nerfoot.geometry import Camera
 from nerfoot.geometry.types import Mat4
 
@@ -87,9 +87,7 @@ def load_evalset(folder: str | Path) -> EvalSet:
     if meta.get("format", FORMAT) != FORMAT:
         raise InputError(f"unknown format {meta.get('format')!r}", path=path, field="format")
     camera = parse_camera(meta.get("camera"), path)
-    T = np.asarray(meta.get("T_cam_world"), dtype=np.float64)
-    if T.shape != (4, 4) or not np.all(np.isfinite(T)):
-        raise InputError("not a finite 4x4 matrix", path=path, field="T_cam_world")
+    T = parse_matrix(meta.get("T_cam_world"), (4, 4), path, "T_cam_world")
     raw_items = meta.get("items")
     if not isinstance(raw_items, list) or not raw_items:
         raise InputError("needs a non-empty list", path=path, field="items")
@@ -140,8 +138,9 @@ class EvalSetWriter:
     ) -> None:
         """Add one image, its footprint mask and the robot's pose."""
         name = f"{len(self._meta['items']):04d}.png"
-        cv2.imwrite(str(self._tmp / "images" / name), image)
-        cv2.imwrite(str(self._tmp / "masks" / name), mask)
+        for sub, pixels in (("images", image), ("masks", mask)):
+            if not cv2.imwrite(str(self._tmp / sub / name), pixels):
+                raise OSError(f"OpenCV cannot write {sub}/{name} (shape {pixels.shape})")
         self._meta["items"].append({"image": name, "x": x, "y": y, "yaw_rad": yaw_rad, **extra})
 
     def close(self) -> None:

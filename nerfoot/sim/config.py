@@ -149,6 +149,4 @@ def load_world_config(path: str | Path | None = None) -> WorldConfig:
     try:
         return WorldConfig.model_validate(data)
     except ValidationError as exc:
-        err = exc.errors()[0]
-        field = ".".join(str(p) for p in err["loc"]) or None
-        raise InputError(err["msg"], path=path, field=field) from None
+        raise InputError.from_validation(exc, path=path) from None

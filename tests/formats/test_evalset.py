@@ -67,3 +67,14 @@ def test_broken_sets_name_file_and_field(tmp_path: Path) -> None:
     meta_path.write_text("[")
     with pytest.raises(InputError, match=r"meta\.json: not valid JSON"):
         load_evalset(tmp_path / "ev")
+
+
+def test_a_matrix_that_is_no_matrix_is_bad_input(tmp_path: Path) -> None:
+    write_evalset(tmp_path / "ev", CAMERA, T, _items(1))
+    meta_path = tmp_path / "ev" / "meta.json"
+    meta = json.loads(meta_path.read_text())
+    for bad in ("identity", [[1.0, 0.0], [0.0]], np.eye(3).tolist()):
+        meta["T_cam_world"] = bad
+        meta_path.write_text(json.dumps(meta))
+        with pytest.raises(InputError, match=r"meta\.json: T_cam_world: not a"):
+            load_evalset(tmp_path / "ev")
