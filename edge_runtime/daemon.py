@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import asyncio
 import collections
+import functools
 import logging
 import time
 from collections.abc import Callable, Coroutine, Mapping
@@ -317,7 +318,9 @@ class EdgeDaemon:
         track = pipe.trackers[rid].track
         if reason is None and track is not None and self.planning is not None:
             t0 = time.monotonic()
-            reason, command, result = self.planning.decide(
+            # planned on the camera's worker thread: cameras plan in parallel, the loop stays free
+            decide = functools.partial(
+                self.planning.decide,
                 rid,
                 pipe.name,
                 floor=pipe.floor,
@@ -325,8 +328,13 @@ class EdgeDaemon:
                 velocity=ch.last,
                 limits=ch.config.limits,
             )
+            reason, command, result = await asyncio.get_running_loop().run_in_executor(
+                pipe.pool, decide
+            )
             self._observe("plan", time.monotonic() - t0)
             pipe.plans[rid] = result
+            # whatever happened meanwhile (an e-stop request, a failed send) wins over the plan
+            reason = self.supervisor.check(self.facts(rid, time.monotonic())) or reason
             if reason is None and command is not None:
                 t1 = time.monotonic()
                 if await ch.drive(*command) is None:
