@@ -33,9 +33,11 @@ class Coherence:
     """Robot region: a vertical cylinder of this radius about the axis (model units)."""
     top: float
     """Robot region: from the floor up to this height."""
-    samples: int = 48
-    contour: int = 32
+    samples: int = 32
+    contour: int = 28
     tol: float = 0.5
+    scale_px: float = 1.0
+    top_samples: int = 4
     _pix: dict[int, Array] = field(default_factory=dict, init=False)
 
     def pixels(self, frame: int) -> Array:
@@ -68,9 +70,13 @@ class Coherence:
         return self.sil.sample(frame, uv).reshape(points.shape[:-1])
 
     def shortfall(self, scores: npt.NDArray[np.float32]) -> float:
-        """Sum of squared shortfalls of ray scores below `-tol`."""
-        s = np.minimum(scores + self.tol, 0.0)
-        return float(np.sum(s * s))
+        """Robust (Cauchy) sum of the shortfalls of ray scores below `-tol`, in pixels.
+
+        Robust because a mask error in one view (a missed wheel edge) must not outweigh
+        the many rays that agree.
+        """
+        s = np.minimum(scores + self.tol, 0.0) / self.scale_px
+        return float(np.sum(np.log1p(s * s)))
 
     def all_rays(self, model: SpinModel) -> tuple[Array, npt.NDArray[np.int64]]:
         """Samples of every view's contour rays (R, K, 3) and the view each ray belongs to."""
@@ -115,11 +121,16 @@ class Coherence:
             masked[own_view] = np.inf
         base = masked.min(axis=0)
         keep = owner != own_view
+        # Only the few best samples of a ray can carry its score: keep those (speed).
+        best = np.argsort(-base[keep], axis=1)[:, : self.top_samples]
+        rows = np.arange(best.shape[0])[:, None]
+        base_top = base[keep][rows, best]
+        points_top = points[keep][rows, best]
         out = []
         for theta in candidates:
             trial = SpinModel(model.up, model.axis_floor, {**model.angles, frame: float(theta)})
             own = self.ray_points(trial, frame)
             d_own = np.min([self.depth_in(trial, self.views[i], own) for i in others], axis=0)
-            d_views = np.minimum(base[keep], self.depth_in(trial, frame, points[keep]))
+            d_views = np.minimum(base_top, self.depth_in(trial, frame, points_top))
             out.append(self.shortfall(d_own.max(axis=1)) + self.shortfall(d_views.max(axis=1)))
         return np.asarray(out)

@@ -3,12 +3,13 @@
 - mask IoU per frame (mean, min) against `truth/masks`;
 - spin-angle error: per frame, the rotation about the true up axis between the estimated
   and the true robot frame, after removing the one free global offset (RMS, degrees);
-- spin-axis position error: the horizontal distance between the estimated and the true
-  axis on the floor, with the estimate brought to the true scale first (a pure scale
-  error is reported as the height error, and does not blur a reconstruction); the raw
-  metric distance is reported too (`axis_error_raw_m`);
-- camera height error (percent) and camera tilt error: the angle between the estimated
-  and the true floor normal in the camera frame (degrees).
+- spin-axis position error: the horizontal distance, in metres, between the estimated
+  and the true points where the spin axis meets the floor, both in the camera frame;
+  `scale_error_pct` is how much farther from the camera the estimate puts the axis
+  (a scale error: with `camera_height_m` given, a floor placed too high shows here);
+- camera height error (percent; zero by construction when capture.json gives
+  `camera_height_m`) and camera tilt error: the angle between the estimated and the
+  true floor normal in the camera frame (degrees).
 """
 
 from __future__ import annotations
@@ -104,8 +105,8 @@ def evaluate_poses(work: Path, truth_dir: Path) -> dict[str, Any]:
         "mask_iou_mean": round(float(ious.mean()), 4),
         "mask_iou_min": round(float(ious.min()), 4),
         "spin_angle_rms_deg": round(float(np.degrees(np.sqrt(np.mean(resid**2)))), 4),
-        "axis_error_m": round(horizontal(o_est * (h_true / h_est) - o_true), 4),
-        "axis_error_raw_m": round(horizontal(o_est - o_true), 4),
+        "axis_error_m": round(horizontal(o_est - o_true), 4),
+        "scale_error_pct": round(100.0 * (np.linalg.norm(o_est) / np.linalg.norm(o_true) - 1), 3),
         "camera_height_m": round(h_est, 4),
         "camera_height_error_pct": round(100.0 * abs(h_est - h_true) / h_true, 3),
         "camera_tilt_error_deg": round(tilt, 4),

@@ -99,22 +99,25 @@ def circular_motion(
     base = initial_geometry(sil.camera, np.asarray(masks.any(axis=0)), height)
     views = list(views)
     coh = coherence_for(replace(base, angles=dict.fromkeys(range(n), 0.0)), sil, views)
-    best: tuple[float, SpinModel] | None = None
+    hypotheses = []
     for period in period_candidates(masks):
         for direction in (1.0, -1.0):
             angles = {f: direction * 2.0 * np.pi * f / period for f in range(n)}
-            model = fit_geometry(replace(base, angles=angles), coh, iters)
-            pen = coh.penalty(model)
+            trial = replace(base, angles=angles)
+            pen = coh.penalty(trial)
             log.info(
                 "fallback: %.1f frames per turn, direction %+.0f: penalty %.4f",
                 period,
                 direction,
                 pen,
             )
-            if best is None or pen < best[0]:
-                best = (pen, model)
-    assert best is not None
-    model = best[1]
+            hypotheses.append((pen, period, direction, trial))
+    hypotheses.sort(key=lambda h: h[0])
+    # Fit the most coherent hypotheses (a wrong start can rank a right one second, unless
+    # the first is clearly ahead).
+    close = [h for h in hypotheses[:2] if h[0] < 1.5 * hypotheses[0][0]]
+    fitted = [(coh.penalty(m := fit_geometry(h[3], coh, iters)), m) for h in close]
+    model = min(fitted, key=lambda f: f[0])[1]
     for half_range, steps in ((np.deg2rad(24.0), 17), (np.deg2rad(6.0), 9)):
         found = search_headings(
             model,

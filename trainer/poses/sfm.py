@@ -103,6 +103,8 @@ def run_sfm(
     shifted accordingly), which makes feature extraction several times faster. Raises
     `SfmError` when the frames have too few features to be worth matching.
     """
+    # COLMAP logs every image at INFO on stderr; keep its warnings only.
+    pycolmap.logging.minloglevel = 1
     work = scratch / "sfm"
     shutil.rmtree(work, ignore_errors=True)
     images, mask_dir = work / "images", work / "masks"

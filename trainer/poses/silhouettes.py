@@ -18,6 +18,7 @@ from nerfoot.geometry import Camera, apply, invert
 from trainer.poses.spin import SpinModel
 
 Points = npt.NDArray[np.float64]
+_REMAP_COLS = 4096
 
 
 def signed_distance(mask: npt.NDArray[np.bool_]) -> npt.NDArray[np.float32]:
@@ -48,26 +49,26 @@ class Silhouettes:
         return self._sdf[frame]
 
     def sample(self, frame: int, uv: Points) -> npt.NDArray[np.float32]:
-        """Signed distance at pixels `uv` (N, 2), bilinear; very negative off the image.
-
-        Hand-written bilinear lookup: `cv2.remap` limits maps to 32767 rows.
-        """
+        """Signed distance at pixels `uv` (N, 2), bilinear; very negative off the image."""
         field = self.sdf(frame)
         h, w = field.shape
-        u = uv[:, 0]
-        v = uv[:, 1]
-        ok = np.isfinite(u) & np.isfinite(v) & (u >= 0) & (v >= 0) & (u <= w - 1) & (v <= h - 1)
-        uc = np.clip(np.nan_to_num(u), 0, w - 1.001)
-        vc = np.clip(np.nan_to_num(v), 0, h - 1.001)
-        x0 = uc.astype(np.int64)
-        y0 = vc.astype(np.int64)
-        fx = (uc - x0).astype(np.float32)
-        fy = (vc - y0).astype(np.float32)
-        top = field[y0, x0] * (1 - fx) + field[y0, x0 + 1] * fx
-        bottom = field[y0 + 1, x0] * (1 - fx) + field[y0 + 1, x0 + 1] * fx
-        out = (top * (1 - fy) + bottom * fy).astype(np.float32)
-        out[~ok] = -float(max(h, w))
-        return out
+        n = len(uv)
+        # cv2.remap wants maps under 32767 rows: lay the points out 4096 to a row.
+        cols = _REMAP_COLS
+        rows = max(1, -(-n // cols))
+        maps = np.full((rows * cols, 2), -1e4, dtype=np.float32)
+        maps[:n] = uv
+        maps[~np.isfinite(maps).all(axis=1)] = -1e4
+        maps = maps.reshape(rows, cols, 2)
+        out = cv2.remap(
+            field,
+            maps,
+            None,
+            cv2.INTER_LINEAR,
+            borderMode=cv2.BORDER_CONSTANT,
+            borderValue=-float(max(h, w)),
+        )
+        return np.asarray(out, dtype=np.float32).ravel()[:n]
 
     def bottom_pixels(self, frame: int, columns: int = 48) -> Points:
         """The lowest silhouette pixel of evenly spaced image columns: where it meets the floor."""

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from dataclasses import dataclass, field, replace
+from functools import cached_property
 
 import numpy as np
 import numpy.typing as npt
@@ -50,11 +51,15 @@ class SpinModel:
 
     def T_cam_floor(self) -> Mat4:
         """The floor frame (origin on the floor under the axis) in the camera frame."""
+        return self._T_cam_floor.copy()
+
+    @cached_property
+    def _T_cam_floor(self) -> Mat4:
         return make_transform(self.R_cam_floor(), self.axis_floor)
 
     def T_cam_robot(self, frame: int) -> Mat4:
         """The robot at `frame` in the camera frame."""
-        T: Mat4 = self.T_cam_floor() @ make_transform(rot_z(self.angles[frame]), np.zeros(3))
+        T: Mat4 = self._T_cam_floor @ make_transform(rot_z(self.angles[frame]), np.zeros(3))
         return T
 
     def scaled(self, factor: float) -> SpinModel:

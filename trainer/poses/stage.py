@@ -26,6 +26,11 @@ from trainer.poses.sfm import SfmError, run_sfm
 from trainer.poses.silhouettes import Silhouettes
 from trainer.poses.spin import SpinModel
 
+MAX_CIRCLE_RESIDUAL = 0.02
+"""SfM camera centres farther than this (relative to the radius) from a circle: not a spin."""
+MIN_ARC_DEG = 270.0
+"""SfM must register frames over most of a turn; headings are not extrapolated further."""
+
 
 class PosesStage(Stage):
     """Camera poses relative to the robot: SfM + spin model, or the silhouette fallback."""
@@ -34,19 +39,19 @@ class PosesStage(Stage):
     needs = ("masks",)
     capture_inputs = ("camera", "fps", "video", "scale", "facing_camera_frame")
     outputs = ("poses.json", "transforms.json", "images")
-    version = 1
+    version = 2
     profiles: ClassVar = {
         "quick": {
             "sfm_features": 2048,
             "sfm_overlap": 8,
-            "min_registered": 0.3,
-            "views": 30,
-            "refine_iters": 60,
+            "min_registered": 0.6,
+            "views": 24,
+            "refine_iters": 40,
         },
         "full": {
             "sfm_features": 4096,
             "sfm_overlap": 12,
-            "min_registered": 0.3,
+            "min_registered": 0.6,
             "views": 48,
             "refine_iters": 200,
         },
@@ -149,7 +154,7 @@ class PosesStage(Stage):
             except ValueError as exc:
                 why = str(exc)
             else:
-                if fit.residual_rel < 0.05 and fit.arc_deg >= 60.0:
+                if fit.residual_rel < MAX_CIRCLE_RESIDUAL and fit.arc_deg >= MIN_ARC_DEG:
                     ctx.note(
                         f"poses from SfM: {registered}/{n} frames registered, circle residual "
                         f"{100 * fit.residual_rel:.2f} % of radius over {fit.arc_deg:.0f} deg"

@@ -1,0 +1,111 @@
+"""Stage masks: boxes, background model, shadows, temporal repair, backends, on a sim capture."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import cv2
+import numpy as np
+import pytest
+
+from nerfoot.errors import InputError
+from nerfoot.formats.capture import Box, load_capture, load_truth, write_boxes
+from nerfoot.geometry import mask_iou
+from nerfoot.sim.capture import Placement, generate_capture
+from nerfoot.sim.noise import DetectorNoise
+from trainer.masks.backends import make_backend
+from trainer.masks.background import masked_median
+from trainer.masks.boxes import complete_boxes
+from trainer.masks.shadows import ShadowModel, evidence
+from trainer.masks.temporal import repair_outliers
+from trainer.pipeline.runner import run_pipeline
+
+
+def test_missing_boxes_are_interpolated() -> None:
+    boxes = {0: Box(0, 0, 10, 10), 4: Box(4, 8, 14, 18), 5: Box(5, 8, 15, 18)}
+    out, given = complete_boxes(boxes, 7)
+    assert given.tolist() == [True, False, False, False, True, True, False]
+    np.testing.assert_allclose(out[2], [2, 4, 12, 14])
+    np.testing.assert_allclose(out[6], out[5])
+
+
+def test_masked_median_matches_nanmedian() -> None:
+    rng = np.random.default_rng(0)
+    stack = rng.integers(0, 256, (9, 5, 7, 3), dtype=np.uint8)
+    valid = rng.random((9, 5, 7)) > 0.4
+    valid[:, 0, 0] = False
+    median, count = masked_median(stack, valid)
+    ref = np.where(valid[..., None], stack.astype(float), np.nan)
+    with np.errstate(all="ignore"), pytest.warns(RuntimeWarning):
+        expected = np.nanmedian(ref, axis=0)
+    ok = count > 0
+    np.testing.assert_allclose(median[ok], expected[ok])
+    assert count[0, 0] == 0 and not median[0, 0].any()
+
+
+def test_a_shadow_darkens_but_keeps_chroma() -> None:
+    background = np.full((4, 4, 3), (90.0, 140.0, 180.0), np.float32)
+    frame = background.copy()
+    frame[0] = background[0] * 0.7  # shadow: darker, same chromaticity
+    frame[1] = (20.0, 200.0, 220.0)  # robot: another colour
+    frame[2] = (15.0, 20.0, 25.0)  # dark robot part: far darker than a shadow
+    diff, shadow = evidence(frame, background, noise=5.0, shadows=ShadowModel())
+    assert shadow[0].all() and not shadow[1:].any()
+    assert (diff[:3] > 4).all() and (diff[3] == 0).all()
+
+
+def test_temporal_repair_replaces_an_outlier_frame() -> None:
+    masks = np.zeros((5, 20, 20), dtype=bool)
+    masks[:, 5:15, 5:15] = True
+    masks[2] = False
+    masks[2, 0:3, 0:3] = True
+    out, repaired = repair_outliers(masks)
+    assert repaired == [2]
+    assert mask_iou(out[2], masks[1]) == 1.0
+
+
+def test_sam_backend_needs_a_checkpoint_on_disk(tmp_path: Path) -> None:
+    with pytest.raises(InputError, match="NERFOOT_SAM_CHECKPOINT"):
+        make_backend("sam", {})
+    with pytest.raises(InputError, match="checkpoint file is missing"):
+        make_backend("sam", {"checkpoint": str(tmp_path / "sam_vit_b.pth")})
+    with pytest.raises(InputError, match="unknown mask backend"):
+        make_backend("nope", {})
+
+
+@pytest.fixture(scope="module")
+def sparse_capture(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """A small simulated capture with 10 % of its boxes missing (two of them in a row)."""
+    out = tmp_path_factory.mktemp("cap") / "husky"
+    generate_capture(
+        out,
+        frames=40,
+        seed=5,
+        placement=Placement(width=320, height=240),
+        detector=DetectorNoise(missing_prob=0.0),
+    )
+    boxes = load_capture(out).boxes
+    write_boxes(out / "boxes.csv", {f: b for f, b in boxes.items() if f not in {3, 17, 18, 31}})
+    return out
+
+
+@pytest.mark.slow
+def test_masks_with_ten_percent_of_boxes_missing(sparse_capture: Path, tmp_path: Path) -> None:
+    rows = (sparse_capture / "boxes.csv").read_text().strip().splitlines()[1:]
+    assert len(rows) == 36
+    summary = run_pipeline(sparse_capture, tmp_path / "work", until="masks")
+    stage = summary.stages[0]
+    assert stage.metrics["boxes_missing"] == 40 - len(rows)
+    assert any("no box: interpolated" in n for n in stage.notes)
+    truth = load_truth(sparse_capture)
+    ious = [
+        mask_iou(
+            cv2.imread(str(tmp_path / "work" / "masks" / f"{f:06d}.png"), 0) > 0, truth.mask(f) > 0
+        )
+        for f in range(40)
+    ]
+    # 320x240: a 1-pixel boundary error costs more IoU than at 640x480 (0.98 there).
+    assert np.mean(ious) > 0.8 and min(ious) > 0.6
+    state = json.loads((tmp_path / "work" / ".nerfoot" / "state" / "masks.json").read_text())
+    assert state["metrics"] == stage.metrics

@@ -1,0 +1,169 @@
+"""Stage poses: spin model, circle fit, nerfstudio export, evaluation, fallback end to end."""
+
+from __future__ import annotations
+
+import json
+import logging
+import shutil
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from nerfoot.cli import main
+from nerfoot.errors import InputError
+from nerfoot.formats.capture import load_capture, load_truth
+from nerfoot.geometry import invert, look_at, make_transform, rotvec_to_matrix
+from nerfoot.sim.capture import Placement, generate_capture
+from trainer.nerfstudio import transform_matrix, transforms
+from trainer.pipeline.runner import run_pipeline
+from trainer.pipeline.stage import Progress, StageContext
+from trainer.poses.circle import fit_circle
+from trainer.poses.evaluate import evaluate_poses
+from trainer.poses.refine import geometry_params, model_from_params
+from trainer.poses.sfm import SfmResult, pair_list
+from trainer.poses.spin import SpinModel
+from trainer.poses.stage import PosesStage
+
+
+def _model(n: int = 36, tilt_deg: float = 35.0, height: float = 2.5) -> SpinModel:
+    angles = {f: 0.3 + 2 * np.pi * f / n + 0.05 * np.sin(f) for f in range(n)}
+    return model_from_params(np.array([np.deg2rad(tilt_deg), 0.02, 3.0, 0.2]), height, angles)
+
+
+def test_spin_model_geometry() -> None:
+    m = _model()
+    assert m.camera_height == pytest.approx(2.5)
+    assert np.degrees(m.tilt) == pytest.approx(35.0, abs=1.5)
+    T = m.shifted_angles(-m.angles[0]).T_cam_robot(0)
+    centre = invert(T)[:3, 3]
+    # Heading 0: the robot's x axis points at the camera, which is 2.5 m above the floor.
+    assert centre[2] == pytest.approx(2.5)
+    assert centre[0] > 0 and abs(centre[1]) < 1e-9
+    np.testing.assert_allclose(geometry_params(m), [np.deg2rad(35.0), 0.02, 3.0, 0.2], atol=1e-9)
+
+
+def test_circle_fit_recovers_the_spin_from_a_similar_reconstruction() -> None:
+    m = _model()
+    Q = rotvec_to_matrix([0.3, -1.1, 0.4])
+    s, c = 0.37, np.array([0.2, -0.1, 0.5])
+    R, t = {}, {}
+    for f in m.angles:
+        T = m.T_cam_robot(f)
+        R[f] = T[:3, :3] @ Q
+        t[f] = (T[:3, :3] @ c + T[:3, 3]) / s
+    points = np.array([invert(make_transform(Q, c))[:3, :3] @ (np.array([0.1, 0.0, 0.2]) - c) / s])
+    fit = fit_circle(SfmResult(R=R, t=t, points=points))
+    assert fit.residual_rel < 1e-9 and fit.arc_deg > 300
+    assert float(fit.model.up @ m.up) == pytest.approx(1.0, abs=1e-9)
+    d_true = np.unwrap([m.angles[f] - m.angles[0] for f in m.angles])
+    d_fit = np.unwrap([fit.model.angles[f] - fit.model.angles[0] for f in m.angles])
+    np.testing.assert_allclose(d_fit, d_true, atol=1e-9)
+    # The fitted axis is the true one seen at SfM scale: same line through the camera.
+    a = fit.model.axis_floor - (fit.model.axis_floor @ m.up) * m.up
+    b = m.axis_floor - (m.axis_floor @ m.up) * m.up
+    np.testing.assert_allclose(a / np.linalg.norm(a), b / np.linalg.norm(b), atol=1e-9)
+
+
+def test_pairs_are_sequential_plus_one_turn_apart() -> None:
+    pairs = pair_list(list(range(40)), overlap=2, period=20.0)
+    assert (0, 1) in pairs and (0, 2) in pairs and (0, 3) not in pairs
+    assert (0, 20) in pairs and (5, 26) in pairs and (0, 40) not in pairs
+
+
+def test_nerfstudio_transform_is_camera_to_world_in_opengl_axes() -> None:
+    T_cam_world = look_at([2.0, 1.0, 2.5], [0.0, 0.0, 0.2])
+    c2w = transform_matrix(T_cam_world)
+    np.testing.assert_allclose(c2w[:3, 3], [2.0, 1.0, 2.5], atol=1e-12)
+    forward = np.array([-2.0, -1.0, -2.3]) / np.linalg.norm([2.0, 1.0, 2.3])
+    np.testing.assert_allclose(-c2w[:3, 2], forward, atol=1e-12)  # OpenGL looks down -z
+    assert c2w[2, 1] > 0  # image up (OpenGL +y) points up in the world
+
+
+@pytest.fixture(scope="module")
+def capture(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    out = tmp_path_factory.mktemp("cap") / "husky"
+    generate_capture(out, frames=36, seed=7, placement=Placement(width=320, height=240))
+    return out
+
+
+def test_evaluation_of_the_truth_itself_is_exact(capture: Path, tmp_path: Path) -> None:
+    truth = load_truth(capture)
+    shutil.copytree(truth.root / "masks", tmp_path / "masks")
+    poses = [{"frame": f, "T_cam_robot": T.tolist()} for f, T in truth.poses.items()]
+    (tmp_path / "poses.json").write_text(json.dumps(poses))
+    r = evaluate_poses(tmp_path, capture / "truth")
+    assert r["mask_iou_mean"] == 1.0 and r["posed"] == 36
+    assert r["spin_angle_rms_deg"] < 1e-6 and r["camera_tilt_error_deg"] < 1e-4
+    assert r["axis_error_m"] < 1e-3 and r["camera_height_error_pct"] < 1e-3
+
+
+def test_eval_bad_inputs(capture: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    assert main(["eval", "poses", str(tmp_path), str(capture / "truth"), "--json"]) == 2
+    assert "run `nerfoot train --until masks`" in capsys.readouterr().err
+    shutil.copytree(capture / "truth" / "masks", tmp_path / "masks")
+    assert main(["eval", "poses", str(tmp_path), str(capture / "truth")]) == 2
+    assert "poses.json: file is missing" in capsys.readouterr().err
+    (tmp_path / "poses.json").write_text(
+        json.dumps([{"frame": 0, "T_cam_robot": [[1, 0], [0, 1]]}])
+    )
+    with pytest.raises(InputError, match=r"\[0\].T_cam_robot"):
+        evaluate_poses(tmp_path, capture / "truth")
+
+
+def test_poses_stage_needs_every_mask(capture: Path, tmp_path: Path) -> None:
+    (tmp_path / "masks").mkdir()
+    stage = PosesStage()
+    ctx = StageContext(
+        capture=load_capture(capture),
+        work=tmp_path,
+        profile="quick",
+        settings=stage.settings("quick"),
+        log=logging.getLogger("test"),
+        progress=Progress("poses", enabled=False),
+        scratch=tmp_path / "scratch",
+    )
+    with pytest.raises(InputError, match=r"000000\.png: mask is missing"):
+        stage.run(ctx)
+
+
+@pytest.mark.slow
+def test_fallback_runs_when_sfm_cannot_register(
+    capture: Path, tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """A plain-coloured robot at 320x240 has too few features: the fallback says so."""
+    quick = {**PosesStage.profiles["quick"], "views": 12, "refine_iters": 12}
+    monkeypatch.setattr(PosesStage, "profiles", {"quick": quick, "full": quick})
+    summary = run_pipeline(capture, tmp_path, until="poses")
+    poses = summary.stages[1]
+    assert poses.metrics["path"] == "fallback"
+    assert any("feature-free circular-motion fallback" in n for n in poses.notes)
+    assert "fallback" in (tmp_path / "train.log").read_text()
+    r = evaluate_poses(tmp_path, capture / "truth")
+    assert r["posed"] == 36
+    assert r["spin_angle_rms_deg"] < 10.0 and r["camera_tilt_error_deg"] < 10.0
+    # nerfstudio's parser: fl_x.. at the top, per frame file_path/transform_matrix/mask_path.
+    meta = json.loads((tmp_path / "transforms.json").read_text())
+    assert {"fl_x", "fl_y", "cx", "cy", "w", "h", "k1", "k2", "p1", "p2"} <= meta.keys()
+    assert meta["camera_model"] == "OPENCV" and len(meta["frames"]) == 36
+    for frame in meta["frames"]:
+        assert (tmp_path / frame["file_path"]).is_file()
+        assert (tmp_path / frame["mask_path"]).is_file()
+        assert np.asarray(frame["transform_matrix"]).shape == (4, 4)
+    cap = load_capture(capture)
+    assert meta["cx"] == pytest.approx(cap.camera.cx + 0.5)
+    rebuilt = transforms(cap, _model_from(tmp_path), "{:06d}.png", "images")
+    assert rebuilt["frames"][3]["transform_matrix"] == meta["frames"][3]["transform_matrix"]
+
+
+def _model_from(work: Path) -> SpinModel:
+    """The spin model behind a work folder's poses.json (for the export round trip)."""
+    poses = {
+        p["frame"]: np.asarray(p["T_cam_robot"])
+        for p in json.loads((work / "poses.json").read_text())
+    }
+    T0 = poses[0]
+    base = SpinModel(up=T0[:3, 2], axis_floor=T0[:3, 3])
+    R = base.R_cam_floor()
+    angles = {f: float(np.arctan2(*(R.T @ T[:3, :3])[[1, 0], 0])) for f, T in poses.items()}
+    return SpinModel(up=T0[:3, 2], axis_floor=T0[:3, 3], angles=angles)
