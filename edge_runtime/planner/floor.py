@@ -37,12 +37,10 @@ from nerfoot.geometry.types import Mat4, Points2
 
 log = logging.getLogger(__name__)
 
-_BOUNDARY_STEP = 1.0 / 8.0  # boundary samples per cell when clearing boundary cells
-_PAD_CELLS = 3
-_NEAR_M = 0.05
-_EXACT_BAND_M = (
-    0.12  # floor points closer than this in front of a camera are not drawn in its image
-)
+_BOUNDARY_STEP = 1.0 / 8.0  # spacing of boundary samples (in cells) when clearing boundary cells
+_PAD_CELLS = 3  # forbidden cells around the region, so off-grid lookups read forbidden floor
+_NEAR_M = 0.05  # floor points closer than this in front of a camera are not drawn in its image
+_EXACT_BAND_M = 0.12  # within this of the boundary, cells get exact distances (shapely)
 
 PolygonLike: TypeAlias = BaseGeometry | Sequence[Sequence[float]] | npt.NDArray[np.float64]
 

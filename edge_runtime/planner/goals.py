@@ -67,9 +67,7 @@ class Goal:
         try:
             msg = _GoalMessage.model_validate(obj)
         except ValidationError as exc:
-            err = exc.errors()[0]
-            field = ".".join(str(p) for p in err["loc"]) or None
-            raise InputError(err["msg"], path=source, field=field) from exc
+            raise InputError.from_validation(exc, path=source) from exc
         if msg.pose is not None:
             return cls.pose(
                 *msg.pose,

@@ -124,22 +124,20 @@ def sweep(
     # the one that sets the margin: boundaries at 1 - sqrt(1 - k/K) of the braking time
     edges = 1.0 - np.sqrt(1.0 - np.arange(sub.brake + 1) / sub.brake)
     f_brake = 1.0 - 0.5 * (edges[:-1] + edges[1:])  # velocity fraction at each mid-time
-    v = np.concatenate(
-        [
-            v0 + np.outer(v1 - v0, f_ramp),
-            np.repeat(v1[:, None], sub.hold, 1),
-            np.outer(v1, f_brake),
-        ],
-        axis=1,
-    )
-    w = np.concatenate(
-        [
-            w0 + np.outer(w1 - w0, f_ramp),
-            np.repeat(w1[:, None], sub.hold, 1),
-            np.outer(w1, f_brake),
-        ],
-        axis=1,
-    )
+
+    def profile(x0: float, x1: F64) -> F64:
+        """(N, K) values over the three phases: ramp from x0 to x1, hold x1, brake to 0."""
+        out: F64 = np.concatenate(
+            [
+                x0 + np.outer(x1 - x0, f_ramp),
+                np.repeat(x1[:, None], sub.hold, 1),
+                np.outer(x1, f_brake),
+            ],
+            axis=1,
+        )
+        return out
+
+    v, w = profile(v0, v1), profile(w0, w1)
     t_brake = brake_time(v1, w1, limits)
     dt = np.concatenate(
         [

@@ -184,41 +184,25 @@ class Planner:
             ),
             -np.inf,
         )
-        cand = trajectories.poses
-        if not safe.any():
-            reason: Reason = "start_off_floor" if not start_ok else "no_safe_trajectory"
+        best = int(np.argmax(scores)) if safe.any() else None
+        reason: Reason = "ok"
+        if best is None:
+            reason = "start_off_floor" if not start_ok else "no_safe_trajectory"
             log.debug("no safe candidate at %s: %s", pose, reason)
-            return PlanResult(
-                None,
-                reason,
-                cand,
-                vel,
-                safe,
-                scores,
-                clearance,
-                None,
-                math.nan,
-                follower.target,
-                trajectories,
-                self.params.footprint,
-                lookups,
-            )
-        best = int(np.argmax(scores))
-        command = (float(vel[best, 0]), float(vel[best, 1]))
         return PlanResult(
-            command,
-            "ok",
-            cand,
-            vel,
-            safe,
-            scores,
-            clearance,
-            best,
-            float(clearance[best]),
-            follower.target,
-            trajectories,
-            self.params.footprint,
-            lookups,
+            command=None if best is None else (float(vel[best, 0]), float(vel[best, 1])),
+            reason=reason,
+            candidates=trajectories.poses,
+            velocities=vel,
+            safe=safe,
+            scores=scores,
+            clearance=clearance,
+            chosen=best,
+            min_clearance=math.nan if best is None else float(clearance[best]),
+            target=follower.target,
+            sweep=trajectories,
+            mode=self.params.footprint,
+            lookups=lookups,
         )
 
     def _checker(self, floor: DrivableFloor) -> SweepChecker:
@@ -279,21 +263,20 @@ class Planner:
         return score
 
     def _empty(self, reason: Reason, target: Point) -> PlanResult:
-        empty = np.zeros((0,))
         return PlanResult(
-            None,
-            reason,
-            np.zeros((0, self.params.steps + 1, 3)),
-            np.zeros((0, 2)),
-            np.zeros(0, bool),
-            empty,
-            empty,
-            None,
-            math.nan,
-            target,
-            None,
-            self.params.footprint,
-            0,
+            command=None,
+            reason=reason,
+            candidates=np.zeros((0, self.params.steps + 1, 3)),
+            velocities=np.zeros((0, 2)),
+            safe=np.zeros(0, bool),
+            scores=np.zeros(0),
+            clearance=np.zeros(0),
+            chosen=None,
+            min_clearance=math.nan,
+            target=target,
+            sweep=None,
+            mode=self.params.footprint,
+            lookups=0,
         )
 
 
