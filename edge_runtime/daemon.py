@@ -60,6 +60,10 @@ class CameraView:
     frame_t: float
     inference_s: float
     observation: Observation | None
+    """what the tracker accepted (None: nothing seen, or gated out)"""
+    seen_confidence: float | None
+    """confidence of what was seen, accepted or not: a doubtful mask stops the robot at
+    once even when the tracker rejects it (it would otherwise coast until track loss)"""
 
 
 def _notifier(loop: asyncio.AbstractEventLoop, event: asyncio.Event) -> Callable[[], None]:
@@ -274,10 +278,16 @@ class EdgeDaemon:
         pipe.count_frame(now)
         assigned = pipe.assign(per)
         for rid, tracker in pipe.trackers.items():
-            obs = assigned.get(rid)
-            if obs is not None and not tracker.update(obs.pose, obs.t, obs.confidence):
+            seen = assigned.get(rid)
+            obs = seen
+            if seen is not None and not tracker.update(seen.pose, seen.t, seen.confidence):
                 obs = None
-            self.views[rid][pipe.name] = CameraView(per.frame.t, per.segmentation.seconds, obs)
+            self.views[rid][pipe.name] = CameraView(
+                per.frame.t,
+                per.segmentation.seconds,
+                obs,
+                None if seen is None else seen.confidence,
+            )
         for rid in pipe.trackers:
             if self._controller(rid, now) == pipe.name:
                 await self._control(rid, pipe, per, now)
@@ -309,7 +319,10 @@ class EdgeDaemon:
             frame_t=view.frame_t if view else None,
             inference_s=view.inference_s if view else None,
             track_t=track.t if track else None,
-            confidence=track.confidence if track else 0.0,
+            confidence=min(
+                track.confidence if track else 0.0,
+                view.seen_confidence if view and view.seen_confidence is not None else 1.0,
+            ),
         )
 
     async def _control(self, rid: str, pipe: CameraPipeline, per: Perception, now: float) -> None:
