@@ -18,6 +18,7 @@ from typing import Any
 import cv2
 import numpy as np
 import numpy.typing as npt
+from pydantic import ValidationError
 
 from nerfoot.atomic import atomic_path, write_json
 from nerfoot.errors import InputError
@@ -38,6 +39,15 @@ RATE_VARIATION = 0.35
 """Peak relative variation of the spin rate."""
 VIDEO_NAME = "video.mp4"
 FRAMES_PATTERN = "frames/%06d.jpg"
+_PLACEMENT_FLAGS = {
+    "width": "--resolution",
+    "height": "--resolution",
+    "hfov_deg": "--fov",
+    "dist": "--dist",
+    "position_m": "--distance/--cam-height/--azimuth",
+    "target_m": "--look-height",
+}
+"""The `sim capture` option behind each camera-spec field a placement sets."""
 
 
 @dataclass(frozen=True)
@@ -80,7 +90,12 @@ class Placement:
         for key in ("hfov_deg", "width", "height", "dist"):
             if getattr(self, key) is not None:
                 update[key] = getattr(self, key)
-        return CameraSpec.model_validate({**spec.model_dump(), **update})
+        try:
+            return CameraSpec.model_validate({**spec.model_dump(), **update})
+        except ValidationError as exc:
+            err = exc.errors()[0]
+            key = str(err["loc"][0]) if err["loc"] else ""
+            raise InputError(err["msg"], field=_PLACEMENT_FLAGS.get(key, key)) from None
 
 
 @dataclass(frozen=True)

@@ -67,14 +67,23 @@ class LensWarp:
 
     def labels(self, seg: npt.NDArray[np.int32]) -> npt.NDArray[np.int32]:
         """Warp a segmentation buffer (nearest neighbour, ids kept exactly)."""
-        if self.map_x is None or self.map_y is None:
+        if self.map_x is None:
             return seg
+        return self._nearest(seg.astype(np.float32), -1.0).astype(np.int32)
+
+    def depth(self, depth: npt.NDArray[np.float32]) -> npt.NDArray[np.float32]:
+        """Warp a depth buffer (nearest neighbour; outside the render is far, 1.0)."""
+        return self._nearest(depth.astype(np.float32), 1.0)
+
+    def _nearest(self, buf: npt.NDArray[np.float32], outside: float) -> npt.NDArray[np.float32]:
+        if self.map_x is None or self.map_y is None:
+            return buf
         out = cv2.remap(
-            seg.astype(np.float32),
+            buf,
             self.map_x,
             self.map_y,
             cv2.INTER_NEAREST,
             borderMode=cv2.BORDER_CONSTANT,
-            borderValue=-1.0,
+            borderValue=outside,
         )
-        return np.asarray(out).astype(np.int32)
+        return np.asarray(out, dtype=np.float32)

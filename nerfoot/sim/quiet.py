@@ -1,7 +1,9 @@
-"""Keep pybullet's C-level chatter (URDF warnings printed with printf) off our stdout.
+"""Keep pybullet's C-level chatter off our stdout and stderr.
 
-`--json` promises one JSON object on stdout, so while pybullet loads files its file
-descriptor 1 points at a temporary file; what it printed is logged at debug level.
+`--json` promises one JSON object on stdout, so while pybullet loads files (URDF warnings
+printed with printf) its file descriptor 1 points at a temporary file; bad input promises
+one line on stderr, so pybullet's build-time banner, printed on descriptor 2 when it is
+imported, goes the same way (`nerfoot.sim.bullet`). What it printed is logged at debug level.
 """
 
 from __future__ import annotations
@@ -20,17 +22,18 @@ _LIBC = ctypes.CDLL(None)
 
 
 @contextmanager
-def c_stdout_to_log() -> Iterator[None]:
-    """Within the block, what is written to descriptor 1 is kept and logged at debug level."""
+def c_output_to_log(fd: int = 1) -> Iterator[None]:
+    """Within the block, what is written to descriptor `fd` is kept and logged at debug level."""
     sys.stdout.flush()
-    saved = os.dup(1)
+    sys.stderr.flush()
+    saved = os.dup(fd)
     with tempfile.TemporaryFile() as sink:
         try:
-            os.dup2(sink.fileno(), 1)
+            os.dup2(sink.fileno(), fd)
             yield
         finally:
             _LIBC.fflush(None)
-            os.dup2(saved, 1)
+            os.dup2(saved, fd)
             os.close(saved)
             sink.seek(0)
             text = sink.read().decode("utf-8", "replace").strip()

@@ -12,10 +12,10 @@ from dataclasses import dataclass
 
 import numpy as np
 import numpy.typing as npt
-import pybullet as p
 
 from nerfoot.geometry import Camera
 from nerfoot.geometry.types import Mat4
+from nerfoot.sim.bullet import p
 
 log = logging.getLogger(__name__)
 

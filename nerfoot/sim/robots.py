@@ -18,14 +18,14 @@ from pathlib import Path
 import cv2
 import numpy as np
 import numpy.typing as npt
-import pybullet as p
 import pybullet_data
 from shapely.geometry import MultiPoint, Polygon
 
 from nerfoot.errors import InputError
 from nerfoot.geometry import Camera, Footprint, image_to_floor, look_at
 from nerfoot.geometry.types import Mat4
-from nerfoot.sim.quiet import c_stdout_to_log
+from nerfoot.sim.bullet import p
+from nerfoot.sim.quiet import c_output_to_log
 from nerfoot.sim.render import Light, projection_matrix, render, view_matrix
 
 log = logging.getLogger(__name__)
@@ -78,7 +78,7 @@ def resolve_urdf(robot: str) -> tuple[str, Path]:
 def load_body(client: int, urdf: Path, position: tuple[float, float, float] = (0, 0, 0)) -> int:
     """Load a URDF into a pybullet client as a fixed, kinematic body."""
     try:
-        with c_stdout_to_log():
+        with c_output_to_log():
             body = p.loadURDF(
                 str(urdf), basePosition=position, useFixedBase=True, physicsClientId=client
             )

@@ -23,7 +23,6 @@ from types import TracebackType
 import cv2
 import numpy as np
 import numpy.typing as npt
-import pybullet as p
 import shapely
 from shapely.geometry import MultiPoint, MultiPolygon, Polygon
 from shapely.geometry.base import BaseGeometry
@@ -33,6 +32,7 @@ from nerfoot.geometry import Camera, Footprint, Pose2D, invert, look_at, make_tr
 from nerfoot.geometry.floor import image_to_floor, pixel_rays
 from nerfoot.geometry.polygon import rasterize
 from nerfoot.geometry.types import Mat4
+from nerfoot.sim.bullet import p
 from nerfoot.sim.config import CameraSpec, Furniture, Surface, WorldConfig, load_world_config
 from nerfoot.sim.lens import LensWarp
 from nerfoot.sim.render import Frame, Light, render
@@ -476,7 +476,7 @@ class SimWorld:
             depth[sub][near] = fg.depth[near]
         if light.gain != 1.0:
             out = np.asarray(cv2.convertScaleAbs(out, alpha=light.gain), dtype=np.uint8)
-        return Frame(bgr=warp.image(out), segmentation=warp.labels(seg), depth=depth)
+        return Frame(bgr=warp.image(out), segmentation=warp.labels(seg), depth=warp.depth(depth))
 
     def render(self, camera_name: str, light: Light | None = None) -> npt.NDArray[np.uint8]:
         """What camera `camera_name` sees now, BGR uint8 (noise-free)."""

@@ -157,6 +157,12 @@ def test_cli_bad_input_is_exit_2(tmp_path: Path, capsys: pytest.CaptureFixture[s
     assert main(["sim", "evalset", "--out", str(tmp_path / "mine"), "--count", "1"]) == 2
     assert "mine: --out: exists and is not an earlier output" in capsys.readouterr().err
     assert (tmp_path / "mine" / "thesis.tex").exists()
+    out = ["--out", str(tmp_path / "y")]
+    assert main(["sim", "capture", *out, "--resolution", "0x10"]) == 2
+    assert "--resolution: Input should be greater than 0" in capsys.readouterr().err
+    assert main(["sim", "capture", *out, "--fov", "500"]) == 2
+    assert "--fov: Input should be less than 170" in capsys.readouterr().err
+    assert not (tmp_path / "y").exists()
 
 
 def test_json_stdout_is_clean(

@@ -101,4 +101,8 @@ def test_footprint_lands_under_silhouette(world: SimWorld, camera: str) -> None:
         fp = footprint_mask(world.robot_footprint("box"), pose, cam, T_cam_world) > 0
         assert (fp & sil).sum() / fp.sum() > 0.95
         assert frame.bgr.shape == (cam.height, cam.width, 3)
+        assert frame.depth.shape == frame.segmentation.shape == (cam.height, cam.width)
+        assert (
+            frame.depth[sil].max() < frame.depth[~sil].max()
+        )  # the robot is nearer than the far wall
     assert ms < 2000  # ~40 ms on an idle core; generous for shared CI machines
