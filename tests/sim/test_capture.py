@@ -73,9 +73,18 @@ def test_spin_is_like_a_real_calibration(box_capture: Path) -> None:
     assert 0.0005 < wander.max() < 0.006  # a few millimetres
 
 
-def test_husky_capture_truth_under_silhouette(tmp_path: Path) -> None:
-    out = tmp_path / "husky"
-    generate_capture(out, frames=8, seed=1, placement=SMALL)
+@pytest.fixture(scope="module")
+def husky_capture(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, float]:
+    """The issue's capture, `sim capture --robot husky --seed 1`, and how long it took (s)."""
+    out = tmp_path_factory.mktemp("husky") / "c"
+    started = time.perf_counter()
+    assert main(["sim", "capture", "--robot", "husky", "--out", str(out), "--seed", "1"]) == 0
+    return out, time.perf_counter() - started
+
+
+@pytest.mark.slow
+def test_husky_capture_truth_under_silhouette(husky_capture: tuple[Path, float]) -> None:
+    out, _ = husky_capture
     coverage = _coverage(out)
     # Round wheels and bumpers overhang the floor outline: part of it is visible floor.
     assert min(coverage) > 0.6 and float(np.mean(coverage)) > 0.7
@@ -193,14 +202,9 @@ def test_evalset_masks_are_the_projected_footprint(box_urdf: Path, tmp_path: Pat
 
 
 @pytest.mark.slow
-def test_full_capture_under_a_minute(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
-    started = time.perf_counter()
-    assert (
-        main(["sim", "capture", "--robot", "husky", "--out", str(tmp_path / "c"), "--seed", "1"])
-        == 0
-    )
-    seconds = time.perf_counter() - started
-    cap = load_capture(tmp_path / "c")
+def test_full_capture_under_a_minute(husky_capture: tuple[Path, float]) -> None:
+    out, seconds = husky_capture
+    cap = load_capture(out)
     assert cap.frame_count == 150 and (cap.camera.width, cap.camera.height) == (640, 480)
     assert 130 <= len(cap.boxes) < 150  # a few detections are missing
     assert cap.video is not None and cap.video.name == "video.mp4"
