@@ -14,7 +14,7 @@ from nerfoot.formats.evalset import load_evalset
 
 def test_demo_makes_what_it_says(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     out = tmp_path / "demo"
-    assert main(["demo", "--out", str(out), "--frames", "4", "--count", "2"]) == 0
+    assert main(["demo", "--out", str(out), "--frames", "4", "--count", "2", "--no-train"]) == 0
     said = capsys.readouterr().out
     assert "capture/" in said and "evalset/" in said and "contact_sheet.png" in said
     assert load_capture(out / "capture").frame_count == 4

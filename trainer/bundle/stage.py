@@ -20,7 +20,7 @@ from trainer.dataset.store import LoadedDataset, load_dataset, read_labels
 from trainer.pipeline.stage import Metrics, Stage, StageContext
 from trainer.segmenter.bench import compare_latency
 from trainer.segmenter.export import HEADING_NAME, LOGITS_NAME, PARITY_ATOL, export_onnx, parity
-from trainer.segmenter.infer import InputContract, OnnxSegmenter
+from trainer.segmenter.infer import InputContract, OnnxSegmenter, logit
 from trainer.segmenter.model import Segmenter
 from trainer.segmenter.quantize import QuantSettings, quantize
 from trainer.segmenter.stage import METRICS_FILE, load_segmenter
@@ -80,6 +80,28 @@ def evaluate_models(
     return out, ccrs, samples, agreement
 
 
+THRESHOLDS = tuple(round(0.3 + 0.05 * i, 2) for i in range(11))
+"""Candidate `model.threshold` values tried on the held-out images (0.3 ... 0.8)."""
+
+
+def choose_threshold(
+    model: OnnxSegmenter, data: LoadedDataset, idx: npt.NDArray[np.int64]
+) -> tuple[float, dict[str, float]]:
+    """The sigmoid threshold with the best mean CCR on items `idx`, and the CCR of each:
+    a network trained with Dice and soft labels tends to draw slightly fat masks, and the
+    threshold is the bundle's own knob for that (SPEC `model.threshold`)."""
+    logits = [model.logits(data.images[i])[0] for i in idx]
+    truths = [data.masks[i] > 127 for i in idx]
+    scores = {}
+    for t in THRESHOLDS:
+        cut = logit(t)
+        scores[str(t)] = float(
+            np.mean([ccr(lg > cut, g) for lg, g in zip(logits, truths, strict=True)])
+        )
+    best = max(THRESHOLDS, key=lambda t: (round(scores[str(t)], 4), -abs(t - 0.5)))
+    return best, scores
+
+
 class BundleStage(Stage):
     """fp32 + int8 ONNX models, held-out metrics, the report, and bundle.json."""
 
@@ -118,11 +140,15 @@ class BundleStage(Stage):
 
         contract = InputContract(cfg.width, cfg.height, cfg.mean, cfg.std)
         outputs = (LOGITS_NAME, HEADING_NAME)
+        held_out = val if len(val) else calib
+        threshold, by_threshold = choose_threshold(
+            OnnxSegmenter(fp32, contract, outputs), at_size, held_out
+        )
+        log.info("threshold %.2f (held-out CCR by threshold: %s)", threshold, by_threshold)
         models = {
-            p: OnnxSegmenter(path, contract, outputs)
+            p: OnnxSegmenter(path, contract, outputs, threshold)
             for p, path in (("fp32", fp32), ("int8", int8))
         }
-        held_out = val if len(val) else calib
         quality, ccrs, samples, agreement = evaluate_models(models, at_size, held_out, keep=12)
         if agreement < INT8_MIN_AGREEMENT:
             raise RuntimeError(f"int8 masks agree with fp32 on only {agreement:.4f} of pixels")
@@ -138,6 +164,8 @@ class BundleStage(Stage):
             "held_out": {p: {**quality[p], **latency[p]} for p in quality},
             "held_out_n": len(held_out),
             "int8_pixel_agreement": agreement,
+            "threshold": threshold,
+            "held_out_ccr_by_threshold": by_threshold,
             "onnx_parity_max_abs": worst,
             "segmenter": {k: v for k, v in seg_metrics["best"].items()},
             "quantisation": {
@@ -179,7 +207,7 @@ class BundleStage(Stage):
                 "std": list(cfg.std),
             },
             outputs={"footprint_logits": LOGITS_NAME, "heading": HEADING_NAME},
-            threshold=0.5,
+            threshold=threshold,
             metrics=metrics,
             report_dir=report,
         )

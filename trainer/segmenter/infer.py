@@ -59,6 +59,11 @@ def session(path: Path, threads: int = DEFAULT_THREADS) -> Any:
     return ort.InferenceSession(str(path), sess_options=options, providers=["CPUExecutionProvider"])
 
 
+def logit(p: float) -> float:
+    """The logit whose sigmoid is `p`."""
+    return math.log(p / (1.0 - p))
+
+
 class OnnxSegmenter:
     """One ONNX segmenter model: image in, footprint mask (camera size) and heading out."""
 
@@ -74,7 +79,7 @@ class OnnxSegmenter:
         self.contract = contract
         self.outputs = list(outputs)
         self.input_name = self.session.get_inputs()[0].name
-        self.logit_threshold = math.log(threshold / (1.0 - threshold))
+        self.logit_threshold = logit(threshold)
 
     def run(
         self, x: npt.NDArray[np.float32]
@@ -83,14 +88,21 @@ class OnnxSegmenter:
         logits, heading = self.session.run(self.outputs, {self.input_name: x})
         return logits, heading
 
-    def predict(
+    def logits(
         self, image_rgb: npt.NDArray[np.uint8]
-    ) -> tuple[npt.NDArray[np.bool_], float, float]:
-        """(footprint mask at the image's size, heading radians, network milliseconds)."""
+    ) -> tuple[npt.NDArray[np.float32], float, float]:
+        """(footprint logits resized bilinearly to the image, heading radians, network ms)."""
         x = preprocess(image_rgb, self.contract)
         t0 = time.perf_counter()
         logits, heading = self.run(x)
         ms = 1000.0 * (time.perf_counter() - t0)
         h, w = image_rgb.shape[:2]
-        up = cv2.resize(logits[0, 0], (w, h), interpolation=cv2.INTER_LINEAR)
-        return up > self.logit_threshold, float(np.arctan2(heading[0, 1], heading[0, 0])), ms
+        up = np.asarray(cv2.resize(logits[0, 0], (w, h), interpolation=cv2.INTER_LINEAR))
+        return up, float(np.arctan2(heading[0, 1], heading[0, 0])), ms
+
+    def predict(
+        self, image_rgb: npt.NDArray[np.uint8]
+    ) -> tuple[npt.NDArray[np.bool_], float, float]:
+        """(footprint mask at the image's size, heading radians, network milliseconds)."""
+        up, heading, ms = self.logits(image_rgb)
+        return up > self.logit_threshold, heading, ms
