@@ -171,6 +171,9 @@ def test_cli_bad_input_is_exit_2(tmp_path: Path, capsys: pytest.CaptureFixture[s
     assert "--resolution: Input should be greater than 0" in capsys.readouterr().err
     assert main(["sim", "capture", *out, "--fov", "500"]) == 2
     assert "--fov: Input should be less than 170" in capsys.readouterr().err
+    with pytest.raises(SystemExit) as exited:  # argparse: usage and the reason, exit 2
+        main(["sim", "evalset", *out, "--seed", "-1"])
+    assert exited.value.code == 2 and "argument --seed: must be >= 0" in capsys.readouterr().err
     assert not (tmp_path / "y").exists()
 
 
