@@ -137,10 +137,10 @@ class Receiver(Closing):
         self._started = False
 
     def start(self) -> Self:
-        """Open the transport and start the worker thread."""
+        """Open the transport and start the worker thread (a failed open starts nothing)."""
         if not self._started:
-            self._started = True
             self._transport.open(self._units.put)
+            self._started = True
             self._thread.start()
         return self
 

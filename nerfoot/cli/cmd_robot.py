@@ -195,7 +195,6 @@ def run_listen(args: argparse.Namespace) -> int:
     def on_reject(r: drivers.Rejected) -> None:
         printer.put({"t": round(r.t, 6), "rejected": r.reason})
 
-    stop = _stop_on_sigterm()
     try:
         receiver = drivers.Receiver(
             transport=args.transport,
@@ -208,14 +207,17 @@ def run_listen(args: argparse.Namespace) -> int:
             output=on_setpoint,
             on_reject=on_reject,
         )
-        receiver.start()
     except drivers.ConfigError as exc:
         raise InputError(str(exc)) from None
     except drivers.TransportError as exc:
         return _failure(exc)
-    log.info("listening for %s on %s", args.robot, args.transport)
+    stop = _stop_on_sigterm()
     try:
+        receiver.start()
+        log.info("listening for %s on %s", args.robot, args.transport)
         stop.wait(args.duration)
+    except drivers.TransportError as exc:
+        return _failure(exc)
     except KeyboardInterrupt:
         log.info("interrupted")
     finally:

@@ -179,6 +179,10 @@ def test_bad_commands_and_options_raise(key: bytes) -> None:
     link.close()
     with pytest.raises(TransportError):
         link.send_stop()
+    receiver = Receiver("serial", ROBOT, key, options={"port": "/nonexistent/tty"})
+    with pytest.raises(TransportError):
+        receiver.start()
+    receiver.close()  # after a failed start: closes the transport, joins no thread
 
 
 def test_clock_skew_bound_refuses_old_recordings(key: bytes, tmp_path: Path) -> None:
