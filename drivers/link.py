@@ -57,7 +57,11 @@ class CommandLink(Closing):
         self._status_lock = threading.Lock()
         self._send_lock = threading.Lock()
         self._closed = False
-        transport.open(self._on_unit)
+        try:
+            transport.open(self._on_unit)
+        except BaseException:
+            transport.close()  # `codec` may already hold the bus (CAN)
+            raise
 
     def send_velocity(self, v: float, w: float, validity_ms: int = DEFAULT_VALIDITY_MS) -> Command:
         """Send a velocity command (m/s, rad/s), clamped to the limits; returns what was sent."""

@@ -139,7 +139,11 @@ class Receiver(Closing):
     def start(self) -> Self:
         """Open the transport and start the worker thread (a failed open starts nothing)."""
         if not self._started:
-            self._transport.open(self._units.put)
+            try:
+                self._transport.open(self._units.put)
+            except BaseException:
+                self._transport.close()  # `codec` may already hold the bus (CAN)
+                raise
             self._started = True
             self._thread.start()
         return self
