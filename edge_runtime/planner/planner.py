@@ -24,7 +24,7 @@ from edge_runtime.planner.kinematics import (
     dynamic_window,
     sweep,
 )
-from edge_runtime.planner.params import Limits, PlannerParams, VelocityLimits
+from edge_runtime.planner.params import FootprintMode, Limits, PlannerParams, VelocityLimits
 from edge_runtime.planner.sweepcheck import SweepChecker
 from nerfoot.geometry import Camera, Footprint, Pose2D
 from nerfoot.geometry.types import Mat4
@@ -60,7 +60,7 @@ class PlanResult:
     """The waypoint being driven to."""
     sweep: Sweep | None
     """The fine trajectories that were checked (sub-steps of constant velocity)."""
-    mode: str
+    mode: FootprintMode
     lookups: int
     """Grid lookups the footprint check made (its cost)."""
 

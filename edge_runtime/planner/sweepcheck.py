@@ -49,11 +49,8 @@ class SweepChecker:
     """Boundary samples of one footprint at one spacing, arranged for the hierarchical check."""
 
     def __init__(self, footprint: Footprint, spacing: float) -> None:
-        samples = footprint.densified(spacing)
         self.spacing = float(spacing)
-        self.radius = float(np.max(np.linalg.norm(footprint.points, axis=1)))
-        self.levels = _build_levels(samples)
-        self.n_samples = len(samples)
+        self.levels = _build_levels(footprint.densified(spacing))
 
     def check(
         self,
