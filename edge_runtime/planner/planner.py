@@ -85,14 +85,6 @@ class PlanResult:
             float(self.velocities[i, 1]),
         )
 
-    @property
-    def chosen_poses(self) -> F64 | None:
-        """The chosen candidate's checked poses (K+1, 3), None when stopping."""
-        if self.chosen is None or self.sweep is None:
-            return None
-        out: F64 = self.sweep.poses[self.chosen]
-        return out
-
 
 class Planner:
     """Plans one robot's next command on one camera's drivable floor.
