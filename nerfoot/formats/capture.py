@@ -301,36 +301,45 @@ def _parse_boxes(path: Path, camera: Camera, frame_count: int) -> dict[int, Box]
         for line_no, row in enumerate(rows, start=2):
             if not row or all(not c.strip() for c in row):
                 continue
-            where = f"line {line_no}"
-            if len(row) != 5:
-                raise InputError(f"expected 5 columns, got {len(row)}", path=path, field=where)
-            try:
-                frame = int(row[0])
-            except ValueError:
-                raise InputError(
-                    f"frame is not an integer: {row[0]!r}", path=path, field=f"{where}.frame"
-                ) from None
-            if not 0 <= frame < frame_count:
-                raise InputError(
-                    f"frame {frame} is past the video's end ({frame_count} frames)",
-                    path=path,
-                    field=f"{where}.frame",
-                )
+            frame, box = _parse_box_row(row, path, f"line {line_no}", camera, frame_count)
             if frame in boxes:
-                raise InputError(f"frame {frame} appears twice", path=path, field=f"{where}.frame")
-            x1, y1, x2, y2 = (
-                _parse_number(row[k], path, f"{where}.{BOXES_HEADER[k]}") for k in range(1, 5)
-            )
-            if not x1 < x2:
-                raise InputError("box needs x1 < x2", path=path, field=f"{where}.x1")
-            if not y1 < y2:
-                raise InputError("box needs y1 < y2", path=path, field=f"{where}.y1")
-            _check_inside(x1, x2, camera.width, path, f"{where}.x")
-            _check_inside(y1, y2, camera.height, path, f"{where}.y")
-            boxes[frame] = Box(x1, y1, x2, y2)
+                raise InputError(
+                    f"frame {frame} appears twice", path=path, field=f"line {line_no}.frame"
+                )
+            boxes[frame] = box
     if not boxes:
         raise InputError("no boxes", path=path, field="rows")
     return boxes
+
+
+def _parse_box_row(
+    row: list[str], path: Path, where: str, camera: Camera, frame_count: int
+) -> tuple[int, Box]:
+    """One boxes.csv row, checked against the image size and the frame count."""
+    if len(row) != 5:
+        raise InputError(f"expected 5 columns, got {len(row)}", path=path, field=where)
+    try:
+        frame = int(row[0])
+    except ValueError:
+        raise InputError(
+            f"frame is not an integer: {row[0]!r}", path=path, field=f"{where}.frame"
+        ) from None
+    if not 0 <= frame < frame_count:
+        raise InputError(
+            f"frame {frame} is past the video's end ({frame_count} frames)",
+            path=path,
+            field=f"{where}.frame",
+        )
+    x1, y1, x2, y2 = (
+        _parse_number(row[k], path, f"{where}.{BOXES_HEADER[k]}") for k in range(1, 5)
+    )
+    if not x1 < x2:
+        raise InputError("box needs x1 < x2", path=path, field=f"{where}.x1")
+    if not y1 < y2:
+        raise InputError("box needs y1 < y2", path=path, field=f"{where}.y1")
+    _check_inside(x1, x2, camera.width, path, f"{where}.x")
+    _check_inside(y1, y2, camera.height, path, f"{where}.y")
+    return frame, Box(x1, y1, x2, y2)
 
 
 def _check_inside(lo: float, hi: float, size: int, path: Path, field: str) -> None:
