@@ -112,6 +112,10 @@ class Receiver(Closing):
             raise ConfigError(f"key: must be {KEY_SIZE} bytes, got {len(key)}")
         if not 0.0 < timeout_s <= 10.0:
             raise ConfigError(f"timeout_s: must be in (0, 10], got {timeout_s}")
+        if not 0.0 < status_period_s <= 10.0:
+            raise ConfigError(f"status_period_s: must be in (0, 10], got {status_period_s}")
+        if max_clock_skew_s is not None and not max_clock_skew_s > 0.0:
+            raise ConfigError(f"max_clock_skew_s: must be > 0, got {max_clock_skew_s}")
         self.robot_id = robot_id
         self.limits = limits or Limits()
         self.timeout_s = timeout_s

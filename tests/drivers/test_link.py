@@ -179,6 +179,9 @@ def test_bad_commands_and_options_raise(key: bytes) -> None:
     link.close()
     with pytest.raises(TransportError):
         link.send_stop()
+    for bad in ({"timeout_s": 0.0}, {"status_period_s": 0.0}, {"max_clock_skew_s": -1.0}):
+        with pytest.raises(ConfigError, match=next(iter(bad))):
+            Receiver("can", ROBOT, key, options={"channel": "bad-options"}, **bad)  # type: ignore[arg-type]
     receiver = Receiver("serial", ROBOT, key, options={"port": "/nonexistent/tty"})
     with pytest.raises(TransportError):
         receiver.start()
