@@ -1,5 +1,6 @@
 """Stage dataset's compositor with the pybullet stand-in renderer: labels, plate, store."""
 
+import cv2
 import numpy as np
 import pytest
 
@@ -66,18 +67,22 @@ def test_capture_frame_variant_labels_from_the_pose(renderer: PybulletRenderer) 
     assert s.heading == pytest.approx(heading_in_camera(T_CAM_FLOOR, 1.0))
 
 
-def test_background_plate_removes_the_robot() -> None:
+def test_background_plate_removes_the_robot_and_its_shadow() -> None:
     rng = np.random.default_rng(1)
-    scene = rng.integers(0, 255, size=(60, 80, 3), dtype=np.uint8)
+    scene = np.full((60, 80, 3), 120, np.uint8) + rng.integers(0, 10, (60, 80, 3), dtype=np.uint8)
     frames = []
-    for i in range(9):
+    for i in range(9):  # the robot spins in place: a bar turning about (40, 30)
         img, mask = scene.copy(), np.zeros((60, 80), np.uint8)
-        x = 5 + 7 * i
-        img[20:40, x : x + 10] = 255
-        mask[20:40, x : x + 10] = 255
+        box = cv2.boxPoints(((40.0, 30.0), (20.0, 8.0), 20.0 * i)).astype(np.int32)
+        cv2.fillPoly(mask, [box], 255)
+        img[33:38, 44:52] = 10  # its shadow, in every frame, beside it
+        img[mask > 0] = 255
         frames.append((img, mask))
     plate = background_plate(frames, 80, 60)
-    assert np.abs(plate.astype(int) - scene.astype(int)).mean() < 2.0
+    assert plate.min() > 60 and plate.max() < 200  # neither robot nor shadow left
+    far = np.ones((60, 80), bool)
+    far[10:50, 15:65] = False
+    assert np.abs(plate[far].astype(int) - scene[far].astype(int)).max() <= 1
 
 
 def test_dataset_roundtrip(tmp_path, renderer: PybulletRenderer) -> None:

@@ -6,7 +6,8 @@ save FLOPs but int8 depthwise kernels are memory-bound on CPUs. The decoder upsa
 nearest-neighbour resize (or a 2x2 transposed convolution, `upsample="deconv"`) and adds
 the encoder's skip connections. Outputs: footprint logits at half the input resolution
 ([N, 1, H/2, W/2]; consumers resize them bilinearly) and the heading's (cos, sin) [N, 2]
-from globally pooled bottleneck features.
+from the bottleneck's features, average- and max-pooled over the image (the max keeps
+the robot's features from being diluted by the background).
 """
 
 from __future__ import annotations
@@ -101,7 +102,7 @@ class Segmenter(nn.Module):
         self.up2 = Up(c3, c2, config.upsample)
         self.up1 = Up(c2, c1, config.upsample)
         self.mask_head = nn.Conv2d(c1, 1, 1)
-        self.heading_head = nn.Linear(c4, 2)
+        self.heading_head = nn.Linear(2 * c4, 2)
 
     def forward(self, x: Tensor) -> tuple[Tensor, Tensor]:
         """(footprint logits, heading) of a normalised image batch [N, 3, H, W]."""
@@ -111,5 +112,6 @@ class Segmenter(nn.Module):
         f4 = self.enc4(f3)
         d = self.up1(self.up2(self.up3(f4, f3), f2), f1)
         logits: Tensor = self.mask_head(d)
-        heading: Tensor = self.heading_head(torch.mean(f4, dim=(2, 3)))
+        pooled = torch.cat([torch.mean(f4, dim=(2, 3)), torch.amax(f4, dim=(2, 3))], dim=1)
+        heading: Tensor = self.heading_head(pooled)
         return logits, heading

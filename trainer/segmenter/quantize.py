@@ -80,7 +80,8 @@ def quantize(
             exclude += [
                 n.name
                 for n in model.graph.node
-                if n.op_type in ("Gemm", "MatMul", "ReduceMean", "GlobalAveragePool")
+                if n.op_type
+                in ("Gemm", "MatMul", "ReduceMean", "ReduceMax", "GlobalAveragePool", "Concat")
             ]
         method = {
             "minmax": CalibrationMethod.MinMax,

@@ -156,6 +156,20 @@ def evaluate(
     }
 
 
+WARMUP = 0.1
+"""Fraction of training spent warming the learning rate up."""
+
+
+def learning_rate(peak: float, progress: float) -> float:
+    """Linear warm-up then cosine decay over `progress` in [0, 1]; progress is the larger
+    of the steps and the time budget used, so a run cut short by the budget still ends
+    with a decayed learning rate (the one-cycle recipe, driven by the clock as well)."""
+    p = min(max(progress, 0.0), 1.0)
+    if p < WARMUP:
+        return peak * (0.1 + 0.9 * p / WARMUP)
+    return peak * (0.02 + 0.98 * 0.5 * (1.0 + math.cos(math.pi * (p - WARMUP) / (1.0 - WARMUP))))
+
+
 def train(
     data: LoadedDataset,
     cfg: ModelConfig,
@@ -174,9 +188,8 @@ def train(
     model = Segmenter(cfg).to(dev)
     opt = torch.optim.AdamW(model.parameters(), lr=settings.lr, weight_decay=settings.weight_decay)
     steps_per_epoch = max(1, math.ceil(len(train_idx) / settings.batch))
-    sched = torch.optim.lr_scheduler.OneCycleLR(
-        opt, max_lr=settings.lr, total_steps=settings.epochs * steps_per_epoch, pct_start=0.15
-    )
+    total_steps = settings.epochs * steps_per_epoch
+    budget_s = 60.0 * settings.max_minutes
     crop_size = None
     if settings.crop < 1.0:
         crop_size = (
@@ -185,6 +198,9 @@ def train(
         )
     history: list[dict[str, Any]] = []
     best: tuple[float, dict[str, Any]] = (-1.0, {})
+    step = 0
+    for group in opt.param_groups:
+        group["lr"] = learning_rate(settings.lr, 0.0)
     t0 = time.perf_counter()
     log.info(
         "training on %s: %d train / %d val images at %dx%d, %d epochs",
@@ -211,7 +227,10 @@ def train(
             opt.zero_grad(set_to_none=True)
             loss.backward()  # type: ignore[no-untyped-call]
             opt.step()
-            sched.step()
+            step += 1
+            progress = max(step / total_steps, (time.perf_counter() - t0) / budget_s)
+            for group in opt.param_groups:
+                group["lr"] = learning_rate(settings.lr, progress)
             for k, v in parts.items():
                 sums[k] = sums.get(k, 0.0) + v / steps_per_epoch
         val = evaluate(model, data, val_idx) if len(val_idx) else {}
@@ -226,7 +245,7 @@ def train(
         score = val.get("ccr_mean", -sums.get("dice", 0.0))
         if score > best[0]:
             best = (score, copy.deepcopy(model.state_dict()))
-        if time.perf_counter() - t0 > 60.0 * settings.max_minutes:
+        if time.perf_counter() - t0 > budget_s:
             log.warning(
                 "segmenter: time budget of %.1f min reached after epoch %d",
                 settings.max_minutes,
