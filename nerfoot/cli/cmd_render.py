@@ -71,14 +71,14 @@ def _cameras(path: Path) -> list[dict[str, Any]]:
 
 def _render(args: argparse.Namespace) -> int:
     import cv2  # noqa: PLC0415
-    import torch  # noqa: PLC0415 (keeps the CLI import-light)
 
     from nerfoot import atomic  # noqa: PLC0415
     from nerfoot.geometry import Camera  # noqa: PLC0415
-    from trainer.nerf import load_field, render_view  # noqa: PLC0415
+    from trainer.nerf import load_field, render_view  # noqa: PLC0415 (import-light CLI)
+    from trainer.nerf.store import set_threads  # noqa: PLC0415
 
     cameras = _cameras(args.poses)
-    torch.set_num_threads(2)
+    set_threads()
     fld = load_field(args.dir)
     written = []
     for cam in cameras:

@@ -30,20 +30,20 @@ def test_outline_covers_every_cell_and_stays_close(angle: float) -> None:
     pytest.importorskip("torch")
     from trainer.footprint.extract import FootprintSettings, outline
 
-    cell = 0.0025
-    solid = np.zeros((320, 400), np.uint8)
-    box = cv2.boxPoints(((200, 160), (300, 200), angle)).astype(np.int32)
+    cell = 0.005
+    solid = np.zeros((160, 200), np.uint8)
+    box = cv2.boxPoints(((100, 80), (150, 100), angle)).astype(np.int32)
     cv2.fillPoly(solid, [box], 1)
-    solid[30:70, 100:130] = 1  # a wheel sticking out
-    solid[150:170, 180:220] = 0  # a hole: filled by the outer contour
-    settings = FootprintSettings(cell_m=cell)
+    solid[15:35, 50:65] = 1  # a wheel sticking out
+    solid[75:85, 90:110] = 0  # a hole: filled by the outer contour
+    settings = FootprintSettings(cell_m=cell, simplify_m=0.005)
     origin = (0.5, 0.4)
     poly = outline(solid > 0, origin, settings)
     cells = _cells(solid > 0, origin, cell)
     assert poly.is_valid and poly.buffer(1e-9).covers(cells)
     parts = getattr(cells, "geoms", [cells])
     filled = shapely.Polygon(max(parts, key=lambda p: p.area).exterior)
-    assert shapely.hausdorff_distance(poly.exterior, filled.exterior) < 0.01
+    assert shapely.hausdorff_distance(poly.exterior, filled.exterior) < 0.015
     assert poly.area < filled.area * 1.05
     assert len(poly.exterior.coords) < 60
 

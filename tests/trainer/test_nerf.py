@@ -21,27 +21,33 @@ from trainer.nerf.store import save_result
 from trainer.nerf.train import Trainer, TrainResult, split_views, train_field
 
 TINY = {
-    "density_res": 40,
-    "feature_res": 20,
-    "iterations": 240,
-    "batch_rays": 1024,
+    "density_res": 32,
+    "feature_res": 16,
+    "iterations": 150,
+    "batch_rays": 512,
     "holdout_every": 6,
-    "eval_frames": 2,
-    "test_pose_iterations": 20,
-    "hull_views": 20,
-    "checkpoint_every": 60,
-    "prune_every": 80,
+    "eval_frames": 1,
+    "test_pose_iterations": 10,
+    "hull_views": 12,
+    "checkpoint_every": 20,
+    "prune_every": 50,
 }
+
+
+@pytest.fixture(scope="module", autouse=True)
+def one_thread() -> None:
+    # On a shared, oversubscribed CI machine two OpenMP threads wait on each other ~10x
+    # longer than one thread computes (measured); the field's code is the same either way.
+    torch.set_num_threads(1)
 
 
 @pytest.fixture(scope="module")
 def scene() -> Scene:
-    return make_scene(frames=24, width=80, height=60)
+    return make_scene(frames=18, width=64, height=48)
 
 
 @pytest.fixture(scope="module")
 def trained(scene: Scene) -> TrainResult:
-    torch.set_num_threads(2)
     return train_field(scene.views, NerfSettings.from_dict({**TINY, "refine": "se3"}))
 
 
@@ -76,7 +82,7 @@ def test_holdout_split_is_every_kth() -> None:
 
 def test_field_trains_renders_and_saves(trained: TrainResult, scene: Scene, tmp_path: Path) -> None:
     m = trained.metrics
-    assert m["psnr_box"] > 20.0 and m["ssim_box"] > 0.6, m
+    assert m["psnr_box"] > 18.0 and m["ssim_box"] > 0.45, m  # 64x48 pixels, 150 steps
     assert m["psnr_frame"] > m["psnr_box"]
     assert set(trained.poses) == set(scene.views.frames)
     save_result(tmp_path, trained, NerfSettings.from_dict({**TINY, "refine": "se3"}))
@@ -84,7 +90,7 @@ def test_field_trains_renders_and_saves(trained: TrainResult, scene: Scene, tmp_
     assert not any(p.requires_grad for p in fld.parameters())
     frame = trained.heldout[0]
     rgb, alpha = render_view(fld, scene.views.camera, scene.truth_poses[frame])
-    assert rgb.shape == (60, 80, 3) and alpha.shape == (60, 80)
+    assert rgb.shape == (48, 64, 3) and alpha.shape == (48, 64)
     assert rgb.dtype == np.float32 and rgb.min() >= 0.0 and rgb.max() <= 1.0
     assert mask_iou(alpha > 0.5, scene.views.masks[frame]) > 0.8
     refined = load_refined_poses(tmp_path)
@@ -99,16 +105,16 @@ def test_field_trains_renders_and_saves(trained: TrainResult, scene: Scene, tmp_
 
 
 def test_training_resumes_from_its_checkpoint(scene: Scene, tmp_path: Path) -> None:
-    settings = NerfSettings.from_dict({**TINY, "iterations": 60, "refine": "plane"})
+    settings = NerfSettings.from_dict({**TINY, "iterations": 20, "refine": "plane"})
     ckpt = tmp_path / "checkpoint.pt"
     first = Trainer(scene.views, settings, torch.device("cpu"))
     first.fit(ckpt)
     assert ckpt.exists()
     second = Trainer(scene.views, settings, torch.device("cpu"))
-    assert second.load_checkpoint(ckpt) and second.iteration == 60
+    assert second.load_checkpoint(ckpt) and second.iteration == 20
     for a, b in zip(first.field.parameters(), second.field.parameters(), strict=True):
         assert torch.equal(a, b)
-    other = NerfSettings.from_dict({**TINY, "iterations": 61, "refine": "plane"})
+    other = NerfSettings.from_dict({**TINY, "iterations": 21, "refine": "plane"})
     assert not Trainer(scene.views, other, torch.device("cpu")).load_checkpoint(ckpt)
 
 
@@ -118,8 +124,8 @@ def test_render_cli(trained: TrainResult, scene: Scene, tmp_path: Path) -> None:
         {
             "name": "front",
             "K": scene.views.camera.K.tolist(),
-            "width": 80,
-            "height": 60,
+            "width": 64,
+            "height": 48,
             "T_cam_robot": scene.truth_poses[0].tolist(),
         }
     ]

@@ -14,7 +14,6 @@ from typing import Any, ClassVar
 
 import cv2
 import numpy as np
-import torch
 
 from nerfoot import atomic
 from nerfoot.geometry.types import Mat4
@@ -22,6 +21,7 @@ from trainer.footprint.extract import FootprintResult, FootprintSettings, extrac
 from trainer.nerf import load_field
 from trainer.nerf.plane import fit_plane
 from trainer.nerf.posefile import read_poses
+from trainer.nerf.store import set_threads
 from trainer.pipeline.stage import Metrics, Stage, StageContext
 
 FOOTPRINT_JSON = "footprint.json"
@@ -93,7 +93,7 @@ class FootprintStage(Stage):
         """Load the field, extract the footprint, write it."""
         known = {f.name for f in fields(FootprintSettings)}
         settings = FootprintSettings(**{k: v for k, v in ctx.settings.items() if k in known})
-        torch.set_num_threads(2)
+        set_threads()
         result = extract_footprint(load_field(ctx.path("field")), settings)
         write_footprint(ctx.work, result, settings)
         ctx.note(

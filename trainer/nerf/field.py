@@ -15,6 +15,8 @@ from torch import Tensor, nn
 from torch.nn import functional
 
 SH_DIM = 9
+BLOCK = 4
+"""Hull voxels per side of a block of the coarse occupancy that ray marching skips with."""
 
 Shape3 = tuple[int, int, int]
 
@@ -86,6 +88,7 @@ class RadianceField(nn.Module):
             nn.Linear(hidden, 3),
         )
         self.register_buffer("occupancy", torch.ones(nz, ny, nx, dtype=torch.bool))
+        self._blocks: Tensor | None = None
         self.unit_length = float(self.voxel.min())
         """Optical depth is per this length (the full-resolution voxel), whatever the grid."""
 
@@ -118,16 +121,43 @@ class RadianceField(nn.Module):
         feat = feat.view(self.features.shape[1], -1).t()
         return torch.sigmoid(self.mlp(torch.cat([feat, sh_encoding(dirs)], dim=-1)))
 
-    def occupied(self, pts: Tensor) -> Tensor:
-        """Whether points (M, 3) fall in an occupied hull voxel (nearest), False outside."""
+    def set_occupancy(self, occupancy: Tensor) -> None:
+        """Replace the hull (nz, ny, nx) bool; the coarse blocks follow."""
+        self.occupancy.copy_(occupancy)
+        self._blocks = None
+
+    @property
+    def hull_cell(self) -> Tensor:
+        """Size (3,) of a hull voxel, metres."""
         nz, ny, nx = self.occupancy.shape
-        n = torch.tensor([nx, ny, nz], dtype=torch.float32, device=pts.device)
-        cell = (self.box_max - self.box_min) / (n - 1)
-        idx = torch.round((pts - self.box_min) / cell).long()
+        n = torch.tensor([nx, ny, nz], dtype=torch.float32, device=self.box_min.device)
+        return (self.box_max - self.box_min) / (n - 1)
+
+    @property
+    def block_length(self) -> float:
+        """The shortest side of a coarse occupancy block, metres."""
+        return BLOCK * float(self.hull_cell.min())
+
+    def _lookup(self, grid: Tensor, pts: Tensor, div: int) -> Tensor:
+        idx = torch.round((pts - self.box_min) / self.hull_cell).long() // div
+        nz, ny, nx = grid.shape
         size = torch.tensor([nx, ny, nz], device=pts.device)
         inside = ((idx >= 0) & (idx < size)).all(dim=-1)
         idx = torch.minimum(idx.clamp(min=0), size - 1)
-        return inside & self.occupancy[idx[:, 2], idx[:, 1], idx[:, 0]]
+        return inside & grid[idx[:, 2], idx[:, 1], idx[:, 0]]
+
+    def occupied(self, pts: Tensor) -> Tensor:
+        """Whether points (M, 3) fall in an occupied hull voxel (nearest), False outside."""
+        return self._lookup(self.occupancy, pts, 1)
+
+    def block_occupied(self, pts: Tensor) -> Tensor:
+        """Whether points (M, 3) fall in (or next to) a block holding any hull voxel."""
+        if self._blocks is None or self._blocks.device != self.occupancy.device:
+            occ = self.occupancy[None, None].float()
+            blocks = functional.max_pool3d(occ, BLOCK, stride=BLOCK, ceil_mode=True)
+            blocks = functional.max_pool3d(blocks, 3, stride=1, padding=1)
+            self._blocks = blocks[0, 0] > 0
+        return self._lookup(self._blocks, pts, BLOCK)
 
     def resize(
         self, density_shape: tuple[int, int, int], feature_shape: tuple[int, int, int]

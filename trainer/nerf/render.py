@@ -2,9 +2,8 @@
 
 Samples lie only inside the visual hull. A first pass without gradients evaluates density
 alone and drops samples whose contribution `T * alpha` is negligible (behind a surface or
-in empty space); only the survivors are evaluated with gradients and colour. The samples
-of a batch are kept in a padded (rays, steps) layout so that transmittance is a plain
-cumulative sum along each row.
+in empty space); only the survivors are evaluated with gradients and colour. Samples are
+packed ray by ray (no padded rays x steps tensor): marching skips empty coarse blocks.
 """
 
 from __future__ import annotations
@@ -50,38 +49,52 @@ def box_intervals(field: RadianceField, rays: RayBatch) -> tuple[Tensor, Tensor]
 
 def _march(
     field: RadianceField, rays: RayBatch, step: float, jitter: bool
-) -> tuple[Tensor, Tensor, Tensor, int]:
-    """Samples inside the hull: ray index, step index, points (M, 3), and the step count."""
-    near, far = box_intervals(field, rays)
-    hit = far > near
-    n_rays = rays.origins.shape[0]
-    if not bool(hit.any()):
-        empty = torch.zeros(0, dtype=torch.long, device=near.device)
-        return empty, empty, torch.zeros(0, 3, device=near.device), 1
-    steps = int(torch.ceil(((far - near)[hit]).max() / step).item()) + 1
-    offset = (
-        torch.rand(n_rays, 1, device=near.device)
-        if jitter
-        else torch.full((n_rays, 1), 0.5, device=near.device)
-    )
-    t = near[:, None] + (torch.arange(steps, device=near.device)[None, :] + offset) * step
-    valid = (t < far[:, None]) & hit[:, None]
-    ray_idx, step_idx = valid.nonzero(as_tuple=True)
-    ts = t[ray_idx, step_idx]
-    pts = rays.origins[ray_idx] + ts[:, None] * rays.dirs[ray_idx]
-    keep = field.occupied(pts)
-    return ray_idx[keep], step_idx[keep], pts[keep], steps
-
-
-def _weights(
-    depth: Tensor, ray_idx: Tensor, step_idx: Tensor, n_rays: int, steps: int
 ) -> tuple[Tensor, Tensor]:
-    """Per-sample compositing weights and opacities from per-sample optical depths."""
-    dense = torch.zeros(n_rays, steps, dtype=depth.dtype, device=depth.device)
-    dense = dense.index_put((ray_idx, step_idx), depth)
-    before = torch.cumsum(dense, dim=1) - dense
+    """Samples inside the hull, packed ray by ray in order: ray index (M,), points (M, 3).
+
+    Rays are first marched in segments of about half a coarse block; only segments in
+    occupied blocks are split into `step`-long samples and tested against the hull.
+    """
+    device = rays.origins.device
+    near, far = box_intervals(field, rays)
+    n_rays = rays.origins.shape[0]
+    per = max(1, int(field.block_length / 2.0 / step))
+    seg = per * step
+    with torch.no_grad():
+        count = torch.where(far > near, torch.ceil((far - near) / seg), 0.0).long()
+        ray_c = torch.repeat_interleave(torch.arange(n_rays, device=device), count)
+        j_c = torch.arange(len(ray_c), device=device) - (torch.cumsum(count, 0) - count)[ray_c]
+        mid = near[ray_c] + (j_c + 0.5) * seg
+        busy = field.block_occupied(rays.origins[ray_c] + mid[:, None] * rays.dirs[ray_c])
+        ray_c, j_c = ray_c[busy], j_c[busy]
+        ray_f = ray_c.repeat_interleave(per)
+        j_f = j_c.repeat_interleave(per) * per + torch.arange(per, device=device).repeat(len(j_c))
+        offset = (
+            torch.rand(n_rays, device=device)
+            if jitter
+            else torch.full((n_rays,), 0.5, device=device)
+        )
+    t = near[ray_f] + (j_f + offset[ray_f]) * step
+    inside = t < far[ray_f]
+    ray_f, t = ray_f[inside], t[inside]
+    pts = rays.origins[ray_f] + t[:, None] * rays.dirs[ray_f]
+    keep = field.occupied(pts.detach())
+    return ray_f[keep], pts[keep]
+
+
+def _weights(depth: Tensor, ray_idx: Tensor, n_rays: int) -> tuple[Tensor, Tensor]:
+    """Per-sample compositing weights and opacities from optical depths packed ray by ray.
+
+    Transmittance is an exclusive cumulative sum within each ray: a global cumulative sum
+    (in float64, so long batches keep precision) minus its value at the ray's first sample.
+    """
+    counts = torch.bincount(ray_idx, minlength=n_rays)
+    starts = torch.cumsum(counts, 0) - counts
+    d64 = depth.double()
+    before = torch.cumsum(d64, 0) - d64
+    before = before - before[starts[ray_idx]]
     alpha = 1.0 - torch.exp(-depth)
-    return torch.exp(-before[ray_idx, step_idx]) * alpha, alpha
+    return torch.exp(-before).to(depth.dtype) * alpha, alpha
 
 
 def render_rays(
@@ -95,14 +108,14 @@ def render_rays(
     n_rays = rays.origins.shape[0]
     step = field.voxel_length * field.step_ratio
     scale = step / field.unit_length
-    ray_idx, step_idx, pts, steps = _march(field, rays, step, jitter)
+    ray_idx, pts = _march(field, rays, step, jitter)
     with torch.no_grad():
         depth = field.optical_depth(pts.detach()) * scale
-        w, _ = _weights(depth, ray_idx, step_idx, n_rays, steps)
+        w, _ = _weights(depth, ray_idx, n_rays)
         keep = w > CULL_WEIGHT
-    ray_idx, step_idx, pts = ray_idx[keep], step_idx[keep], pts[keep]
+    ray_idx, pts = ray_idx[keep], pts[keep]
     depth = field.optical_depth(pts) * scale
-    w, alpha = _weights(depth, ray_idx, step_idx, n_rays, steps)
+    w, alpha = _weights(depth, ray_idx, n_rays)
     out_rgb = torch.zeros(n_rays, 3, device=pts.device)
     lit = slice(None) if colour is None else colour[ray_idx]
     rgb = field.color(pts[lit], rays.dirs[ray_idx[lit]])

@@ -10,18 +10,14 @@ from __future__ import annotations
 from collections.abc import Mapping
 from typing import Any, ClassVar
 
-import torch
-
 from trainer.nerf.config import PROFILES, NerfSettings
 from trainer.nerf.inputs import load_views
-from trainer.nerf.store import save_result
+from trainer.nerf.store import save_result, set_threads
 from trainer.nerf.train import train_field
 from trainer.pipeline.stage import Metrics, Stage, StageContext
 
 FIELD_DIR = "field"
 CHECKPOINT = "checkpoint.pt"
-THREADS = 2
-"""CPU threads for training: a gateway laptop's cores, and the project's test budget."""
 
 
 class NerfStage(Stage):
@@ -42,7 +38,7 @@ class NerfStage(Stage):
         values: dict[str, Any] = dict(ctx.settings)
         max_views = int(values.pop("max_views", 0))
         settings = NerfSettings.from_dict(values)
-        torch.set_num_threads(THREADS)
+        set_threads()
         views = load_views(ctx.capture, ctx.work, max_views)
         ctx.note(f"nerf: {len(views.frames)} posed views, refine={settings.refine}")
         result = train_field(

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import os
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
@@ -70,9 +71,21 @@ def load_field(folder: str | Path, device: str | torch.device | None = None) -> 
     field.features = torch.nn.Parameter(torch.empty_like(state["features"]))
     field.occupancy = torch.empty_like(state["occupancy"])
     field.load_state_dict(state)
+    field.set_occupancy(state["occupancy"])
     field.requires_grad_(False)
     dev = torch.device(device) if device is not None else default_device()
     return field.to(dev).eval()
+
+
+def set_threads() -> int:
+    """Set torch's CPU threads from NERFOOT_THREADS (default 2, a gateway laptop's cores).
+
+    On a machine shared with other busy processes use 1: two OpenMP threads then wait on
+    each other far longer than one computes (a 12x slowdown was measured under load 8).
+    """
+    threads = int(os.environ.get("NERFOOT_THREADS", "2"))
+    torch.set_num_threads(max(1, threads))
+    return threads
 
 
 def default_device() -> torch.device:

@@ -79,7 +79,7 @@ def build_field(train: Views, pose_model: PoseModel, settings: NerfSettings) -> 
     occ = torch.as_tensor(hull.occupancy, dtype=torch.float32)[None, None]
     occ = functional.interpolate(occ, size=tuple(fld.density.shape[2:]), mode="nearest")
     occ = functional.max_pool3d(occ, 3, stride=1, padding=1)
-    fld.occupancy.copy_(occ[0, 0] > 0)
+    fld.set_occupancy(occ[0, 0] > 0)
     return fld
 
 
@@ -193,7 +193,7 @@ class Trainer:
             busy = functional.interpolate(
                 busy, size=tuple(self.field.occupancy.shape), mode="nearest"
             )
-            self.field.occupancy &= busy[0, 0] > 0
+            self.field.set_occupancy(self.field.occupancy & (busy[0, 0] > 0))
         return int(self.field.occupancy.sum())
 
     def state(self) -> dict[str, Any]:
