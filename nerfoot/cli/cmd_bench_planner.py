@@ -46,7 +46,7 @@ def _bench(args: argparse.Namespace) -> int:
     except ValueError as exc:
         raise InputError(str(exc), field="planner") from None
     if args.iterations < 1 or not args.resolution > 0:
-        raise InputError("--iterations must be >= 1 and --resolution > 0")
+        raise InputError("need --iterations >= 1 and --resolution > 0", field="--iterations")
     out = run(params, iterations=args.iterations, resolution=args.resolution)
     if args.json:
         emit_json(out)
