@@ -335,15 +335,21 @@ def train_field(
     checkpoint: Path | None = None,
     track: Track | None = None,
     device: torch.device | None = None,
+    heldout: Views | None = None,
 ) -> TrainResult:
     """Train the field on `views`, refine their poses, and measure held-out quality.
 
-    `checkpoint` (a file path) makes the training resumable; `track` wraps the step loop
-    (a progress bar). Returns refined poses for every view (held-out ones aligned)."""
+    Every `holdout_every`-th view is held out, unless `heldout` gives the held-out views
+    (then all of `views` train). `checkpoint` (a file path) makes the training resumable;
+    `track` wraps the step loop (a progress bar). Returns refined poses for every view
+    (held-out ones aligned)."""
     dev = device if device is not None else default_device()
     torch.manual_seed(settings.seed)
-    train_idx, held_idx = split_views(len(views.frames), settings.holdout_every)
-    train, held = views.subset(train_idx), views.subset(held_idx)
+    if heldout is None:
+        train_idx, held_idx = split_views(len(views.frames), settings.holdout_every)
+        train, held = views.subset(train_idx), views.subset(held_idx)
+    else:
+        train, held = views, heldout
     trainer = Trainer(train, settings, dev)
     trainer.fit(checkpoint, track)
     fld = trainer.field

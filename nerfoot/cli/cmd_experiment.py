@@ -1,0 +1,110 @@
+"""`nerfoot experiment sparsity|pose-noise CAPTURE`: the paper's Table I and Table II."""
+
+from __future__ import annotations
+
+import argparse
+import json
+from pathlib import Path
+from typing import Any
+
+from nerfoot.cli.tree import CommandTree, emit_json
+from nerfoot.errors import InputError
+
+
+def register(tree: CommandTree) -> None:
+    """Add `nerfoot experiment sparsity` and `nerfoot experiment pose-noise`."""
+    sp = tree.command(
+        "sparsity",
+        _sparsity,
+        group="experiment",
+        help="Table I: held-out quality and footprint error by spins x frames per spin",
+        description=(
+            "Train one field per cell on the first SPINS spins of a simulated capture "
+            "(true masks and poses), FRAMES per spin; held out: 8 frames of the first spin. "
+            "Make a capture with enough spins first, e.g. "
+            "`nerfoot sim capture --robot husky --spins 6 --frames 300 --out CAP`."
+        ),
+    )
+    sp.add_argument("--spins", default="6,3,1", help="comma-separated spin counts")
+    sp.add_argument("--frames-per-spin", default="50,25,10", help="comma-separated")
+    pn = tree.command(
+        "pose-noise",
+        _pose_noise,
+        group="experiment",
+        help="Table II: initial pose error, default (se3) vs plane optimiser",
+        description=(
+            "Train one field per (error, optimiser) on a simulated capture whose true poses get "
+            "Gaussian spin-angle error of the given RMS (degrees); error 0 is the baseline."
+        ),
+    )
+    pn.add_argument("--errors", default="0,1,2,5,10", help="comma-separated RMS errors, degrees")
+    pn.add_argument("--optimisers", default="se3,plane", help="comma-separated: se3, plane")
+    pn.add_argument("--seed", type=int, default=0, help="noise seed")
+    for parser in (sp, pn):
+        parser.add_argument("capture", type=Path, help="simulated capture folder (with truth/)")
+        parser.add_argument("--out", type=Path, required=True, help="folder for table.md, plot")
+        parser.add_argument(
+            "--set",
+            default="{}",
+            metavar="JSON",
+            help="nerf settings overrides for every cell, e.g. '{\"iterations\": 800}'",
+        )
+        parser.add_argument("--json", action="store_true", help="print the rows as JSON")
+
+
+def _list(text: str, kind: type, name: str) -> list[Any]:
+    try:
+        return [kind(x) for x in text.split(",") if x.strip()]
+    except ValueError:
+        raise InputError(f"not a comma-separated list of {kind.__name__}", field=name) from None
+
+
+def _base(text: str) -> dict[str, Any]:
+    from trainer.nerf.config import NerfSettings  # noqa: PLC0415 (import-light CLI)
+
+    try:
+        obj = json.loads(text)
+        NerfSettings.from_dict(obj)
+    except (ValueError, TypeError) as exc:
+        raise InputError(str(exc), field="--set") from None
+    if not isinstance(obj, dict):
+        raise InputError("must be a JSON object", field="--set")
+    return obj
+
+
+def _sparsity(args: argparse.Namespace) -> int:
+    from trainer.experiments.sparsity import run_sparsity  # noqa: PLC0415
+    from trainer.nerf.store import set_threads  # noqa: PLC0415
+
+    set_threads()
+    rows = run_sparsity(
+        args.capture,
+        args.out,
+        _list(args.spins, int, "--spins"),
+        _list(args.frames_per_spin, int, "--frames-per-spin"),
+        _base(args.set),
+    )
+    if args.json:
+        emit_json({"rows": rows, "table": str(args.out / "table.md")})
+    return 0
+
+
+def _pose_noise(args: argparse.Namespace) -> int:
+    from trainer.experiments.pose_noise import run_pose_noise  # noqa: PLC0415
+    from trainer.nerf.store import set_threads  # noqa: PLC0415
+
+    optimisers = _list(args.optimisers, str, "--optimisers")
+    if not set(optimisers) <= {"se3", "plane"}:
+        raise InputError("optimisers are se3 and plane", field="--optimisers")
+    set_threads()
+    rows = run_pose_noise(
+        args.capture,
+        args.out,
+        _list(args.errors, float, "--errors"),
+        optimisers,
+        _base(args.set),
+        seed=args.seed,
+    )
+    if args.json:
+        emit_json({"rows": rows, "table": str(args.out / "table.md")})
+    return 0
