@@ -332,6 +332,7 @@ def evaluate(
 def train_field(
     views: Views,
     settings: NerfSettings,
+    *,
     checkpoint: Path | None = None,
     track: Track | None = None,
     device: torch.device | None = None,
