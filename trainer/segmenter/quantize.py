@@ -3,7 +3,10 @@
 `quant_pre_process` runs onnxruntime's graph optimisation and shape inference first; then
 `quantize_static` inserts QuantizeLinear/DequantizeLinear pairs with activation ranges
 from the calibration images. Which settings are fastest was measured on this CPU (see
-docs/segmenter.md): the defaults here are the measured winners.
+docs/segmenter.md): the defaults here are the measured winners. The one that matters
+most: Relu is quantised with its convolution, so consecutive QLinearConv nodes chain in
+uint8; without it each convolution leaves a DequantizeLinear -> QuantizeLinear pair behind
+and int8 ran slower than fp32 (3.52 vs 3.44 ms).
 """
 
 from __future__ import annotations
@@ -41,10 +44,11 @@ class QuantSettings:
     """"qdq" (QuantizeLinear/DequantizeLinear pairs) or "qoperator" (QLinearConv...)"""
     op_types: tuple[str, ...] = ("Conv", "Relu", "Add", "Resize", "ConvTranspose")
     """operator types to quantise; others stay fp32"""
-    exclude_first: bool = False
-    """keep the first convolution (RGB input) in fp32"""
-    exclude_last: bool = True
-    """keep the mask head and the heading head in fp32 (their outputs are the results)"""
+    exclude_first: bool = True
+    """keep the first convolution (3-channel RGB input) in fp32: measured faster"""
+    exclude_mask_head: bool = False
+    """keep the last convolution (the footprint logits) in fp32; the heading head (pooling,
+    Gemm) is never quantised: it is tiny and its ops are not in `op_types`"""
     method: str = "minmax"
     """calibration: "minmax", "percentile" or "entropy\""""
     extra: dict[str, Any] = field(default_factory=dict)
@@ -75,14 +79,8 @@ def quantize(
         model = onnx.load(str(pre))
         convs = _conv_names(model)
         exclude = [convs[0]] if settings.exclude_first and convs else []
-        if settings.exclude_last:
-            exclude += [convs[-1]] if convs else []
-            exclude += [
-                n.name
-                for n in model.graph.node
-                if n.op_type
-                in ("Gemm", "MatMul", "ReduceMean", "ReduceMax", "GlobalAveragePool", "Concat")
-            ]
+        if settings.exclude_mask_head and convs:
+            exclude.append(convs[-1])
         method = {
             "minmax": CalibrationMethod.MinMax,
             "percentile": CalibrationMethod.Percentile,
