@@ -38,7 +38,7 @@ class ClassicBackend(MaskBackend):
         threshold: float = 10.0,
         grabcut_iters: int = 3,
         passes: int = 2,
-        exclude_px: int = 4,
+        exclude_px: int = 7,
         max_hole_px: int = 30,
     ) -> None:
         self.box_margin_px = box_margin_px

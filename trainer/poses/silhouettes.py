@@ -56,13 +56,12 @@ class Silhouettes:
         # cv2.remap wants maps under 32767 rows: lay the points out 4096 to a row.
         cols = _REMAP_COLS
         rows = max(1, -(-n // cols))
-        maps = np.full((rows * cols, 2), -1e4, dtype=np.float32)
-        maps[:n] = uv
-        maps[~np.isfinite(maps).all(axis=1)] = -1e4
-        maps = maps.reshape(rows, cols, 2)
+        flat = np.full((rows * cols, 2), -1e4, dtype=np.float32)
+        flat[:n] = uv
+        flat[~np.isfinite(flat).all(axis=1)] = -1e4
         out = cv2.remap(
             field,
-            maps,
+            flat.reshape(rows, cols, 2),
             None,
             cv2.INTER_LINEAR,
             borderMode=cv2.BORDER_CONSTANT,
