@@ -150,16 +150,35 @@ class Trainer:
                     opt.state[p] = st
         return opt
 
+    def progress(self) -> float:
+        """How far training is, 0..1: by steps, or by time when the time budget binds first
+        (so a slow or busy machine still goes through every resolution and the decay)."""
+        s = self.settings
+        done = self.iteration / max(1, s.iterations)
+        if s.max_seconds > 0:
+            done = max(done, self.seconds / s.max_seconds)
+        return min(1.0, done)
+
+    def _level(self) -> int:
+        shape = tuple(self.field.density.shape[2:])
+        return max(i for i, (_, d, _) in enumerate(self.schedule) if d == shape or i == 0)
+
     def _maybe_upsample(self) -> None:
-        for at, density_shape, feature_shape in self.schedule[1:]:
-            if self.iteration == at:
-                self.field.resize(density_shape, feature_shape)
-                self.optimizer = self._make_optimizer(self.optimizer)
-                log.info("grids upsampled to %s / %s", density_shape, feature_shape)
+        level = self._level()
+        if level + 1 < len(self.schedule) and self.progress() >= self.schedule[level + 1][0]:
+            _, density_shape, feature_shape = self.schedule[level + 1]
+            self.field.resize(density_shape, feature_shape)
+            self.optimizer = self._make_optimizer(self.optimizer)
+            log.info(
+                "grids upsampled to %s / %s at step %d",
+                density_shape,
+                feature_shape,
+                self.iteration,
+            )
 
     def _set_lr(self) -> None:
         s = self.settings
-        decay = 0.1 ** (self.iteration / max(1, s.iterations))
+        decay = 0.1 ** self.progress()
         for i, (group, base) in enumerate(
             zip(self.optimizer.param_groups, self.base_lrs, strict=True)
         ):
@@ -268,11 +287,11 @@ class Trainer:
 
 def _resolution_schedule(
     fld: RadianceField, settings: NerfSettings
-) -> list[tuple[int, tuple[int, int, int], tuple[int, int, int]]]:
-    """(iteration, density shape, feature shape): where each resolution of the grids starts."""
+) -> list[tuple[float, tuple[int, int, int], tuple[int, int, int]]]:
+    """(progress, density shape, feature shape): where each resolution of the grids starts."""
     extent = tuple(float(e) for e in (fld.box_max - fld.box_min))
     ext3 = (extent[0], extent[1], extent[2])
-    marks = [0, *(int(f * settings.iterations) for f in settings.upsample_at)]
+    marks = [0.0, *settings.upsample_at]
     out = []
     for k, at in enumerate(marks):
         scale = min(1.0, settings.coarse_scale * 2**k) if k < len(marks) - 1 else 1.0
