@@ -138,3 +138,13 @@ def test_render_cli(trained: TrainResult, scene: Scene, tmp_path: Path) -> None:
     (tmp_path / "cams.json").write_text(json.dumps(cams))
     assert main([*args, "--out", str(tmp_path / "img2")]) == 2
     assert not (tmp_path / "img2").exists()
+
+
+def test_spin_axis_is_found_and_the_frame_moved_onto_it(scene: Scene) -> None:
+    from trainer.nerf.plane import shift_robot_frame, spin_axis
+
+    off = np.array([0.08, -0.03])
+    shifted = shift_robot_frame(scene.truth_poses, -off)  # a frame whose origin is off-axis
+    np.testing.assert_allclose(spin_axis(shifted), off, atol=1e-9)
+    back = shift_robot_frame(shifted, spin_axis(shifted))
+    np.testing.assert_allclose(back, scene.truth_poses, atol=1e-9)

@@ -33,8 +33,10 @@ class FootprintSettings:
 
     cell_m: float = 0.0025
     """Size of a column (a pixel of the downward view), metres."""
-    floor_clearance_m: float = 0.005
-    """Density below this height is ignored (the floor, shadows)."""
+    floor_clearance_m: float = 0.02
+    """Density below this height is ignored: the floor and shadows that masks may include,
+    with room for an estimated floor that is a degree off (1 cm at half a metre); a robot's
+    outline is set by its body, which the wheels' lowest 2 cm never stick out of."""
     threshold: float = 0.5
     """A column whose opacity exceeds this is robot."""
     simplify_m: float = 0.003

@@ -65,3 +65,21 @@ def camera_height_tilt(T_cam_floor: Mat4) -> tuple[float, float]:
     height = float(invert(T)[2, 3])
     axis_z = float(T[2, 2])  # z (up) component of the optical axis, in the floor frame
     return height, float(np.degrees(np.arcsin(np.clip(-axis_z, -1.0, 1.0))))
+
+
+def spin_axis(poses: Poses) -> npt.NDArray[np.float64]:
+    """Where the spin axis meets the floor (x, y) in the robot frame: the centre of the
+    circle the camera centres draw around the robot (algebraic least-squares circle fit)."""
+    centres = np.stack([invert(T)[:3, 3] for T in poses])
+    x, y = centres[:, 0], centres[:, 1]
+    A = np.stack([x, y, np.ones_like(x)], axis=1)
+    sol, *_ = np.linalg.lstsq(A, x * x + y * y, rcond=None)
+    out: npt.NDArray[np.float64] = np.asarray(sol[:2], dtype=np.float64) / 2.0
+    return out
+
+
+def shift_robot_frame(poses: Poses, offset_xy: npt.ArrayLike) -> Poses:
+    """The same poses in a robot frame whose origin moved to `offset_xy` (old coordinates)."""
+    shift = make_transform(np.eye(3), [*np.asarray(offset_xy, dtype=np.float64), 0.0])
+    out: Poses = np.einsum("nij,jk->nik", poses, shift)
+    return out

@@ -13,7 +13,7 @@ from typing import Any, ClassVar
 from trainer.nerf.config import PROFILES, NerfSettings
 from trainer.nerf.inputs import load_views
 from trainer.nerf.store import save_result, set_threads
-from trainer.nerf.train import train_field
+from trainer.nerf.train import recentre, train_field
 from trainer.pipeline.stage import Metrics, Stage, StageContext
 
 FIELD_DIR = "field"
@@ -27,7 +27,7 @@ class NerfStage(Stage):
     needs = ("masks", "poses")
     capture_inputs = ("camera", "video")
     outputs = (FIELD_DIR,)
-    version = 1
+    version = 2
     profiles: ClassVar[Mapping[str, Mapping[str, Any]]] = {
         name: {**NerfSettings().to_dict(), **over, "max_views": 0 if name == "full" else 200}
         for name, over in PROFILES.items()
@@ -47,6 +47,7 @@ class NerfStage(Stage):
             checkpoint=ctx.scratch / CHECKPOINT,
             track=lambda steps, total: ctx.progress.track(steps, total, "training"),
         )
+        recentre(result, [f for f in result.poses if f not in set(result.heldout)])
         with ctx.output_dir(FIELD_DIR) as tmp:
             save_result(tmp, result, settings)
         return {k: round(v, 4) if isinstance(v, float) else v for k, v in result.metrics.items()}
