@@ -153,7 +153,9 @@ def test_fallback_runs_when_sfm_cannot_register(
     cap = load_capture(capture)
     assert meta["cx"] == pytest.approx(cap.camera.cx + 0.5)
     rebuilt = transforms(cap, _model_from(tmp_path), "{:06d}.png", "images")
-    assert rebuilt["frames"][3]["transform_matrix"] == meta["frames"][3]["transform_matrix"]
+    np.testing.assert_allclose(
+        rebuilt["frames"][3]["transform_matrix"], meta["frames"][3]["transform_matrix"], atol=1e-9
+    )
 
 
 def _model_from(work: Path) -> SpinModel:
