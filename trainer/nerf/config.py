@@ -54,7 +54,7 @@ class NerfSettings:
     """Every k-th posed frame is held out for the metrics, never trained on."""
     eval_frames: int = 6
     """Held-out frames rendered for PSNR/SSIM (evenly spread over the held-out ones)."""
-    test_pose_iterations: int = 150
+    test_pose_iterations: int = 60
     """Steps aligning held-out poses to the frozen field before the metrics (refine != off)."""
     hull_dilate_px: int = 3
     """Mask dilation before carving the visual hull (tolerates pose and mask errors)."""

@@ -184,6 +184,7 @@ class Trainer:
         level = self._level()
         if level + 1 < len(self.schedule) and self.progress() >= self.schedule[level + 1][0]:
             _, density_shape, feature_shape = self.schedule[level + 1]
+            self.prune()  # what the coarse grid emptied is not marched at the finer one
             self.field.resize(density_shape, feature_shape)
             self.optimizer = self._make_optimizer(self.optimizer)
             log.info(
