@@ -45,25 +45,46 @@ def floor_ellipse(union: npt.NDArray[np.bool_]) -> tuple[float, float, float, fl
     return u0, float(v0), a, float(max(b, 0.05 * a))
 
 
-def initial_geometry(camera: Camera, union: npt.NDArray[np.bool_], height: float) -> SpinModel:
-    """Tilt and axis floor point from the union's floor ellipse (roll 0, no headings)."""
-    u0, v0, a, b = floor_ellipse(union)
-    elevation = float(np.arcsin(np.clip(b / a, np.sin(np.deg2rad(5)), np.sin(np.deg2rad(85)))))
+def foot_ray(camera: Camera, union: npt.NDArray[np.bool_]) -> npt.NDArray[np.float64]:
+    """Unit ray (camera frame) towards the centre of the union's floor ellipse."""
+    u0, v0, _, _ = floor_ellipse(union)
     ray = camera.unproject(np.array([[u0, v0]]))[0]
-    ray /= np.linalg.norm(ray)
-    tilts = np.deg2rad(np.linspace(0.0, 89.0, 891))
-    # Elevation of the ray below the horizon for each tilt: ray . (0, cos t, sin t).
-    below = ray[1] * np.cos(tilts) + ray[2] * np.sin(tilts)
-    tilt = float(tilts[np.argmin(np.abs(below - np.sin(elevation)))])
+    out: npt.NDArray[np.float64] = ray / np.linalg.norm(ray)
+    return out
+
+
+def geometry_at_tilt(ray: npt.NDArray[np.float64], tilt: float, height: float) -> SpinModel:
+    """Camera pitched down by `tilt` (roll 0), the axis foot on the floor along `ray`."""
     up = np.array([0.0, -np.cos(tilt), -np.sin(tilt)])
-    t = -height / float(ray @ up)
-    log.info(
-        "fallback start: elevation %.1f deg, tilt %.1f deg, axis at %.2f (model units)",
-        np.degrees(elevation),
-        np.degrees(tilt),
-        t,
-    )
+    below = float(-(ray @ up))
+    t = height / max(below, 1e-3)
     return SpinModel(up=up, axis_floor=t * ray, angles={})
+
+
+def initial_tilts(camera: Camera, union: npt.NDArray[np.bool_]) -> list[float]:
+    """Tilts to try: a grid, plus the one the floor ellipse's axis ratio suggests.
+
+    The ellipse alone is a poor guess where the robot's widest part is above the floor
+    (its outline is then not the floor circle's), so coherence picks among the grid.
+    """
+    _, _, a, b = floor_ellipse(union)
+    elevation = float(np.arcsin(np.clip(b / a, np.sin(np.deg2rad(5)), np.sin(np.deg2rad(85)))))
+    ray = foot_ray(camera, union)
+    grid = np.deg2rad(np.linspace(0.0, 89.0, 891))
+    below = ray[1] * np.cos(grid) + ray[2] * np.sin(grid)
+    guess = float(grid[np.argmin(np.abs(below - np.sin(elevation)))])
+    log.info(
+        "fallback: floor ellipse suggests elevation %.1f deg, tilt %.1f deg",
+        np.degrees(elevation),
+        np.degrees(guess),
+    )
+    # Only tilts that put the axis foot below the horizon (the floor is seen).
+    tilts = [
+        t
+        for t in np.deg2rad(np.arange(6.0, 84.0, 4.0))
+        if ray[1] * np.cos(t) + ray[2] * np.sin(t) > 0.02
+    ]
+    return [guess, *tilts]
 
 
 def period_candidates(masks: npt.NDArray[np.bool_]) -> list[float]:
@@ -96,27 +117,38 @@ def circular_motion(
 ) -> SpinModel:
     """A spin model (camera height `height`) from silhouettes alone."""
     n = len(masks)
-    base = initial_geometry(sil.camera, np.asarray(masks.any(axis=0)), height)
+    union = np.asarray(masks.any(axis=0))
+    ray = foot_ray(sil.camera, union)
     views = list(views)
-    coh = coherence_for(replace(base, angles=dict.fromkeys(range(n), 0.0)), sil, views)
+    periods = period_candidates(masks)
+    coh = coherence_for(
+        replace(
+            geometry_at_tilt(ray, np.deg2rad(30.0), height), angles=dict.fromkeys(range(n), 0.0)
+        ),
+        sil,
+        views,
+    )
     hypotheses = []
-    for period in period_candidates(masks):
-        for direction in (1.0, -1.0):
-            angles = {f: direction * 2.0 * np.pi * f / period for f in range(n)}
-            trial = replace(base, angles=angles)
-            pen = coh.penalty(trial)
-            log.info(
-                "fallback: %.1f frames per turn, direction %+.0f: penalty %.4f",
-                period,
-                direction,
-                pen,
-            )
-            hypotheses.append((pen, period, direction, trial))
+    for tilt in initial_tilts(sil.camera, union):
+        base = geometry_at_tilt(ray, tilt, height)
+        for period in periods:
+            for direction in (1.0, -1.0):
+                angles = {f: direction * 2.0 * np.pi * f / period for f in range(n)}
+                trial = replace(base, angles=angles)
+                hypotheses.append((coh.penalty(trial), period, direction, tilt, trial))
     hypotheses.sort(key=lambda h: h[0])
+    pen, period, direction, tilt, _ = hypotheses[0]
+    log.info(
+        "fallback: best start %.1f frames per turn, direction %+.0f, tilt %.0f deg: penalty %.4f",
+        period,
+        direction,
+        np.degrees(tilt),
+        pen,
+    )
     # Fit the most coherent hypotheses (a wrong start can rank a right one second, unless
     # the first is clearly ahead).
     close = [h for h in hypotheses[:2] if h[0] < 1.5 * hypotheses[0][0]]
-    fitted = [(coh.penalty(m := fit_geometry(h[3], coh, iters)), m) for h in close]
+    fitted = [(coh.penalty(m := fit_geometry(h[4], coh, iters)), m) for h in close]
     model = min(fitted, key=lambda f: f[0])[1]
     for half_range, steps in ((np.deg2rad(24.0), 17), (np.deg2rad(6.0), 9)):
         found = search_headings(
