@@ -18,7 +18,7 @@ from nerfoot.geometry import Camera, look_at
 from trainer.bundle.stage import BundleStage
 from trainer.dataset.backgrounds import TextureBank, procedural_scene
 from trainer.dataset.build import DatasetSettings, build_dataset
-from trainer.dataset.compose import Augment, Scene, compose
+from trainer.dataset.compose import Augment, Scene, compose, render_at
 from trainer.dataset.pybullet_renderer import PybulletRenderer
 from trainer.dataset.renderer import robot_box_corners
 from trainer.dataset.sampling import sample_pose
@@ -66,7 +66,9 @@ def _evalset(root: Path, renderer: PybulletRenderer, n: int) -> None:
         pose = sample_pose(rng, CAMERA, T_CAM_FLOOR, corners, min_box_px=25.0)
         assert pose is not None
         bg = procedural_scene(rng, bank, CAMERA, T_CAM_FLOOR)
-        s = compose(rng, renderer, _scene(renderer), pose, background=bg, aug=Augment(), bank=bank)
+        scene = _scene(renderer)
+        rendered = render_at(renderer, scene, pose)
+        s = compose(rng, rendered, scene, pose, background=bg, aug=Augment(), bank=bank)
         writer.add(s.image[..., ::-1], s.mask, pose.x, pose.y, pose.yaw)
     writer.close()
 
@@ -83,7 +85,7 @@ def test_tiny_training_to_bundle_and_eval(
         _scene(renderer),
         plate=None,
         capture=[],
-        settings=DatasetSettings(count=120, min_box_px=25.0, generalise=0.0),
+        settings=DatasetSettings(count=60, copies=2, min_box_px=25.0, generalise=0.0),
     )
     writer.finish({})
     (work / "footprint.json").write_text(

@@ -8,7 +8,7 @@ from nerfoot.geometry import Camera, Pose2D, heading_in_camera, look_at
 from nerfoot.geometry.polygon import footprint_mask
 from trainer.dataset.backgrounds import TextureBank, background_plate, procedural_scene
 from trainer.dataset.build import DatasetSettings, build_dataset
-from trainer.dataset.compose import Augment, Scene, capture_sample, compose
+from trainer.dataset.compose import Augment, Scene, capture_sample, compose, render_at
 from trainer.dataset.pybullet_renderer import PybulletRenderer
 from trainer.dataset.renderer import render_cropped, robot_box_corners
 from trainer.dataset.sampling import robot_transform
@@ -46,7 +46,9 @@ def test_sample_is_labelled_with_the_projected_footprint_and_heading(
     pose = Pose2D(0.5, 0.4, 2.0)
     bank = TextureBank(rng, count=3, size=64)
     bg = procedural_scene(rng, bank, CAMERA, T_CAM_FLOOR)
-    s = compose(rng, renderer, _scene(renderer), pose, background=bg, aug=Augment(), bank=bank)
+    scene = _scene(renderer)
+    rendered = render_at(renderer, scene, pose)
+    s = compose(rng, rendered, scene, pose, background=bg, aug=Augment(), bank=bank)
     expected = footprint_mask(renderer.footprint, pose, CAMERA, T_CAM_FLOOR)
     np.testing.assert_array_equal(s.mask, expected)
     assert s.image.shape == (240, 320, 3) and s.image.dtype == np.uint8
@@ -93,11 +95,11 @@ def test_dataset_roundtrip(tmp_path, renderer: PybulletRenderer) -> None:
         _scene(renderer),
         plate=None,
         capture=[],
-        settings=DatasetSettings(count=6, val_fraction=0.5, generalise=0.5),
+        settings=DatasetSettings(count=3, copies=2, val_fraction=0.5, generalise=0.5),
     )
     writer.finish({})
-    assert metrics["synthetic"] == 6
+    assert metrics["synthetic"] == 6 and metrics["views"] == 3
     data = load_dataset(tmp_path, 96, 64)
     assert data.images.shape == (6, 64, 96, 3) and data.masks.shape == (6, 64, 96)
-    assert (data.split == "val").sum() == 3
+    assert (data.split == "val").sum() == 4  # both copies of the 2 held-out views
     assert all(m.max() > 0 for m in data.masks)  # every image shows a footprint

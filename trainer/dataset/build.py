@@ -12,7 +12,7 @@ import numpy as np
 
 from nerfoot.geometry import Camera
 from trainer.dataset.backgrounds import Image, TextureBank, procedural_scene
-from trainer.dataset.compose import Augment, Sample, Scene, compose
+from trainer.dataset.compose import Augment, Sample, Scene, compose, render_at
 from trainer.dataset.renderer import Renderer, robot_box_corners
 from trainer.dataset.sampling import ViewJitter, jitter_view, sample_pose
 from trainer.dataset.store import DatasetWriter
@@ -25,7 +25,10 @@ class DatasetSettings:
     """How many images of which kinds (a profile's `dataset` settings)."""
 
     count: int = 1500
-    """synthetic images rendered from the field"""
+    """robot views rendered from the field"""
+    copies: int = 1
+    """images composited from each rendered view (other backgrounds and changes): the
+    field's renders are the costly part"""
     width: int = 320
     """image width of the dataset (height keeps the camera's aspect)"""
     generalise: float = 0.3
@@ -64,8 +67,9 @@ def build_dataset(
     settings: DatasetSettings,
     track: Callable[[range], Iterable[int]] = lambda r: r,
 ) -> dict[str, float | int]:
-    """Write `settings.count` synthetic samples (and the given capture samples, as
-    training data) to `writer`; `scene.camera` is the capture camera at the dataset's size."""
+    """Write `settings.count` x `settings.copies` synthetic samples (and the given capture
+    samples, as training data) to `writer`; `scene.camera` is the capture camera at the
+    dataset's size."""
     camera, T_cam_floor = scene.camera, scene.T_cam_floor
     rng = np.random.default_rng(settings.seed)
     corners = robot_box_corners(scene.footprint, scene.height_m)
@@ -84,16 +88,17 @@ def build_dataset(
         if pose is None:
             skipped += 1
             continue
-        same_view = cam is camera
-        if plate is not None and same_view and rng.random() < settings.plate:
-            background = plate
-        else:
-            background = procedural_scene(rng, bank, cam, T)
         view = Scene(cam, T, scene.footprint, scene.height_m)
-        sample = compose(
-            rng, renderer, view, pose, background=background, aug=settings.augment, bank=bank
-        )
-        writer.add(sample, "synthetic", "val" if i < n_val else "train")
+        rendered = render_at(renderer, view, pose)
+        for _ in range(settings.copies):
+            if plate is not None and cam is camera and rng.random() < settings.plate:
+                background = plate
+            else:
+                background = procedural_scene(rng, bank, cam, T)
+            sample = compose(
+                rng, rendered, view, pose, background=background, aug=settings.augment, bank=bank
+            )
+            writer.add(sample, "synthetic", "val" if i < n_val else "train")
     render_s = time.perf_counter() - t0
     n_capture = 0
     for sample in capture:
@@ -101,15 +106,18 @@ def build_dataset(
         n_capture += 1
     if skipped:
         log.warning("%d synthetic samples skipped: no robot pose in view", skipped)
+    views = settings.count - skipped
     log.info(
-        "dataset: %d synthetic (%.1f ms each), %d capture frames",
-        settings.count - skipped,
+        "dataset: %d views x %d (%.1f ms per view), %d capture frames",
+        views,
+        settings.copies,
         1000 * render_s / max(1, settings.count),
         n_capture,
     )
     return {
-        "synthetic": settings.count - skipped,
+        "synthetic": views * settings.copies,
+        "views": views,
         "capture_frames": n_capture,
-        "val": n_val,
-        "ms_per_synthetic": 1000 * render_s / max(1, settings.count),
+        "val": n_val * settings.copies,
+        "ms_per_view": 1000 * render_s / max(1, settings.count),
     }

@@ -14,7 +14,14 @@ from nerfoot.geometry.polygon import footprint_mask
 from nerfoot.geometry.types import Mat4
 from trainer.dataset import augment
 from trainer.dataset.backgrounds import Image, TextureBank
-from trainer.dataset.renderer import Renderer, image_box, render_cropped, robot_box_corners
+from trainer.dataset.renderer import (
+    RGB,
+    Alpha,
+    Renderer,
+    image_box,
+    render_cropped,
+    robot_box_corners,
+)
 from trainer.dataset.sampling import robot_transform
 
 
@@ -48,9 +55,16 @@ class Sample:
     heading: float
 
 
+def render_at(renderer: Renderer, scene: Scene, pose: Pose2D) -> tuple[RGB, Alpha]:
+    """The robot standing at `pose`, rendered for the scene's camera (its box only)."""
+    T_cam_robot = scene.T_cam_floor @ robot_transform(pose)
+    corners = robot_box_corners(scene.footprint, scene.height_m)
+    return render_cropped(renderer, scene.camera, T_cam_robot, corners)
+
+
 def compose(
     rng: np.random.Generator,
-    renderer: Renderer,
+    rendered: tuple[RGB, Alpha],
     scene: Scene,
     pose: Pose2D,
     *,
@@ -58,13 +72,12 @@ def compose(
     aug: Augment,
     bank: TextureBank,
 ) -> Sample:
-    """Render the robot at `pose`, composite it over `background` (same size as the
+    """Composite the robot `rendered` at `pose` over `background` (same size as the
     camera) with a shadow, occlusion, lighting and degradation, and label it."""
     camera, T_cam_floor, footprint = scene.camera, scene.T_cam_floor, scene.footprint
-    height_m = scene.height_m
     T_cam_robot = T_cam_floor @ robot_transform(pose)
-    corners = robot_box_corners(footprint, height_m)
-    rgb, alpha = render_cropped(renderer, camera, T_cam_robot, corners)
+    corners = robot_box_corners(footprint, scene.height_m)
+    rgb, alpha = rendered
     label = footprint_mask(footprint, pose, camera, T_cam_floor)
     bg = background.astype(np.float32)
     if rng.random() < aug.shadow:

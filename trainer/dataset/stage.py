@@ -59,8 +59,8 @@ class DatasetStage(Stage):
     outputs = ("dataset",)
     version = 1
     profiles: ClassVar[dict[str, dict[str, Any]]] = {
-        "quick": {"count": 1800, "capture_every": 2},
-        "full": {"count": 5000, "capture_every": 1},
+        "quick": {"count": 900, "copies": 2, "capture_every": 2},
+        "full": {"count": 4000, "copies": 2, "capture_every": 1},
     }
 
     def run(self, ctx: StageContext) -> Metrics:

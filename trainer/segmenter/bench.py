@@ -23,7 +23,8 @@ def compare_latency(
     warmup: int = 20,
     seed: int = 0,
 ) -> dict[str, dict[str, Any]]:
-    """Median and p99 milliseconds per call of each model (batch 1, its own input shape)."""
+    """Median, p10 and p99 milliseconds per call of each model (batch 1, its own input
+    shape). On a loaded machine p10 is the better estimate of the unloaded latency."""
     sessions = {name: session(path, threads) for name, path in models.items()}
     rng = np.random.default_rng(seed)
     inputs = {}
@@ -44,6 +45,7 @@ def compare_latency(
         name: {
             "ms_median": float(np.median(t)),
             "ms_p99": float(np.percentile(t, 99)),
+            "ms_p10": float(np.percentile(t, 10)),
             "threads": threads,
             "runs": runs,
         }

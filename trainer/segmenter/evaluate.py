@@ -66,6 +66,7 @@ def _summary(
         "failures": fails,
         "ms_median": float(np.median(ms)) if ms else 0.0,
         "ms_p99": float(np.percentile(ms, 99)) if ms else 0.0,
+        "ms_p10": float(np.percentile(ms, 10)) if ms else 0.0,
         "heading_err_deg_median": float(np.median(herr)) if herr else 0.0,
     }
 
