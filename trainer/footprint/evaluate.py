@@ -14,6 +14,7 @@ from typing import Any
 
 import numpy as np
 import shapely.affinity
+from shapely.geometry import Polygon as ShapelyPolygon
 
 from nerfoot.errors import InputError
 from nerfoot.formats.capture import CAPTURE_JSON, CaptureTruth, load_truth
@@ -26,6 +27,8 @@ FOOTPRINT_JSON = "footprint.json"
 BUNDLE_JSON = "bundle.json"
 REFINED_POSES = Path("field") / "poses.json"
 POSES = "poses.json"
+CLOSING_M = 0.01
+"""Gaps narrower than twice this in the truth outline are closed for the `*_outline` figures."""
 
 
 @dataclass(frozen=True)
@@ -132,6 +135,19 @@ def evaluate_footprint(folder: Path, truth_folder: Path) -> dict[str, Any]:
             * fp.shapely().intersection(truth.footprint.shapely()).area
             / t_area,
             "vertices": len(fp.points),
+        }
+    )
+    # The simulator's outline keeps gaps of a few mm (wheel to chassis, bumper frame) as
+    # slits that can be 15 cm deep: they set the Hausdorff distance above. A footprint is an
+    # outer outline; the same figures against the truth with gaps under 2 x CLOSING_M closed:
+    closed = truth.footprint.shapely().buffer(CLOSING_M, join_style="mitre")
+    closed = ShapelyPolygon(closed.buffer(-CLOSING_M, join_style="mitre").exterior)
+    outline = Footprint(np.asarray(closed.exterior.coords)[:-1])
+    out.update(
+        {
+            "iou_outline": fp.iou(outline),
+            "hausdorff_outline_m": fp.hausdorff(outline),
+            "area_error_outline_pct": 100.0 * (fp.area - outline.area) / outline.area,
         }
     )
     truth_height = _read_json(truth.root / FOOTPRINT_JSON).get("height_m")
