@@ -233,10 +233,15 @@ class Planner:
             progress = (d0 - d1) + p.yaw_weight_m * (e0 - e1)
             heading = np.zeros(len(vel))
         else:
-            progress = d0 - d1
-            bearing = np.arctan2(ty - end[:, 1], tx - end[:, 0])
-            heading = 0.5 * (1.0 + np.cos(_wrap(bearing - end[:, 2])))
-            heading = np.where(d1 <= follower.goal.tolerance_m, 1.0, heading)
+            # progress in time to the waypoint (turn to it, then drive), as metres at v_max: a
+            # radian less to turn is worth v_max / w_max. Distance alone scores turning in place
+            # as no progress, and a stopped robot facing away from its goal never turned round.
+            tol = follower.goal.tolerance_m
+            e0 = _wrap(math.atan2(ty - pose.y, tx - pose.x) - pose.yaw)
+            e1 = _wrap(np.arctan2(ty - end[:, 1], tx - end[:, 0]) - end[:, 2])
+            turned = _misalignment(e0, d0, tol) - _misalignment(e1, d1, tol)
+            progress = (d0 - d1) + lim.v_max / lim.w_max * turned
+            heading = np.where(d1 <= tol, 1.0, 0.5 * (1.0 + np.cos(e1)))
         reach = lim.v_max * (p.period_s + p.horizon_s + float(brake_time(lim.v_max, 0.0, lim)))
         clear = np.nan_to_num(
             np.clip(clearance, 0.0, p.clearance_cap_m) / p.clearance_cap_m, nan=0.0
@@ -270,6 +275,14 @@ class Planner:
             mode=self.params.footprint,
             lookups=0,
         )
+
+
+def _misalignment(error: F64 | float, distance: F64 | float, tol: float) -> F64:
+    """How far (radians) a robot at `distance` from the waypoint, `error` off its bearing,
+    must still turn to head into the tolerance disc: |error| less the disc's half-angle."""
+    half = np.arcsin(np.minimum(1.0, tol / np.maximum(distance, 1e-12)))
+    out: F64 = np.maximum(0.0, np.abs(error) - half)
+    return out
 
 
 def _wrap(a: F64 | float) -> F64:

@@ -68,17 +68,21 @@ def drive(
     *,
     steps: int,
     verify: int = 1,
+    limits: Limits = LIMITS,
+    velocity: tuple[float, float] = (0.0, 0.0),
+    until_still: bool = True,
 ) -> tuple[list[Pose2D], PlanResult]:
     """Closed loop on the planner's own motion model: follow each command for one period,
-    every `verify`-th chosen trajectory checked exactly (0: none), every pose on the floor."""
-    pose, vel = start, (0.0, 0.0)
+    every `verify`-th chosen trajectory checked exactly (0: none), every pose on the floor.
+    Ends at the goal, on a stop, or (`until_still`) once the robot is still and stays so."""
+    pose, vel = start, velocity
     path = [pose]
-    res = planner.plan(pose, vel, goal, floor, LIMITS)
+    res = planner.plan(pose, vel, goal, floor, limits)
     for step in range(steps):
-        res = planner.plan(pose, vel, goal, floor, LIMITS)
-        if res.reason == "goal_reached" or (
-            res.command in (None, (0.0, 0.0)) and vel == (0.0, 0.0)
-        ):
+        res = planner.plan(pose, vel, goal, floor, limits)
+        if res.reason == "goal_reached" or res.command is None:
+            break
+        if until_still and res.command == (0.0, 0.0) and vel == (0.0, 0.0):
             break
         if verify and step % verify == 0 and res.chosen is not None:
             assert_swept_inside(floor.region, res, res.chosen)
@@ -114,6 +118,8 @@ def test_limits_and_acceleration_window() -> None:
         assert abs(stop[0]) <= vc and abs(stop[1]) <= abs(wc)
         assert res.command is not None and res.chosen is not None
         assert res.command == tuple(res.velocities[res.chosen])
+        if v0 == 0.0:  # from rest: turning in place is a candidate
+            assert np.any((v == 0.0) & (w > 0.0)) and np.any((v == 0.0) & (w < 0.0))
         # the modelled motion (piecewise-constant velocity) stays within the limits too
         s = res.sweep
         assert s is not None
@@ -136,6 +142,68 @@ def test_goal_reached_stops_and_heading_is_turned_to() -> None:
     path, res = drive(p, floor, Pose2D(-1.0, -1.0, 0.0), goal, steps=250, verify=0)
     assert res.reason == "goal_reached"
     assert math.hypot(path[-1].x - 1.0, path[-1].y - 0.5) <= 0.1
+
+
+OPEN = box(-1.0, -3.0, 7.0, 3.0)
+
+
+@pytest.mark.parametrize("goal", [(0.9, 0.0), (0.9, 0.3), (2.24, 1.6), (2.24, -1.6)])
+def test_stopped_robot_turns_to_a_goal_behind_or_aside_and_reaches_it(
+    goal: tuple[float, float],
+) -> None:
+    # distance alone scores turning in place as no progress: a robot facing away from its
+    # goal used to send (0, 0) forever
+    floor = DrivableFloor.from_polygons([OPEN])
+    p, start = planner("footprint"), Pose2D(2.24, 0.0, 0.0)
+    first = p.plan(start, (0.0, 0.0), Goal.pose(*goal), floor, LIMITS)
+    assert first.command is not None and first.command[1] != 0.0
+    if goal[1]:
+        assert math.copysign(1.0, first.command[1]) == math.copysign(1.0, goal[1])
+    else:
+        assert first.command[0] == 0.0  # straight behind: a pure rotation
+    path, res = drive(p, floor, start, Goal.pose(*goal), steps=120, verify=4, until_still=False)
+    assert res.reason == "goal_reached", path[-1]
+    assert math.hypot(path[-1].x - goal[0], path[-1].y - goal[1]) <= 0.15
+
+
+# A dead-end slot 0.80 m wide: too narrow for the 0.99 x 0.67 m robot to turn round in.
+SLOT = shapely.union_all([box(-3.0, -2.0, 0.01, 2.0), box(0.0, -0.4, 2.0, 0.4)])
+
+
+def test_blocked_robot_stops_and_backs_out_when_it_may_reverse() -> None:
+    floor = DrivableFloor.from_polygons([SLOT])
+    start, goal = Pose2D(2.0 - 0.59 - 0.05, 0.0, 0.0), Goal.pose(-1.5, 0.0)  # 5 cm from the end
+    path, res = drive(planner("footprint"), floor, start, goal, steps=40, until_still=False)
+    assert res.command == (0.0, 0.0) and res.reason == "ok"  # it turns what it can, then stops
+    assert path[-1] == path[-2] == path[-10]
+    assert abs(path[-1].yaw) < 0.1 and abs(path[-1].x - start.x) < 0.01
+    reverse = Limits(v_max=0.6, w_max=1.2, a_max=0.8, alpha_max=2.5, v_min=-0.4)
+    path, res = drive(planner("footprint"), floor, start, goal, steps=200, verify=8, limits=reverse)
+    assert res.reason == "goal_reached"
+
+
+@pytest.mark.slow
+@settings(max_examples=10, deadline=None)
+@given(
+    start=st.tuples(st.floats(0, 1), st.floats(0, 1), st.floats(-math.pi, math.pi)),
+    vel=st.tuples(st.floats(0.0, 0.6), st.floats(-1.2, 1.2)),
+    goal=st.tuples(st.floats(0, 1), st.floats(0, 1), st.none() | st.floats(-math.pi, math.pi)),
+)
+def test_no_deadlock_short_of_a_goal_on_open_floor(
+    start: tuple[float, float, float],
+    vel: tuple[float, float],
+    goal: tuple[float, float, float | None],
+) -> None:
+    # Any heading and velocity, starting far enough from the walls to brake and still turn
+    # in place (1.1 m), goal 0.8 m from them: reached within a bounded time (4.9 m at
+    # 0.6 m/s is 8 s, plus turning). Nearer the walls a robot that cannot reverse can be
+    # carried by its speed into a corner where it cannot turn: a real dead end, not a bug.
+    w, h = 6.0, 5.0
+    floor = DrivableFloor.from_polygons([box(0.0, 0.0, w, h)], resolution=0.02)
+    pose = Pose2D(1.1 + start[0] * (w - 2.2), 1.1 + start[1] * (h - 2.2), start[2])
+    target = Goal.pose(0.8 + goal[0] * (w - 1.6), 0.8 + goal[1] * (h - 1.6), goal[2])
+    path, res = drive(planner("footprint"), floor, pose, target, steps=300, verify=0, velocity=vel)
+    assert res.reason == "goal_reached", (len(path), path[-1])
 
 
 def test_off_floor_start_is_a_stop() -> None:
