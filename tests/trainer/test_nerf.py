@@ -80,6 +80,7 @@ def test_holdout_split_is_every_kth() -> None:
     assert len(train) + len(held) == 24
 
 
+@pytest.mark.slow
 def test_field_trains_renders_and_saves(trained: TrainResult, scene: Scene, tmp_path: Path) -> None:
     m = trained.metrics
     assert m["psnr_box"] > 18.0 and m["ssim_box"] > 0.45, m  # 64x48 pixels, 150 steps
@@ -104,6 +105,7 @@ def test_field_trains_renders_and_saves(trained: TrainResult, scene: Scene, tmp_
     assert list(tmp_path.glob("heldout_*.png"))
 
 
+@pytest.mark.slow
 def test_training_resumes_from_its_checkpoint(scene: Scene, tmp_path: Path) -> None:
     settings = NerfSettings.from_dict({**TINY, "iterations": 20, "refine": "plane"})
     ckpt = tmp_path / "checkpoint.pt"
@@ -118,6 +120,7 @@ def test_training_resumes_from_its_checkpoint(scene: Scene, tmp_path: Path) -> N
     assert not Trainer(scene.views, other, torch.device("cpu")).load_checkpoint(ckpt)
 
 
+@pytest.mark.slow
 def test_render_cli(trained: TrainResult, scene: Scene, tmp_path: Path) -> None:
     save_result(tmp_path / "work" / "field", trained, NerfSettings.from_dict(TINY))
     cams = [
