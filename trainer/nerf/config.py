@@ -46,8 +46,9 @@ class NerfSettings:
     """Fractions of `iterations` at which the grids double, up to their full resolution."""
     step_ratio: float = 0.5
     """Ray-march step as a fraction of a density voxel."""
-    refine: str = "se3"
-    """Joint pose refinement: "off", "se3" (free correction per frame) or "plane"."""
+    refine: str = "plane"
+    """Joint pose refinement: "off", "se3" (free correction per frame) or "plane" (the spin
+    constraint; measured better than se3 at 5 degrees of spin-angle error, docs/nerf.md)."""
     pose_warmup: int = 100
     """Iterations before pose corrections start to move (the field first gets coarse shape)."""
     holdout_every: int = 8
