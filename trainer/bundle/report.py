@@ -90,20 +90,19 @@ def psnr_plot(field_metrics: Mapping[str, Any], path: Path) -> bool:
 
 
 def _table(obj: Mapping[str, Any]) -> str:
-    rows = []
-    for k, value in obj.items():
-        if isinstance(value, list):
-            continue
-        v = value
-        if isinstance(value, Mapping):
-            v = ", ".join(
-                f"{a}: {_fmt(b)}" for a, b in value.items() if not isinstance(b, list | Mapping)
-            )
-        rows.append(f"<tr><th>{html.escape(str(k))}</th><td>{html.escape(_fmt(v))}</td></tr>")
+    rows = [
+        f"<tr><th>{html.escape(str(k))}</th><td>{html.escape(_fmt(v))}</td></tr>"
+        for k, v in obj.items()
+        if not isinstance(v, list)
+    ]
     return "<table>" + "".join(rows) + "</table>"
 
 
 def _fmt(v: Any) -> str:
+    """A metric as text: floats to 4 digits, nested objects inline, lists left out."""
+    if isinstance(v, Mapping):
+        inner = ", ".join(f"{a}: {_fmt(b)}" for a, b in v.items() if not isinstance(b, list))
+        return "{" + inner + "}"
     return f"{v:.4g}" if isinstance(v, float) else str(v)
 
 
