@@ -11,11 +11,12 @@ import numpy as np
 import numpy.typing as npt
 
 from nerfoot.formats.bundle import write_bundle
+from nerfoot.formats.poses import read_poses
 from nerfoot.geometry import ccr, has_footprint, mask_iou
 from trainer.bundle.report import Overlay, write_report
 from trainer.bundle.views import downward_view
 from trainer.dataset.nerf_renderer import NerfRenderer
-from trainer.dataset.stage import floor_pose, read_footprint, read_poses
+from trainer.dataset.stage import floor_pose, read_footprint
 from trainer.dataset.store import LoadedDataset, load_dataset, read_labels
 from trainer.pipeline.stage import Metrics, Stage, StageContext
 from trainer.segmenter.bench import compare_latency

@@ -12,6 +12,7 @@ import numpy as np
 import numpy.typing as npt
 
 from nerfoot.errors import InputError
+from nerfoot.formats.poses import read_poses
 from nerfoot.geometry import Footprint
 from nerfoot.geometry.types import Mat4
 from trainer.dataset.backgrounds import Image, background_plate
@@ -21,15 +22,6 @@ from trainer.dataset.renderer import make_renderer
 from trainer.dataset.store import DatasetWriter
 from trainer.nerf.store import POSES_FILE, load_refined_poses
 from trainer.pipeline.stage import Metrics, Stage, StageContext
-
-
-def read_poses(path: Path) -> dict[int, Mat4]:
-    """poses.json: frame -> T_cam_robot."""
-    try:
-        rows = json.loads(path.read_text(encoding="utf-8"))
-        return {int(r["frame"]): np.asarray(r["T_cam_robot"], dtype=np.float64) for r in rows}
-    except (OSError, ValueError, KeyError, TypeError) as exc:
-        raise InputError(f"unreadable poses ({exc})", path=path) from None
 
 
 def read_footprint(path: Path) -> tuple[Footprint, float, dict[str, Any]]:

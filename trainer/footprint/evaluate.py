@@ -18,10 +18,10 @@ from shapely.geometry import Polygon as ShapelyPolygon
 
 from nerfoot.errors import InputError
 from nerfoot.formats.capture import CAPTURE_JSON, CaptureTruth, load_truth
+from nerfoot.formats.poses import read_poses
 from nerfoot.geometry import Footprint
 from nerfoot.geometry.types import Mat4
 from trainer.nerf.plane import camera_height_tilt, fit_plane
-from trainer.nerf.posefile import read_poses
 
 FOOTPRINT_JSON = "footprint.json"
 BUNDLE_JSON = "bundle.json"

@@ -16,11 +16,11 @@ import cv2
 import numpy as np
 
 from nerfoot import atomic
+from nerfoot.formats.poses import read_poses
 from nerfoot.geometry.types import Mat4
 from trainer.footprint.extract import FootprintResult, FootprintSettings, extract_footprint
 from trainer.nerf import load_field
 from trainer.nerf.plane import fit_plane
-from trainer.nerf.posefile import read_poses
 from trainer.nerf.store import set_threads
 from trainer.pipeline.stage import Metrics, Stage, StageContext
 

@@ -11,8 +11,8 @@ import numpy.typing as npt
 
 from nerfoot.errors import InputError
 from nerfoot.formats.capture import Capture
+from nerfoot.formats.poses import read_poses
 from nerfoot.geometry.types import Mat4
-from trainer.nerf.posefile import read_poses
 from trainer.nerf.views import Views
 
 MASKS_DIR = "masks"

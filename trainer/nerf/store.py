@@ -12,10 +12,10 @@ import torch
 
 from nerfoot import atomic
 from nerfoot.errors import InputError
+from nerfoot.formats.poses import read_poses, write_poses
 from nerfoot.geometry.types import Mat4
 from trainer.nerf.config import NerfSettings
 from trainer.nerf.field import RadianceField
-from trainer.nerf.posefile import read_poses, write_poses
 
 if TYPE_CHECKING:
     from trainer.nerf.train import TrainResult

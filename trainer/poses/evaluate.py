@@ -14,7 +14,6 @@
 
 from __future__ import annotations
 
-import json
 from pathlib import Path
 from typing import Any
 
@@ -24,33 +23,11 @@ import numpy.typing as npt
 
 from nerfoot.errors import InputError
 from nerfoot.formats.capture import load_truth
+from nerfoot.formats.poses import read_poses
 from nerfoot.geometry import mask_iou
 from nerfoot.geometry.types import Mat4
 
 POSES_JSON = "poses.json"
-
-
-def read_poses(path: Path) -> dict[int, Mat4]:
-    """`poses.json` of a work folder: frame -> T_cam_robot."""
-    try:
-        obj = json.loads(path.read_text(encoding="utf-8"))
-    except FileNotFoundError:
-        raise InputError("file is missing (run `nerfoot train --until poses`)", path=path) from None
-    except (OSError, ValueError) as exc:
-        raise InputError(f"not valid JSON ({exc})", path=path) from None
-    if not isinstance(obj, list):
-        raise InputError("must be a JSON list", path=path)
-    out: dict[int, Mat4] = {}
-    for i, item in enumerate(obj):
-        try:
-            T = np.asarray(item["T_cam_robot"], dtype=np.float64)
-            frame = int(item["frame"])
-        except (KeyError, TypeError, ValueError):
-            raise InputError("needs frame and T_cam_robot", path=path, field=f"[{i}]") from None
-        if T.shape != (4, 4) or not np.all(np.isfinite(T)):
-            raise InputError("not a finite 4x4 matrix", path=path, field=f"[{i}].T_cam_robot")
-        out[frame] = T
-    return out
 
 
 def _mask_ious(work: Path, truth_masks: Path) -> npt.NDArray[np.float64]:

@@ -1,4 +1,7 @@
-"""Poses files (`[{"frame", "T_cam_robot": 4x4}, ...]`, SPEC): read and write, torch-free."""
+"""The work folder's poses files (`[{"frame", "T_cam_robot": 4x4}, ...]`, SPEC): read, write.
+
+One reader for `DIR/poses.json` (stage poses) and `DIR/field/poses.json` (refined by stage nerf).
+"""
 
 from __future__ import annotations
 
@@ -18,7 +21,7 @@ def read_poses(path: Path) -> dict[int, Mat4]:
     try:
         items: Any = json.loads(path.read_text(encoding="utf-8"))
     except OSError:
-        raise InputError("poses file is missing (run stage poses first)", path=path) from None
+        raise InputError("file is missing (run `nerfoot train --until poses`)", path=path) from None
     except ValueError as exc:
         raise InputError(f"not JSON ({exc})", path=path) from None
     if not isinstance(items, list):
@@ -38,7 +41,6 @@ def read_poses(path: Path) -> dict[int, Mat4]:
 
 def write_poses(path: Path, poses: dict[int, Mat4]) -> None:
     """Write {frame: T_cam_robot} in the SPEC poses format, atomically."""
-
     write_json(
         path, [{"frame": f, "T_cam_robot": np.asarray(T).tolist()} for f, T in poses.items()]
     )
