@@ -1,4 +1,4 @@
-"""`nerfoot demo --out DIR`: what exists so far, end to end, in one command.
+"""`nerfoot demo --out DIR`: the whole offline pipeline, end to end, in one command.
 
 A simulated calibration capture, a simulated evaluation set (another seed) and a contact
 sheet picture of both with their ground truth drawn in; then `nerfoot train --profile
@@ -23,7 +23,7 @@ def register(tree: CommandTree) -> None:
     parser = tree.command(
         "demo",
         _demo,
-        help="run the pipeline's parts that exist on simulated data and say what was made",
+        help="run the offline pipeline end to end on a simulated Husky and say what was made",
     )
     parser.add_argument("--out", type=Path, required=True, help="folder for everything made")
     parser.add_argument("--robot", default="husky", help="'husky' or a path to a URDF")
