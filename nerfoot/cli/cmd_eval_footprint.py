@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from nerfoot.cli.tree import CommandTree, emit_json
+from nerfoot.cli.tree import CommandTree, emit_figures
 
 
 def register(tree: CommandTree) -> None:
@@ -30,9 +30,5 @@ def _eval(args: argparse.Namespace) -> int:
     from trainer.footprint.evaluate import evaluate_footprint  # noqa: PLC0415 (import-light CLI)
 
     result = evaluate_footprint(args.dir, args.truth)
-    if args.json:
-        emit_json(result)
-    else:
-        for key, value in result.items():
-            print(f"{key:24s} {value:.4f}" if isinstance(value, float) else f"{key:24s} {value}")
+    emit_figures(result, args.json)
     return 0

@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from nerfoot.cli.tree import CommandTree, emit_json
+from nerfoot.cli.tree import CommandTree, emit_figures
 
 
 def register(tree: CommandTree) -> None:
@@ -25,9 +25,5 @@ def _eval_poses(args: argparse.Namespace) -> int:
     from trainer.poses.evaluate import evaluate_poses  # noqa: PLC0415 (import-light CLI)
 
     result = evaluate_poses(args.work, args.truth)
-    if args.json:
-        emit_json(result)
-    else:
-        for key, value in result.items():
-            print(f"{key:28s} {value}")
+    emit_figures(result, args.json)
     return 0

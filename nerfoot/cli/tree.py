@@ -65,6 +65,17 @@ def emit_json(obj: Any) -> None:
     sys.stdout.flush()
 
 
+def emit_figures(figures: dict[str, Any], as_json: bool) -> None:
+    """Print an evaluation's figures: one JSON object with `--json`, else one per line."""
+    if as_json:
+        emit_json(figures)
+        return
+    width = max((len(k) for k in figures), default=0) + 2
+    for key, value in figures.items():
+        shown = f"{value:.4f}" if isinstance(value, float) else str(value)
+        sys.stdout.write(f"{key:{width}s}{shown}\n")
+
+
 def _jsonable(value: Any) -> Any:
     if hasattr(value, "tolist"):
         return value.tolist()
