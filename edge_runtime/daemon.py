@@ -16,7 +16,7 @@ import time
 from collections.abc import Callable, Coroutine, Mapping
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from edge_runtime.config import EdgeConfig, RobotConfig
 from edge_runtime.metrics import EdgeMetrics
@@ -33,13 +33,17 @@ from edge_runtime.sources.reader import CameraReader
 from nerfoot.errors import InputError
 from nerfoot.formats.bundle import Bundle, load_bundle
 
+if TYPE_CHECKING:
+    from drivers import CommandLink
+    from edge_runtime.bus import EdgeBus
+
 log = logging.getLogger(__name__)
 
 _STATUS_PERIOD_S = 0.2
 _SAMPLES = 20000
 
 
-def open_robot_link(rid: str, config: RobotConfig) -> Any:
+def open_robot_link(rid: str, config: RobotConfig) -> CommandLink:
     """The drivers' command link for one robot, from its config (key read from its file)."""
     from drivers import Limits, load_key, open_link  # noqa: PLC0415  (zenoh etc. on demand)
 
@@ -104,7 +108,7 @@ class EdgeDaemon:
         self.samples: dict[str, collections.deque[float]] = collections.defaultdict(
             lambda: collections.deque(maxlen=_SAMPLES)
         )
-        self.bus: Any = None
+        self.bus: EdgeBus | None = None
         self.http_port = 0
         self._stopped = asyncio.Event()
         self._tasks: list[asyncio.Task[None]] = []

@@ -10,12 +10,12 @@ import time
 from collections.abc import Mapping
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
-from typing import Any
 
 from edge_runtime.config import CameraConfig
 from edge_runtime.perception.pose import Observation, PoseFitter
 from edge_runtime.perception.segmenter import Segmentation, Segmenter
 from edge_runtime.perception.tracker import Tracker
+from edge_runtime.planner import DrivableFloor, PlanResult
 from edge_runtime.sources.base import Frame
 from edge_runtime.sources.reader import CameraReader
 from nerfoot.formats.bundle import BundleCamera
@@ -40,12 +40,11 @@ class CameraPipeline:
     reader: CameraReader
     calibration: BundleCamera
     fitter: PoseFitter
-    floor: Any
-    """the planner's DrivableFloor of this camera"""
+    floor: DrivableFloor
     trackers: dict[str, Tracker]
     pool: ThreadPoolExecutor
     latest: Perception | None = None
-    plans: dict[str, Any] = field(default_factory=dict)
+    plans: dict[str, PlanResult | None] = field(default_factory=dict)
     """robot id -> the planner's latest result from this camera (for the live view)"""
     _fps_t: list[float] = field(default_factory=list)
 
