@@ -11,6 +11,8 @@ import logging
 import math
 import time
 from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
 
 import cv2
 import numpy as np
@@ -20,6 +22,28 @@ from nerfoot.errors import InputError
 from nerfoot.formats.bundle import Bundle, Precision
 
 log = logging.getLogger(__name__)
+
+
+def open_session(path: Path, threads: int = 2) -> Any:
+    """An onnxruntime CPU session as a gateway runs it: `threads` intra-op threads, fully
+    optimised, sequential, and no busy-waiting between runs (with several cameras' sessions
+    on 2 cores, spinning idle pools stole the cores from the session with work: measured 10x).
+    """
+    import onnxruntime as ort  # noqa: PLC0415  (heavy; the CLI registers without it)
+
+    options = ort.SessionOptions()
+    options.log_severity_level = 3
+    options.intra_op_num_threads = threads
+    options.inter_op_num_threads = 1
+    options.execution_mode = ort.ExecutionMode.ORT_SEQUENTIAL
+    options.graph_optimization_level = ort.GraphOptimizationLevel.ORT_ENABLE_ALL
+    options.add_session_config_entry("session.intra_op.allow_spinning", "0")
+    return ort.InferenceSession(str(path), sess_options=options, providers=["CPUExecutionProvider"])
+
+
+def logit(p: float) -> float:
+    """The logit whose sigmoid is `p`: `sigmoid(x) > p` is `x > logit(p)`."""
+    return math.log(p / (1.0 - p))
 
 
 @dataclass(frozen=True)
@@ -64,18 +88,9 @@ class Segmenter:
     """An onnxruntime session on one of the bundle's models."""
 
     def __init__(self, bundle: Bundle, precision: Precision = "int8", threads: int = 2) -> None:
-        import onnxruntime as ort  # noqa: PLC0415  (heavy; the CLI registers without it)
-
-        options = ort.SessionOptions()
-        options.log_severity_level = 3
-        options.intra_op_num_threads = threads
-        options.inter_op_num_threads = 1
-        options.execution_mode = ort.ExecutionMode.ORT_SEQUENTIAL
         path = bundle.model_path(precision)
         try:
-            self._session = ort.InferenceSession(
-                str(path), sess_options=options, providers=["CPUExecutionProvider"]
-            )
+            self._session = open_session(path, threads)
         except Exception as exc:  # onnxruntime's errors are untyped
             raise InputError(f"onnxruntime cannot load the model ({exc})", path=path) from None
         spec = bundle.spec.model
@@ -85,8 +100,7 @@ class Segmenter:
         self._rgb = spec.input.order == "RGB"
         self._mean = np.asarray(spec.input.mean, np.float32).reshape(1, 1, 3)
         self._inv_std = 1.0 / np.asarray(spec.input.std, np.float32).reshape(1, 1, 3)
-        p = spec.threshold
-        self._logit_threshold = math.log(p / (1.0 - p))
+        self._logit_threshold = logit(spec.threshold)
         self.precision = precision
         self.ready = False
 

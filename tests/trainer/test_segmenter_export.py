@@ -7,8 +7,8 @@ import onnx
 import pytest
 import torch
 
+from edge_runtime.perception.segmenter import open_session
 from trainer.segmenter.export import HEADING_NAME, LOGITS_NAME, PARITY_ATOL, export_onnx, parity
-from trainer.segmenter.infer import session
 from trainer.segmenter.model import ModelConfig, Segmenter
 from trainer.segmenter.quantize import QuantSettings, quantize
 
@@ -47,7 +47,7 @@ def test_int8_agrees_with_fp32(tmp_path: Path) -> None:
     quantize(fp32, int8, calib, QuantSettings())
     ops = {n.op_type for n in onnx.load(str(int8)).graph.node}
     assert {"QuantizeLinear", "DequantizeLinear"} <= ops
-    a, b = session(fp32, 1), session(int8, 1)
+    a, b = open_session(fp32, 1), open_session(int8, 1)
     for x in rng.standard_normal((4, 1, 3, 48, 64)).astype(np.float32):
         la, ha = a.run(None, {"image": x})
         lb, hb = b.run(None, {"image": x})

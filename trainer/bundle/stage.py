@@ -10,6 +10,7 @@ from typing import Any, ClassVar
 import numpy as np
 import numpy.typing as npt
 
+from edge_runtime.perception.segmenter import logit
 from nerfoot.formats.bundle import write_bundle
 from nerfoot.formats.poses import read_poses
 from nerfoot.geometry import ccr, has_footprint, mask_iou
@@ -21,7 +22,7 @@ from trainer.dataset.store import LoadedDataset, load_dataset, read_labels
 from trainer.pipeline.stage import Metrics, Stage, StageContext
 from trainer.segmenter.bench import compare_latency
 from trainer.segmenter.export import HEADING_NAME, LOGITS_NAME, PARITY_ATOL, export_onnx, parity
-from trainer.segmenter.infer import InputContract, OnnxSegmenter, logit
+from trainer.segmenter.infer import InputContract, OnnxSegmenter
 from trainer.segmenter.model import Segmenter
 from trainer.segmenter.quantize import QuantSettings, quantize
 from trainer.segmenter.stage import METRICS_FILE, load_segmenter

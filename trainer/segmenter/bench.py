@@ -13,7 +13,8 @@ from typing import Any
 
 import numpy as np
 
-from trainer.segmenter.infer import DEFAULT_THREADS, session
+from edge_runtime.perception.segmenter import open_session
+from trainer.segmenter.infer import DEFAULT_THREADS
 
 
 def compare_latency(
@@ -25,7 +26,7 @@ def compare_latency(
 ) -> dict[str, dict[str, Any]]:
     """Median, p10 and p99 milliseconds per call of each model (batch 1, its own input
     shape). On a loaded machine p10 is the better estimate of the unloaded latency."""
-    sessions = {name: session(path, threads) for name, path in models.items()}
+    sessions = {name: open_session(path, threads) for name, path in models.items()}
     rng = np.random.default_rng(seed)
     inputs = {}
     for name, s in sessions.items():

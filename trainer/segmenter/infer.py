@@ -1,5 +1,7 @@
 """Run a bundle's segmenter in onnxruntime the way a gateway does: no torch.
 
+The session is the gateway's own (`edge_runtime.perception.segmenter.open_session`).
+
 Pre-processing follows SPEC (resize to the input size, RGB, [0, 1], (x - mean) / std);
 post-processing resizes the logits bilinearly to the camera image and thresholds
 `sigmoid(logit) > threshold`, i.e. `logit > log(t / (1 - t))`.
@@ -7,17 +9,16 @@ post-processing resizes the logits bilinearly to the camera image and thresholds
 
 from __future__ import annotations
 
-import math
 import time
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
 
 import cv2
 import numpy as np
 import numpy.typing as npt
-import onnxruntime as ort
+
+from edge_runtime.perception.segmenter import logit, open_session
 
 DEFAULT_THREADS = 2
 
@@ -46,24 +47,6 @@ def preprocess(
     return np.ascontiguousarray(x.transpose(2, 0, 1)[None])
 
 
-def session(path: Path, threads: int = DEFAULT_THREADS) -> Any:
-    """An onnxruntime CPU session with `threads` intra-op threads, fully optimised."""
-    options = ort.SessionOptions()
-    options.intra_op_num_threads = threads
-    options.inter_op_num_threads = 1
-    options.execution_mode = ort.ExecutionMode.ORT_SEQUENTIAL
-    options.graph_optimization_level = ort.GraphOptimizationLevel.ORT_ENABLE_ALL
-    # No busy-waiting between runs: with several cameras (sessions) on 2 cores, spinning
-    # idle thread pools steal the cores from the session that has work (measured 10x).
-    options.add_session_config_entry("session.intra_op.allow_spinning", "0")
-    return ort.InferenceSession(str(path), sess_options=options, providers=["CPUExecutionProvider"])
-
-
-def logit(p: float) -> float:
-    """The logit whose sigmoid is `p`."""
-    return math.log(p / (1.0 - p))
-
-
 class OnnxSegmenter:
     """One ONNX segmenter model: image in, footprint mask (camera size) and heading out."""
 
@@ -75,7 +58,7 @@ class OnnxSegmenter:
         threshold: float = 0.5,
         threads: int = DEFAULT_THREADS,
     ) -> None:
-        self.session = session(path, threads)
+        self.session = open_session(path, threads)
         self.contract = contract
         self.outputs = list(outputs)
         self.input_name = self.session.get_inputs()[0].name
