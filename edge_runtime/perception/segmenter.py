@@ -41,6 +41,24 @@ def open_session(path: Path, threads: int = 2) -> Any:
     return ort.InferenceSession(str(path), sess_options=options, providers=["CPUExecutionProvider"])
 
 
+def model_input(
+    image: npt.NDArray[np.uint8],
+    size: tuple[int, int],
+    mean: npt.ArrayLike,
+    std: npt.ArrayLike,
+    swap_channels: bool,
+) -> npt.NDArray[np.float32]:
+    """SPEC pre-processing: resize to `size` (w, h; no letterbox), swap R and B when the
+    image's order is not the model's, scale to [0, 1], `(x - mean) / std`, NCHW [1, 3, h, w]."""
+    small = cv2.resize(image, size, interpolation=cv2.INTER_AREA)
+    if swap_channels:
+        small = cv2.cvtColor(small, cv2.COLOR_BGR2RGB)
+    m = np.asarray(mean, np.float32).reshape(1, 1, 3)
+    inv_std = 1.0 / np.asarray(std, np.float32).reshape(1, 1, 3)
+    x = (small.astype(np.float32) * np.float32(1.0 / 255.0) - m) * inv_std
+    return np.ascontiguousarray(x.transpose(2, 0, 1)[None])
+
+
 def logit(p: float) -> float:
     """The logit whose sigmoid is `p`: `sigmoid(x) > p` is `x > logit(p)`."""
     return math.log(p / (1.0 - p))
@@ -97,9 +115,9 @@ class Segmenter:
         self._input_name = self._session.get_inputs()[0].name
         self._outputs = [spec.outputs.footprint_logits, spec.outputs.heading]
         self._size = (spec.input.width, spec.input.height)
-        self._rgb = spec.input.order == "RGB"
-        self._mean = np.asarray(spec.input.mean, np.float32).reshape(1, 1, 3)
-        self._inv_std = 1.0 / np.asarray(spec.input.std, np.float32).reshape(1, 1, 3)
+        self._swap = spec.input.order == "RGB"  # camera images are BGR
+        self._mean = spec.input.mean
+        self._std = spec.input.std
         self._logit_threshold = logit(spec.threshold)
         self.precision = precision
         self.ready = False
@@ -113,17 +131,11 @@ class Segmenter:
         self.ready = True
         log.info("segmenter (%s) warmed up", self.precision)
 
-    def _input(self, image: npt.NDArray[np.uint8]) -> npt.NDArray[np.float32]:
-        small = cv2.resize(image, self._size, interpolation=cv2.INTER_AREA)
-        if self._rgb:
-            small = cv2.cvtColor(small, cv2.COLOR_BGR2RGB)
-        x = (small.astype(np.float32) * np.float32(1.0 / 255.0) - self._mean) * self._inv_std
-        return np.ascontiguousarray(x.transpose(2, 0, 1)[None])
-
     def infer(self, image: npt.NDArray[np.uint8]) -> Segmentation:
         """Segment one BGR camera image."""
         t0 = time.perf_counter()
-        logits, heading = self._session.run(self._outputs, {self._input_name: self._input(image)})
+        x = model_input(image, self._size, self._mean, self._std, self._swap)
+        logits, heading = self._session.run(self._outputs, {self._input_name: x})
         h, w = image.shape[:2]
         cos_h, sin_h = float(heading[0, 0]), float(heading[0, 1])
         return Segmentation(

@@ -18,7 +18,7 @@ import cv2
 import numpy as np
 import numpy.typing as npt
 
-from edge_runtime.perception.segmenter import logit, open_session
+from edge_runtime.perception.segmenter import logit, model_input, open_session
 
 DEFAULT_THREADS = 2
 
@@ -32,19 +32,6 @@ class InputContract:
     mean: Sequence[float]
     std: Sequence[float]
     order: str = "RGB"
-
-
-def preprocess(
-    image_rgb: npt.NDArray[np.uint8], contract: InputContract
-) -> npt.NDArray[np.float32]:
-    """An RGB uint8 image (H, W, 3) to the network's [1, 3, h, w] float32 input."""
-    img = cv2.resize(image_rgb, (contract.width, contract.height), interpolation=cv2.INTER_AREA)
-    if contract.order == "BGR":
-        img = img[..., ::-1]
-    x = (img.astype(np.float32) / 255.0 - np.asarray(contract.mean, np.float32)) / np.asarray(
-        contract.std, np.float32
-    )
-    return np.ascontiguousarray(x.transpose(2, 0, 1)[None])
 
 
 class OnnxSegmenter:
@@ -75,7 +62,8 @@ class OnnxSegmenter:
         self, image_rgb: npt.NDArray[np.uint8]
     ) -> tuple[npt.NDArray[np.float32], float, float]:
         """(footprint logits resized bilinearly to the image, heading radians, network ms)."""
-        x = preprocess(image_rgb, self.contract)
+        c = self.contract
+        x = model_input(image_rgb, (c.width, c.height), c.mean, c.std, c.order == "BGR")
         t0 = time.perf_counter()
         logits, heading = self.run(x)
         ms = 1000.0 * (time.perf_counter() - t0)
