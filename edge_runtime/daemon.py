@@ -298,10 +298,13 @@ class EdgeDaemon:
 
     def _controller(self, rid: str, now: float) -> str | None:
         trackers = {n: p.trackers[rid] for n, p in self.pipelines.items() if rid in p.trackers}
+        # a view whose latest mask is doubtful never wins control: a close, large view with a
+        # low-confidence fit would otherwise keep a robot stopped that another camera sees well
+        trusted = self.config.safety.min_confidence
         scores = {
             cam: v.observation.confidence * v.observation.area_px
             for cam, v in self.views[rid].items()
-            if v.observation is not None
+            if v.observation is not None and (v.seen_confidence or 0.0) >= trusted
         }
         before = self.handover[rid].handovers
         cam = self.handover[rid].choose(trackers, scores, now)
