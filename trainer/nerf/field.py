@@ -121,6 +121,18 @@ class RadianceField(nn.Module):
         feat = feat.view(self.features.shape[1], -1).t()
         return torch.sigmoid(self.mlp(torch.cat([feat, sh_encoding(dirs)], dim=-1)))
 
+    def scale_about(self, centre: Tensor, factor: float) -> None:
+        """Scale the field's contents by `factor` about `centre` (robot frame, metres).
+
+        Optical depth is per `unit_length`, which scales with the box, so every ray through
+        the scaled field sees the same opacity and colour as through the original.
+        """
+        with torch.no_grad():
+            c = centre.to(self.box_min)
+            self.box_min.copy_(c + factor * (self.box_min - c))
+            self.box_max.copy_(c + factor * (self.box_max - c))
+        self.unit_length *= factor
+
     def set_occupancy(self, occupancy: Tensor) -> None:
         """Replace the hull (nz, ny, nx) bool; the coarse blocks follow."""
         self.occupancy.copy_(occupancy)

@@ -83,3 +83,13 @@ def shift_robot_frame(poses: Poses, offset_xy: npt.ArrayLike) -> Poses:
     shift = make_transform(np.eye(3), [*np.asarray(offset_xy, dtype=np.float64), 0.0])
     out: Poses = np.einsum("nij,jk->nik", poses, shift)
     return out
+
+
+def scale_robot_frame(poses: Poses, centre: npt.ArrayLike, factor: float) -> Poses:
+    """The same poses after the robot frame's contents were scaled by `factor` about
+    `centre` (p' = c + factor (p - c)): every camera's translation scales with the scene,
+    so the images are unchanged and a camera at the centre's height stays at it."""
+    c = np.asarray(centre, dtype=np.float64)
+    out: Poses = poses.copy()
+    out[:, :3, 3] = factor * poses[:, :3, 3] + (factor - 1.0) * poses[:, :3, :3] @ c
+    return out

@@ -10,7 +10,10 @@ from __future__ import annotations
 from collections.abc import Mapping
 from typing import Any, ClassVar
 
+import numpy as np
+
 from trainer.nerf.config import PROFILES, NerfSettings
+from trainer.nerf.floor import stand_on_floor
 from trainer.nerf.inputs import load_views
 from trainer.nerf.store import save_result, set_threads
 from trainer.nerf.train import recentre, train_field
@@ -27,7 +30,7 @@ class NerfStage(Stage):
     needs = ("masks", "poses")
     capture_inputs = ("camera", "video")
     outputs = (FIELD_DIR,)
-    version = 3
+    version = 4
     profiles: ClassVar[Mapping[str, Mapping[str, Any]]] = {
         name: {**NerfSettings().to_dict(), **over, "max_views": 0 if name == "full" else 200}
         for name, over in PROFILES.items()
@@ -47,7 +50,16 @@ class NerfStage(Stage):
             checkpoint=ctx.scratch / CHECKPOINT,
             track=lambda steps, total: ctx.progress.track(steps, total, "training"),
         )
-        recentre(result, [f for f in result.poses if f not in set(result.heldout)])
+        trained = [f for f in result.poses if f not in set(result.heldout)]
+        recentre(result, trained)
+        frames = list(result.poses)
+        moved, figures = stand_on_floor(
+            result.field,
+            np.stack([result.poses[f] for f in frames]),
+            np.stack([result.poses[f] for f in trained]),
+        )
+        result.poses = dict(zip(frames, moved, strict=True))
+        result.metrics.update(figures)
         with ctx.output_dir(FIELD_DIR) as tmp:
             save_result(tmp, result, settings)
         return {k: round(v, 4) if isinstance(v, float) else v for k, v in result.metrics.items()}

@@ -1,0 +1,89 @@
+"""Stand the trained field on the floor: the robot frame's z = 0 where the robot touches it.
+
+Stage poses places the floor before any field exists, from silhouettes alone, and with
+`camera_height_m` fixed a floor placed too low also shrinks the scene. The field fixes
+both: its robot has a lowest opaque point, the wheels' contact. A field and its cameras
+scaled together about a point are seen identically, so scaling everything about the
+axis point at the cameras' height moves that contact onto z = 0 while each camera keeps
+its known height above the floor (the gauge the images cannot see, fixed by what the
+capture states).
+"""
+
+from __future__ import annotations
+
+import logging
+
+import numpy as np
+import numpy.typing as npt
+import torch
+from scipy import ndimage
+
+from nerfoot.geometry.transforms import invert
+from trainer.nerf.field import RadianceField
+from trainer.nerf.hull import grid_points
+from trainer.nerf.plane import Poses, scale_robot_frame
+
+log = logging.getLogger(__name__)
+
+OPAQUE = 0.5
+"""A voxel whose own opacity exceeds this is solid robot."""
+LOW_FRACTION = 0.002
+"""Share of the robot's solid voxels allowed below its contact height (isolated noise)."""
+MAX_SCALE_CHANGE = 0.25
+"""A re-anchor that would scale the scene by more than this is refused (a broken field)."""
+
+
+@torch.no_grad()
+def solid_voxels(fld: RadianceField) -> npt.NDArray[np.float64]:
+    """Centres (M, 3) of the robot's solid voxels: opaque, in the largest connected body."""
+    box_min = fld.box_min.cpu().numpy().astype(np.float64)
+    box_max = fld.box_max.cpu().numpy().astype(np.float64)
+    occupancy = fld.occupancy.cpu().numpy()
+    centres = grid_points(box_min, box_max, occupancy.shape)
+    pts = torch.as_tensor(centres[occupancy], dtype=torch.float32, device=fld.box_min.device)
+    tau = fld.optical_depth(pts) * (float(fld.hull_cell.min()) / fld.unit_length)
+    solid = np.zeros(occupancy.shape, bool)
+    solid[occupancy] = (1.0 - torch.exp(-tau)).cpu().numpy() > OPAQUE
+    labels, count = ndimage.label(solid, structure=np.ones((3, 3, 3), bool))
+    if count == 0:
+        raise ValueError("the field has no opaque voxel: cannot find the robot's floor contact")
+    sizes = np.bincount(labels.ravel())[1:]
+    body: npt.NDArray[np.float64] = centres[labels == 1 + int(np.argmax(sizes))]
+    return body
+
+
+def contact_height(fld: RadianceField) -> float:
+    """Height (robot frame, m) of the field's robot's floor contact: the centres of its
+    lowest solid voxels (a voxel more than half opaque holds the surface near its centre)."""
+    return float(np.quantile(solid_voxels(fld)[:, 2], LOW_FRACTION))
+
+
+def mean_camera_height(poses: Poses) -> float:
+    """Mean height of the camera centres of `poses` (N, 4, 4) in the robot frame."""
+    return float(np.mean([invert(T)[2, 3] for T in poses]))
+
+
+def stand_on_floor(
+    fld: RadianceField, poses: Poses, reference: Poses
+) -> tuple[Poses, dict[str, float]]:
+    """Scale `fld` in place and return `poses` so the robot's contact is at z = 0 and the
+    cameras of `reference` (the training poses) keep their mean height; with figures."""
+    z_contact = contact_height(fld)
+    height = mean_camera_height(reference)
+    factor = height / (height - z_contact)
+    if not abs(factor - 1.0) <= MAX_SCALE_CHANGE:
+        raise ValueError(
+            f"the field's robot touches z = {z_contact:.3f} m with the cameras at {height:.3f} m:"
+            " the field and the poses disagree, not re-anchoring"
+        )
+    centre = np.array([0.0, 0.0, height])
+    fld.scale_about(torch.as_tensor(centre, dtype=torch.float32), factor)
+    log.info(
+        "floor: the field's robot touched z = %.4f m; scene scaled by %.4f about the axis at "
+        "the cameras' height %.3f m",
+        z_contact,
+        factor,
+        height,
+    )
+    figures = {"floor_shift_m": round(-z_contact, 5), "floor_scale": round(factor, 5)}
+    return scale_robot_frame(poses, centre, factor), figures
