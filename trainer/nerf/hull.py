@@ -20,8 +20,11 @@ from trainer.nerf.plane import Poses
 
 log = logging.getLogger(__name__)
 
-FLOOR_SLACK_M = 0.01
-"""The hull may reach this far below the floor (z = 0) of the robot frame."""
+FLOOR_SLACK_M = 0.06
+"""The hull may reach this far below the floor (z = 0) of stage poses' robot frame: that
+floor is estimated from silhouettes, and the field must keep the wheels' bottoms even
+where it was placed a few centimetres too high (stage nerf then stands the field on the
+real contact, `trainer.nerf.floor`)."""
 
 Masks = npt.NDArray[np.bool_]
 """(N, H, W) robot silhouettes"""
