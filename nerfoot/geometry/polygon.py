@@ -16,6 +16,10 @@ from nerfoot.geometry.floor import floor_to_image
 from nerfoot.geometry.types import Mat3, Mat4, Pixels, Points2
 
 _SUBPIXEL_BITS = 4
+FOOTPRINT_GAP_M = 0.02
+"""A footprint is the robot's top-view outline with gaps narrower than this closed: a
+planning outline (a slit a few mm wide between a wheel and the chassis is no floor a
+planner can use); wider concavities are real floor and stay."""
 
 
 @dataclass(frozen=True)
@@ -124,6 +128,20 @@ def rasterize(polygon_px: npt.ArrayLike, width: int, height: int) -> npt.NDArray
     fixed = np.clip(fixed, -limit, limit).astype(np.int32)
     cv2.fillPoly(mask, [fixed.reshape(-1, 1, 2)], 255, lineType=cv2.LINE_8, shift=_SUBPIXEL_BITS)
     return mask
+
+
+def close_gaps(mask: npt.ArrayLike, gap_px: float) -> npt.NDArray[np.bool_]:
+    """A top-view mask with gaps narrower than `gap_px` pixels closed (FOOTPRINT_GAP_M).
+
+    Morphological closing with a disc of about `gap_px` pixels across; the mask is padded
+    first, so parts at its border close as anywhere else (OpenCV's erosion would keep them).
+    """
+    m = np.asarray(mask).astype(bool).astype(np.uint8)
+    r = max(1, round(gap_px / 2.0))
+    padded = cv2.copyMakeBorder(m, r + 1, r + 1, r + 1, r + 1, cv2.BORDER_CONSTANT, value=0)
+    kernel = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * r + 1, 2 * r + 1))
+    closed = cv2.morphologyEx(padded, cv2.MORPH_CLOSE, kernel)
+    return np.asarray(closed[r + 1 : -(r + 1), r + 1 : -(r + 1)] > 0)
 
 
 def footprint_pixels(

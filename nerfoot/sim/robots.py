@@ -23,6 +23,7 @@ from shapely.geometry import MultiPoint, Polygon
 
 from nerfoot.errors import InputError
 from nerfoot.geometry import Camera, Footprint, image_to_floor, look_at
+from nerfoot.geometry.polygon import FOOTPRINT_GAP_M, close_gaps
 from nerfoot.geometry.types import Mat4
 from nerfoot.sim.bullet import p
 from nerfoot.sim.quiet import c_output_to_log
@@ -38,8 +39,10 @@ _PIXEL_M = 0.001
 _COARSE_PIXEL_M = 0.005
 _COARSE_SIZE = 800
 _MAX_PIXELS = 2400
-GAP_M = 0.05
-"""Gaps narrower than this between parts seen from above count as part of the footprint."""
+GAP_M = FOOTPRINT_GAP_M
+"""Gaps narrower than this between parts seen from above count as part of the footprint
+(the Husky's 17 mm wheel-to-chassis and 10 mm bumper-to-wheel slits; the concavity between
+a side's two wheels stays: a wider closing would round its corners onto the floor)."""
 
 
 @dataclass(frozen=True)
@@ -120,12 +123,10 @@ def _extent(
 
 
 def _outline(mask: npt.NDArray[np.bool_], camera: Camera, T: Mat4, pixel_m: float) -> Footprint:
-    m = mask.astype(np.uint8) * 255
     # Close slots narrower than GAP_M (between wheels and chassis, under bumper mounts): the
-    # outline a person draws around the robot, and one that does not flip with a pixel.
-    r = max(1, round(GAP_M / 2.0 / pixel_m))
-    kernel = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * r + 1, 2 * r + 1))
-    m = np.asarray(cv2.morphologyEx(m, cv2.MORPH_CLOSE, kernel), dtype=np.uint8)
+    # outline a planner can use, and one that does not flip with a pixel (the Husky's
+    # 17 mm slits are 4 pixels narrower than the closing disc).
+    m = close_gaps(mask, GAP_M / pixel_m).astype(np.uint8) * 255
     contours, _ = cv2.findContours(m, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_NONE)
     if len(contours) > 1:
         log.warning(

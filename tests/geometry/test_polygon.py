@@ -61,3 +61,16 @@ def test_mask_metrics() -> None:
     tiny[0, 0] = tiny[50, 50] = 1
     assert not has_footprint(tiny)
     assert not has_footprint(np.zeros_like(g))
+
+
+def test_close_gaps_closes_slits_and_keeps_wide_notches() -> None:
+    from nerfoot.geometry.polygon import close_gaps
+
+    mask = np.zeros((60, 80), bool)
+    mask[10:50, 0:70] = True
+    mask[10:40, 30:33] = False  # a 3-pixel slit from the edge
+    mask[30:50, 50:62] = False  # a 12-pixel notch
+    closed = close_gaps(mask, 5.0)
+    assert closed[13:40, 30:33].all()  # slit closed (its mouth stays rounded)
+    assert not closed[32:50, 52:60].any()  # the notch stays (its corners may round a little)
+    assert closed[mask].all() and closed[:, 0].sum() == 40  # never removes, border kept
