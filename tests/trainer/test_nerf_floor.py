@@ -78,6 +78,13 @@ def test_floating_robot_is_stood_on_the_floor_with_images_and_heights_kept() -> 
         assert np.abs(render_view(fld, CAMERA, T)[1] - alpha).mean() < 0.01
 
 
+def test_the_capture_camera_height_sets_the_scale() -> None:
+    fld = _floating_block()
+    moved, _ = stand_on_floor(fld, _poses(), _poses(), camera_height=2.3)
+    assert mean_camera_height(moved) == pytest.approx(2.3, abs=1e-9)
+    assert contact_height(fld) == pytest.approx(0.0, abs=float(fld.hull_cell[2]))
+
+
 @pytest.mark.slow
 def test_after_standing_the_footprint_mask_lies_under_the_silhouette() -> None:
     # The regression: labels drawn on z = 0 under a floating field land below the robot.

@@ -3,10 +3,9 @@
 Stage poses places the floor before any field exists, from silhouettes alone, and with
 `camera_height_m` fixed a floor placed too low also shrinks the scene. The field fixes
 both: its robot has a lowest opaque point, the wheels' contact. A field and its cameras
-scaled together about a point are seen identically, so scaling everything about the
-axis point at the cameras' height moves that contact onto z = 0 while each camera keeps
-its known height above the floor (the gauge the images cannot see, fixed by what the
-capture states).
+moved and scaled together are seen identically (the gauge the images cannot see), so the
+robot frame's origin moves down the axis to that contact and every length is scaled so
+the cameras stand `camera_height_m` above it, as the capture states.
 """
 
 from __future__ import annotations
@@ -21,7 +20,7 @@ from scipy import ndimage
 from nerfoot.geometry.transforms import invert
 from trainer.nerf.field import RadianceField
 from trainer.nerf.hull import grid_points
-from trainer.nerf.plane import Poses, scale_robot_frame
+from trainer.nerf.plane import Poses, rescale_robot_frame
 
 log = logging.getLogger(__name__)
 
@@ -64,26 +63,30 @@ def mean_camera_height(poses: Poses) -> float:
 
 
 def stand_on_floor(
-    fld: RadianceField, poses: Poses, reference: Poses
+    fld: RadianceField, poses: Poses, reference: Poses, camera_height: float | None = None
 ) -> tuple[Poses, dict[str, float]]:
-    """Scale `fld` in place and return `poses` so the robot's contact is at z = 0 and the
-    cameras of `reference` (the training poses) keep their mean height; with figures."""
+    """Move and scale `fld` in place and return `poses` so the robot's contact is at z = 0
+    and the cameras of `reference` (the training poses) stand `camera_height` above it on
+    average (without one, at the height they had); with figures."""
     z_contact = contact_height(fld)
     height = mean_camera_height(reference)
-    factor = height / (height - z_contact)
+    factor = (camera_height if camera_height is not None else height) / (height - z_contact)
     if not abs(factor - 1.0) <= MAX_SCALE_CHANGE:
         raise ValueError(
             f"the field's robot touches z = {z_contact:.3f} m with the cameras at {height:.3f} m:"
             " the field and the poses disagree, not re-anchoring"
         )
-    centre = np.array([0.0, 0.0, height])
-    fld.scale_about(torch.as_tensor(centre, dtype=torch.float32), factor)
+    origin = torch.tensor([0.0, 0.0, z_contact], dtype=torch.float32)
+    fld.scale_about(origin, factor)
+    with torch.no_grad():
+        fld.box_min -= origin.to(fld.box_min)
+        fld.box_max -= origin.to(fld.box_max)
     log.info(
-        "floor: the field's robot touched z = %.4f m; scene scaled by %.4f about the axis at "
-        "the cameras' height %.3f m",
+        "floor: the field's robot touched z = %.4f m under cameras at %.3f m; origin moved "
+        "onto the contact and lengths scaled by %.4f",
         z_contact,
-        factor,
         height,
+        factor,
     )
     figures = {"floor_shift_m": round(-z_contact, 5), "floor_scale": round(factor, 5)}
-    return scale_robot_frame(poses, centre, factor), figures
+    return rescale_robot_frame(poses, [0.0, 0.0, z_contact], factor), figures

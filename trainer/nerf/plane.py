@@ -85,11 +85,11 @@ def shift_robot_frame(poses: Poses, offset_xy: npt.ArrayLike) -> Poses:
     return out
 
 
-def scale_robot_frame(poses: Poses, centre: npt.ArrayLike, factor: float) -> Poses:
-    """The same poses after the robot frame's contents were scaled by `factor` about
-    `centre` (p' = c + factor (p - c)): every camera's translation scales with the scene,
-    so the images are unchanged and a camera at the centre's height stays at it."""
-    c = np.asarray(centre, dtype=np.float64)
+def rescale_robot_frame(poses: Poses, origin: npt.ArrayLike, factor: float) -> Poses:
+    """The same poses in a robot frame with its origin moved to `origin` (old coordinates)
+    and every length multiplied by `factor` (p' = factor (p - origin)): each camera's
+    translation scales with the scene, so the images are unchanged."""
+    c = np.asarray(origin, dtype=np.float64)
     out: Poses = poses.copy()
-    out[:, :3, 3] = factor * poses[:, :3, 3] + (factor - 1.0) * poses[:, :3, :3] @ c
+    out[:, :3, 3] = factor * (poses[:, :3, 3] + poses[:, :3, :3] @ c)
     return out

@@ -28,7 +28,7 @@ class NerfStage(Stage):
 
     name = "nerf"
     needs = ("masks", "poses")
-    capture_inputs = ("camera", "video")
+    capture_inputs = ("camera", "video", "scale")
     outputs = (FIELD_DIR,)
     version = 4
     profiles: ClassVar[Mapping[str, Mapping[str, Any]]] = {
@@ -57,6 +57,7 @@ class NerfStage(Stage):
             result.field,
             np.stack([result.poses[f] for f in frames]),
             np.stack([result.poses[f] for f in trained]),
+            ctx.capture.camera_height_m,
         )
         result.poses = dict(zip(frames, moved, strict=True))
         result.metrics.update(figures)
