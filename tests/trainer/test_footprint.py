@@ -12,6 +12,7 @@ import shapely
 
 from nerfoot.cli import main
 from nerfoot.geometry import Footprint, look_at
+from nerfoot.geometry.polygon import close_gaps
 from nerfoot.geometry.transforms import make_transform, rot_z
 from trainer.footprint.evaluate import best_heading
 
@@ -38,7 +39,7 @@ def test_outline_covers_every_cell_and_stays_close(angle: float) -> None:
     solid[75:85, 90:110] = 0  # a hole: filled by the outer contour
     settings = FootprintSettings(cell_m=cell, simplify_m=0.005)
     origin = (0.5, 0.4)
-    poly = outline(solid > 0, origin, settings)
+    poly = outline(close_gaps(solid, settings.gap_m / cell), origin, settings)
     cells = _cells(solid > 0, origin, cell)
     assert poly.is_valid and poly.buffer(1e-9).covers(cells)
     parts = getattr(cells, "geoms", [cells])
@@ -46,6 +47,26 @@ def test_outline_covers_every_cell_and_stays_close(angle: float) -> None:
     assert shapely.hausdorff_distance(poly.exterior, filled.exterior) < 0.015
     assert poly.area < filled.area * 1.05
     assert len(poly.exterior.coords) < 60
+
+
+def test_outline_closes_slits_and_keeps_wide_notches() -> None:
+    """As the truth footprint: a 1.5 cm slit is closed, a 5 cm notch is floor and stays."""
+    pytest.importorskip("torch")
+    from trainer.footprint.extract import FootprintSettings, outline
+
+    settings = FootprintSettings()
+    cell, origin = settings.cell_m, (0.5, 0.4)
+    solid = np.zeros((120, 160), bool)
+    solid[10:110, 10:150] = True
+    solid[10:60, 50:56] = False  # slit 1.5 cm wide, 12.5 cm deep
+    solid[70:110, 90:110] = False  # notch 5 cm wide, 10 cm deep
+    poly = outline(close_gaps(solid, settings.gap_m / cell), origin, settings)
+
+    def at(row: float, col: float) -> shapely.Point:
+        return shapely.Point(origin[0] - row * cell, origin[1] - col * cell)
+
+    assert poly.contains(at(15, 52.5)) and poly.contains(at(58, 52.5))
+    assert not poly.buffer(0.006).contains(at(95, 99.5))
 
 
 def test_best_heading_finds_a_turn() -> None:
@@ -93,6 +114,7 @@ def test_eval_footprint_cli(tmp_path: Path, capsys: pytest.CaptureFixture[str]) 
     assert out["iou"] == pytest.approx(1.0 * 1.0 * 0.7 / (1.02 * 0.72), rel=1e-6)
     assert out["hausdorff_m"] == pytest.approx(0.01 * np.sqrt(2), abs=1e-9)  # at a corner
     assert out["area_error_pct"] > 0 and out["covers_truth_pct"] == pytest.approx(100.0)
+    assert out["truth_outside_max_m"] == pytest.approx(0.0, abs=1e-9)
     assert out["height_error_m"] == pytest.approx(0.01)
     assert abs(out["camera_height_error_m"]) > 0.01
     assert abs(out["camera_tilt_error_deg"]) < 1e-6

@@ -13,8 +13,8 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+import shapely
 import shapely.affinity
-from shapely.geometry import Polygon as ShapelyPolygon
 
 from nerfoot.errors import InputError
 from nerfoot.formats.capture import CAPTURE_JSON, CaptureTruth, load_truth
@@ -27,8 +27,6 @@ FOOTPRINT_JSON = "footprint.json"
 BUNDLE_JSON = "bundle.json"
 REFINED_POSES = Path("field") / "poses.json"
 POSES = "poses.json"
-CLOSING_M = 0.01
-"""Gaps narrower than twice this in the truth outline are closed for the `*_outline` figures."""
 
 
 @dataclass(frozen=True)
@@ -134,20 +132,14 @@ def evaluate_footprint(folder: Path, truth_folder: Path) -> dict[str, Any]:
             "covers_truth_pct": 100.0
             * fp.shapely().intersection(truth.footprint.shapely()).area
             / t_area,
+            # How far the truth's outline sticks out of the estimate (0 when it covers it):
+            # where, and by how much, the footprint cuts into the robot.
+            "truth_outside_max_m": float(
+                shapely.distance(
+                    fp.shapely(), shapely.points(truth.footprint.densified(0.002))
+                ).max()
+            ),
             "vertices": len(fp.points),
-        }
-    )
-    # The simulator's outline keeps gaps of a few mm (wheel to chassis, bumper frame) as
-    # slits that can be 15 cm deep: they set the Hausdorff distance above. A footprint is an
-    # outer outline; the same figures against the truth with gaps under 2 x CLOSING_M closed:
-    closed = truth.footprint.shapely().buffer(CLOSING_M, join_style="mitre")
-    closed = ShapelyPolygon(closed.buffer(-CLOSING_M, join_style="mitre").exterior)
-    outline = Footprint(np.asarray(closed.exterior.coords)[:-1])
-    out.update(
-        {
-            "iou_outline": fp.iou(outline),
-            "hausdorff_outline_m": fp.hausdorff(outline),
-            "area_error_outline_pct": 100.0 * (fp.area - outline.area) / outline.area,
         }
     )
     truth_height = _read_json(truth.root / FOOTPRINT_JSON).get("height_m")

@@ -21,6 +21,7 @@ from shapely.geometry import Polygon as ShapelyPolygon
 from shapely.geometry.base import BaseGeometry
 
 from nerfoot.geometry import Footprint
+from nerfoot.geometry.polygon import FOOTPRINT_GAP_M, close_gaps
 from trainer.nerf.field import RadianceField
 from trainer.nerf.render import RayBatch, render_chunked
 
@@ -41,6 +42,8 @@ class FootprintSettings:
     """A column whose opacity exceeds this is robot."""
     simplify_m: float = 0.003
     """Outward offset, and Douglas-Peucker tolerance, of the polygon."""
+    gap_m: float = FOOTPRINT_GAP_M
+    """Gaps narrower than this are closed, as in the truth footprint (a planning outline)."""
 
 
 @dataclass
@@ -51,6 +54,8 @@ class FootprintResult:
     height_m: float
     opacity: npt.NDArray[np.float32]
     """(rows, cols) column opacity; row 0 is the largest x, column 0 the largest y."""
+    solid: npt.NDArray[np.bool_]
+    """(rows, cols) the columns counted as robot: opaque, with gaps under `gap_m` closed."""
     colour: npt.NDArray[np.float32]
     """(rows, cols, 3) the downward view of the field, RGB in [0, 1]."""
     origin: tuple[float, float]
@@ -127,9 +132,10 @@ def outline(
 ) -> ShapelyPolygon:
     """The outer outline (metres) of the largest blob of a column mask, holes filled.
 
-    The polygon through the boundary cells' centres is grown by half a cell diagonal, so
-    it covers every cell square, then by the simplification tolerance; Douglas-Peucker
-    then moves the outline by at most that tolerance, so it still covers every cell.
+    Call it with the mask's gaps closed (`close_gaps`), as the truth footprint is. The
+    polygon through the boundary cells' centres is grown by half a cell diagonal, so it
+    covers every cell square, then by the simplification tolerance; Douglas-Peucker then
+    moves the outline by at most that tolerance, so it still covers every cell.
     """
     count, labels, stats, _ = cv2.connectedComponentsWithStats(
         solid.astype(np.uint8), connectivity=8
@@ -183,7 +189,7 @@ def _largest(geom: BaseGeometry) -> ShapelyPolygon:
 def extract_footprint(fld: RadianceField, settings: FootprintSettings) -> FootprintResult:
     """The footprint, the robot's height and the downward view of a trained field."""
     opacity, heights, origin = column_opacity(fld, settings)
-    solid = opacity > settings.threshold
+    solid = close_gaps(opacity > settings.threshold, settings.gap_m / settings.cell_m)
     poly = outline(solid, origin, settings)
     footprint = Footprint(np.asarray(poly.exterior.coords)[:-1])
     # The robot's height: the highest top surface among the footprint's columns.
@@ -195,4 +201,4 @@ def extract_footprint(fld: RadianceField, settings: FootprintSettings) -> Footpr
         footprint.area,
         height,
     )
-    return FootprintResult(footprint, height, opacity, colour, origin, settings.cell_m)
+    return FootprintResult(footprint, height, opacity, solid, colour, origin, settings.cell_m)

@@ -47,7 +47,7 @@ def footprint_json(
 def footprint_png(result: FootprintResult) -> bytes:
     """The downward view (x up, y left) with the footprint outline and opaque columns."""
     img = (np.clip(result.colour, 0, 1) * 255).astype(np.uint8)
-    solid = result.opacity > 0.5
+    solid = result.solid
     img[solid] = (0.7 * img[solid] + 0.3 * np.array([0, 90, 255])).astype(np.uint8)
     scale = 2
     big = cv2.resize(img, None, fx=scale, fy=scale, interpolation=cv2.INTER_NEAREST)
@@ -83,7 +83,7 @@ class FootprintStage(Stage):
     name = "footprint"
     needs = ("nerf",)
     outputs = (FOOTPRINT_JSON, FOOTPRINT_PNG)
-    version = 1
+    version = 2
     profiles: ClassVar[Mapping[str, Mapping[str, Any]]] = {
         "quick": asdict(FootprintSettings()),
         "full": asdict(FootprintSettings(cell_m=0.002)),
