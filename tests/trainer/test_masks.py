@@ -17,6 +17,7 @@ from nerfoot.sim.noise import DetectorNoise
 from trainer.masks.backends import make_backend
 from trainer.masks.background import masked_median
 from trainer.masks.boxes import complete_boxes
+from trainer.masks.edges import refine_edges
 from trainer.masks.shadows import ShadowModel, evidence
 from trainer.masks.temporal import repair_outliers
 from trainer.pipeline.runner import run_pipeline
@@ -28,6 +29,19 @@ def test_missing_boxes_are_interpolated() -> None:
     assert given.tolist() == [True, False, False, False, True, True, False]
     np.testing.assert_allclose(out[2], [2, 4, 12, 14])
     np.testing.assert_allclose(out[6], out[5])
+
+
+def test_blurred_edges_are_decided_at_half_blend() -> None:
+    # A dark disk on a bright floor, blurred like a lens: a low difference threshold grows
+    # the mask by about a pixel all round; the blend test puts the edge back.
+    yy, xx = np.mgrid[0:80, 0:80]
+    truth = (yy - 40.3) ** 2 + (xx - 39.6) ** 2 < 20.0**2
+    sharp = np.where(truth[..., None], [40.0, 50.0, 60.0], [150.0, 190.0, 230.0])
+    frame = cv2.GaussianBlur(sharp.astype(np.float32), (0, 0), 0.8)
+    grown = np.linalg.norm(frame - [150.0, 190.0, 230.0], axis=2) > 15.0
+    refined = refine_edges(frame, grown)
+    assert mask_iou(grown, truth) < 0.93
+    assert mask_iou(refined, truth) > 0.98
 
 
 def test_masked_median_matches_nanmedian() -> None:

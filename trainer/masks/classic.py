@@ -11,8 +11,13 @@ import numpy.typing as npt
 from trainer.masks.backends import MaskBackend
 from trainer.masks.background import estimate_background
 from trainer.masks.boxes import box_masks, roi_of
+from trainer.masks.edges import refine_edges
 from trainer.masks.shadows import ShadowModel, evidence, noise_level
 from trainer.pipeline.stage import Progress
+
+CAST_SHADOWS = ShadowModel(ratio_min=0.45, ratio_max=1.9, chroma_tol=0.04)
+"""The loose shadow test of the final pass: darker *or brighter* than the background (a
+pixel in the robot's shadow in most frames has a shadowed median), chroma within 0.04."""
 
 
 class ClassicBackend(MaskBackend):
@@ -22,9 +27,11 @@ class ClassicBackend(MaskBackend):
     box always covers are unseen there (inpainted), so its masks come from box-seeded
     GrabCut, which copes with that rough background. Later passes rebuild the background
     from the pixels outside each frame's previous mask (grown by a few pixels), which sees
-    the floor between and beside the robot as it spins, and then a plain thresholded
-    difference is the sharper mask: on simulated captures it beat GrabCut on the final
-    pass by 0.04 IoU, GrabCut's smoothness pulling the boundary inside by about a pixel.
+    the floor between and beside the robot as it spins; there the thresholded difference
+    is the mask, cast shadows cut away by a shadow-seeded GrabCut (`_difference`), and
+    the edge pixels re-decided by their colour blend (`edges.refine_edges`: the threshold
+    alone grew high-contrast edges by about a pixel). On simulated Husky captures (cam1)
+    that took the masks from 0.90-0.94 to 0.96-0.97 IoU.
     """
 
     name: ClassVar[str] = "classic"
@@ -50,6 +57,7 @@ class ClassicBackend(MaskBackend):
         self.exclude_px = exclude_px
         self.max_hole_px = max_hole_px
         self.shadows = ShadowModel()
+        self.cast_shadows = CAST_SHADOWS
 
     def segment(
         self,
@@ -98,8 +106,43 @@ class ClassicBackend(MaskBackend):
         in_box: npt.NDArray[np.bool_],
         outside: npt.NDArray[np.bool_],
     ) -> npt.NDArray[np.bool_]:
+        """The final mask: thresholded difference, cast shadows cut away, edges re-decided.
+
+        The strict shadow test misses much of a cast shadow next to the robot (the video's
+        chroma is blurred there); a looser one catches it but also thin grey parts. So the
+        loose shadow seeds GrabCut's background (its colour model keeps the robot's dark
+        parts), and difference pixels that are not even loosely shadow-like (rails, thin
+        parts GrabCut's smoothness drops) are added back.
+        """
         diff, shadow = self._evidence(frame, background, outside)
-        return _clean((diff > self.threshold) & ~shadow & in_box, self.max_hole_px)
+        mask = _clean((diff > self.threshold) & ~shadow & in_box, self.max_hole_px)
+        noise = noise_level(frame, background, outside)
+        _, cast = evidence(frame, background, noise, self.cast_shadows)
+        if mask.sum() >= 30 and self.grabcut_iters > 0:
+            sure = _sure(diff > 2.5 * self.threshold, mask)
+            mask = self._grabcut(frame, mask, sure, cast & ~shadow, in_box) | (mask & ~cast)
+        return refine_edges(frame, mask) & in_box
+
+    def _grabcut(
+        self,
+        frame: npt.NDArray[np.float32],
+        fg: npt.NDArray[np.bool_],
+        sure: npt.NDArray[np.bool_],
+        reject: npt.NDArray[np.bool_],
+        in_box: npt.NDArray[np.bool_],
+    ) -> npt.NDArray[np.bool_]:
+        """GrabCut in the box: `fg` probable robot, `sure` robot, `reject` background."""
+        gc = np.full(fg.shape, cv2.GC_PR_BGD, dtype=np.uint8)
+        gc[fg] = cv2.GC_PR_FGD
+        gc[sure] = cv2.GC_FGD
+        gc[reject & ~sure] = cv2.GC_BGD
+        gc[~in_box] = cv2.GC_BGD
+        image = np.clip(frame, 0, 255).astype(np.uint8)
+        bgd = np.zeros((1, 65), np.float64)
+        fgd = np.zeros((1, 65), np.float64)
+        mode = cv2.GC_INIT_WITH_MASK
+        cv2.grabCut(image, gc, (0, 0, 0, 0), bgd, fgd, self.grabcut_iters, mode)
+        return _clean((gc == cv2.GC_FGD) | (gc == cv2.GC_PR_FGD), self.max_hole_px)
 
     def _seed(
         self,
@@ -114,18 +157,13 @@ class ClassicBackend(MaskBackend):
         fg = cv2.morphologyEx(fg.astype(np.uint8), cv2.MORPH_OPEN, _disk(1)) > 0
         if fg.sum() < 30 or self.grabcut_iters <= 0:
             return _clean(fg, self.max_hole_px)
-        sure = cv2.erode(((diff > 2.5 * self.seed_threshold) & fg).astype(np.uint8), _disk(2)) > 0
-        gc = np.full(fg.shape, cv2.GC_PR_BGD, dtype=np.uint8)
-        gc[fg] = cv2.GC_PR_FGD
-        gc[sure] = cv2.GC_FGD
-        gc[~in_box] = cv2.GC_BGD
-        gc[shadow & ~sure] = cv2.GC_BGD
-        image = np.clip(frame, 0, 255).astype(np.uint8)
-        bgd = np.zeros((1, 65), np.float64)
-        fgd = np.zeros((1, 65), np.float64)
-        mode = cv2.GC_INIT_WITH_MASK
-        cv2.grabCut(image, gc, (0, 0, 0, 0), bgd, fgd, self.grabcut_iters, mode)
-        return _clean((gc == cv2.GC_FGD) | (gc == cv2.GC_PR_FGD), self.max_hole_px)
+        sure = _sure(diff > 2.5 * self.seed_threshold, fg)
+        return self._grabcut(frame, fg, sure, shadow, in_box)
+
+
+def _sure(strong: npt.NDArray[np.bool_], fg: npt.NDArray[np.bool_]) -> npt.NDArray[np.bool_]:
+    """Strong-difference robot pixels, eroded: GrabCut's fixed foreground."""
+    return np.asarray(cv2.erode((strong & fg).astype(np.uint8), _disk(2)) > 0)
 
 
 def _disk(radius: int) -> npt.NDArray[np.uint8]:
