@@ -49,6 +49,23 @@ def test_outline_covers_every_cell_and_stays_close(angle: float) -> None:
     assert len(poly.exterior.coords) < 60
 
 
+def test_simplify_outward_covers_and_stays_tight() -> None:
+    pytest.importorskip("torch")
+    from trainer.footprint.extract import simplify_outward
+
+    rng = np.random.default_rng(0)
+    angle = np.linspace(0, 2 * np.pi, 400, endpoint=False)
+    radius = 0.3 + 0.05 * np.sin(5 * angle) + rng.uniform(0, 0.004, angle.size)
+    jagged = shapely.Polygon(np.stack([radius * np.cos(angle), radius * np.sin(angle)], 1))
+    tol = 0.003
+    out = simplify_outward(jagged, tol)
+    assert out is not None and out.is_valid and out.buffer(1e-9).covers(jagged)
+    assert len(out.exterior.coords) < 150
+    assert shapely.hausdorff_distance(out.exterior, jagged.exterior) < 2 * tol
+    grown = jagged.buffer(1.05 * tol, join_style="mitre").simplify(tol)
+    assert out.area < grown.area  # tighter than growing by the tolerance first
+
+
 def test_outline_closes_slits_and_keeps_wide_notches() -> None:
     """As the truth footprint: a 1.5 cm slit is closed, a 5 cm notch is floor and stays."""
     pytest.importorskip("torch")

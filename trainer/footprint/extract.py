@@ -34,14 +34,17 @@ class FootprintSettings:
 
     cell_m: float = 0.0025
     """Size of a column (a pixel of the downward view), metres."""
-    floor_clearance_m: float = 0.02
-    """Density below this height is ignored: the floor and shadows that masks may include,
-    with room for an estimated floor that is a degree off (1 cm at half a metre); a robot's
-    outline is set by its body, which the wheels' lowest 2 cm never stick out of."""
+    floor_clearance_m: float = 0.03
+    """Density below this height is ignored: the floor and shadows that masks may include.
+    Stage nerf stands the robot on z = 0 to about 1 cm; a shadow on the floor blurs up by
+    a voxel (9 mm at the quick profile): 3 cm keeps both out. A robot's outline is set by
+    its body and its wheels' widest part (a Husky tyre, radius 17.8 cm, reaches 10 cm
+    either side of its axle 3 cm up), so it does not depend on this height (measured on
+    Husky fields: 1 to 5 cm give the same outline)."""
     threshold: float = 0.5
     """A column whose opacity exceeds this is robot."""
     simplify_m: float = 0.003
-    """Outward offset, and Douglas-Peucker tolerance, of the polygon."""
+    """Douglas-Peucker tolerance of the outline (its edges then move outward to cover)."""
     gap_m: float = FOOTPRINT_GAP_M
     """Gaps narrower than this are closed, as in the truth footprint (a planning outline)."""
 
@@ -134,8 +137,8 @@ def outline(
 
     Call it with the mask's gaps closed (`close_gaps`), as the truth footprint is. The
     polygon through the boundary cells' centres is grown by half a cell diagonal, so it
-    covers every cell square, then by the simplification tolerance; Douglas-Peucker then
-    moves the outline by at most that tolerance, so it still covers every cell.
+    covers every cell square, then simplified outward (`simplify_outward`), so it still
+    covers every cell.
     """
     count, labels, stats, _ = cv2.connectedComponentsWithStats(
         solid.astype(np.uint8), connectivity=8
@@ -154,13 +157,56 @@ def outline(
         if len(xy) >= 3
         else cells
     )
-    base = _largest(base.union(cells))
-    grown = _largest(base.buffer(settings.simplify_m * 1.05, join_style="mitre"))
-    simple = _largest(grown.simplify(settings.simplify_m, preserve_topology=True))
-    if not simple.buffer(1e-9).covers(base):
+    base = ShapelyPolygon(_largest(base.union(cells)).exterior)
+    simple = simplify_outward(base, settings.simplify_m)
+    if simple is None:
         log.warning("simplified footprint did not cover the field's columns; kept unsimplified")
-        simple = grown
+        simple = base
     return ShapelyPolygon(simple.exterior)
+
+
+def simplify_outward(poly: ShapelyPolygon, tol: float) -> ShapelyPolygon | None:
+    """Douglas-Peucker at `tol`, then every kept edge moved outward just enough to cover the
+    stretch of outline it replaced; None if the result does not cover `poly`.
+
+    Hand-written: shapely's simplification cuts inward as often as outward, and growing the
+    polygon by `tol` first (which covers it too) adds `tol` everywhere, where this adds
+    only what each edge needs (nothing along straight runs).
+    """
+    ring = np.asarray(shapely.geometry.polygon.orient(poly, 1.0).exterior.coords)[:-1]
+    index = {(float(x), float(y)): i for i, (x, y) in enumerate(ring)}
+    kept_xy = np.asarray(poly.simplify(tol, preserve_topology=True).exterior.coords)[:-1]
+    found = [index.get((float(x), float(y))) for x, y in kept_xy]
+    kept = sorted(i for i in found if i is not None)
+    if len(kept) < 3 or len(kept) < len(found):
+        return None
+    n, m = len(ring), len(kept)
+    lines = []  # per kept edge: start point, unit direction, outward offset
+    for k in range(m):
+        i, j = kept[k], kept[(k + 1) % m]
+        chain = ring[np.arange(i, j + 1 if j > i else j + n + 1) % n]
+        a, b = chain[0], chain[-1]
+        u = (b - a) / np.linalg.norm(b - a)
+        normal = np.array([u[1], -u[0]])  # right of a counter-clockwise edge: outside
+        lines.append((a, u, normal, max(0.0, float(((chain - a) @ normal).max()))))
+    pts: list[npt.NDArray[np.float64]] = []
+    for k in range(m):
+        a1, u1, n1, d1 = lines[k - 1]
+        a2, u2, n2, d2 = lines[k]
+        v = ring[kept[k]]
+        cross = u1[0] * u2[1] - u1[1] * u2[0]
+        if abs(cross) > 1e-6:
+            p1, p2 = a1 + d1 * n1, a2 + d2 * n2
+            d = p2 - p1
+            corner = p1 + (d[0] * u2[1] - d[1] * u2[0]) / cross * u1
+            if np.linalg.norm(corner - v) <= max(d1, d2) + 2.0 * tol:
+                pts.append(corner)
+                continue
+        pts.extend([v + d1 * n1, v + d2 * n2])  # (nearly) parallel or a spike: bevel
+    out = ShapelyPolygon(np.asarray(pts))
+    if not out.is_valid or not out.buffer(1e-9).covers(poly):
+        return None
+    return out
 
 
 def _cell_union(

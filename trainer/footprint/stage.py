@@ -83,7 +83,7 @@ class FootprintStage(Stage):
     name = "footprint"
     needs = ("nerf",)
     outputs = (FOOTPRINT_JSON, FOOTPRINT_PNG)
-    version = 2
+    version = 3
     profiles: ClassVar[Mapping[str, Mapping[str, Any]]] = {
         "quick": asdict(FootprintSettings()),
         "full": asdict(FootprintSettings(cell_m=0.002)),
