@@ -1,10 +1,11 @@
 """The robot's footprint from the field: opacity along vertical rays, thresholded, outlined.
 
 Columns of the field are integrated from the top of the robot's box down to a few
-millimetres above the floor (so the floor and shadows, which masks may include, never
-count); the opaque columns' outer contour becomes a polygon in metres in the robot frame.
-The polygon is grown outward before it is simplified, and checked to contain every opaque
-cell, so it is never smaller than what the field saw.
+centimetres above the floor (so the floor and shadows, which masks may include, never
+count); gaps narrower than 2 cm between the opaque columns are closed, as in the truth
+footprint, and their outer contour becomes a polygon in metres in the robot frame. The
+polygon is simplified only outward and checked to contain every opaque cell, so it is
+never smaller than what the field saw.
 """
 
 from __future__ import annotations
