@@ -50,7 +50,8 @@ class NerfSettings:
     """Joint pose refinement: "off", "se3" (free correction per frame) or "plane" (the spin
     constraint; measured better than se3 at 5 degrees of spin-angle error, docs/nerf.md)."""
     pose_warmup: int = 100
-    """Iterations before pose corrections start to move (the field first gets coarse shape)."""
+    """Iterations before pose corrections start to move (the field first gets coarse shape);
+    when the time budget binds, the same share of it."""
     holdout_every: int = 8
     """Every k-th posed frame is held out for the metrics, never trained on."""
     eval_frames: int = 6

@@ -151,12 +151,16 @@ class RadianceField(nn.Module):
         return BLOCK * float(self.hull_cell.min())
 
     def _lookup(self, grid: Tensor, pts: Tensor, div: int) -> Tensor:
-        idx = torch.round((pts - self.box_min) / self.hull_cell).long() // div
+        # Float floor and one flat gather: int64 floor division and 3-tensor advanced
+        # indexing were a tenth of a training step on a CPU (torch.profiler).
+        cell = torch.round((pts - self.box_min) / self.hull_cell)
+        idx = torch.floor(cell / div) if div > 1 else cell
         nz, ny, nx = grid.shape
-        size = torch.tensor([nx, ny, nz], device=pts.device)
+        size = torch.tensor([nx, ny, nz], dtype=idx.dtype, device=pts.device)
         inside = ((idx >= 0) & (idx < size)).all(dim=-1)
-        idx = torch.minimum(idx.clamp(min=0), size - 1)
-        return inside & grid[idx[:, 2], idx[:, 1], idx[:, 0]]
+        i = torch.minimum(idx.clamp(min=0), size - 1).long()
+        flat = (i[:, 2] * ny + i[:, 1]) * nx + i[:, 0]
+        return inside & grid.reshape(-1)[flat]
 
     def occupied(self, pts: Tensor) -> Tensor:
         """Whether points (M, 3) fall in an occupied hull voxel (nearest), False outside."""

@@ -196,11 +196,15 @@ class Trainer:
 
     def _set_lr(self) -> None:
         s = self.settings
-        decay = 0.1 ** self.progress()
+        done = self.progress()
+        decay = 0.1**done
+        # The warmup is a share of training too: on a busy machine 100 steps can be most
+        # of the time budget.
+        warm = self.iteration >= s.pose_warmup or done >= s.pose_warmup / max(1, s.iterations)
         for i, (group, base) in enumerate(
             zip(self.optimizer.param_groups, self.base_lrs, strict=True)
         ):
-            frozen = i == 2 and self.iteration < s.pose_warmup
+            frozen = i == 2 and not warm
             group["lr"] = 0.0 if frozen else base * decay
 
     def step(self) -> float:
