@@ -118,10 +118,18 @@ class PlanePoses(PoseModel):
         return R_ax, torch.cat([self.axis_delta[2:], zero])
 
     def cam_floor(self) -> tuple[Tensor, Tensor]:
-        """The shared camera pose over the floor frame: rotation (3, 3), translation (3,)."""
-        dR = so3_exp(self.camera_delta[None, :3])[0]
-        R = dR @ self.T_cam_floor0[:3, :3]
-        t = dR @ self.T_cam_floor0[:3, 3] + self.camera_delta[3:]
+        """The shared camera pose over the floor frame: rotation (3, 3), translation (3,).
+
+        The correction turns and shifts the floor frame about its origin on the spin axis
+        (right-multiplied), not the camera about its centre: a wrong tilt of the axis seen
+        from the camera is then one parameter, where in the camera frame it is a rotation
+        plus the translation that keeps the robot in view, a narrow valley for Adam's
+        per-parameter steps. Measured from stage poses (600 steps): tilt error 1.54 -> 1.28
+        degrees with the camera-frame correction, 1.54 -> 0.42 with this one (docs/nerf.md).
+        """
+        R0, t0 = self.T_cam_floor0[:3, :3], self.T_cam_floor0[:3, 3]
+        R = R0 @ so3_exp(self.camera_delta[None, :3])[0]
+        t = R0 @ self.camera_delta[3:] + t0
         return R, t
 
     def forward(self) -> tuple[Tensor, Tensor]:
