@@ -74,6 +74,18 @@ def test_plane_model_shares_camera_and_axis(scene: Scene) -> None:
     assert errors.max() < 0.05
 
 
+def test_plane_tilt_correction_turns_the_camera_about_the_axis(scene: Scene) -> None:
+    # A tilt of the shared camera turns it about the floor origin on the spin axis, so the
+    # robot's origin stays where every camera sees it (a turn about the camera centre
+    # would move it across the image).
+    model = PlanePoses(scene.truth_poses)
+    with torch.no_grad():
+        model.camera_delta[:2] = torch.tensor([0.03, -0.02])
+    np.testing.assert_allclose(model.poses()[:, :3, 3], scene.truth_poses[:, :3, 3], atol=1e-5)
+    errors = rotation_errors_deg(model.poses(), scene.truth_poses, align=False)
+    assert errors.min() > 1.0
+
+
 def test_holdout_split_is_every_kth() -> None:
     train, held = split_views(24, 6)
     assert held.tolist() == [3, 9, 15, 21]
