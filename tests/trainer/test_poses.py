@@ -13,7 +13,7 @@ import pytest
 from nerfoot.cli import main
 from nerfoot.errors import InputError
 from nerfoot.formats.capture import load_capture, load_truth
-from nerfoot.geometry import invert, look_at, make_transform, rotvec_to_matrix
+from nerfoot.geometry import Camera, invert, look_at, make_transform, rotvec_to_matrix
 from nerfoot.sim.capture import Placement, generate_capture
 from trainer.nerfstudio import transform_matrix, transforms
 from trainer.pipeline.runner import run_pipeline
@@ -22,6 +22,7 @@ from trainer.poses.circle import fit_circle
 from trainer.poses.evaluate import evaluate_poses
 from trainer.poses.refine import geometry_params, model_from_params
 from trainer.poses.sfm import SfmResult, pair_list
+from trainer.poses.silhouettes import Silhouettes
 from trainer.poses.spin import SpinModel
 from trainer.poses.stage import PosesStage
 
@@ -63,6 +64,18 @@ def test_circle_fit_recovers_the_spin_from_a_similar_reconstruction() -> None:
     a = fit.model.axis_floor - (fit.model.axis_floor @ m.up) * m.up
     b = m.axis_floor - (m.axis_floor @ m.up) * m.up
     np.testing.assert_allclose(a / np.linalg.norm(a), b / np.linalg.norm(b), atol=1e-9)
+
+
+def test_a_shadow_speck_under_the_silhouette_is_not_its_bottom() -> None:
+    # The floor is placed through the silhouettes' lowest pixels: a few pixels of cast
+    # shadow taken for robot under a wheel must not pull it down.
+    mask = np.zeros((1, 60, 80), dtype=bool)
+    mask[0, 10:40, 20:60] = True
+    mask[0, 40:44, 30:32] = True
+    camera = Camera(width=80, height=60, fx=100.0, fy=100.0, cx=39.5, cy=29.5)
+    sil = Silhouettes(mask, camera)
+    assert sil.bottom_pixels(0, open_px=0)[:, 1].max() == 43.5
+    assert sil.bottom_pixels(0)[:, 1].max() <= 40.5
 
 
 def test_pairs_are_sequential_plus_one_turn_apart() -> None:

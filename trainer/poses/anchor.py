@@ -32,7 +32,12 @@ log = logging.getLogger(__name__)
 
 INSIDE_TOL_PX = 0.75
 """A point within this distance outside a silhouette still counts as inside (mask noise)."""
-LOW_PERCENTILE = 1.0
+LOW_PERCENTILE = 5.0
+"""Of the bottom rays' hull-entry heights. Lower ones follow the few rays whose silhouette
+still reaches under the robot (a missed patch of cast shadow): on simulated Husky
+captures the 1st percentile put the floor 2-19 cm low with estimated masks, the 5th was
+within 0.2-1.6 cm above the true floor, with estimated and with true masks (a round
+wheel's silhouette bottom is its tangent point, above the floor, in most views)."""
 
 
 def robot_radius(model: SpinModel, sil: Silhouettes, views: Sequence[int]) -> float:

@@ -69,9 +69,16 @@ class Silhouettes:
         )
         return np.asarray(out, dtype=np.float32).ravel()[:n]
 
-    def bottom_pixels(self, frame: int, columns: int = 48) -> Points:
-        """The lowest silhouette pixel of evenly spaced image columns: where it meets the floor."""
+    def bottom_pixels(self, frame: int, columns: int = 48, open_px: int = 2) -> Points:
+        """The lowest silhouette pixel of evenly spaced image columns: where it meets the floor.
+
+        The silhouette is first opened by a disk of `open_px`: specks and spikes under the
+        robot (the edge of its cast shadow taken for robot) would otherwise set the floor.
+        """
         m = self.masks[frame]
+        if open_px > 0:
+            disk = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * open_px + 1,) * 2)
+            m = cv2.morphologyEx(m.astype(np.uint8), cv2.MORPH_OPEN, disk) > 0
         cols = np.flatnonzero(m.any(axis=0))
         if len(cols) == 0:
             return np.zeros((0, 2))
