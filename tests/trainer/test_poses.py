@@ -20,7 +20,7 @@ from trainer.pipeline.runner import run_pipeline
 from trainer.pipeline.stage import Progress, StageContext
 from trainer.poses.circle import fit_circle
 from trainer.poses.evaluate import evaluate_poses
-from trainer.poses.refine import geometry_params, model_from_params
+from trainer.poses.refine import along_valley, geometry_params, model_from_params
 from trainer.poses.sfm import SfmResult, pair_list
 from trainer.poses.silhouettes import Silhouettes
 from trainer.poses.spin import SpinModel
@@ -42,6 +42,17 @@ def test_spin_model_geometry() -> None:
     assert centre[2] == pytest.approx(2.5)
     assert centre[0] > 0 and abs(centre[1]) < 1e-9
     np.testing.assert_allclose(geometry_params(m), [np.deg2rad(35.0), 0.02, 3.0, 0.2], atol=1e-9)
+
+
+def test_valley_start_keeps_the_axis_image_ray_and_the_camera_height() -> None:
+    m = _model()
+    v = along_valley(m, np.deg2rad(2.0))
+    tilt, roll, _, _ = geometry_params(v)
+    assert tilt == pytest.approx(np.deg2rad(37.0)) and roll == pytest.approx(0.02)
+    assert v.camera_height == pytest.approx(2.5)
+    ray = m.axis_floor / np.linalg.norm(m.axis_floor)
+    np.testing.assert_allclose(v.axis_floor / np.linalg.norm(v.axis_floor), ray, atol=1e-12)
+    assert np.linalg.norm(v.axis_floor) < np.linalg.norm(m.axis_floor)
 
 
 def test_circle_fit_recovers_the_spin_from_a_similar_reconstruction() -> None:

@@ -4,7 +4,10 @@ The geometry (camera tilt and roll, the axis position on the floor) is fitted by
 Powell's method on the coherence penalty of a set of views, the camera height held at
 its anchored value; each frame's heading is then searched on a grid about its current
 value against the hull of the views, and the headings are smoothed in time (the spin
-rate varies smoothly). The floor is re-anchored after each geometry fit.
+rate varies smoothly). The floor is re-anchored after each geometry fit. Each geometry fit
+also starts from 1 and 2 degrees more and less tilt along the tilt-depth valley (the axis
+foot on its image ray) and keeps the most coherent: from its single start Powell's method
+stopped 1.3 degrees and 6 cm short of a more coherent geometry on cam1 seed 0.
 """
 
 from __future__ import annotations
@@ -83,6 +86,30 @@ def fit_geometry(model: SpinModel, coh: Coherence, iters: int) -> SpinModel:
     return model_from_params(x0 + res.x * scale, height, model.angles)
 
 
+VALLEY_STARTS_DEG = (-2.0, -1.0, 1.0, 2.0)
+"""Extra starts of the last geometry fit: camera tilt changes along the tilt-depth valley."""
+
+
+def along_valley(model: SpinModel, dtilt: float) -> SpinModel:
+    """The camera tilted by `dtilt` more, the axis foot kept on its image ray and the height.
+
+    Silhouette coherence is weakest along this direction (more tilt and a nearer axis
+    explain the silhouettes almost as well), and Powell's method from a single start
+    stays in the first dip it finds there.
+    """
+    tilt, roll, _, _ = geometry_params(model)
+    up = rot_z(roll) @ np.array([0.0, -np.cos(tilt + dtilt), -np.sin(tilt + dtilt)])
+    ray = model.axis_floor / np.linalg.norm(model.axis_floor)
+    depth = model.camera_height / max(float(-(ray @ up)), 1e-3)
+    return SpinModel(up=up, axis_floor=depth * ray, angles=model.angles)
+
+
+def fit_geometry_starts(model: SpinModel, coh: Coherence, iters: int) -> SpinModel:
+    """`fit_geometry` from the model and from starts along the tilt-depth valley; the best."""
+    starts = [model] + [along_valley(model, float(np.deg2rad(d))) for d in VALLEY_STARTS_DEG]
+    return min((fit_geometry(m, coh, iters) for m in starts), key=coh.penalty)
+
+
 def search_headings(
     model: SpinModel,
     coh: Coherence,
@@ -134,7 +161,7 @@ def refine(
     n = len(sil.masks)
     coh = coherence_for(model, sil, views)
     before = coh.penalty(model)
-    model = fit_geometry(model, coh, iters)
+    model = fit_geometry_starts(model, coh, iters)
     if anchor is not None:
         model = anchor(model)
     for degrees, steps in ((3.0, 7), (1.0, 5)):
@@ -152,7 +179,7 @@ def refine(
             track=track,
         )
         model = replace(model, angles=smooth_headings(found, n, 7))
-    model = fit_geometry(model, coh, iters)
+    model = fit_geometry_starts(model, coh, iters)
     if anchor is not None:
         model = anchor(model)
     after = coh.penalty(model)
