@@ -2,7 +2,7 @@
 
 Stage poses places the floor before any field exists, from silhouettes alone, and with
 `camera_height_m` fixed a floor placed too low also shrinks the scene. The field fixes
-both: its robot has a lowest opaque point, the wheels' contact. A field and its cameras
+both: its robot has a lowest solid layer, the wheels' contact. A field and its cameras
 moved and scaled together are seen identically (the gauge the images cannot see), so the
 robot frame's origin moves down the axis to that contact and every length is scaled so
 the cameras stand `camera_height_m` above it, as the capture states.
@@ -15,7 +15,6 @@ import logging
 import numpy as np
 import numpy.typing as npt
 import torch
-from scipy import ndimage
 
 from nerfoot.geometry.transforms import invert
 from trainer.nerf.field import RadianceField
@@ -25,16 +24,21 @@ from trainer.nerf.plane import Poses, rescale_robot_frame
 log = logging.getLogger(__name__)
 
 OPAQUE = 0.5
-"""A voxel whose own opacity exceeds this is solid robot."""
-LOW_FRACTION = 0.002
-"""Share of the robot's solid voxels allowed below its contact height (isolated noise)."""
+"""A voxel whose own opacity exceeds this is solid."""
+KNEE_FRACTION = 0.1
+"""The contact is the lowest grid row holding at least this share of the fullest row's
+solid voxels: a few wheel-bottom voxels per row still count, the thin fog a field leaves
+in the unseen cone under the robot does not. Chosen on three stage-input fields of the
+Husky whose true floor is known: errors -0.1, -0.5, +0.5 cm (5 %: -1.0, -0.5, -1.4 cm).
+The lowest solid voxel of the largest connected body was up to 20 cm high: a round
+wheel's bottom is seen by no camera above it and is often not joined to the body."""
 MAX_SCALE_CHANGE = 0.25
 """A re-anchor that would scale the scene by more than this is refused (a broken field)."""
 
 
 @torch.no_grad()
-def solid_voxels(fld: RadianceField) -> npt.NDArray[np.float64]:
-    """Centres (M, 3) of the robot's solid voxels: opaque, in the largest connected body."""
+def solid_rows(fld: RadianceField) -> tuple[npt.NDArray[np.float64], npt.NDArray[np.int64]]:
+    """Heights (nz,) of the hull grid's rows and how many solid voxels each row holds."""
     box_min = fld.box_min.cpu().numpy().astype(np.float64)
     box_max = fld.box_max.cpu().numpy().astype(np.float64)
     occupancy = fld.occupancy.cpu().numpy()
@@ -43,18 +47,17 @@ def solid_voxels(fld: RadianceField) -> npt.NDArray[np.float64]:
     tau = fld.optical_depth(pts) * (float(fld.hull_cell.min()) / fld.unit_length)
     solid = np.zeros(occupancy.shape, bool)
     solid[occupancy] = (1.0 - torch.exp(-tau)).cpu().numpy() > OPAQUE
-    labels, count = ndimage.label(solid, structure=np.ones((3, 3, 3), bool))
-    if count == 0:
-        raise ValueError("the field has no opaque voxel: cannot find the robot's floor contact")
-    sizes = np.bincount(labels.ravel())[1:]
-    body: npt.NDArray[np.float64] = centres[labels == 1 + int(np.argmax(sizes))]
-    return body
+    heights = np.linspace(box_min[2], box_max[2], occupancy.shape[0])
+    return heights, solid.sum(axis=(1, 2)).astype(np.int64)
 
 
 def contact_height(fld: RadianceField) -> float:
-    """Height (robot frame, m) of the field's robot's floor contact: the centres of its
-    lowest solid voxels (a voxel more than half opaque holds the surface near its centre)."""
-    return float(np.quantile(solid_voxels(fld)[:, 2], LOW_FRACTION))
+    """Height (robot frame, m) where the field's robot touches the floor: the lowest row
+    of the hull grid with `KNEE_FRACTION` of the fullest row's solid voxels."""
+    heights, counts = solid_rows(fld)
+    if counts.max() == 0:
+        raise ValueError("the field has no opaque voxel: cannot find the robot's floor contact")
+    return float(heights[int(np.argmax(counts >= KNEE_FRACTION * counts.max()))])
 
 
 def mean_camera_height(poses: Poses) -> float:
