@@ -120,6 +120,11 @@ def test_evaluation_of_the_truth_itself_is_exact(capture: Path, tmp_path: Path) 
     assert r["mask_iou_mean"] == 1.0 and r["posed"] == 36
     assert r["spin_angle_rms_deg"] < 1e-6 and r["camera_tilt_error_deg"] < 1e-4
     assert r["axis_error_m"] < 1e-3 and r["camera_height_error_pct"] < 1e-3
+    assert "refined" not in r
+    (tmp_path / "field").mkdir()
+    (tmp_path / "field" / "poses.json").write_text(json.dumps(poses))
+    refined = evaluate_poses(tmp_path, capture / "truth")["refined"]
+    assert refined["spin_angle_rms_deg"] < 1e-6 and refined["axis_error_m"] < 1e-3
 
 
 def test_eval_bad_inputs(capture: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
