@@ -57,12 +57,11 @@ class Rig:
             )
         return self._can_codecs[robot_id]
 
-    def send(self, units: Sequence[Any]) -> None:
-        """Put units on the transport as they are (serial: each wire frame framed)."""
+    def send(self, units: Sequence[Any], *, framed: bool = False) -> None:
+        """Put units on the transport as they are (serial: each wire frame framed, unless
+        `framed` says they already are; a wire frame may itself end in a zero byte)."""
         if self.transport == "serial":
-            self.raw.write(
-                [u if isinstance(u, bytes) and u.endswith(b"\x00") else frame(u) for u in units]
-            )
+            self.raw.write(list(units) if framed else [frame(u) for u in units])
         else:
             self.raw.write(list(units))
 

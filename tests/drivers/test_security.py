@@ -18,9 +18,9 @@ pytestmark = pytest.mark.gateway
 TRANSPORTS = ["zenoh", "serial", "can"]
 
 
-def send(r: Rig, units: list[object]) -> str:
+def send(r: Rig, units: list[object], *, framed: bool = False) -> str:
     before = r.counts()
-    r.send(units)
+    r.send(units, framed=framed)
     return r.outcome(before)
 
 
@@ -88,7 +88,7 @@ def test_serial_resynchronises_after_garbage(key: bytes, tmp_path: Path) -> None
         wire = r.encode(r.command(0.2))[0]
         noisy = frame(wire)
         noisy = noisy[:5] + bytes([noisy[5] ^ 0x40]) + noisy[6:]
-        assert send(r, [noisy]) in {"bad_crc", "malformed"}
+        assert send(r, [noisy], framed=True) in {"bad_crc", "malformed"}
         # garbage with no delimiter, longer than any frame, then a valid frame
         before = r.counts()
         r.raw.write([bytes(range(1, 256)) * 3 + b"\x00" + frame(r.encode(r.command(0.4))[0])])
