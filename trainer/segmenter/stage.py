@@ -59,7 +59,7 @@ class SegmenterStage(Stage):
     profiles: ClassVar[dict[str, dict[str, Any]]] = {
         "quick": {
             "model": {"width": 256, "height": 192},
-            "train": {"epochs": 24, "max_minutes": 9.0},
+            "train": {"epochs": 40, "max_minutes": 12.0},
         },
         "full": {
             "model": {"width": 256, "height": 192},
