@@ -156,10 +156,11 @@ def test_render_cli(trained: TrainResult, scene: Scene, tmp_path: Path) -> None:
 
 
 def test_spin_axis_is_found_and_the_frame_moved_onto_it(scene: Scene) -> None:
-    from trainer.nerf.plane import shift_robot_frame, spin_axis
+    from trainer.nerf.plane import rescale_robot_frame, spin_axis
 
     off = np.array([0.08, -0.03])
-    shifted = shift_robot_frame(scene.truth_poses, -off)  # a frame whose origin is off-axis
+    # a frame whose origin is off-axis
+    shifted = rescale_robot_frame(scene.truth_poses, [*-off, 0.0])
     np.testing.assert_allclose(spin_axis(shifted), off, atol=1e-9)
-    back = shift_robot_frame(shifted, spin_axis(shifted))
+    back = rescale_robot_frame(shifted, [*spin_axis(shifted), 0.0])
     np.testing.assert_allclose(back, scene.truth_poses, atol=1e-9)

@@ -9,6 +9,7 @@ ray-march step; colour is view-dependent through a degree-2 spherical-harmonics 
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 
 import torch
 from torch import Tensor, nn
@@ -121,16 +122,18 @@ class RadianceField(nn.Module):
         feat = feat.view(self.features.shape[1], -1).t()
         return torch.sigmoid(self.mlp(torch.cat([feat, sh_encoding(dirs)], dim=-1)))
 
-    def scale_about(self, centre: Tensor, factor: float) -> None:
-        """Scale the field's contents by `factor` about `centre` (robot frame, metres).
+    def reframe(self, origin: Sequence[float], factor: float = 1.0) -> None:
+        """The same field in a robot frame whose origin moved to `origin` (old coordinates,
+        metres) and whose lengths are multiplied by `factor`: p' = factor (p - origin), as
+        `trainer.nerf.plane.rescale_robot_frame` moves the poses.
 
         Optical depth is per `unit_length`, which scales with the box, so every ray through
-        the scaled field sees the same opacity and colour as through the original.
+        the moved field sees the same opacity and colour as through the original.
         """
         with torch.no_grad():
-            c = centre.to(self.box_min)
-            self.box_min.copy_(c + factor * (self.box_min - c))
-            self.box_max.copy_(c + factor * (self.box_max - c))
+            o = torch.tensor(list(origin), dtype=self.box_min.dtype, device=self.box_min.device)
+            self.box_min.copy_(factor * (self.box_min - o))
+            self.box_max.copy_(factor * (self.box_max - o))
         self.unit_length *= factor
 
     def set_occupancy(self, occupancy: Tensor) -> None:

@@ -79,11 +79,8 @@ def stand_on_floor(
             f"the field's robot touches z = {z_contact:.3f} m with the cameras at {height:.3f} m:"
             " the field and the poses disagree, not re-anchoring"
         )
-    origin = torch.tensor([0.0, 0.0, z_contact], dtype=torch.float32)
-    fld.scale_about(origin, factor)
-    with torch.no_grad():
-        fld.box_min -= origin.to(fld.box_min)
-        fld.box_max -= origin.to(fld.box_max)
+    origin = [0.0, 0.0, z_contact]
+    fld.reframe(origin, factor)
     log.info(
         "floor: the field's robot touched z = %.4f m under cameras at %.3f m; origin moved "
         "onto the contact and lengths scaled by %.4f",
@@ -92,4 +89,4 @@ def stand_on_floor(
         factor,
     )
     figures = {"floor_shift_m": round(-z_contact, 5), "floor_scale": round(factor, 5)}
-    return rescale_robot_frame(poses, [0.0, 0.0, z_contact], factor), figures
+    return rescale_robot_frame(poses, origin, factor), figures

@@ -78,14 +78,7 @@ def spin_axis(poses: Poses) -> npt.NDArray[np.float64]:
     return out
 
 
-def shift_robot_frame(poses: Poses, offset_xy: npt.ArrayLike) -> Poses:
-    """The same poses in a robot frame whose origin moved to `offset_xy` (old coordinates)."""
-    shift = make_transform(np.eye(3), [*np.asarray(offset_xy, dtype=np.float64), 0.0])
-    out: Poses = np.einsum("nij,jk->nik", poses, shift)
-    return out
-
-
-def rescale_robot_frame(poses: Poses, origin: npt.ArrayLike, factor: float) -> Poses:
+def rescale_robot_frame(poses: Poses, origin: npt.ArrayLike, factor: float = 1.0) -> Poses:
     """The same poses in a robot frame with its origin moved to `origin` (old coordinates)
     and every length multiplied by `factor` (p' = factor (p - origin)): each camera's
     translation scales with the scene, so the images are unchanged."""

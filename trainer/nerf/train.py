@@ -26,7 +26,7 @@ from trainer.nerf.config import NerfSettings
 from trainer.nerf.field import RadianceField, grid_shape
 from trainer.nerf.hull import visual_hull
 from trainer.nerf.metrics import view_metrics
-from trainer.nerf.plane import Poses, shift_robot_frame, spin_axis
+from trainer.nerf.plane import Poses, rescale_robot_frame, spin_axis
 from trainer.nerf.poses import PlanePoses, PoseModel, make_pose_model
 from trainer.nerf.render import RayBatch, render_rays
 from trainer.nerf.store import default_device, new_field
@@ -62,11 +62,9 @@ def recentre(result: TrainResult, frames: list[int]) -> npt.NDArray[np.float64]:
     it, so renders are unchanged. A pose error that put the axis off is corrected here,
     after refinement made the poses agree with the images. Returns the shift (x, y)."""
     offset = spin_axis(np.stack([result.poses[f] for f in frames]))
-    shift = torch.tensor([offset[0], offset[1], 0.0], dtype=torch.float32)
-    with torch.no_grad():
-        result.field.box_min -= shift.to(result.field.box_min.device)
-        result.field.box_max -= shift.to(result.field.box_max.device)
-    moved = shift_robot_frame(np.stack([result.poses[f] for f in result.poses]), offset)
+    origin = [float(offset[0]), float(offset[1]), 0.0]
+    result.field.reframe(origin)
+    moved = rescale_robot_frame(np.stack([result.poses[f] for f in result.poses]), origin)
     result.poses = dict(zip(result.poses, moved, strict=True))
     result.metrics["axis_shift_m"] = [round(float(v), 5) for v in offset]
     log.info("robot frame moved onto the fitted spin axis by %s m", np.round(offset, 4).tolist())
