@@ -12,7 +12,7 @@ from trainer.masks.backends import MaskBackend
 from trainer.masks.background import estimate_background
 from trainer.masks.boxes import box_masks, roi_of
 from trainer.masks.edges import refine_edges
-from trainer.masks.shadows import ShadowModel, evidence, noise_level
+from trainer.masks.shadows import ShadowModel, evidence, noise_level, shadow_like
 from trainer.pipeline.stage import Progress
 
 CAST_SHADOWS = ShadowModel(ratio_min=0.45, ratio_max=1.9, chroma_tol=0.04)
@@ -116,8 +116,7 @@ class ClassicBackend(MaskBackend):
         """
         diff, shadow = self._evidence(frame, background, outside)
         mask = _clean((diff > self.threshold) & ~shadow & in_box, self.max_hole_px)
-        noise = noise_level(frame, background, outside)
-        _, cast = evidence(frame, background, noise, self.cast_shadows)
+        cast = shadow_like(frame, background, self.cast_shadows)
         if mask.sum() >= 30 and self.grabcut_iters > 0:
             sure = _sure(diff > 2.5 * self.threshold, mask)
             mask = self._grabcut(frame, mask, sure, cast & ~shadow, in_box) | (mask & ~cast)

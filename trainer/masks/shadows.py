@@ -32,6 +32,11 @@ def evidence(
     `frame` and `background` are (h, w, 3) float, the frame already gain-compensated.
     """
     diff = np.linalg.norm(frame - background, axis=2) / max(noise, 1e-3)
+    return diff.astype(np.float32), shadow_like(frame, background, shadows)
+
+
+def shadow_like(frame: Image, background: Image, shadows: ShadowModel) -> npt.NDArray[np.bool_]:
+    """Pixels that look like the background darkened or lit (same chromaticity)."""
     fsum = frame.sum(axis=2) + 1.0
     bsum = background.sum(axis=2) + 1.0
     ratio = fsum / bsum
@@ -40,7 +45,7 @@ def evidence(
     shadow &= chroma <= shadows.chroma_tol
     # A dark background carries no reliable chromaticity: never call it a shadow there.
     shadow &= bsum > 60.0
-    return diff.astype(np.float32), shadow
+    return np.asarray(shadow)
 
 
 def noise_level(frame: Image, background: Image, outside: npt.NDArray[np.bool_]) -> float:
