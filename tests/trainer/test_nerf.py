@@ -74,6 +74,16 @@ def test_plane_model_shares_camera_and_axis(scene: Scene) -> None:
     assert errors.max() < 0.05
 
 
+def test_plane_model_holds_the_anchor_views_heading(scene: Scene) -> None:
+    # A field and its poses may turn together about the spin axis without changing a
+    # render; the anchor view (the facing frame) fixes that turn, so forward stays put.
+    model = PlanePoses(scene.truth_poses, anchor=3)
+    with torch.no_grad():
+        model.yaw += 0.05
+    errors = rotation_errors_deg(model.poses(), scene.truth_poses, align=False)
+    assert errors[3] < 0.05 and np.delete(errors, 3).min() > 2.0
+
+
 def test_plane_tilt_correction_turns_the_camera_about_the_axis(scene: Scene) -> None:
     # A tilt of the shared camera turns it about the floor origin on the spin axis, so the
     # robot's origin stays where every camera sees it (a turn about the camera centre

@@ -7,6 +7,12 @@ Three modes (`NerfSettings.refine`):
 - `plane`: the spin constraint (the paper's "plane opt."): one camera pose over a floor
   frame shared by all frames, a shared correction of the spin axis in the robot frame,
   and one spin angle per frame: `T_cam_robot_i = T_cam_floor @ Rz(yaw_i) @ T_axis_robot`.
+
+A field and its poses can turn together about the spin axis without changing a render,
+so the plane model leaves that freedom to no parameter: the shared camera is not turned
+about the floor's z axis, and the spin angle of an `anchor` view (the capture's
+`facing_camera_frame`, where forward is known) is held. Left free, the heading drifted by
+0.7 degrees during training and the footprint came out turned by 2 degrees (docs/nerf.md).
 """
 
 from __future__ import annotations
@@ -86,15 +92,27 @@ class PlanePoses(PoseModel):
 
     mode = "plane"
     T_cam_floor0: Tensor
+    yaw0: Tensor
+    held: Tensor
 
-    def __init__(self, poses: Poses) -> None:
+    def __init__(self, poses: Poses, anchor: int | None = None) -> None:
         super().__init__(poses)
         T_cf, yaws = fit_plane(poses)
         self.register_buffer("T_cam_floor0", torch.as_tensor(T_cf, dtype=torch.float32))
         self.yaw = nn.Parameter(torch.as_tensor(yaws, dtype=torch.float32))
-        self.camera_delta = nn.Parameter(torch.zeros(6))
+        self.register_buffer("yaw0", self.yaw.detach().clone())
+        held = torch.zeros(len(poses), dtype=torch.bool)
+        if anchor is not None:
+            held[anchor] = True
+        self.register_buffer("held", held)
+        self.camera_delta = nn.Parameter(torch.zeros(5))
+        """Turn of the floor frame about its x and y axes, and its shift (x, y, z)."""
         self.axis_delta = nn.Parameter(torch.zeros(4))
         """Tilt (about x, y) and offset (x, y) of the spin axis in the robot frame."""
+
+    def spin(self) -> Tensor:
+        """The spin angles (N,), the anchor view's held at its given value."""
+        return torch.where(self.held, self.yaw0, self.yaw)
 
     def share_from(self, other: PlanePoses) -> None:
         """Take the camera and axis of `other` (frozen): only the spin angles stay free."""
@@ -110,6 +128,7 @@ class PlanePoses(PoseModel):
             R_cr = self.base_robot_cam[:, :3, :3].transpose(1, 2)
             rel = (R_cf.t()[None] @ R_cr @ R_ax.t()[None]).double().cpu().numpy()
             self.yaw.copy_(torch.as_tensor([yaw_of(R) for R in rel], dtype=torch.float32))
+            self.yaw0.copy_(self.yaw)
 
     def _axis(self) -> tuple[Tensor, Tensor]:
         """The shared axis correction: rotation (3, 3) and offset (3,) in the robot frame."""
@@ -128,16 +147,18 @@ class PlanePoses(PoseModel):
         degrees with the camera-frame correction, 1.54 -> 0.42 with this one (docs/nerf.md).
         """
         R0, t0 = self.T_cam_floor0[:3, :3], self.T_cam_floor0[:3, 3]
-        R = R0 @ so3_exp(self.camera_delta[None, :3])[0]
-        t = R0 @ self.camera_delta[3:] + t0
+        turn = torch.cat([self.camera_delta[:2], torch.zeros_like(self.camera_delta[:1])])
+        R = R0 @ so3_exp(turn[None])[0]
+        t = R0 @ self.camera_delta[2:] + t0
         return R, t
 
     def forward(self) -> tuple[Tensor, Tensor]:
         """Camera-to-robot rotations and camera centres of the constrained poses."""
         R_cf, t_cf = self.cam_floor()
         R_ax, t_ax = self._axis()
-        R_cr = R_cf[None] @ _rz(self.yaw) @ R_ax[None]
-        t_cr = (R_cf[None] @ _rz(self.yaw) @ t_ax[None, :, None]).squeeze(-1) + t_cf[None]
+        spin = _rz(self.spin())
+        R_cr = R_cf[None] @ spin @ R_ax[None]
+        t_cr = (R_cf[None] @ spin @ t_ax[None, :, None]).squeeze(-1) + t_cf[None]
         R_rc = R_cr.transpose(1, 2)
         return R_rc, -(R_rc @ t_cr[:, :, None]).squeeze(-1)
 
@@ -145,8 +166,11 @@ class PlanePoses(PoseModel):
 MODELS: dict[str, type[PoseModel]] = {"off": PoseModel, "se3": SE3Poses, "plane": PlanePoses}
 
 
-def make_pose_model(mode: str, poses: Poses) -> PoseModel:
-    """The pose model of refinement mode `mode` ("off", "se3" or "plane")."""
+def make_pose_model(mode: str, poses: Poses, anchor: int | None = None) -> PoseModel:
+    """The pose model of refinement mode `mode` ("off", "se3" or "plane"); `anchor` is the
+    view whose spin angle the plane model holds (the heading's reference)."""
     if mode not in MODELS:
         raise ValueError(f"unknown pose refinement {mode!r}; modes: {', '.join(MODELS)}")
+    if mode == "plane":
+        return PlanePoses(poses, anchor)
     return MODELS[mode](poses)

@@ -28,9 +28,9 @@ class NerfStage(Stage):
 
     name = "nerf"
     needs = ("masks", "poses")
-    capture_inputs = ("camera", "video", "scale")
+    capture_inputs = ("camera", "video", "scale", "facing_camera_frame")
     outputs = (FIELD_DIR,)
-    version = 5
+    version = 6
     profiles: ClassVar[Mapping[str, Mapping[str, Any]]] = {
         name: {**NerfSettings().to_dict(), **over, "max_views": 0 if name == "full" else 200}
         for name, over in PROFILES.items()
@@ -49,6 +49,7 @@ class NerfStage(Stage):
             settings,
             checkpoint=ctx.scratch / CHECKPOINT,
             track=lambda steps, total: ctx.progress.track(steps, total, "training"),
+            anchor_frame=ctx.capture.facing_camera_frame,
         )
         trained = [f for f in result.poses if f not in set(result.heldout)]
         recentre(result, trained)

@@ -129,10 +129,19 @@ def _batch_loss(
 class Trainer:
     """The optimisation of one field and its training poses; resumable from a checkpoint."""
 
-    def __init__(self, train: Views, settings: NerfSettings, device: torch.device) -> None:
+    def __init__(
+        self,
+        train: Views,
+        settings: NerfSettings,
+        device: torch.device,
+        anchor_frame: int | None = None,
+    ) -> None:
         self.settings = settings
         self.device = device
-        self.poses = make_pose_model(settings.refine, train.poses).to(device)
+        anchor = None
+        if anchor_frame is not None and len(train.frames):
+            anchor = int(np.argmin(np.abs(np.asarray(train.frames) - anchor_frame)))
+        self.poses = make_pose_model(settings.refine, train.poses, anchor).to(device)
         self.field = build_field(train, self.poses, settings).to(device)
         self.pool = ray_pool(train, device)
         self.dirs = camera_dirs(train.camera).to(device)
@@ -376,13 +385,15 @@ def train_field(
     track: Track | None = None,
     device: torch.device | None = None,
     heldout: Views | None = None,
+    anchor_frame: int | None = None,
 ) -> TrainResult:
     """Train the field on `views`, refine their poses, and measure held-out quality.
 
     Every `holdout_every`-th view is held out, unless `heldout` gives the held-out views
     (then all of `views` train). `checkpoint` (a file path) makes the training resumable;
-    `track` wraps the step loop (a progress bar). Returns refined poses for every view
-    (held-out ones aligned)."""
+    `track` wraps the step loop (a progress bar). `anchor_frame` (the capture's
+    `facing_camera_frame`) is the frame whose heading refinement keeps (the nearest
+    training view's). Returns refined poses for every view (held-out ones aligned)."""
     dev = device if device is not None else default_device()
     torch.manual_seed(settings.seed)
     if heldout is None:
@@ -390,7 +401,7 @@ def train_field(
         train, held = views.subset(train_idx), views.subset(held_idx)
     else:
         train, held = views, heldout
-    trainer = Trainer(train, settings, dev)
+    trainer = Trainer(train, settings, dev, anchor_frame)
     trainer.fit(checkpoint, track)
     fld = trainer.field
     fld.eval()

@@ -39,7 +39,7 @@ class PosesStage(Stage):
     needs = ("masks",)
     capture_inputs = ("camera", "fps", "video", "scale", "facing_camera_frame")
     outputs = ("poses.json", "transforms.json", "images")
-    version = 5
+    version = 6
     profiles: ClassVar = {
         "quick": {
             "sfm_features": 2048,
@@ -87,6 +87,9 @@ class PosesStage(Stage):
             ),
         )
         figures.update(refined)
+        # Refinement turns all angles a little together (it has no reason not to): the
+        # facing frame defines forward, so put its heading back to 0.
+        model = set_forward(model, capture.facing_camera_frame, None)
         poses = [{"frame": f, "T_cam_robot": model.T_cam_robot(f).tolist()} for f in range(n)]
         ctx.write_json("poses.json", poses)
         with ctx.output_dir("images") as tmp:
