@@ -89,17 +89,24 @@ def test_background_plate_removes_the_robot_and_its_shadow() -> None:
 
 def test_dataset_roundtrip(tmp_path, renderer: PybulletRenderer) -> None:
     writer = DatasetWriter(tmp_path, 320, 240)
+    T = T_CAM_FLOOR @ robot_transform(Pose2D(0.0, 0.0, 0.3))
+    rgb, _ = renderer(CAMERA, T)
+    frame = capture_sample((rgb * 255).astype(np.uint8), CAMERA, T, renderer.footprint, (320, 240))
     metrics = build_dataset(
         writer,
         renderer,
         _scene(renderer),
         plate=None,
-        capture=[],
+        capture=[frame],
+        capture_val=[frame],  # held out: the bundle's threshold is set on such frames
         settings=DatasetSettings(count=3, copies=2, val_fraction=0.5, generalise=0.5),
     )
     writer.finish({})
     assert metrics["synthetic"] == 6 and metrics["views"] == 3
+    assert metrics["capture_frames"] == 1 and metrics["capture_frames_val"] == 1
     data = load_dataset(tmp_path, 96, 64)
-    assert data.images.shape == (6, 64, 96, 3) and data.masks.shape == (6, 64, 96)
-    assert (data.split == "val").sum() == 4  # both copies of the 2 held-out views
+    assert data.images.shape == (8, 64, 96, 3) and data.masks.shape == (8, 64, 96)
+    synthetic = data.source == "synthetic"
+    assert (data.split[synthetic] == "val").sum() == 4  # both copies of the 2 held-out views
+    assert sorted(data.split[~synthetic]) == ["train", "val"]
     assert all(m.max() > 0 for m in data.masks)  # every image shows a footprint

@@ -91,7 +91,11 @@ def choose_threshold(
 ) -> tuple[float, dict[str, float]]:
     """The sigmoid threshold with the best mean CCR on items `idx`, and the CCR of each:
     a network trained with Dice and soft labels tends to draw slightly fat masks, and the
-    threshold is the bundle's own knob for that (SPEC `model.threshold`)."""
+    threshold is the bundle's own knob for that (SPEC `model.threshold`).
+
+    The stage passes the held-out capture frames where the dataset has them: on camera
+    images the network drew masks 3.5 % larger than their labels, on renders 1 % (the
+    threshold best on renders was 0.5, on held-out frames 0.6-0.7; docs/segmenter.md)."""
     logits = [model.logits(data.images[i])[0] for i in idx]
     truths = [data.masks[i] > 127 for i in idx]
     scores = {}
@@ -111,7 +115,7 @@ class BundleStage(Stage):
     needs = ("poses", "nerf", "footprint", "dataset", "segmenter")
     capture_inputs = ("camera",)
     outputs = ("bundle",)
-    version = 1
+    version = 2
     profiles: ClassVar[dict[str, dict[str, Any]]] = {
         "quick": {"calibration": 96, "latency_runs": 200, "quant": {}},
         "full": {"calibration": 256, "latency_runs": 500, "quant": {}},
@@ -143,10 +147,17 @@ class BundleStage(Stage):
         contract = InputContract(cfg.width, cfg.height, cfg.mean, cfg.std)
         outputs = (LOGITS_NAME, HEADING_NAME)
         held_out = val if len(val) else calib
+        real = np.flatnonzero((at_input.split == "val") & (at_input.source == "capture"))
         threshold, by_threshold = choose_threshold(
-            OnnxSegmenter(fp32, contract, outputs), at_size, held_out
+            OnnxSegmenter(fp32, contract, outputs), at_size, real if len(real) else held_out
         )
-        log.info("threshold %.2f (held-out CCR by threshold: %s)", threshold, by_threshold)
+        log.info(
+            "threshold %.2f from %d held-out %s images (CCR by threshold: %s)",
+            threshold,
+            len(real) if len(real) else len(held_out),
+            "capture" if len(real) else "dataset",
+            by_threshold,
+        )
         models = {
             p: OnnxSegmenter(path, contract, outputs, threshold)
             for p, path in (("fp32", fp32), ("int8", int8))
@@ -167,6 +178,7 @@ class BundleStage(Stage):
             "held_out_n": len(held_out),
             "int8_pixel_agreement": agreement,
             "threshold": threshold,
+            "threshold_from": "capture frames" if len(real) else "dataset",
             "held_out_ccr_by_threshold": by_threshold,
             "onnx_parity_max_abs": worst,
             "segmenter": {k: v for k, v in seg_metrics["best"].items()},

@@ -64,12 +64,13 @@ def build_dataset(
     *,
     plate: Image | None,
     capture: Iterable[Sample],
+    capture_val: Iterable[Sample] = (),
     settings: DatasetSettings,
     track: Callable[[range], Iterable[int]] = lambda r: r,
 ) -> dict[str, float | int]:
-    """Write `settings.count` x `settings.copies` synthetic samples (and the given capture
-    samples, as training data) to `writer`; `scene.camera` is the capture camera at the
-    dataset's size."""
+    """Write `settings.count` x `settings.copies` synthetic samples, the `capture` samples
+    as training data and the `capture_val` ones held out, to `writer`; `scene.camera` is
+    the capture camera at the dataset's size."""
     camera, T_cam_floor = scene.camera, scene.T_cam_floor
     rng = np.random.default_rng(settings.seed)
     corners = robot_box_corners(scene.footprint, scene.height_m)
@@ -104,6 +105,10 @@ def build_dataset(
     for sample in capture:
         writer.add(sample, "capture", "train")
         n_capture += 1
+    n_capture_val = 0
+    for sample in capture_val:
+        writer.add(sample, "capture", "val")
+        n_capture_val += 1
     if skipped:
         log.warning("%d synthetic samples skipped: no robot pose in view", skipped)
     views = settings.count - skipped
@@ -118,6 +123,7 @@ def build_dataset(
         "synthetic": views * settings.copies,
         "views": views,
         "capture_frames": n_capture,
+        "capture_frames_val": n_capture_val,
         "val": n_val * settings.copies,
         "ms_per_view": 1000 * render_s / max(1, settings.count),
     }

@@ -13,11 +13,11 @@ import numpy.typing as npt
 
 from nerfoot.errors import InputError
 from nerfoot.formats.poses import read_poses
-from nerfoot.geometry import Footprint
+from nerfoot.geometry import Camera, Footprint
 from nerfoot.geometry.types import Mat4
 from trainer.dataset.backgrounds import Image, background_plate
 from trainer.dataset.build import DatasetSettings, build_dataset, dataset_size
-from trainer.dataset.compose import Scene, capture_sample
+from trainer.dataset.compose import Sample, Scene, capture_sample
 from trainer.dataset.renderer import make_renderer
 from trainer.dataset.store import DatasetWriter
 from trainer.nerf.store import POSES_FILE, load_refined_poses
@@ -42,6 +42,23 @@ def floor_pose(poses: dict[int, Mat4], footprint_obj: dict[str, Any]) -> Mat4:
     return poses[min(poses)]
 
 
+Frame = tuple[int, Image, npt.NDArray[np.uint8]]
+"""(index, RGB frame, robot mask) of a capture frame"""
+
+
+def _labelled(
+    frames: list[Frame],
+    labels: dict[int, Mat4],
+    camera: Camera,
+    footprint: Footprint,
+    size: tuple[int, int],
+) -> Iterator[Sample]:
+    """The capture samples of `frames` that have a pose."""
+    for i, img, _ in frames:
+        if i in labels:
+            yield capture_sample(img, camera, labels[i], footprint, size)
+
+
 class DatasetStage(Stage):
     """Labelled synthetic images rendered from the field, and the labelled capture frames."""
 
@@ -49,7 +66,7 @@ class DatasetStage(Stage):
     needs = ("masks", "poses", "nerf", "footprint")
     capture_inputs = ("camera", "video")
     outputs = ("dataset",)
-    version = 1
+    version = 2
     profiles: ClassVar[dict[str, dict[str, Any]]] = {
         "quick": {"count": 900, "copies": 2, "capture_every": 2},
         "full": {"count": 4000, "copies": 2, "capture_every": 1},
@@ -67,24 +84,23 @@ class DatasetStage(Stage):
         labels = load_refined_poses(ctx.path("field")) if refined.is_file() else poses
         footprint, height_m, fp_obj = read_footprint(ctx.path("footprint.json"))
         camera = ctx.capture.camera
-        width, height = dataset_size(camera, ds.width)
-        small = camera.resized(width, height)
+        size = dataset_size(camera, ds.width)
+        small = camera.resized(*size)
         frames = list(self._frames(ctx))
-        plate = background_plate(((img, m) for _, img, m in frames), width, height)
-        capture = (
-            capture_sample(img, camera, labels[i], footprint, (width, height))
-            for i, img, _ in frames[::capture_every]
-            if i in labels
-        )
+        plate = background_plate(((img, m) for _, img, m in frames), *size)
+        # the frames between the training ones are the only real images with labels that
+        # no network saw: held out, they set the bundle's threshold (docs/segmenter.md)
+        held = frames[capture_every // 2 :: capture_every] if capture_every > 1 else []
         with ctx.output_dir("dataset") as tmp:
-            writer = DatasetWriter(tmp, width, height)
+            writer = DatasetWriter(tmp, *size)
             cv2.imwrite(str(tmp / "plate.png"), plate[..., ::-1])
             metrics = build_dataset(
                 writer,
                 renderer,
                 Scene(small, floor_pose(poses, fp_obj), footprint, height_m),
                 plate=plate,
-                capture=capture,
+                capture=_labelled(frames[::capture_every], labels, camera, footprint, size),
+                capture_val=_labelled(held, labels, camera, footprint, size),
                 settings=ds,
                 track=lambda r: ctx.progress.track(r, total=len(r), description="rendering"),
             )
@@ -92,7 +108,7 @@ class DatasetStage(Stage):
         return dict(metrics)
 
     @staticmethod
-    def _frames(ctx: StageContext) -> Iterator[tuple[int, Image, npt.NDArray[np.uint8]]]:
+    def _frames(ctx: StageContext) -> Iterator[Frame]:
         """(index, RGB frame, robot mask) for every frame with a mask."""
         for i, bgr in ctx.capture.read_frames():
             mask = cv2.imread(str(ctx.path(f"masks/{i:06d}.png")), cv2.IMREAD_GRAYSCALE)

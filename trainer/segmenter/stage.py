@@ -59,11 +59,11 @@ class SegmenterStage(Stage):
     profiles: ClassVar[dict[str, dict[str, Any]]] = {
         "quick": {
             "model": {"width": 256, "height": 192},
-            "train": {"epochs": 40, "max_minutes": 12.0},
+            "train": {"epochs": 80, "max_minutes": 14.0},
         },
         "full": {
             "model": {"width": 256, "height": 192},
-            "train": {"epochs": 40, "max_minutes": 60.0},
+            "train": {"epochs": 80, "max_minutes": 60.0},
         },
     }
 
