@@ -93,9 +93,9 @@ def choose_threshold(
     a network trained with Dice and soft labels tends to draw slightly fat masks, and the
     threshold is the bundle's own knob for that (SPEC `model.threshold`).
 
-    The stage passes the held-out capture frames where the dataset has them: on camera
-    images the network drew masks 3.5 % larger than their labels, on renders 1 % (the
-    threshold best on renders was 0.5, on held-out frames 0.6-0.7; docs/segmenter.md)."""
+    The stage passes the held-out capture frames where the dataset has them: they are
+    the only labelled camera images, and on camera images the network drew masks 3.5 %
+    larger than their labels, on renders 1 % (docs/segmenter.md, Threshold)."""
     logits = [model.logits(data.images[i])[0] for i in idx]
     truths = [data.masks[i] > 127 for i in idx]
     scores = {}
