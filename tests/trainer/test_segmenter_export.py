@@ -38,6 +38,19 @@ def test_fp32_onnx_matches_pytorch(tmp_path: Path, upsample: str) -> None:
     assert parity(model, path, x) < PARITY_ATOL
 
 
+def test_flip_averaged_export_matches_pytorch_and_is_mirror_symmetric(tmp_path: Path) -> None:
+    model = _model()
+    path = tmp_path / "m.onnx"
+    export_onnx(model, path, flip_average=True)
+    x = np.random.default_rng(2).standard_normal((2, 3, 48, 64)).astype(np.float32)
+    assert parity(model, path, x, flip_average=True) < PARITY_ATOL
+    session = open_session(path, 1)
+    logits, heading = session.run(None, {"image": x[:1]})
+    m_logits, m_heading = session.run(None, {"image": np.ascontiguousarray(x[:1, :, :, ::-1])})
+    np.testing.assert_allclose(m_logits, logits[..., ::-1], atol=1e-4)  # a mirrored image
+    np.testing.assert_allclose(m_heading, heading * [1.0, -1.0], atol=1e-4)  # mirrored answer
+
+
 def test_int8_agrees_with_fp32(tmp_path: Path) -> None:
     model = _model()
     fp32, int8 = tmp_path / "m.onnx", tmp_path / "m.int8.onnx"

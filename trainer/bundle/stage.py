@@ -115,10 +115,10 @@ class BundleStage(Stage):
     needs = ("poses", "nerf", "footprint", "dataset", "segmenter")
     capture_inputs = ("camera",)
     outputs = ("bundle",)
-    version = 2
+    version = 3
     profiles: ClassVar[dict[str, dict[str, Any]]] = {
-        "quick": {"calibration": 96, "latency_runs": 200, "quant": {}},
-        "full": {"calibration": 256, "latency_runs": 500, "quant": {}},
+        "quick": {"calibration": 96, "latency_runs": 200, "quant": {}, "flip_average": True},
+        "full": {"calibration": 256, "latency_runs": 500, "quant": {}, "flip_average": True},
     }
 
     def run(self, ctx: StageContext) -> Metrics:
@@ -137,8 +137,10 @@ class BundleStage(Stage):
         )
 
         fp32, int8 = ctx.scratch / "model.onnx", ctx.scratch / "model.int8.onnx"
-        export_onnx(model, fp32)
-        worst = parity(model, fp32, normalised(at_input, val[:8] if len(val) else calib[:8], model))
+        flip = bool(ctx.settings.get("flip_average", False))
+        export_onnx(model, fp32, flip)
+        checked = normalised(at_input, val[:8] if len(val) else calib[:8], model)
+        worst = parity(model, fp32, checked, flip)
         if worst > PARITY_ATOL:
             raise RuntimeError(f"fp32 ONNX differs from PyTorch by {worst:.2e} > {PARITY_ATOL}")
         quant = QuantSettings(**ctx.settings.get("quant", {}))
@@ -181,6 +183,7 @@ class BundleStage(Stage):
             "threshold_from": "capture frames" if len(real) else "dataset",
             "held_out_ccr_by_threshold": by_threshold,
             "onnx_parity_max_abs": worst,
+            "flip_average": flip,
             "segmenter": {k: v for k, v in seg_metrics["best"].items()},
             "quantisation": {
                 "format": quant.fmt,
