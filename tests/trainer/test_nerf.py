@@ -82,6 +82,11 @@ def test_plane_model_holds_the_anchor_views_heading(scene: Scene) -> None:
         model.yaw += 0.05
     errors = rotation_errors_deg(model.poses(), scene.truth_poses, align=False)
     assert errors[3] < 0.05 and np.delete(errors, 3).min() > 2.0
+    free = SE3Poses(scene.truth_poses, anchor=3)
+    with torch.no_grad():
+        free.delta[:, 2] += 0.05
+    errors = rotation_errors_deg(free.poses(), scene.truth_poses, align=False)
+    assert errors[3] < 0.05 and np.delete(errors, 3).min() > 2.0
 
 
 def test_plane_tilt_correction_turns_the_camera_about_the_axis(scene: Scene) -> None:

@@ -150,14 +150,17 @@ class BundleStage(Stage):
         outputs = (LOGITS_NAME, HEADING_NAME)
         held_out = val if len(val) else calib
         real = np.flatnonzero((at_input.split == "val") & (at_input.source == "capture"))
+        tuned_on, tuned_from = (
+            (real, "capture frames") if len(real) else (held_out, "dataset images")
+        )
         threshold, by_threshold = choose_threshold(
-            OnnxSegmenter(fp32, contract, outputs), at_size, real if len(real) else held_out
+            OnnxSegmenter(fp32, contract, outputs), at_size, tuned_on
         )
         log.info(
-            "threshold %.2f from %d held-out %s images (CCR by threshold: %s)",
+            "threshold %.2f from %d held-out %s (CCR by threshold: %s)",
             threshold,
-            len(real) if len(real) else len(held_out),
-            "capture" if len(real) else "dataset",
+            len(tuned_on),
+            tuned_from,
             by_threshold,
         )
         models = {
@@ -180,7 +183,7 @@ class BundleStage(Stage):
             "held_out_n": len(held_out),
             "int8_pixel_agreement": agreement,
             "threshold": threshold,
-            "threshold_from": "capture frames" if len(real) else "dataset",
+            "threshold_from": tuned_from,
             "held_out_ccr_by_threshold": by_threshold,
             "onnx_parity_max_abs": worst,
             "flip_average": flip,

@@ -11,7 +11,8 @@ Three modes (`NerfSettings.refine`):
 A field and its poses can turn together about the spin axis without changing a render,
 so the plane model leaves that freedom to no parameter: the shared camera is not turned
 about the floor's z axis, and the spin angle of an `anchor` view (the capture's
-`facing_camera_frame`, where forward is known) is held. Left free, the heading drifted by
+`facing_camera_frame`, where forward is known) is held; `se3` holds that view's whole
+correction. Left free, the heading drifted by
 0.7 degrees during training and the footprint came out turned by 2 degrees (docs/nerf.md).
 """
 
@@ -46,11 +47,17 @@ class PoseModel(nn.Module):
 
     mode = "off"
     base_robot_cam: Tensor
+    held: Tensor
 
-    def __init__(self, poses: Poses) -> None:
+    def __init__(self, poses: Poses, anchor: int | None = None) -> None:
         super().__init__()
         base = torch.as_tensor(np.stack([invert(T) for T in poses]), dtype=torch.float32)
         self.register_buffer("base_robot_cam", base)
+        held = torch.zeros(len(poses), dtype=torch.bool)
+        if anchor is not None:
+            held[anchor] = True
+        self.register_buffer("held", held)
+        """The `anchor` view, whose correction is held at none: the gauge's reference."""
 
     def forward(self) -> tuple[Tensor, Tensor]:
         """Camera-to-robot rotations and camera centres in the robot frame."""
@@ -75,15 +82,16 @@ class SE3Poses(PoseModel):
 
     mode = "se3"
 
-    def __init__(self, poses: Poses) -> None:
-        super().__init__(poses)
+    def __init__(self, poses: Poses, anchor: int | None = None) -> None:
+        super().__init__(poses, anchor)
         self.delta = nn.Parameter(torch.zeros(len(poses), 6))
 
     def forward(self) -> tuple[Tensor, Tensor]:
         """Corrected camera-to-robot rotations and camera centres."""
         R0, t0 = self.base_robot_cam[:, :3, :3], self.base_robot_cam[:, :3, 3]
-        R = R0 @ so3_exp(self.delta[:, :3])
-        t = t0 + (R0 @ self.delta[:, 3:, None]).squeeze(-1)
+        delta = torch.where(self.held[:, None], torch.zeros_like(self.delta), self.delta)
+        R = R0 @ so3_exp(delta[:, :3])
+        t = t0 + (R0 @ delta[:, 3:, None]).squeeze(-1)
         return R, t
 
 
@@ -93,18 +101,13 @@ class PlanePoses(PoseModel):
     mode = "plane"
     T_cam_floor0: Tensor
     yaw0: Tensor
-    held: Tensor
 
     def __init__(self, poses: Poses, anchor: int | None = None) -> None:
-        super().__init__(poses)
+        super().__init__(poses, anchor)
         T_cf, yaws = fit_plane(poses)
         self.register_buffer("T_cam_floor0", torch.as_tensor(T_cf, dtype=torch.float32))
         self.yaw = nn.Parameter(torch.as_tensor(yaws, dtype=torch.float32))
         self.register_buffer("yaw0", self.yaw.detach().clone())
-        held = torch.zeros(len(poses), dtype=torch.bool)
-        if anchor is not None:
-            held[anchor] = True
-        self.register_buffer("held", held)
         self.camera_delta = nn.Parameter(torch.zeros(5))
         """Turn of the floor frame about its x and y axes, and its shift (x, y, z)."""
         self.axis_delta = nn.Parameter(torch.zeros(4))
@@ -168,9 +171,8 @@ MODELS: dict[str, type[PoseModel]] = {"off": PoseModel, "se3": SE3Poses, "plane"
 
 def make_pose_model(mode: str, poses: Poses, anchor: int | None = None) -> PoseModel:
     """The pose model of refinement mode `mode` ("off", "se3" or "plane"); `anchor` is the
-    view whose spin angle the plane model holds (the heading's reference)."""
+    view whose correction is held (the plane model: its spin angle), the heading's
+    reference."""
     if mode not in MODELS:
         raise ValueError(f"unknown pose refinement {mode!r}; modes: {', '.join(MODELS)}")
-    if mode == "plane":
-        return PlanePoses(poses, anchor)
-    return MODELS[mode](poses)
+    return MODELS[mode](poses, anchor)

@@ -87,7 +87,7 @@ def fit_geometry(model: SpinModel, coh: Coherence, iters: int) -> SpinModel:
 
 
 VALLEY_STARTS_DEG = (-2.0, -1.0, 1.0, 2.0)
-"""Extra starts of the last geometry fit: camera tilt changes along the tilt-depth valley."""
+"""Extra starts of each geometry fit: camera tilt changes along the tilt-depth valley."""
 
 
 def along_valley(model: SpinModel, dtilt: float) -> SpinModel:
