@@ -78,6 +78,7 @@ def run_cell(sim: Simulated, train: Views, held: Views, settings: NerfSettings) 
     true = np.stack([sim.truth.poses[f] for f in train.frames])
     row = {
         "psnr_box": result.metrics.get("psnr_box"),
+        "psnr_box_ex_edge": result.metrics.get("psnr_box_ex_edge"),
         "ssim_box": result.metrics.get("ssim_box"),
         "psnr_frame": result.metrics.get("psnr_frame"),
         "ssim_frame": result.metrics.get("ssim_frame"),
@@ -101,6 +102,7 @@ def _rms(x: np.ndarray) -> float:
 COLUMNS = [
     ("psnr_box", "PSNR box", "{:.2f}"),
     ("ssim_box", "SSIM box", "{:.3f}"),
+    ("psnr_box_ex_edge", "PSNR box, mask edge out", "{:.2f}"),
     ("psnr_frame", "PSNR frame", "{:.2f}"),
     ("angle_rms_deg", "angle RMS (deg)", "{:.2f}"),
     ("footprint_iou", "footprint IoU", "{:.3f}"),

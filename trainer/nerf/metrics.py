@@ -1,4 +1,11 @@
-"""Image quality on held-out views: PSNR and SSIM, over the robot's box and the whole frame."""
+"""Image quality on held-out views: PSNR and SSIM, over the robot's box and the whole frame.
+
+`psnr_box_ex_edge` is the box's PSNR without the pixel on each side of the mask's edge.
+The truth there is a binary mask times a frame whose edge pixels blend robot and floor
+(lens, video compression), so no render matches it: on an exact-input Husky field (600
+steps) that band held 59 % of the box's squared error, and the box PSNR was 28.2 dB with it,
+31.6 dB without. Both are reported.
+"""
 
 from __future__ import annotations
 
@@ -10,6 +17,8 @@ Image = npt.NDArray[np.float32]
 """(H, W, 3) float in [0, 1]"""
 
 _C1, _C2 = 0.01**2, 0.03**2
+EDGE_PX = 1
+"""Half-width of the mask-edge band that `psnr_box_ex_edge` leaves out."""
 
 
 def psnr(pred: Image, truth: Image) -> float:
@@ -50,12 +59,25 @@ def mask_box(mask: npt.NDArray[np.bool_], margin: int = 4) -> tuple[int, int, in
     )
 
 
+def mask_edge(mask: npt.NDArray[np.bool_], px: int = EDGE_PX) -> npt.NDArray[np.bool_]:
+    """Pixels within `px` of the mask's boundary, on either side."""
+    m = mask.astype(np.uint8)
+    kernel = np.ones((2 * px + 1, 2 * px + 1), np.uint8)
+    edge: npt.NDArray[np.bool_] = cv2.dilate(m, kernel) != cv2.erode(m, kernel)
+    return edge
+
+
 def view_metrics(pred: Image, truth: Image, mask: npt.NDArray[np.bool_]) -> dict[str, float]:
-    """PSNR and SSIM of a render against the masked truth, over the mask's box and the frame."""
+    """PSNR and SSIM of a render against the masked truth, over the mask's box and the frame;
+    the box's PSNR also without the mask's edge band (module docstring)."""
     out = {"psnr_frame": psnr(pred, truth), "ssim_frame": ssim(pred, truth)}
     box = mask_box(mask)
     if box is not None:
         x0, y0, x1, y1 = box
-        out["psnr_box"] = psnr(pred[y0:y1, x0:x1], truth[y0:y1, x0:x1])
-        out["ssim_box"] = ssim(pred[y0:y1, x0:x1], truth[y0:y1, x0:x1])
+        p, t = pred[y0:y1, x0:x1], truth[y0:y1, x0:x1]
+        out["psnr_box"] = psnr(p, t)
+        out["ssim_box"] = ssim(p, t)
+        keep = ~mask_edge(mask)[y0:y1, x0:x1]
+        if keep.any():
+            out["psnr_box_ex_edge"] = psnr(p[keep], t[keep])
     return out
