@@ -23,7 +23,7 @@ LIFT = 0.12
 BLOCK = (-0.3, -0.2, LIFT, 0.3, 0.2, LIFT + 0.3)
 
 
-def _floating_block() -> RadianceField:
+def _floating_block(sheet: bool = False) -> RadianceField:
     fld = new_field(
         torch.tensor([-0.5, -0.5, -0.05]),
         torch.tensor([0.5, 0.5, 0.6]),
@@ -36,6 +36,12 @@ def _floating_block() -> RadianceField:
     )
     lo, hi = np.array(BLOCK[:3]), np.array(BLOCK[3:])
     inside = np.all((centres >= lo) & (centres <= hi), axis=-1)
+    if sheet:
+        # One voxel row at the bottom of the box, 1/8 of the block's cross-section: the
+        # kind of sheet a field can leave under a robot's shadow.
+        bottom = centres[..., 2] <= float(centres[0, 0, 0, 2]) + 1e-6
+        patch = (np.abs(centres[..., 0]) <= 0.1) & (np.abs(centres[..., 1]) <= 0.075)
+        inside |= bottom & patch
     with torch.no_grad():
         fld.density[0, 0] = torch.where(torch.as_tensor(inside), 8.0, -12.0)
     return fld
@@ -60,6 +66,11 @@ def _poses() -> np.ndarray:
 
 def test_contact_height_is_the_block_bottom() -> None:
     fld = _floating_block()
+    assert contact_height(fld) == pytest.approx(LIFT, abs=float(fld.hull_cell[2]))
+
+
+def test_a_one_row_sheet_under_the_robot_is_not_its_contact() -> None:
+    fld = _floating_block(sheet=True)
     assert contact_height(fld) == pytest.approx(LIFT, abs=float(fld.hull_cell[2]))
 
 

@@ -32,6 +32,11 @@ in the unseen cone under the robot does not. Chosen on three stage-input fields 
 Husky whose true floor is known: errors -0.1, -0.5, +0.5 cm (5 %: -1.0, -0.5, -1.4 cm).
 The lowest solid voxel of the largest connected body was up to 20 cm high: a round
 wheel's bottom is seen by no camera above it and is often not joined to the body."""
+KNEE_ROWS = 3
+"""...and it starts a run of this many such rows (about 2.6 cm on the quick grid). A field
+from stage inputs (cam1 seed 1, session 4) left a one-row sheet at the hull's bottom, 6 cm
+under the wheels, with 12 % of the fullest row: taken for the contact, it shrank the scene
+by 3.3 % (axis 6.2 cm off). The wheels give a rising run; a sheet gives one row."""
 MAX_SCALE_CHANGE = 0.25
 """A re-anchor that would scale the scene by more than this is refused (a broken field)."""
 
@@ -53,11 +58,16 @@ def solid_rows(fld: RadianceField) -> tuple[npt.NDArray[np.float64], npt.NDArray
 
 def contact_height(fld: RadianceField) -> float:
     """Height (robot frame, m) where the field's robot touches the floor: the lowest row
-    of the hull grid with `KNEE_FRACTION` of the fullest row's solid voxels."""
+    of the hull grid that starts `KNEE_ROWS` rows each with `KNEE_FRACTION` of the fullest
+    row's solid voxels."""
     heights, counts = solid_rows(fld)
     if counts.max() == 0:
         raise ValueError("the field has no opaque voxel: cannot find the robot's floor contact")
-    return float(heights[int(np.argmax(counts >= KNEE_FRACTION * counts.max()))])
+    full = counts >= KNEE_FRACTION * counts.max()
+    run = np.convolve(full.astype(np.int64), np.ones(KNEE_ROWS, np.int64))[KNEE_ROWS - 1 :]
+    starts = np.flatnonzero(run == KNEE_ROWS)
+    # A body under KNEE_ROWS rows tall has no run: its lowest full row, then.
+    return float(heights[int(starts[0]) if len(starts) else int(np.argmax(full))])
 
 
 def mean_camera_height(poses: Poses) -> float:
