@@ -33,10 +33,11 @@ Husky whose true floor is known: errors -0.1, -0.5, +0.5 cm (5 %: -1.0, -0.5, -1
 The lowest solid voxel of the largest connected body was up to 20 cm high: a round
 wheel's bottom is seen by no camera above it and is often not joined to the body."""
 KNEE_ROWS = 3
-"""...and it starts a run of this many such rows (about 2.6 cm on the quick grid). A field
-from stage inputs (cam1 seed 1, session 4) left a one-row sheet at the hull's bottom, 6 cm
-under the wheels, with 12 % of the fullest row: taken for the contact, it shrank the scene
-by 3.3 % (axis 6.2 cm off). The wheels give a rising run; a sheet gives one row."""
+"""The contact row must also start a run of this many rows that meet `KNEE_FRACTION`
+(about 2.6 cm on the quick grid). A field from stage inputs (cam1 seed 1, session 4) left
+a one-row sheet at the hull's bottom, 6 cm under the wheels, with 12 % of the fullest row:
+taken for the contact, it shrank the scene by 3.3 % (axis 6.2 cm off). The wheels give a
+rising run; a sheet gives one row."""
 MAX_SCALE_CHANGE = 0.25
 """A re-anchor that would scale the scene by more than this is refused (a broken field)."""
 
