@@ -23,7 +23,7 @@ LIFT = 0.12
 BLOCK = (-0.3, -0.2, LIFT, 0.3, 0.2, LIFT + 0.3)
 
 
-def _floating_block(sheet: bool = False) -> RadianceField:
+def _floating_block(sheet: bool = False, tall: float = BLOCK[5] - LIFT) -> RadianceField:
     fld = new_field(
         torch.tensor([-0.5, -0.5, -0.05]),
         torch.tensor([0.5, 0.5, 0.6]),
@@ -34,7 +34,7 @@ def _floating_block(sheet: bool = False) -> RadianceField:
         fld.box_max.numpy().astype(np.float64),
         tuple(fld.density.shape[2:]),
     )
-    lo, hi = np.array(BLOCK[:3]), np.array(BLOCK[3:])
+    lo, hi = np.array(BLOCK[:3]), np.array([*BLOCK[3:5], LIFT + tall])
     inside = np.all((centres >= lo) & (centres <= hi), axis=-1)
     if sheet:
         # One voxel row at the bottom of the box, 1/8 of the block's cross-section: the
@@ -71,6 +71,11 @@ def test_contact_height_is_the_block_bottom() -> None:
 
 def test_a_one_row_sheet_under_the_robot_is_not_its_contact() -> None:
     fld = _floating_block(sheet=True)
+    assert contact_height(fld) == pytest.approx(LIFT, abs=float(fld.hull_cell[2]))
+
+
+def test_a_body_thinner_than_the_run_still_has_its_contact() -> None:
+    fld = _floating_block(tall=0.012)  # one hull row: no run of KNEE_ROWS rows
     assert contact_height(fld) == pytest.approx(LIFT, abs=float(fld.hull_cell[2]))
 
 
