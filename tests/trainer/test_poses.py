@@ -20,6 +20,7 @@ from trainer.pipeline.runner import run_pipeline
 from trainer.pipeline.stage import Progress, StageContext
 from trainer.poses.circle import fit_circle
 from trainer.poses.evaluate import evaluate_poses
+from trainer.poses.photometric import spin_model_of
 from trainer.poses.refine import along_valley, geometry_params, model_from_params
 from trainer.poses.sfm import SfmResult, pair_list
 from trainer.poses.silhouettes import Silhouettes
@@ -42,6 +43,16 @@ def test_spin_model_geometry() -> None:
     assert centre[2] == pytest.approx(2.5)
     assert centre[0] > 0 and abs(centre[1]) < 1e-9
     np.testing.assert_allclose(geometry_params(m), [np.deg2rad(35.0), 0.02, 3.0, 0.2], atol=1e-9)
+
+
+def test_spin_model_of_poses_gives_the_same_poses() -> None:
+    """The photometric refinement's poses come back as a spin model, exactly."""
+    m = _model()
+    frames = sorted(m.angles)
+    back = spin_model_of(np.stack([m.T_cam_robot(f) for f in frames]), frames)
+    for f in (0, 7, 35):
+        np.testing.assert_allclose(back.T_cam_robot(f), m.T_cam_robot(f), atol=1e-9)
+    np.testing.assert_allclose(back.up, m.up, atol=1e-12)
 
 
 def test_valley_start_keeps_the_axis_image_ray_and_the_camera_height() -> None:
@@ -161,12 +172,27 @@ def test_fallback_runs_when_sfm_cannot_register(
     capture: Path, tmp_path: Path, monkeypatch: pytest.MonkeyPatch
 ) -> None:
     """A plain-coloured robot at 320x240 has too few features: the fallback says so."""
-    quick = {**PosesStage.profiles["quick"], "views": 12, "refine_iters": 12}
+    quick = {
+        **PosesStage.profiles["quick"],
+        "views": 12,
+        "refine_iters": 12,
+        "photometric": {
+            "density_res": 32,
+            "feature_res": 16,
+            "iterations": 150,
+            "max_seconds": 0,
+            "batch_rays": 512,
+            "hull_views": 12,
+            "test_pose_iterations": 10,
+        },
+    }
     monkeypatch.setattr(PosesStage, "profiles", {"quick": quick, "full": quick})
     summary = run_pipeline(capture, tmp_path, until="poses")
     poses = summary.stages[1]
     assert poses.metrics["path"] == "fallback"
     assert any("feature-free circular-motion fallback" in n for n in poses.notes)
+    assert any("refined photometrically" in n for n in poses.notes), poses.notes
+    assert poses.metrics["photometric_iterations"] == 150
     assert "fallback" in (tmp_path / "train.log").read_text()
     r = evaluate_poses(tmp_path, capture / "truth")
     assert r["posed"] == 36

@@ -21,6 +21,7 @@ from trainer.poses.anchor import (
 )
 from trainer.poses.circle import fit_circle
 from trainer.poses.fallback import circular_motion
+from trainer.poses.photometric import refine_photometric
 from trainer.poses.refine import refine
 from trainer.poses.sfm import SfmError, run_sfm
 from trainer.poses.silhouettes import Silhouettes
@@ -30,6 +31,11 @@ MAX_CIRCLE_RESIDUAL = 0.02
 """SfM camera centres farther than this (relative to the radius) from a circle: not a spin."""
 MIN_ARC_DEG = 270.0
 """SfM must register frames over most of a turn; headings are not extrapolated further."""
+PHOTOMETRIC = {"density_res": 64, "feature_res": 32, "batch_rays": 2048}
+"""The photometric refinement's field: coarser and with smaller batches than stage nerf's,
+it takes 2.6x the steps in the same time, and the poses came out better for it (tilt 0.13
+against 0.41 deg on cam1 seed 0, docs/poses.md). Its time budget keeps masks and poses
+within 3 minutes on 2 cores."""
 
 
 class PosesStage(Stage):
@@ -39,7 +45,7 @@ class PosesStage(Stage):
     needs = ("masks",)
     capture_inputs = ("camera", "fps", "video", "scale", "facing_camera_frame")
     outputs = ("poses.json", "transforms.json", "images")
-    version = 6
+    version = 7
     profiles: ClassVar = {
         "quick": {
             "sfm_features": 2048,
@@ -47,6 +53,7 @@ class PosesStage(Stage):
             "min_registered": 0.6,
             "views": 24,
             "refine_iters": 40,
+            "photometric": {**PHOTOMETRIC, "max_seconds": 75.0},
         },
         "full": {
             "sfm_features": 4096,
@@ -54,6 +61,7 @@ class PosesStage(Stage):
             "min_registered": 0.6,
             "views": 48,
             "refine_iters": 200,
+            "photometric": {**PHOTOMETRIC, "max_seconds": 180.0, "iterations": 6000},
         },
     }
 
@@ -90,6 +98,9 @@ class PosesStage(Stage):
         # Refinement turns all angles a little together (it has no reason not to): the
         # facing frame defines forward, so put its heading back to 0.
         model = set_forward(model, capture.facing_camera_frame, None)
+        if s["photometric"] is not None:
+            model = self._photometric(ctx, model, frames, masks, figures)
+            model = self._scale_by_length(ctx, self._anchor(ctx, model, sil, views), sil, views)
         poses = [{"frame": f, "T_cam_robot": model.T_cam_robot(f).tolist()} for f in range(n)]
         ctx.write_json("poses.json", poses)
         with ctx.output_dir("images") as tmp:
@@ -105,6 +116,32 @@ class PosesStage(Stage):
             }
         )
         return figures
+
+    @staticmethod
+    def _photometric(
+        ctx: StageContext,
+        model: SpinModel,
+        frames: npt.NDArray[np.uint8],
+        masks: npt.NDArray[np.bool_],
+        figures: dict[str, Any],
+    ) -> SpinModel:
+        """The silhouette model refined on the frames' colours (`refine_photometric`), or
+        kept as it is where no field can be carved from it."""
+        try:
+            refined, found = refine_photometric(
+                ctx.capture,
+                model,
+                frames,
+                masks,
+                ctx.settings["photometric"],
+                track=lambda steps, total: ctx.progress.track(steps, total, "photometric"),
+            )
+        except ValueError as exc:
+            ctx.note(f"poses: photometric refinement not used: {exc}")
+            return model
+        figures.update(found)
+        ctx.note(f"poses refined photometrically: {found['photometric_iterations']} field steps")
+        return set_forward(refined, ctx.capture.facing_camera_frame, None)
 
     @staticmethod
     def _anchor(

@@ -1,0 +1,78 @@
+"""Photometric refinement of the spin model: a short radiance-field training with the
+spin-constrained ("plane") pose optimiser.
+
+Silhouettes leave the tilt and the heading biased by a pixel of mask error on the
+outline (docs/poses.md); the robot's colours inside the outline see through that. The
+photometric model is stage nerf's field (coarser, trained for a fixed time): it is the
+consistency measure that sees every pixel of every frame, and its plane optimiser moves
+exactly the spin model's parameters (one heading per frame, the shared axis, camera
+height and tilt), with the facing frame's heading held.
+
+The floor and the metric scale stay the silhouettes' (stage poses re-anchors after this):
+a field trained this briefly still holds haze under the wheels, and its contact was
+measured 3-5 cm low, which with `camera_height_m` fixed is 1.3-1.5 % of scale.
+"""
+
+from __future__ import annotations
+
+import logging
+from collections.abc import Mapping
+from dataclasses import replace
+from typing import Any
+
+import cv2
+import numpy as np
+import numpy.typing as npt
+
+from nerfoot.formats.capture import Capture
+from trainer.nerf.config import NerfSettings
+from trainer.nerf.plane import Poses, fit_plane, yaw_of
+from trainer.nerf.store import set_threads
+from trainer.nerf.train import Track, recentre, train_field
+from trainer.nerf.views import Views
+from trainer.poses.spin import SpinModel
+
+log = logging.getLogger(__name__)
+
+
+def spin_model_of(poses: Poses, frames: list[int]) -> SpinModel:
+    """The spin model of poses (N, 4, 4) that follow one (robot frame on the axis, z = 0 on
+    the floor): the shared camera-over-floor pose and one heading per frame."""
+    T_cf, yaws = fit_plane(poses)
+    base = SpinModel(up=T_cf[:3, 2].copy(), axis_floor=T_cf[:3, 3].copy())
+    # fit_plane's floor frame is frame 0's robot frame; the model's has x towards the camera.
+    offset = yaw_of(base.R_cam_floor().T @ T_cf[:3, :3])
+    angles = {f: float(y + offset) for f, y in zip(frames, yaws, strict=True)}
+    return replace(base, angles=angles)
+
+
+def refine_photometric(
+    capture: Capture,
+    model: SpinModel,
+    frames_bgr: npt.NDArray[np.uint8],
+    masks: npt.NDArray[np.bool_],
+    settings: Mapping[str, Any],
+    *,
+    track: Track | None = None,
+) -> tuple[SpinModel, dict[str, Any]]:
+    """The spin model after a field training from `model`, with figures; `settings`
+    override the field's defaults (`NerfSettings`; `max_seconds` is the time budget).
+
+    Raises ValueError when the masks and poses carve an empty visual hull."""
+    frames = sorted(model.angles)
+    rgb = np.stack([cv2.cvtColor(frames_bgr[f], cv2.COLOR_BGR2RGB) for f in frames])
+    poses = np.stack([model.T_cam_robot(f) for f in frames])
+    views = Views(capture.camera, frames, rgb, masks[frames], poses)
+    nerf = NerfSettings.from_dict({"eval_frames": 0, **settings})
+    set_threads()
+    result = train_field(views, nerf, track=track, anchor_frame=capture.facing_camera_frame)
+    recentre(result, [f for f in frames if f not in set(result.heldout)])
+    refined = spin_model_of(np.stack([result.poses[f] for f in frames]), frames)
+    m = result.metrics
+    log.info("photometric refinement: %d steps in %.0f s", m["iterations"], m["train_seconds"])
+    figures = {
+        "photometric_iterations": m["iterations"],
+        "photometric_seconds": m["train_seconds"],
+        "photometric_axis_shift_m": m["axis_shift_m"],
+    }
+    return refined, figures
