@@ -191,7 +191,8 @@ def test_fallback_runs_when_sfm_cannot_register(
     poses = summary.stages[1]
     assert poses.metrics["path"] == "fallback"
     assert any("feature-free circular-motion fallback" in n for n in poses.notes)
-    assert any("refined photometrically" in n for n in poses.notes), poses.notes
+    # 150 steps of a 32-voxel field touch nowhere near the silhouettes' floor: not trusted.
+    assert any("floor from the silhouettes" in n for n in poses.notes), poses.notes
     assert poses.metrics["photometric_iterations"] == 150
     assert "fallback" in (tmp_path / "train.log").read_text()
     r = evaluate_poses(tmp_path, capture / "truth")

@@ -8,16 +8,18 @@ consistency measure that sees every pixel of every frame, and its plane optimise
 exactly the spin model's parameters (one heading per frame, the shared axis, camera
 height and tilt), with the facing frame's heading held.
 
-The floor and the metric scale stay the silhouettes' (stage poses re-anchors after this):
-a field trained this briefly still holds haze under the wheels, and its contact was
-measured 3-5 cm low, which with `camera_height_m` fixed is 1.3-1.5 % of scale.
+The field's floor contact (`trainer.nerf.floor`) then becomes the floor, and the scale
+follows from `camera_height_m` above it: the silhouettes' floor sits on the wheels'
+tangent points, 1-1.5 cm above the contact, which put the axis 1.5-1.6 cm too far on
+cam1. It is used only where it agrees with the silhouettes' floor (z = 0 here) within
+`FLOOR_AGREEMENT_M`: a field trained too briefly still holds haze under the wheels.
 """
 
 from __future__ import annotations
 
 import logging
 from collections.abc import Mapping
-from dataclasses import replace
+from dataclasses import dataclass, replace
 from typing import Any
 
 import cv2
@@ -26,6 +28,7 @@ import numpy.typing as npt
 
 from nerfoot.formats.capture import Capture
 from trainer.nerf.config import NerfSettings
+from trainer.nerf.floor import contact_height, stand_on_floor
 from trainer.nerf.plane import Poses, fit_plane, yaw_of
 from trainer.nerf.store import set_threads
 from trainer.nerf.train import Track, recentre, train_field
@@ -33,6 +36,20 @@ from trainer.nerf.views import Views
 from trainer.poses.spin import SpinModel
 
 log = logging.getLogger(__name__)
+
+FLOOR_AGREEMENT_M = 0.03
+"""The field's contact is the floor when within this of the silhouettes' floor. Measured:
+0.5-0.6 cm below it after 1400 steps of the 64-voxel field (right: the silhouettes' floor
+is high); 3.0-4.7 cm below after 300 steps of stage nerf's 128-voxel one (haze)."""
+
+
+@dataclass
+class PhotometricResult:
+    """The refined spin model, whether its floor is the field's contact, and figures."""
+
+    model: SpinModel
+    field_floor: bool
+    figures: dict[str, Any]
 
 
 def spin_model_of(poses: Poses, frames: list[int]) -> SpinModel:
@@ -54,9 +71,10 @@ def refine_photometric(
     settings: Mapping[str, Any],
     *,
     track: Track | None = None,
-) -> tuple[SpinModel, dict[str, Any]]:
-    """The spin model after a field training from `model`, with figures; `settings`
-    override the field's defaults (`NerfSettings`; `max_seconds` is the time budget).
+) -> PhotometricResult:
+    """The spin model after a field training from `model`; `settings` override the field's
+    defaults (`NerfSettings`; `max_seconds` is the time budget). `model` must stand on the
+    silhouettes' floor (stage poses' anchor).
 
     Raises ValueError when the masks and poses carve an empty visual hull."""
     frames = sorted(model.angles)
@@ -66,13 +84,27 @@ def refine_photometric(
     nerf = NerfSettings.from_dict({"eval_frames": 0, **settings})
     set_threads()
     result = train_field(views, nerf, track=track, anchor_frame=capture.facing_camera_frame)
-    recentre(result, [f for f in frames if f not in set(result.heldout)])
-    refined = spin_model_of(np.stack([result.poses[f] for f in frames]), frames)
+    trained = [f for f in frames if f not in set(result.heldout)]
+    recentre(result, trained)
+    z_contact = contact_height(result.field)
+    field_floor = abs(z_contact) <= FLOOR_AGREEMENT_M
+    stack = np.stack([result.poses[f] for f in frames])
+    if field_floor:
+        reference = np.stack([result.poses[f] for f in trained])
+        stack, _ = stand_on_floor(result.field, stack, reference, capture.camera_height_m)
     m = result.metrics
-    log.info("photometric refinement: %d steps in %.0f s", m["iterations"], m["train_seconds"])
+    log.info(
+        "photometric refinement: %d steps in %.0f s; the field touches %.4f m from the "
+        "silhouettes' floor (%s)",
+        m["iterations"],
+        m["train_seconds"],
+        z_contact,
+        "used" if field_floor else "not used",
+    )
     figures = {
         "photometric_iterations": m["iterations"],
         "photometric_seconds": m["train_seconds"],
         "photometric_axis_shift_m": m["axis_shift_m"],
+        "photometric_contact_m": round(z_contact, 5),
     }
-    return refined, figures
+    return PhotometricResult(spin_model_of(stack, frames), field_floor, figures)

@@ -21,7 +21,7 @@ from trainer.poses.anchor import (
 )
 from trainer.poses.circle import fit_circle
 from trainer.poses.fallback import circular_motion
-from trainer.poses.photometric import refine_photometric
+from trainer.poses.photometric import PhotometricResult, refine_photometric
 from trainer.poses.refine import refine
 from trainer.poses.sfm import SfmError, run_sfm
 from trainer.poses.silhouettes import Silhouettes
@@ -33,9 +33,9 @@ MIN_ARC_DEG = 270.0
 """SfM must register frames over most of a turn; headings are not extrapolated further."""
 PHOTOMETRIC = {"density_res": 64, "feature_res": 32, "batch_rays": 2048}
 """The photometric refinement's field: coarser and with smaller batches than stage nerf's,
-it takes 2.6x the steps in the same time, and the poses came out better for it (tilt 0.13
-against 0.41 deg on cam1 seed 0, docs/poses.md). Its time budget keeps masks and poses
-within 3 minutes on 2 cores."""
+it takes 2.6-4x the steps in the same time, and the poses came out better for it (tilt
+0.13 against 0.41 deg on cam1 seed 0, docs/poses.md), its floor contact too. Its time
+budget keeps masks and poses within 3 minutes on 2 cores."""
 
 
 class PosesStage(Stage):
@@ -45,7 +45,7 @@ class PosesStage(Stage):
     needs = ("masks",)
     capture_inputs = ("camera", "fps", "video", "scale", "facing_camera_frame")
     outputs = ("poses.json", "transforms.json", "images")
-    version = 7
+    version = 8
     profiles: ClassVar = {
         "quick": {
             "sfm_features": 2048,
@@ -98,9 +98,14 @@ class PosesStage(Stage):
         # Refinement turns all angles a little together (it has no reason not to): the
         # facing frame defines forward, so put its heading back to 0.
         model = set_forward(model, capture.facing_camera_frame, None)
-        if s["photometric"] is not None:
-            model = self._photometric(ctx, model, frames, masks, figures)
-            model = self._scale_by_length(ctx, self._anchor(ctx, model, sil, views), sil, views)
+        found = self._photometric(ctx, model, frames, masks)
+        if found is not None:
+            figures.update(found.figures)
+            model = found.model
+            if not found.field_floor:
+                model = self._anchor(ctx, model, sil, views)
+            model = self._scale_by_length(ctx, model, sil, views)
+            model = set_forward(model, capture.facing_camera_frame, None)
         poses = [{"frame": f, "T_cam_robot": model.T_cam_robot(f).tolist()} for f in range(n)]
         ctx.write_json("poses.json", poses)
         with ctx.output_dir("images") as tmp:
@@ -123,12 +128,13 @@ class PosesStage(Stage):
         model: SpinModel,
         frames: npt.NDArray[np.uint8],
         masks: npt.NDArray[np.bool_],
-        figures: dict[str, Any],
-    ) -> SpinModel:
-        """The silhouette model refined on the frames' colours (`refine_photometric`), or
-        kept as it is where no field can be carved from it."""
+    ) -> PhotometricResult | None:
+        """The silhouette model refined on the frames' colours (`refine_photometric`);
+        None where the profile turns it off or no field can be carved from the model."""
+        if ctx.settings["photometric"] is None:
+            return None
         try:
-            refined, found = refine_photometric(
+            found = refine_photometric(
                 ctx.capture,
                 model,
                 frames,
@@ -138,10 +144,13 @@ class PosesStage(Stage):
             )
         except ValueError as exc:
             ctx.note(f"poses: photometric refinement not used: {exc}")
-            return model
-        figures.update(found)
-        ctx.note(f"poses refined photometrically: {found['photometric_iterations']} field steps")
-        return set_forward(refined, ctx.capture.facing_camera_frame, None)
+            return None
+        floor = "the field's contact" if found.field_floor else "the silhouettes (no contact)"
+        ctx.note(
+            f"poses refined photometrically: {found.figures['photometric_iterations']} field "
+            f"steps, floor from {floor}"
+        )
+        return found
 
     @staticmethod
     def _anchor(
