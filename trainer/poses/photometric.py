@@ -38,9 +38,9 @@ from trainer.poses.spin import SpinModel
 log = logging.getLogger(__name__)
 
 FLOOR_AGREEMENT_M = 0.03
-"""The field's contact is the floor when within this of the silhouettes' floor. Measured:
-0.5-0.6 cm below it after 1400 steps of the 64-voxel field (right: the silhouettes' floor
-is high); 3.0-4.7 cm below after 300 steps of stage nerf's 128-voxel one (haze)."""
+"""The field's contact is the floor when within this of the silhouettes' floor. Measured
+on six captures: 0.2-1.2 cm from it after 1400-1900 steps of the 64-voxel field; 3.0-4.7
+cm below it after 300 steps of stage nerf's 128-voxel one (haze under the wheels)."""
 
 
 @dataclass
