@@ -220,8 +220,5 @@ def _model_from(work: Path) -> SpinModel:
         p["frame"]: np.asarray(p["T_cam_robot"])
         for p in json.loads((work / "poses.json").read_text())
     }
-    T0 = poses[0]
-    base = SpinModel(up=T0[:3, 2], axis_floor=T0[:3, 3])
-    R = base.R_cam_floor()
-    angles = {f: float(np.arctan2(*(R.T @ T[:3, :3])[[1, 0], 0])) for f, T in poses.items()}
-    return SpinModel(up=T0[:3, 2], axis_floor=T0[:3, 3], angles=angles)
+    frames = sorted(poses)
+    return spin_model_of(np.stack([poses[f] for f in frames]), frames)

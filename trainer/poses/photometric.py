@@ -76,7 +76,8 @@ def refine_photometric(
     defaults (`NerfSettings`; `max_seconds` is the time budget). `model` must stand on the
     silhouettes' floor (stage poses' anchor).
 
-    Raises ValueError when the masks and poses carve an empty visual hull."""
+    Raises ValueError when the masks and poses carve an empty visual hull, or the field
+    has no opaque voxel to stand on."""
     frames = sorted(model.angles)
     rgb = np.stack([cv2.cvtColor(frames_bgr[f], cv2.COLOR_BGR2RGB) for f in frames])
     poses = np.stack([model.T_cam_robot(f) for f in frames])
