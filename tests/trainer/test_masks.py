@@ -20,6 +20,7 @@ from trainer.masks.boxes import complete_boxes
 from trainer.masks.edges import refine_edges
 from trainer.masks.shadows import ShadowModel, evidence
 from trainer.masks.temporal import repair_outliers
+from trainer.masks.thin_parts import fill_unseen_holes, recover_thin_parts
 from trainer.pipeline.runner import run_pipeline
 
 
@@ -67,6 +68,35 @@ def test_a_shadow_darkens_but_keeps_chroma() -> None:
     diff, shadow = evidence(frame, background, noise=5.0, shadows=ShadowModel())
     assert shadow[0].all() and not shadow[1:].any()
     assert (diff[:3] > 4).all() and (diff[3] == 0).all()
+
+
+def test_a_thin_bar_next_to_the_robot_is_recovered() -> None:
+    # A 1-px bumper along the body's edge differs from the floor but was dropped; a
+    # differing speck 3 px away is not the robot's.
+    mask = np.zeros((30, 30), dtype=bool)
+    mask[10:20, 10:20] = True
+    difference = mask.copy()
+    difference[20, 10:20] = True
+    difference[23, 15] = True
+    out = recover_thin_parts(mask, difference)
+    assert out[20, 10:20].all()
+    assert not out[23, 15]
+    assert (out & ~difference).sum() == 0
+
+
+def test_holes_over_never_seen_background_are_filled() -> None:
+    mask = np.zeros((30, 30), dtype=bool)
+    mask[5:25, 5:25] = True
+    mask[8:12, 8:12] = False  # over background no frame saw: a robot part read as floor
+    mask[15:19, 15:19] = False  # over seen background: a real gap
+    mask[0:25, 20:23] = False  # open to the edge: not a hole
+    seen = np.ones_like(mask)
+    seen[0:14, 0:14] = False
+    seen[0:25, 20:23] = False
+    out = fill_unseen_holes(mask, seen)
+    assert out[8:12, 8:12].all()
+    assert not out[15:19, 15:19].any()
+    assert not out[0:25, 20:23].any()
 
 
 def test_temporal_repair_replaces_an_outlier_frame() -> None:

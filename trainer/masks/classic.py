@@ -9,10 +9,11 @@ import numpy as np
 import numpy.typing as npt
 
 from trainer.masks.backends import MaskBackend
-from trainer.masks.background import estimate_background
+from trainer.masks.background import Background, estimate_background
 from trainer.masks.boxes import box_masks, roi_of
 from trainer.masks.edges import refine_edges
 from trainer.masks.shadows import ShadowModel, evidence, noise_level, shadow_like
+from trainer.masks.thin_parts import SMALL_ROBOT_PX, fill_unseen_holes, recover_thin_parts
 from trainer.pipeline.stage import Progress
 
 CAST_SHADOWS = ShadowModel(ratio_min=0.45, ratio_max=1.9, chroma_tol=0.04)
@@ -32,6 +33,9 @@ class ClassicBackend(MaskBackend):
     the edge pixels re-decided by their colour blend (`edges.refine_edges`: the threshold
     alone grew high-contrast edges by about a pixel). On simulated Husky captures (cam1)
     that took the masks from 0.90-0.94 to 0.96-0.97 IoU.
+
+    `thin_parts` (None: when the median box is under `SMALL_ROBOT_PX`) gives a far
+    camera's robot back its 1-2 px parts (`trainer.masks.thin_parts`).
     """
 
     name: ClassVar[str] = "classic"
@@ -47,6 +51,7 @@ class ClassicBackend(MaskBackend):
         passes: int = 2,
         exclude_px: int = 7,
         max_hole_px: int = 30,
+        thin_parts: bool | None = None,
     ) -> None:
         self.box_margin_px = box_margin_px
         self.box_margin_frac = box_margin_frac
@@ -56,6 +61,7 @@ class ClassicBackend(MaskBackend):
         self.passes = max(2, passes)
         self.exclude_px = exclude_px
         self.max_hole_px = max_hole_px
+        self.thin_parts = thin_parts
         self.shadows = ShadowModel()
         self.cast_shadows = CAST_SHADOWS
 
@@ -76,6 +82,7 @@ class ClassicBackend(MaskBackend):
         valid = ~box_masks(boxes, 2.0 * margin, roi)
         masks = np.zeros((n, y1 - y0, x1 - x0), dtype=bool)
         grow = _disk(self.exclude_px)
+        thin = self.thin_parts if self.thin_parts is not None else size < SMALL_ROBOT_PX
         for p in range(self.passes):
             background = estimate_background(stack, valid)
             desc = f"pass {p + 1}/{self.passes}"
@@ -84,7 +91,7 @@ class ClassicBackend(MaskBackend):
                 if p == 0:
                     masks[i] = self._seed(frame, background.image, in_box[i], valid[i])
                 else:
-                    masks[i] = self._difference(frame, background.image, in_box[i], valid[i])
+                    masks[i] = self._difference(frame, background, in_box[i], valid[i], thin)
             valid = ~np.stack([cv2.dilate(m.astype(np.uint8), grow) > 0 for m in masks])
         out = np.zeros((n, height, width), dtype=bool)
         out[:, y0:y1, x0:x1] = masks
@@ -102,9 +109,10 @@ class ClassicBackend(MaskBackend):
     def _difference(
         self,
         frame: npt.NDArray[np.float32],
-        background: npt.NDArray[np.float32],
+        model: Background,
         in_box: npt.NDArray[np.bool_],
         outside: npt.NDArray[np.bool_],
+        thin: bool,
     ) -> npt.NDArray[np.bool_]:
         """The final mask: thresholded difference, cast shadows cut away, edges re-decided.
 
@@ -112,15 +120,24 @@ class ClassicBackend(MaskBackend):
         chroma is blurred there); a looser one catches it but also thin grey parts. So the
         loose shadow seeds GrabCut's background (its colour model keeps the robot's dark
         parts), and difference pixels that are not even loosely shadow-like (rails, thin
-        parts GrabCut's smoothness drops) are added back.
+        parts GrabCut's smoothness drops) are added back. With `thin` (a small robot), the
+        difference's ring around the result is added too and holes over never-seen
+        background are filled (`thin_parts`).
         """
+        background = model.image
         diff, shadow = self._evidence(frame, background, outside)
-        mask = _clean((diff > self.threshold) & ~shadow & in_box, self.max_hole_px)
+        difference = _clean((diff > self.threshold) & ~shadow & in_box, self.max_hole_px)
+        mask = difference
         cast = shadow_like(frame, background, self.cast_shadows)
         if mask.sum() >= 30 and self.grabcut_iters > 0:
             sure = _sure(diff > 2.5 * self.threshold, mask)
             mask = self._grabcut(frame, mask, sure, cast & ~shadow, in_box) | (mask & ~cast)
-        return refine_edges(frame, mask) & in_box
+            if thin:
+                mask = recover_thin_parts(mask, difference)
+        mask = refine_edges(frame, mask)
+        if thin:
+            mask = fill_unseen_holes(mask, model.seen)
+        return mask & in_box
 
     def _grabcut(
         self,
