@@ -43,7 +43,8 @@ class NerfSettings:
     coarse_scale: float = 0.25
     """Training starts with grids at this fraction of their resolution (coarse to fine)."""
     upsample_at: tuple[float, ...] = (0.08, 0.2)
-    """Fractions of `iterations` at which the grids double, up to their full resolution."""
+    """Fractions of training (`Trainer.progress`: of `iterations`, or of `max_seconds` when
+    that binds first) at which the grids double, up to their full resolution."""
     step_ratio: float = 0.5
     """Ray-march step as a fraction of a density voxel."""
     refine: str = "plane"
@@ -92,7 +93,12 @@ class NerfSettings:
 
 
 PROFILES: dict[str, dict[str, Any]] = {
-    "quick": {"iterations": 3000, "max_seconds": 300.0},
+    # The time budget binds long before 3000 steps on a CPU (1000-1500 here), and the coarse
+    # grids step 2-3x faster, so the default marks gave them a third of the steps: the demo
+    # capture's footprint came out at IoU 0.91-0.92 in three runs. These marks (3 % and 10 %
+    # of the budget, about the steps the default gives a 1120-step run) gave 0.949 on two
+    # seeds (docs/nerf.md, Session 6).
+    "quick": {"iterations": 3000, "max_seconds": 300.0, "upsample_at": (0.03, 0.1)},
     "full": {
         "density_res": 160,
         "feature_res": 80,
