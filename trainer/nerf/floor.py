@@ -77,12 +77,19 @@ def mean_camera_height(poses: Poses) -> float:
 
 
 def stand_on_floor(
-    fld: RadianceField, poses: Poses, reference: Poses, camera_height: float | None = None
+    fld: RadianceField,
+    poses: Poses,
+    reference: Poses,
+    camera_height: float | None = None,
+    *,
+    z_contact: float | None = None,
 ) -> tuple[Poses, dict[str, float]]:
     """Move and scale `fld` in place and return `poses` so the robot's contact is at z = 0
     and the cameras of `reference` (the training poses) stand `camera_height` above it on
-    average (without one, at the height they had); with figures."""
-    z_contact = contact_height(fld)
+    average (without one, at the height they had); with figures. `z_contact` is the
+    field's `contact_height` where the caller has it already."""
+    if z_contact is None:
+        z_contact = contact_height(fld)
     height = mean_camera_height(reference)
     factor = (camera_height if camera_height is not None else height) / (height - z_contact)
     if not abs(factor - 1.0) <= MAX_SCALE_CHANGE:

@@ -92,7 +92,9 @@ def refine_photometric(
     stack = np.stack([result.poses[f] for f in frames])
     if field_floor:
         reference = np.stack([result.poses[f] for f in trained])
-        stack, _ = stand_on_floor(result.field, stack, reference, capture.camera_height_m)
+        stack, _ = stand_on_floor(
+            result.field, stack, reference, capture.camera_height_m, z_contact=z_contact
+        )
     m = result.metrics
     log.info(
         "photometric refinement: %d steps in %.0f s; the field touches %.4f m from the "
