@@ -179,3 +179,27 @@ def test_spin_axis_is_found_and_the_frame_moved_onto_it(scene: Scene) -> None:
     np.testing.assert_allclose(spin_axis(shifted), off, atol=1e-9)
     back = rescale_robot_frame(shifted, [*spin_axis(shifted), 0.0])
     np.testing.assert_allclose(back, scene.truth_poses, atol=1e-9)
+
+
+@pytest.mark.parametrize("channels", [1, 12])
+def test_grid_sampling_split_over_threads_matches_one_piece(channels: int) -> None:
+    from torch.nn import functional
+
+    from trainer.nerf.field import SPLIT_MIN_POINTS, sample_grid
+
+    gen = torch.Generator().manual_seed(3)
+    grid = torch.randn(1, channels, 5, 6, 7, generator=gen, requires_grad=True)
+    coords = (torch.rand(2 * SPLIT_MIN_POINTS + 5, 3, generator=gen) * 2 - 1).requires_grad_()
+    weights = torch.randn(channels, len(coords), generator=gen)
+    one = functional.grid_sample(grid, coords.view(1, 1, 1, -1, 3), align_corners=True)
+    g_grid, g_coords = torch.autograd.grad((one.view(channels, -1) * weights).sum(), [grid, coords])
+    threads = torch.get_num_threads()
+    torch.set_num_threads(2)
+    try:
+        split = sample_grid(grid, coords)
+        s_grid, s_coords = torch.autograd.grad((split * weights).sum(), [grid, coords])
+    finally:
+        torch.set_num_threads(threads)
+    torch.testing.assert_close(split, one.view(channels, -1))
+    torch.testing.assert_close(s_grid, g_grid, rtol=1e-5, atol=1e-4)  # summed in another order
+    torch.testing.assert_close(s_coords, g_coords)

@@ -19,6 +19,9 @@ SH_DIM = 9
 BLOCK = 4
 """Hull voxels per side of a block of the coarse occupancy that ray marching skips with."""
 
+SPLIT_MIN_POINTS = 8192
+"""Fewer points than this per thread are sampled in one piece (splitting costs more)."""
+
 Shape3 = tuple[int, int, int]
 
 
@@ -27,6 +30,33 @@ def grid_shape(extent: tuple[float, float, float], res: int) -> tuple[int, int, 
     longest = max(extent)
     nx, ny, nz = (max(4, round(res * e / longest)) for e in extent)
     return nx, ny, nz
+
+
+def sample_grid(grid: Tensor, coords: Tensor) -> Tensor:
+    """Trilinear samples (C, M) of a grid (1, C, D, H, W) at coordinates (M, 3) in [-1, 1].
+
+    ATen's 3-D grid sampler on a CPU runs one thread per batch item, so with one item the
+    second core of a laptop sat idle through the costliest kernels of a step. The points
+    are split into one batch item per thread over the grid expanded (not copied): the
+    feature grid's backward took half the time on 2 threads. A grid of several channels is
+    read channels-last (a copy per call), so a corner is one cache line, not one per
+    channel: 0.8x the time on one thread (docs/nerf.md, Session 7). The parameter itself
+    stays contiguous: fused Adam was 4x slower on a channels-last one.
+    """
+    channels, m = grid.shape[1], coords.shape[0]
+    cpu = grid.device.type == "cpu"
+    if cpu and channels > 1:
+        grid = grid.contiguous(memory_format=torch.channels_last_3d)
+    parts = torch.get_num_threads() if cpu else 1
+    if parts < 2 or m < parts * SPLIT_MIN_POINTS:
+        out = functional.grid_sample(grid, coords.view(1, 1, 1, m, 3), align_corners=True)
+        return out.view(channels, m)
+    per = -(-m // parts)
+    padded = functional.pad(coords, (0, 0, 0, per * parts - m))
+    out = functional.grid_sample(
+        grid.expand(parts, -1, -1, -1, -1), padded.view(parts, 1, 1, per, 3), align_corners=True
+    )
+    return out.view(parts, channels, per).permute(1, 0, 2).reshape(channels, -1)[:, :m]
 
 
 def sh_encoding(dirs: Tensor) -> Tensor:
@@ -107,19 +137,16 @@ class RadianceField(nn.Module):
         return float(self.voxel.min())
 
     def _grid_coords(self, pts: Tensor) -> Tensor:
-        """Points (M, 3) to grid_sample coordinates (1, 1, 1, M, 3) in [-1, 1]."""
-        g = (pts - self.box_min) / (self.box_max - self.box_min) * 2.0 - 1.0
-        return g.view(1, 1, 1, -1, 3)
+        """Points (M, 3) to grid_sample coordinates (M, 3) in [-1, 1]."""
+        return (pts - self.box_min) / (self.box_max - self.box_min) * 2.0 - 1.0
 
     def optical_depth(self, pts: Tensor) -> Tensor:
         """Optical depth per `unit_length` (M,) at points (M, 3): softplus of the density grid."""
-        raw = functional.grid_sample(self.density, self._grid_coords(pts), align_corners=True)
-        return functional.softplus(raw.view(-1))
+        return functional.softplus(sample_grid(self.density, self._grid_coords(pts))[0])
 
     def color(self, pts: Tensor, dirs: Tensor) -> Tensor:
         """RGB (M, 3) in [0, 1] at points (M, 3) seen along unit directions (M, 3)."""
-        feat = functional.grid_sample(self.features, self._grid_coords(pts), align_corners=True)
-        feat = feat.view(self.features.shape[1], -1).t()
+        feat = sample_grid(self.features, self._grid_coords(pts)).t()
         return torch.sigmoid(self.mlp(torch.cat([feat, sh_encoding(dirs)], dim=-1)))
 
     def reframe(self, origin: Sequence[float], factor: float = 1.0) -> None:

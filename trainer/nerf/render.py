@@ -50,22 +50,25 @@ def box_intervals(field: RadianceField, rays: RayBatch) -> tuple[Tensor, Tensor]
 def _march(
     field: RadianceField, rays: RayBatch, step: float, jitter: bool
 ) -> tuple[Tensor, Tensor]:
-    """Samples inside the hull, packed ray by ray in order: ray index (M,), points (M, 3).
+    """Samples inside the hull, packed ray by ray in order: ray index (M,), distance (M,).
 
     Rays are first marched in segments of about half a coarse block; only segments in
-    occupied blocks are split into `step`-long samples and tested against the hull.
+    occupied blocks are split into `step`-long samples and tested against the hull. Which
+    samples a ray takes carries no gradient (the distances are quadrature, not geometry):
+    `render_rays` places the survivors of the cull on the rays once, with gradients.
     """
     device = rays.origins.device
-    near, far = box_intervals(field, rays)
-    n_rays = rays.origins.shape[0]
-    per = max(1, int(field.block_length / 2.0 / step))
-    seg = per * step
     with torch.no_grad():
+        origins, dirs = rays.origins.detach(), rays.dirs.detach()
+        near, far = box_intervals(field, RayBatch(origins, dirs))
+        n_rays = origins.shape[0]
+        per = max(1, int(field.block_length / 2.0 / step))
+        seg = per * step
         count = torch.where(far > near, torch.ceil((far - near) / seg), 0.0).long()
         ray_c = torch.repeat_interleave(torch.arange(n_rays, device=device), count)
         j_c = torch.arange(len(ray_c), device=device) - (torch.cumsum(count, 0) - count)[ray_c]
         mid = near[ray_c] + (j_c + 0.5) * seg
-        busy = field.block_occupied(rays.origins[ray_c] + mid[:, None] * rays.dirs[ray_c])
+        busy = field.block_occupied(origins[ray_c] + mid[:, None] * dirs[ray_c])
         ray_c, j_c = ray_c[busy], j_c[busy]
         ray_f = ray_c.repeat_interleave(per)
         j_f = j_c.repeat_interleave(per) * per + torch.arange(per, device=device).repeat(len(j_c))
@@ -74,12 +77,11 @@ def _march(
             if jitter
             else torch.full((n_rays,), 0.5, device=device)
         )
-    t = near[ray_f] + (j_f + offset[ray_f]) * step
-    inside = t < far[ray_f]
-    ray_f, t = ray_f[inside], t[inside]
-    pts = rays.origins[ray_f] + t[:, None] * rays.dirs[ray_f]
-    keep = field.occupied(pts.detach())
-    return ray_f[keep], pts[keep]
+        t = near[ray_f] + (j_f + offset[ray_f]) * step
+        inside = t < far[ray_f]
+        ray_f, t = ray_f[inside], t[inside]
+        keep = field.occupied(origins[ray_f] + t[:, None] * dirs[ray_f])
+        return ray_f[keep], t[keep]
 
 
 def _weights(depth: Tensor, ray_idx: Tensor, n_rays: int) -> tuple[Tensor, Tensor]:
@@ -108,12 +110,14 @@ def render_rays(
     n_rays = rays.origins.shape[0]
     step = field.voxel_length * field.step_ratio
     scale = step / field.unit_length
-    ray_idx, pts = _march(field, rays, step, jitter)
+    ray_idx, t = _march(field, rays, step, jitter)
     with torch.no_grad():
-        depth = field.optical_depth(pts.detach()) * scale
+        pts = rays.origins.detach()[ray_idx] + t[:, None] * rays.dirs.detach()[ray_idx]
+        depth = field.optical_depth(pts) * scale
         w, _ = _weights(depth, ray_idx, n_rays)
         keep = w > CULL_WEIGHT
-    ray_idx, pts = ray_idx[keep], pts[keep]
+    ray_idx, t = ray_idx[keep], t[keep]
+    pts = rays.origins[ray_idx] + t[:, None] * rays.dirs[ray_idx]
     depth = field.optical_depth(pts) * scale
     w, alpha = _weights(depth, ray_idx, n_rays)
     out_rgb = torch.zeros(n_rays, 3, device=pts.device)
