@@ -203,3 +203,24 @@ def test_grid_sampling_split_over_threads_matches_one_piece(channels: int) -> No
     torch.testing.assert_close(split, one.view(channels, -1))
     torch.testing.assert_close(s_grid, g_grid, rtol=1e-5, atol=1e-4)  # summed in another order
     torch.testing.assert_close(s_coords, g_coords)
+
+
+def test_the_ring_just_outside_each_mask_is_left_out_of_the_rays(scene: Scene) -> None:
+    from trainer.nerf.views import ray_pool
+
+    views = scene.views.subset(np.arange(2))
+    full = ray_pool(views, torch.device("cpu"))
+    banded = ray_pool(views, torch.device("cpu"), band_px=1)
+    mask = views.masks[0]
+    padded = np.pad(mask, 1)
+    near = np.zeros_like(mask)
+    for dy in (-1, 0, 1):
+        for dx in (-1, 0, 1):
+            near |= padded[1 + dy : 1 + dy + mask.shape[0], 1 + dx : 1 + dx + mask.shape[1]]
+    ring = set(np.flatnonzero(near & ~mask).tolist())
+    before = set(full.pixel[full.view == 0].tolist())
+    after = set(banded.pixel[banded.view == 0].tolist())
+    assert ring and ring <= before
+    assert after == before - ring
+    assert set(np.flatnonzero(mask).tolist()) <= after
+    assert float(banded.inside[banded.view == 0].sum()) == float(mask.sum())

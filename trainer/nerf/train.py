@@ -143,7 +143,7 @@ class Trainer:
             anchor = int(np.argmin(np.abs(np.asarray(train.frames) - anchor_frame)))
         self.poses = make_pose_model(settings.refine, train.poses, anchor).to(device)
         self.field = build_field(train, self.poses, settings).to(device)
-        self.pool = ray_pool(train, device)
+        self.pool = ray_pool(train, device, settings.mask_band_px)
         self.dirs = camera_dirs(train.camera).to(device)
         self.gen = torch.Generator(device=device).manual_seed(settings.seed)
         self.iteration = 0
@@ -344,7 +344,7 @@ def align_heldout(
     params = [p for p in model.parameters() if p.requires_grad]
     if not params or settings.test_pose_iterations <= 0:
         return model.poses()
-    pool = ray_pool(held, device)
+    pool = ray_pool(held, device, settings.mask_band_px)
     dirs = camera_dirs(held.camera).to(device)
     gen = torch.Generator(device=device).manual_seed(settings.seed + 1)
     opt = torch.optim.Adam(params, lr=settings.lr_pose)

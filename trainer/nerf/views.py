@@ -4,6 +4,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+import cv2
 import numpy as np
 import numpy.typing as npt
 import torch
@@ -74,18 +75,24 @@ class RayPool:
     """(R,) float, 1 where the mask says robot"""
 
 
-def ray_pool(views: Views, device: torch.device) -> RayPool:
-    """Rays of all views from the pixels around each mask's box."""
+def ray_pool(views: Views, device: torch.device, band_px: int = 0) -> RayPool:
+    """Rays of all views from the pixels around each mask's box, less the `band_px`-wide
+    ring just outside each mask (`NerfSettings.mask_band_px`)."""
     h, w = views.camera.height, views.camera.width
     view_ids, pixels = [], []
+    ring_kernel = np.ones((2 * band_px + 1, 2 * band_px + 1), np.uint8)
     for i, mask in enumerate(views.masks):
         box = mask_box(mask, RAY_MARGIN_PX)
         if box is None:
             continue
         x0, y0, x1, y1 = box
         vv, uu = np.mgrid[y0:y1, x0:x1]
-        pixels.append((vv * w + uu).ravel())
-        view_ids.append(np.full(vv.size, i))
+        keep = np.ones(vv.shape, bool)
+        if band_px > 0:
+            near = cv2.dilate(mask.astype(np.uint8), ring_kernel)[y0:y1, x0:x1] > 0
+            keep = ~near | mask[y0:y1, x0:x1]
+        pixels.append((vv * w + uu)[keep])
+        view_ids.append(np.full(int(keep.sum()), i))
     if not pixels:
         raise ValueError("no view has a mask to train on")
     view = np.concatenate(view_ids)
