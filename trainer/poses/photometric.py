@@ -71,7 +71,8 @@ def mask_band_px(masks: npt.NDArray[np.bool_]) -> int:
     A far robot's masks miss its thin parts just outside their edge, and as background
     rays those pixels carve the robot away: on cam2 seeds 0 and 2 the ring's 1 px took the
     axis error from 9.2 and 6.1 cm to 4.0 and 0.6 cm, the tilt from 0.71 and 0.44 deg to
-    0.53 and 0.28 (2 px: 5.7 and 3.5 cm). Up close that ring is the base's shadow, which
+    0.53 and 0.28 (2 px: 5.7 and 3.5 cm); seed 1, at 1.0 cm without it, went to 2.4 cm
+    (docs/poses.md, Session 7). Up close that ring is the base's shadow, which
     the field must see as floor (cam1 seed 2: axis 1.17 -> 1.32 cm, tilt 0.19 -> 0.30),
     the same split as the masks' own repairs (`trainer.masks.thin_parts`).
     """
