@@ -49,8 +49,9 @@ def box_intervals(field: RadianceField, rays: RayBatch) -> tuple[Tensor, Tensor]
 
 def _march(
     field: RadianceField, rays: RayBatch, step: float, jitter: bool
-) -> tuple[Tensor, Tensor]:
-    """Samples inside the hull, packed ray by ray in order: ray index (M,), distance (M,).
+) -> tuple[Tensor, Tensor, Tensor]:
+    """Samples inside the hull, packed ray by ray in order: ray index (M,), distance (M,),
+    point (M, 3).
 
     Rays are first marched in segments of about half a coarse block; only segments in
     occupied blocks are split into `step`-long samples and tested against the hull. Which
@@ -80,8 +81,9 @@ def _march(
         t = near[ray_f] + (j_f + offset[ray_f]) * step
         inside = t < far[ray_f]
         ray_f, t = ray_f[inside], t[inside]
-        keep = field.occupied(origins[ray_f] + t[:, None] * dirs[ray_f])
-        return ray_f[keep], t[keep]
+        pts = origins[ray_f] + t[:, None] * dirs[ray_f]
+        keep = field.occupied(pts)
+        return ray_f[keep], t[keep], pts[keep]
 
 
 def _weights(depth: Tensor, ray_idx: Tensor, n_rays: int) -> tuple[Tensor, Tensor]:
@@ -110,9 +112,8 @@ def render_rays(
     n_rays = rays.origins.shape[0]
     step = field.voxel_length * field.step_ratio
     scale = step / field.unit_length
-    ray_idx, t = _march(field, rays, step, jitter)
+    ray_idx, t, pts = _march(field, rays, step, jitter)
     with torch.no_grad():
-        pts = rays.origins.detach()[ray_idx] + t[:, None] * rays.dirs.detach()[ray_idx]
         depth = field.optical_depth(pts) * scale
         w, _ = _weights(depth, ray_idx, n_rays)
         keep = w > CULL_WEIGHT
