@@ -13,7 +13,12 @@ from trainer.masks.background import Background, estimate_background
 from trainer.masks.boxes import box_masks, roi_of
 from trainer.masks.edges import refine_edges
 from trainer.masks.shadows import ShadowModel, evidence, noise_level, shadow_like
-from trainer.masks.thin_parts import SMALL_ROBOT_PX, fill_unseen_holes, recover_thin_parts
+from trainer.masks.thin_parts import (
+    SMALL_ROBOT_PX,
+    fill_unseen_holes,
+    recover_thin_parts,
+    robot_size_px,
+)
 from trainer.pipeline.stage import Progress
 
 CAST_SHADOWS = ShadowModel(ratio_min=0.45, ratio_max=1.9, chroma_tol=0.04)
@@ -73,7 +78,7 @@ class ClassicBackend(MaskBackend):
     ) -> npt.NDArray[np.bool_]:
         """(N, H, W) masks; the work happens in the region around all boxes."""
         n, height, width = frames.shape[:3]
-        size = float(np.median(np.maximum(boxes[:, 2] - boxes[:, 0], boxes[:, 3] - boxes[:, 1])))
+        size = robot_size_px(boxes)
         margin = self.box_margin_px + self.box_margin_frac * size
         roi = roi_of(boxes, 2.0 * margin + 4.0, width, height)
         x0, y0, x1, y1 = roi

@@ -25,6 +25,12 @@ SMALL_ROBOT_PX = 110.0
 Measured at 79 px (on) and 144 px (off) only: the threshold lies between them."""
 
 
+def robot_size_px(boxes: npt.NDArray[np.float64]) -> float:
+    """The robot's size in the image: the median over frames of its box's longer side,
+    boxes (N, 4) as x0, y0, x1, y1. Compared with `SMALL_ROBOT_PX`."""
+    return float(np.median(np.maximum(boxes[:, 2] - boxes[:, 0], boxes[:, 3] - boxes[:, 1])))
+
+
 def recover_thin_parts(mask: Mask, difference: Mask) -> Mask:
     """`mask` plus the one-pixel (4-connected) ring of `difference` around it.
 

@@ -27,9 +27,10 @@ import numpy as np
 import numpy.typing as npt
 
 from nerfoot.formats.capture import Capture
-from trainer.masks.thin_parts import SMALL_ROBOT_PX
+from trainer.masks.thin_parts import SMALL_ROBOT_PX, robot_size_px
 from trainer.nerf.config import NerfSettings
 from trainer.nerf.floor import contact_height, stand_on_floor
+from trainer.nerf.metrics import mask_box
 from trainer.nerf.plane import Poses, fit_plane, yaw_of
 from trainer.nerf.store import set_threads
 from trainer.nerf.train import Track, recentre, train_field
@@ -76,12 +77,8 @@ def mask_band_px(masks: npt.NDArray[np.bool_]) -> int:
     the field must see as floor (cam1 seed 2: axis 1.17 -> 1.32 cm, tilt 0.19 -> 0.30),
     the same split as the masks' own repairs (`trainer.masks.thin_parts`).
     """
-    sizes = [
-        max(np.ptp(np.flatnonzero(m.any(axis=0))), np.ptp(np.flatnonzero(m.any(axis=1)))) + 1
-        for m in masks
-        if m.any()
-    ]
-    return 1 if sizes and float(np.median(sizes)) < SMALL_ROBOT_PX else 0
+    boxes = np.array([b for b in (mask_box(m, margin=0) for m in masks) if b is not None])
+    return 1 if len(boxes) and robot_size_px(boxes.astype(np.float64)) < SMALL_ROBOT_PX else 0
 
 
 def refine_photometric(
@@ -131,5 +128,6 @@ def refine_photometric(
         "photometric_seconds": m["train_seconds"],
         "photometric_axis_shift_m": m["axis_shift_m"],
         "photometric_contact_m": round(z_contact, 5),
+        "photometric_mask_band_px": band,
     }
     return PhotometricResult(spin_model_of(stack, frames), field_floor, figures)
