@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 import numpy as np
@@ -15,10 +16,11 @@ from nerfoot.geometry.transforms import make_transform, rot_z
 from tests.trainer.nerf_scene import Scene, make_scene
 from trainer.nerf import load_field, load_refined_poses, render_view
 from trainer.nerf.config import NerfSettings
-from trainer.nerf.plane import fit_plane, rotation_errors_deg
-from trainer.nerf.poses import PlanePoses, SE3Poses
+from trainer.nerf.plane import Poses, fit_plane, rotation_errors_deg
+from trainer.nerf.poses import PlanePoses, SE3Poses, make_pose_model
 from trainer.nerf.store import save_result
-from trainer.nerf.train import Trainer, TrainResult, split_views, train_field
+from trainer.nerf.train import Trainer, TrainResult, _batch_loss, split_views, train_field
+from trainer.nerf.views import RayPool
 
 TINY = {
     "density_res": 32,
@@ -205,7 +207,7 @@ def test_grid_sampling_split_over_threads_matches_one_piece(channels: int) -> No
     torch.testing.assert_close(s_coords, g_coords)
 
 
-def test_the_ring_just_outside_each_mask_is_left_out_of_the_rays(scene: Scene) -> None:
+def test_the_ring_just_outside_each_mask_is_flagged_among_the_rays(scene: Scene) -> None:
     from trainer.nerf.views import ray_pool
 
     views = scene.views.subset(np.arange(2))
@@ -218,9 +220,95 @@ def test_the_ring_just_outside_each_mask_is_left_out_of_the_rays(scene: Scene) -
         for dx in (-1, 0, 1):
             near |= padded[1 + dy : 1 + dy + mask.shape[0], 1 + dx : 1 + dx + mask.shape[1]]
     ring = set(np.flatnonzero(near & ~mask).tolist())
-    before = set(full.pixel[full.view == 0].tolist())
-    after = set(banded.pixel[banded.view == 0].tolist())
-    assert ring and ring <= before
-    assert after == before - ring
-    assert set(np.flatnonzero(mask).tolist()) <= after
-    assert float(banded.inside[banded.view == 0].sum()) == float(mask.sum())
+    assert ring and not bool(full.ring.any())
+    assert torch.equal(banded.pixel, full.pixel) and torch.equal(banded.inside, full.inside)
+    assert set(banded.pixel[(banded.view == 0) & banded.ring].tolist()) == ring
+
+
+@dataclass
+class MissedEdge:
+    """Rays of views whose masks miss the robot's edge by a pixel, and where that edge is."""
+
+    pool: RayPool
+    dirs: torch.Tensor
+    poses: Poses
+    edge: torch.Tensor
+    """indices of ring rays that are robot, where the trained field is opaque"""
+    core: torch.Tensor
+    """indices of as many robot rays inside the masks, where the field is opaque"""
+    colour: torch.Tensor
+    """the field's render of every ray"""
+
+
+def missed_edge(trained: TrainResult, scene: Scene) -> MissedEdge:
+    # Eroded by a pixel, the masks miss the robot's edge: it is now the ring outside them.
+    import cv2
+
+    from trainer.nerf.render import RayBatch, render_rays
+    from trainer.nerf.views import camera_dirs, ray_pool
+
+    views = scene.views.subset(np.arange(len(scene.views.frames)))
+    views.poses = np.stack([trained.poses[f] for f in views.frames])
+    full_masks = views.masks
+    kernel = np.ones((3, 3), np.uint8)
+    views.masks = np.stack([cv2.erode(m.astype(np.uint8), kernel) > 0 for m in full_masks])
+    pool = ray_pool(views, torch.device("cpu"), band_px=1)
+    dirs = camera_dirs(views.camera)
+    R, t = make_pose_model("off", views.poses)()
+    d = (R[pool.view] @ dirs[pool.pixel][:, :, None]).squeeze(-1)
+    with torch.no_grad():
+        seen = render_rays(trained.field, RayBatch(t[pool.view], d))
+    missed = full_masks.reshape(len(views.frames), -1)[pool.view.numpy(), pool.pixel.numpy()]
+    solid = seen.opacity > 0.9
+    edge = torch.nonzero(pool.ring & torch.as_tensor(missed) & solid)[:, 0]
+    core = torch.nonzero((pool.inside > 0.5) & solid)[: len(edge), 0]
+    assert len(edge) > 30
+    return MissedEdge(pool, dirs, views.poses, edge, core, seen.rgb)
+
+
+def test_a_ring_pixel_may_hold_matter_of_its_colour_but_not_of_another(
+    trained: TrainResult, scene: Scene
+) -> None:
+    # As background rays the missed edge would carve the robot away; as ring rays it costs
+    # nothing where the field's matter has its colour, and costs where it does not.
+    m = missed_edge(trained, scene)
+    idx = torch.cat([m.edge, m.core])  # a batch holds robot rays too
+    own = m.pool.rgb.clone()
+    own[idx] = m.colour[idx]
+    floor = own.clone()
+    floor[m.edge] = 1.0 - m.colour[m.edge]
+    settings = NerfSettings.from_dict({**TINY, "mask_band_px": 1})
+    poses = make_pose_model("off", m.poses)
+
+    def loss(pool: RayPool) -> float:
+        gen = torch.Generator().manual_seed(0)
+        with torch.no_grad():
+            value, _ = _batch_loss(
+                trained.field, poses, pool, m.dirs, idx, settings=settings, gen=gen
+            )
+        return float(value)
+
+    as_ring = loss(replace(m.pool, rgb=own))
+    as_background = loss(replace(m.pool, rgb=own, ring=torch.zeros_like(m.pool.ring)))
+    off_colour = loss(replace(m.pool, rgb=floor))
+    assert as_ring < 0.1 * as_background and as_ring < 0.1 * off_colour, (
+        as_ring,
+        as_background,
+        off_colour,
+    )
+
+
+def test_the_untrusted_ring_is_a_pixel_round_a_small_robot_only() -> None:
+    from trainer.masks.thin_parts import SMALL_ROBOT_PX
+    from trainer.nerf.views import edge_ring_px
+
+    def robots(size: int) -> np.ndarray:
+        masks = np.zeros((5, 240, 320), bool)
+        masks[:4, 20 : 20 + size // 2, 30 : 30 + size] = True
+        return masks
+
+    assert edge_ring_px(robots(int(SMALL_ROBOT_PX) - 30)) == 1
+    assert edge_ring_px(robots(int(SMALL_ROBOT_PX) + 30)) == 0
+    assert edge_ring_px(np.zeros((3, 24, 32), bool)) == 0
+    assert edge_ring_px(robots(int(SMALL_ROBOT_PX) - 30), 2) == 2
+    assert edge_ring_px(robots(int(SMALL_ROBOT_PX) - 30), 0) == 0

@@ -222,17 +222,3 @@ def _model_from(work: Path) -> SpinModel:
     }
     frames = sorted(poses)
     return spin_model_of(np.stack([poses[f] for f in frames]), frames)
-
-
-def test_the_photometric_field_leaves_out_the_ring_round_a_small_robot_only() -> None:
-    from trainer.masks.thin_parts import SMALL_ROBOT_PX
-    from trainer.poses.photometric import mask_band_px
-
-    def robots(size: int) -> np.ndarray:
-        masks = np.zeros((5, 240, 320), bool)
-        masks[:4, 20 : 20 + size // 2, 30 : 30 + size] = True
-        return masks
-
-    assert mask_band_px(robots(int(SMALL_ROBOT_PX) - 30)) == 1
-    assert mask_band_px(robots(int(SMALL_ROBOT_PX) + 30)) == 0
-    assert mask_band_px(np.zeros((3, 24, 32), bool)) == 0

@@ -38,11 +38,13 @@ class NerfSettings:
     """Weight of the penalty on mean sample opacity (clears floaters inside the hull)."""
     mask_weight: float = 0.5
     """Weight of the loss pulling accumulated opacity to the mask (silhouette supervision)."""
-    mask_band_px: int = 0
-    """Pixels within this many of a mask, outside it, are not trained on. A mask's misses
-    lie there (a far robot's bumpers and tyre rims, docs/poses.md), and as background rays
-    they carve the robot away. The photometric pose step uses 1 on a small robot
-    (`trainer.poses.photometric.mask_band_px`)."""
+    mask_band_px: int = -1
+    """Width of the ring just outside each mask whose label is not trusted; -1: 1 px for a
+    small robot, 0 up close (`trainer.nerf.views.edge_ring_px`). A far robot's masks miss
+    its thin parts there (bumpers, tyre rims, docs/poses.md), and as background rays those
+    pixels carve the robot away and pull the poses with it. Ring pixels train unlabelled:
+    each renders over its own colour, so the field may hold matter there only of the
+    pixel's colour (a missed dark bumper, not bright floor)."""
     tv_weight: float = 1e-5
     """Weight of total variation on the density grid (smooth, hole-free surfaces)."""
     coarse_scale: float = 0.25

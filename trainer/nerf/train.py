@@ -12,7 +12,7 @@ from __future__ import annotations
 import logging
 import time
 from collections.abc import Callable, Iterable, Iterator
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
@@ -31,7 +31,7 @@ from trainer.nerf.poses import PlanePoses, PoseModel, make_pose_model
 from trainer.nerf.render import RayBatch, render_rays
 from trainer.nerf.store import default_device, new_field
 from trainer.nerf.view import render_view
-from trainer.nerf.views import RayPool, Views, camera_dirs, ray_pool
+from trainer.nerf.views import RayPool, Views, camera_dirs, edge_ring_px, ray_pool
 
 log = logging.getLogger(__name__)
 
@@ -114,13 +114,20 @@ def _batch_loss(
     d = (R[view] @ dirs[pool.pixel[idx]][:, :, None]).squeeze(-1)
     inside = pool.inside[idx]
     robot = inside > 0.5
-    out = render_rays(fld, RayBatch(t[view], d), jitter=True, colour=robot)
+    ring = pool.ring[idx]
+    out = render_rays(fld, RayBatch(t[view], d), jitter=True, colour=robot | ring)
     # Robot rays: colour over a random background (opacity must reach 1 to hide it).
     # Background rays would only teach "be empty": the mask term says that without colour.
-    bg = torch.rand(int(robot.sum()), 3, generator=gen, device=idx.device)
-    pred = out.rgb[robot] + (1.0 - out.opacity[robot])[:, None] * bg
-    mse = (pred - pool.rgb[idx][robot]).pow(2).mean()
-    loss = mse + settings.mask_weight * (out.opacity - inside).pow(2).mean()
+    # Unlabelled ring rays: over their own colour, so only off-colour matter costs.
+    lit = robot | ring
+    obs = pool.rgb[idx][lit]
+    bg = torch.rand(int(lit.sum()), 3, generator=gen, device=idx.device)
+    bg = torch.where(ring[lit][:, None], obs, bg)
+    pred = out.rgb[lit] + (1.0 - out.opacity[lit])[:, None] * bg
+    mse = (pred - obs).pow(2).mean()
+    labelled = ~ring
+    mask_err = (out.opacity[labelled] - inside[labelled]).pow(2).sum() / len(idx)
+    loss = mse + settings.mask_weight * mask_err
     if out.sample_alpha.numel():
         loss = loss + settings.sparsity * out.sample_alpha.mean()
     return loss, mse
@@ -136,6 +143,8 @@ class Trainer:
         device: torch.device,
         anchor_frame: int | None = None,
     ) -> None:
+        # The untrusted ring's width is resolved here, so checkpoints hold the one used.
+        settings = replace(settings, mask_band_px=edge_ring_px(train.masks, settings.mask_band_px))
         self.settings = settings
         self.device = device
         anchor = None
@@ -409,7 +418,7 @@ def train_field(
     held_poses = held.poses
     t0 = time.perf_counter()
     if len(held.frames):
-        held_poses = align_heldout(fld, trainer.poses, held, settings, dev)
+        held_poses = align_heldout(fld, trainer.poses, held, trainer.settings, dev)
         poses.update({f: T for f, T in zip(held.frames, held_poses, strict=True)})
     scores, previews = evaluate(fld, held, held_poses, settings.eval_frames)
     metrics: dict[str, Any] = dict(scores)
@@ -422,6 +431,7 @@ def train_field(
             "train_views": len(train.frames),
             "heldout_views": len(held.frames),
             "train_rays": len(trainer.pool.view),
+            "mask_band_px": trainer.settings.mask_band_px,
             "hull_voxels": int(fld.occupancy.sum()),
             "refine": settings.refine,
             "device": str(dev),

@@ -12,6 +12,7 @@ from torch import Tensor
 
 from nerfoot.geometry import Camera
 from nerfoot.geometry.types import Mat4
+from trainer.masks.thin_parts import SMALL_ROBOT_PX, robot_size_px
 from trainer.nerf.metrics import mask_box
 from trainer.nerf.plane import Poses
 from trainer.nerf.render import RayBatch
@@ -73,13 +74,36 @@ class RayPool:
     """(R, 3) float in [0, 1]"""
     inside: Tensor
     """(R,) float, 1 where the mask says robot"""
+    ring: Tensor
+    """(R,) bool, True in the ring just outside a mask whose label is not trusted"""
+
+
+def edge_ring_px(masks: npt.NDArray[np.bool_], setting: int = -1) -> int:
+    """The width of the untrusted ring outside the masks (`NerfSettings.mask_band_px`):
+    `setting` when given (>= 0), else 1 px for a small robot (median mask box under
+    `SMALL_ROBOT_PX`) and 0 up close.
+
+    Far away (cam2, 4.4 m) the masks miss 1-2 px bars of bumper and tyre rim just outside
+    their edge. Unlabelled, that ring took stage poses' axis error on cam2 seeds 0-2 from
+    9.2, 1.0 and 6.1 cm to 2.0, 3.8-4.0 and 0.7 cm, the tilt from 0.71, 0.06 and 0.44 deg
+    to 0.35, 0.24 and 0.15; in stage nerf it kept the refined axis at 2.3 and 0.4 cm
+    (without: 6.1 and 3.0) and the footprint's IoU at 0.904 and 0.908 (0.904 and 0.891),
+    covering 99.8-99.9 % of the truth (96-98 %) at 10 % more area (docs/poses.md and
+    docs/nerf.md, Session 8). Up close that ring is the base's shadow, which the field
+    must see as floor (cam1 seed 2, ring left out: axis 1.17 -> 1.32 cm, tilt 0.19 ->
+    0.30), the same split as the masks' own repairs (`trainer.masks.thin_parts`).
+    """
+    if setting >= 0:
+        return setting
+    boxes = np.array([b for b in (mask_box(m, margin=0) for m in masks) if b is not None])
+    return 1 if len(boxes) and robot_size_px(boxes.astype(np.float64)) < SMALL_ROBOT_PX else 0
 
 
 def ray_pool(views: Views, device: torch.device, band_px: int = 0) -> RayPool:
-    """Rays of all views from the pixels around each mask's box, less the `band_px`-wide
-    ring just outside each mask (`NerfSettings.mask_band_px`)."""
+    """Rays of all views from the pixels around each mask's box; those in the `band_px`-wide
+    ring just outside each mask are flagged (`RayPool.ring`, `NerfSettings.mask_band_px`)."""
     h, w = views.camera.height, views.camera.width
-    view_ids, pixels = [], []
+    view_ids, pixels, rings = [], [], []
     ring_kernel = np.ones((2 * band_px + 1, 2 * band_px + 1), np.uint8)
     for i, mask in enumerate(views.masks):
         box = mask_box(mask, RAY_MARGIN_PX)
@@ -87,12 +111,13 @@ def ray_pool(views: Views, device: torch.device, band_px: int = 0) -> RayPool:
             continue
         x0, y0, x1, y1 = box
         vv, uu = np.mgrid[y0:y1, x0:x1]
-        keep = np.ones(vv.shape, bool)
+        ring = np.zeros(vv.shape, bool)
         if band_px > 0:
             near = cv2.dilate(mask.astype(np.uint8), ring_kernel)[y0:y1, x0:x1] > 0
-            keep = ~near | mask[y0:y1, x0:x1]
-        pixels.append((vv * w + uu)[keep])
-        view_ids.append(np.full(int(keep.sum()), i))
+            ring = near & ~mask[y0:y1, x0:x1]
+        pixels.append((vv * w + uu).ravel())
+        rings.append(ring.ravel())
+        view_ids.append(np.full(vv.size, i))
     if not pixels:
         raise ValueError("no view has a mask to train on")
     view = np.concatenate(view_ids)
@@ -105,4 +130,5 @@ def ray_pool(views: Views, device: torch.device, band_px: int = 0) -> RayPool:
         torch.as_tensor(pixel, device=device),
         torch.as_tensor(rgb, device=device),
         torch.as_tensor(inside, device=device),
+        torch.as_tensor(np.concatenate(rings), device=device),
     )

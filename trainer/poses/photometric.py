@@ -27,10 +27,8 @@ import numpy as np
 import numpy.typing as npt
 
 from nerfoot.formats.capture import Capture
-from trainer.masks.thin_parts import SMALL_ROBOT_PX, robot_size_px
 from trainer.nerf.config import NerfSettings
 from trainer.nerf.floor import contact_height, stand_on_floor
-from trainer.nerf.metrics import mask_box
 from trainer.nerf.plane import Poses, fit_plane, yaw_of
 from trainer.nerf.store import set_threads
 from trainer.nerf.train import Track, recentre, train_field
@@ -65,22 +63,6 @@ def spin_model_of(poses: Poses, frames: list[int]) -> SpinModel:
     return replace(base, angles=angles)
 
 
-def mask_band_px(masks: npt.NDArray[np.bool_]) -> int:
-    """The ring outside the masks the photometric field leaves out: 1 px for a small robot
-    (median mask box under `SMALL_ROBOT_PX`), 0 up close.
-
-    A far robot's masks miss its thin parts just outside their edge, and as background
-    rays those pixels carve the robot away: on cam2 seeds 0 and 2 the ring's 1 px took the
-    axis error from 9.2 and 6.1 cm to 4.0 and 0.6 cm, the tilt from 0.71 and 0.44 deg to
-    0.53 and 0.28 (2 px: 5.7 and 3.5 cm); seed 1, at 1.0 cm without it, went to 2.4 cm
-    (docs/poses.md, Session 7). Up close that ring is the base's shadow, which
-    the field must see as floor (cam1 seed 2: axis 1.17 -> 1.32 cm, tilt 0.19 -> 0.30),
-    the same split as the masks' own repairs (`trainer.masks.thin_parts`).
-    """
-    boxes = np.array([b for b in (mask_box(m, margin=0) for m in masks) if b is not None])
-    return 1 if len(boxes) and robot_size_px(boxes.astype(np.float64)) < SMALL_ROBOT_PX else 0
-
-
 def refine_photometric(
     capture: Capture,
     model: SpinModel,
@@ -100,8 +82,7 @@ def refine_photometric(
     rgb = np.stack([cv2.cvtColor(frames_bgr[f], cv2.COLOR_BGR2RGB) for f in frames])
     poses = np.stack([model.T_cam_robot(f) for f in frames])
     views = Views(capture.camera, frames, rgb, masks[frames], poses)
-    band = mask_band_px(views.masks)
-    nerf = NerfSettings.from_dict({"eval_frames": 0, "mask_band_px": band, **settings})
+    nerf = NerfSettings.from_dict({"eval_frames": 0, **settings})
     set_threads()
     result = train_field(views, nerf, track=track, anchor_frame=capture.facing_camera_frame)
     trained = [f for f in frames if f not in set(result.heldout)]
@@ -128,6 +109,6 @@ def refine_photometric(
         "photometric_seconds": m["train_seconds"],
         "photometric_axis_shift_m": m["axis_shift_m"],
         "photometric_contact_m": round(z_contact, 5),
-        "photometric_mask_band_px": band,
+        "photometric_mask_band_px": m["mask_band_px"],
     }
     return PhotometricResult(spin_model_of(stack, frames), field_floor, figures)
