@@ -281,6 +281,7 @@ def test_a_ring_pixel_may_hold_matter_of_its_colour_but_not_of_another(
     poses = make_pose_model("off", m.poses)
 
     def loss(pool: RayPool) -> float:
+        torch.manual_seed(0)  # the march's jitter
         gen = torch.Generator().manual_seed(0)
         with torch.no_grad():
             value, _ = _batch_loss(
@@ -312,3 +313,47 @@ def test_the_untrusted_ring_is_a_pixel_round_a_small_robot_only() -> None:
     assert edge_ring_px(np.zeros((3, 24, 32), bool)) == 0
     assert edge_ring_px(robots(int(SMALL_ROBOT_PX) - 30), 2) == 2
     assert edge_ring_px(robots(int(SMALL_ROBOT_PX) - 30), 0) == 0
+
+
+def test_without_a_ring_the_loss_is_the_labelled_one(trained: TrainResult, scene: Scene) -> None:
+    # Far from a small robot's edge nothing changes: colour over a random background on
+    # robot rays, the mask term on every ray.
+    from trainer.nerf.render import RayBatch, render_rays
+    from trainer.nerf.views import camera_dirs, ray_pool
+
+    views = scene.views.subset(np.arange(4))
+    views.poses = np.stack([trained.poses[f] for f in views.frames])
+    pool = ray_pool(views, torch.device("cpu"))
+    dirs = camera_dirs(views.camera)
+    poses = make_pose_model("off", views.poses)
+    idx = torch.randint(len(pool.view), (2048,), generator=torch.Generator().manual_seed(1))
+    settings = NerfSettings.from_dict({**TINY, "mask_band_px": 0})
+    torch.manual_seed(0)
+    with torch.no_grad():
+        loss, mse = _batch_loss(
+            trained.field,
+            poses,
+            pool,
+            dirs,
+            idx,
+            settings=settings,
+            gen=torch.Generator().manual_seed(0),
+        )
+        torch.manual_seed(0)
+        R, t = poses()
+        view = pool.view[idx]
+        d = (R[view] @ dirs[pool.pixel[idx]][:, :, None]).squeeze(-1)
+        robot = pool.inside[idx] > 0.5
+        out = render_rays(trained.field, RayBatch(t[view], d), jitter=True, colour=robot)
+        bg = torch.rand(int(robot.sum()), 3, generator=torch.Generator().manual_seed(0))
+        pred = out.rgb[robot] + (1.0 - out.opacity[robot])[:, None] * bg
+        want_mse = (pred - pool.rgb[idx][robot]).pow(2).mean()
+        want = want_mse + settings.mask_weight * (out.opacity - pool.inside[idx]).pow(2).mean()
+        want = want + settings.sparsity * out.sample_alpha.mean()
+    torch.testing.assert_close(mse, want_mse)
+    torch.testing.assert_close(loss, want)
+
+
+def test_a_ring_width_below_auto_is_refused() -> None:
+    with pytest.raises(ValueError, match="mask_band_px"):
+        NerfSettings.from_dict({"mask_band_px": -2})

@@ -96,6 +96,8 @@ class NerfSettings:
         settings = replace(cls(), **values)
         if settings.refine not in REFINE_MODES:
             raise ValueError(f"refine must be one of {REFINE_MODES}, not {settings.refine!r}")
+        if settings.mask_band_px < -1:
+            raise ValueError(f"mask_band_px must be -1 (auto) or >= 0, not {settings.mask_band_px}")
         return settings
 
 

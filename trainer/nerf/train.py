@@ -1,10 +1,11 @@
 """Training the field on masked rays, jointly refining the poses, with checkpoints.
 
-Every ray gets a random background colour: a pixel outside the mask must then render
-as that colour, so the field can only explain it by being empty, and learns the robot
-alone. Held-out views (every k-th frame) are never trained on; with pose refinement their
-poses are first aligned to the frozen field (as pose-refining NeRFs are evaluated), then
-rendered for PSNR/SSIM.
+Every robot ray gets a random background colour: it must then render opaque, and a
+pixel outside the mask must render empty, so the field learns the robot alone. The ring
+just outside a far robot's masks, whose labels miss its thin parts, renders over its own
+colour instead (`NerfSettings.mask_band_px`). Held-out views (every k-th frame) are never
+trained on; with pose refinement their poses are first aligned to the frozen field (as
+pose-refining NeRFs are evaluated), then rendered for PSNR/SSIM.
 """
 
 from __future__ import annotations
@@ -108,7 +109,8 @@ def _batch_loss(
     settings: NerfSettings,
     gen: torch.Generator,
 ) -> tuple[torch.Tensor, torch.Tensor]:
-    """Loss of one ray batch (photometric on a random background, mask, sparsity)."""
+    """Loss of one ray batch (photometric on a random background or, in the untrusted ring,
+    on the pixel's own colour; mask; sparsity) and the robot rays' colour MSE."""
     R, t = poses()
     view = pool.view[idx]
     d = (R[view] @ dirs[pool.pixel[idx]][:, :, None]).squeeze(-1)
@@ -124,13 +126,13 @@ def _batch_loss(
     bg = torch.rand(int(lit.sum()), 3, generator=gen, device=idx.device)
     bg = torch.where(ring[lit][:, None], obs, bg)
     pred = out.rgb[lit] + (1.0 - out.opacity[lit])[:, None] * bg
-    mse = (pred - obs).pow(2).mean()
+    err = (pred - obs).pow(2)
     labelled = ~ring
     mask_err = (out.opacity[labelled] - inside[labelled]).pow(2).sum() / len(idx)
-    loss = mse + settings.mask_weight * mask_err
+    loss = err.mean() + settings.mask_weight * mask_err
     if out.sample_alpha.numel():
         loss = loss + settings.sparsity * out.sample_alpha.mean()
-    return loss, mse
+    return loss, err[~ring[lit]].mean()
 
 
 class Trainer:
@@ -353,7 +355,7 @@ def align_heldout(
     params = [p for p in model.parameters() if p.requires_grad]
     if not params or settings.test_pose_iterations <= 0:
         return model.poses()
-    pool = ray_pool(held, device, settings.mask_band_px)
+    pool = ray_pool(held, device, edge_ring_px(held.masks, settings.mask_band_px))
     dirs = camera_dirs(held.camera).to(device)
     gen = torch.Generator(device=device).manual_seed(settings.seed + 1)
     opt = torch.optim.Adam(params, lr=settings.lr_pose)

@@ -83,15 +83,11 @@ def edge_ring_px(masks: npt.NDArray[np.bool_], setting: int = -1) -> int:
     `setting` when given (>= 0), else 1 px for a small robot (median mask box under
     `SMALL_ROBOT_PX`) and 0 up close.
 
-    Far away (cam2, 4.4 m) the masks miss 1-2 px bars of bumper and tyre rim just outside
-    their edge. Unlabelled, that ring took stage poses' axis error on cam2 seeds 0-2 from
-    9.2, 1.0 and 6.1 cm to 2.0, 3.8-4.0 and 0.7 cm, the tilt from 0.71, 0.06 and 0.44 deg
-    to 0.35, 0.24 and 0.15; in stage nerf it kept the refined axis at 2.3 and 0.4 cm
-    (without: 6.1 and 3.0) and the footprint's IoU at 0.904 and 0.908 (0.904 and 0.891),
-    covering 99.8-99.9 % of the truth (96-98 %) at 10 % more area (docs/poses.md and
-    docs/nerf.md, Session 8). Up close that ring is the base's shadow, which the field
-    must see as floor (cam1 seed 2, ring left out: axis 1.17 -> 1.32 cm, tilt 0.19 ->
-    0.30), the same split as the masks' own repairs (`trainer.masks.thin_parts`).
+    Far away the masks miss 1-2 px bars of bumper and tyre rim just outside their edge;
+    unlabelled, that ring keeps them from carving the robot and pulling the poses (the far
+    camera's tilt within 0.5 deg on three seeds, docs/poses.md, Session 8). Up close the
+    ring is the base's shadow, which the field must see as floor, the same split as the
+    masks' own repairs (`trainer.masks.thin_parts`).
     """
     if setting >= 0:
         return setting
@@ -102,6 +98,8 @@ def edge_ring_px(masks: npt.NDArray[np.bool_], setting: int = -1) -> int:
 def ray_pool(views: Views, device: torch.device, band_px: int = 0) -> RayPool:
     """Rays of all views from the pixels around each mask's box; those in the `band_px`-wide
     ring just outside each mask are flagged (`RayPool.ring`, `NerfSettings.mask_band_px`)."""
+    if band_px < 0:
+        raise ValueError(f"the ring's width must be resolved (edge_ring_px), not {band_px}")
     h, w = views.camera.height, views.camera.width
     view_ids, pixels, rings = [], [], []
     ring_kernel = np.ones((2 * band_px + 1, 2 * band_px + 1), np.uint8)
