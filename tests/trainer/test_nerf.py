@@ -20,7 +20,7 @@ from trainer.nerf.plane import Poses, fit_plane, rotation_errors_deg
 from trainer.nerf.poses import PlanePoses, SE3Poses, make_pose_model
 from trainer.nerf.store import save_result
 from trainer.nerf.train import Trainer, TrainResult, _batch_loss, split_views, train_field
-from trainer.nerf.views import RayPool
+from trainer.nerf.views import RayPool, Views
 
 TINY = {
     "density_res": 32,
@@ -240,24 +240,29 @@ class MissedEdge:
     """the field's render of every ray"""
 
 
+def trained_views(trained: TrainResult, scene: Scene, count: int) -> Views:
+    """The scene's first `count` views at the trained field's refined poses."""
+    views = scene.views.subset(np.arange(count))
+    views.poses = np.stack([trained.poses[f] for f in views.frames])
+    return views
+
+
 def missed_edge(trained: TrainResult, scene: Scene) -> MissedEdge:
     # Eroded by a pixel, the masks miss the robot's edge: it is now the ring outside them.
     import cv2
 
-    from trainer.nerf.render import RayBatch, render_rays
-    from trainer.nerf.views import camera_dirs, ray_pool
+    from trainer.nerf.render import render_rays
+    from trainer.nerf.views import camera_dirs, pool_rays, ray_pool
 
-    views = scene.views.subset(np.arange(len(scene.views.frames)))
-    views.poses = np.stack([trained.poses[f] for f in views.frames])
+    views = trained_views(trained, scene, len(scene.views.frames))
     full_masks = views.masks
     kernel = np.ones((3, 3), np.uint8)
     views.masks = np.stack([cv2.erode(m.astype(np.uint8), kernel) > 0 for m in full_masks])
     pool = ray_pool(views, torch.device("cpu"), band_px=1)
     dirs = camera_dirs(views.camera)
     R, t = make_pose_model("off", views.poses)()
-    d = (R[pool.view] @ dirs[pool.pixel][:, :, None]).squeeze(-1)
     with torch.no_grad():
-        seen = render_rays(trained.field, RayBatch(t[pool.view], d))
+        seen = render_rays(trained.field, pool_rays(R, t, pool, dirs, torch.arange(len(pool.view))))
     missed = full_masks.reshape(len(views.frames), -1)[pool.view.numpy(), pool.pixel.numpy()]
     solid = seen.opacity > 0.9
     edge = torch.nonzero(pool.ring & torch.as_tensor(missed) & solid)[:, 0]
@@ -318,11 +323,10 @@ def test_the_untrusted_ring_is_a_pixel_round_a_small_robot_only() -> None:
 def test_without_a_ring_the_loss_is_the_labelled_one(trained: TrainResult, scene: Scene) -> None:
     # Far from a small robot's edge nothing changes: colour over a random background on
     # robot rays, the mask term on every ray.
-    from trainer.nerf.render import RayBatch, render_rays
-    from trainer.nerf.views import camera_dirs, ray_pool
+    from trainer.nerf.render import render_rays
+    from trainer.nerf.views import camera_dirs, pool_rays, ray_pool
 
-    views = scene.views.subset(np.arange(4))
-    views.poses = np.stack([trained.poses[f] for f in views.frames])
+    views = trained_views(trained, scene, 4)
     pool = ray_pool(views, torch.device("cpu"))
     dirs = camera_dirs(views.camera)
     poses = make_pose_model("off", views.poses)
@@ -341,10 +345,10 @@ def test_without_a_ring_the_loss_is_the_labelled_one(trained: TrainResult, scene
         )
         torch.manual_seed(0)
         R, t = poses()
-        view = pool.view[idx]
-        d = (R[view] @ dirs[pool.pixel[idx]][:, :, None]).squeeze(-1)
         robot = pool.inside[idx] > 0.5
-        out = render_rays(trained.field, RayBatch(t[view], d), jitter=True, colour=robot)
+        out = render_rays(
+            trained.field, pool_rays(R, t, pool, dirs, idx), jitter=True, colour=robot
+        )
         bg = torch.rand(int(robot.sum()), 3, generator=torch.Generator().manual_seed(0))
         pred = out.rgb[robot] + (1.0 - out.opacity[robot])[:, None] * bg
         want_mse = (pred - pool.rgb[idx][robot]).pow(2).mean()

@@ -29,10 +29,17 @@ from trainer.nerf.hull import visual_hull
 from trainer.nerf.metrics import view_metrics
 from trainer.nerf.plane import Poses, rescale_robot_frame, spin_axis
 from trainer.nerf.poses import PlanePoses, PoseModel, make_pose_model
-from trainer.nerf.render import RayBatch, render_rays
+from trainer.nerf.render import render_rays
 from trainer.nerf.store import default_device, new_field
 from trainer.nerf.view import render_view
-from trainer.nerf.views import RayPool, Views, camera_dirs, edge_ring_px, ray_pool
+from trainer.nerf.views import (
+    RayPool,
+    Views,
+    camera_dirs,
+    edge_ring_px,
+    pool_rays,
+    ray_pool,
+)
 
 log = logging.getLogger(__name__)
 
@@ -112,12 +119,10 @@ def _batch_loss(
     """Loss of one ray batch (photometric on a random background or, in the untrusted ring,
     on the pixel's own colour; mask; sparsity) and the robot rays' colour MSE."""
     R, t = poses()
-    view = pool.view[idx]
-    d = (R[view] @ dirs[pool.pixel[idx]][:, :, None]).squeeze(-1)
     inside = pool.inside[idx]
     robot = inside > 0.5
     ring = pool.ring[idx]
-    out = render_rays(fld, RayBatch(t[view], d), jitter=True, colour=robot | ring)
+    out = render_rays(fld, pool_rays(R, t, pool, dirs, idx), jitter=True, colour=robot | ring)
     # Robot rays: colour over a random background (opacity must reach 1 to hide it).
     # Background rays would only teach "be empty": the mask term says that without colour.
     # Unlabelled ring rays: over their own colour, so only off-colour matter costs.
@@ -348,14 +353,15 @@ def align_heldout(
     settings: NerfSettings,
     device: torch.device,
 ) -> Poses:
-    """Held-out poses aligned photometrically to the frozen field (in the trained mode)."""
+    """Held-out poses aligned photometrically to the frozen field (in the trained mode);
+    `settings` as the trainer resolved them (`Trainer.settings`: the ring of training)."""
     model = make_pose_model(trained.mode, held.poses).to(device)
     if isinstance(model, PlanePoses) and isinstance(trained, PlanePoses):
         model.share_from(trained)
     params = [p for p in model.parameters() if p.requires_grad]
     if not params or settings.test_pose_iterations <= 0:
         return model.poses()
-    pool = ray_pool(held, device, edge_ring_px(held.masks, settings.mask_band_px))
+    pool = ray_pool(held, device, settings.mask_band_px)
     dirs = camera_dirs(held.camera).to(device)
     gen = torch.Generator(device=device).manual_seed(settings.seed + 1)
     opt = torch.optim.Adam(params, lr=settings.lr_pose)

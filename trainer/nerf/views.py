@@ -78,6 +78,14 @@ class RayPool:
     """(R,) bool, True in the ring just outside a mask whose label is not trusted"""
 
 
+def pool_rays(R: Tensor, t: Tensor, pool: RayPool, dirs: Tensor, idx: Tensor) -> RayBatch:
+    """Rays in the robot frame of the pool's rays `idx`, from the views' camera rotations
+    R (V, 3, 3) and centres t (V, 3) in the robot frame (a pose model's output)."""
+    view = pool.view[idx]
+    d = (R[view] @ dirs[pool.pixel[idx]][:, :, None]).squeeze(-1)
+    return RayBatch(t[view], d)
+
+
 def edge_ring_px(masks: npt.NDArray[np.bool_], setting: int = -1) -> int:
     """The width of the untrusted ring outside the masks (`NerfSettings.mask_band_px`):
     `setting` when given (>= 0), else 1 px for a small robot (median mask box under
