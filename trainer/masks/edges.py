@@ -26,9 +26,10 @@ def _disk(radius: int) -> npt.NDArray[np.uint8]:
 
 def _nearest(target: Mask) -> tuple[npt.NDArray[np.int64], npt.NDArray[np.float32]]:
     """For every pixel: (row, col) of the nearest `target` pixel, and its distance."""
-    dist, labels = cv2.distanceTransformWithLabels(
+    dist, found = cv2.distanceTransformWithLabels(
         (~target).astype(np.uint8), cv2.DIST_L2, 5, labelType=cv2.DIST_LABEL_PIXEL
     )
+    labels = np.asarray(found, dtype=np.int64)
     ys, xs = np.nonzero(target)
     table = np.zeros((int(labels.max()) + 1, 2), dtype=np.int64)
     table[labels[ys, xs]] = np.column_stack([ys, xs])

@@ -47,7 +47,8 @@ def fill_unseen_holes(mask: Mask, seen: Mask, min_unseen: float = 0.5) -> Mask:
 
     There the background is inpainted, so a robot part of the floor's colour reads as a
     hole; a real gap in the silhouette shows floor that other frames saw."""
-    count, labels = cv2.connectedComponents((~mask).astype(np.uint8), connectivity=4)
+    count, found = cv2.connectedComponents((~mask).astype(np.uint8), connectivity=4)
+    labels = np.asarray(found, dtype=np.int64)
     size = np.bincount(labels.ravel(), minlength=count)
     unseen = np.bincount(labels.ravel(), weights=(~seen).ravel(), minlength=count)
     fill = unseen >= min_unseen * np.maximum(size, 1)
