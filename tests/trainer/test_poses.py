@@ -7,6 +7,7 @@ import logging
 import shutil
 from pathlib import Path
 
+import cv2
 import numpy as np
 import pytest
 
@@ -131,11 +132,45 @@ def test_evaluation_of_the_truth_itself_is_exact(capture: Path, tmp_path: Path) 
     assert r["mask_iou_mean"] == 1.0 and r["posed"] == 36
     assert r["spin_angle_rms_deg"] < 1e-6 and r["camera_tilt_error_deg"] < 1e-4
     assert r["axis_error_m"] < 1e-3 and r["camera_height_error_pct"] < 1e-3
+    assert set(r["mask_errors"].values()) == {0.0}
     assert "refined" not in r
     (tmp_path / "field").mkdir()
     (tmp_path / "field" / "poses.json").write_text(json.dumps(poses))
     refined = evaluate_poses(tmp_path, capture / "truth")["refined"]
     assert refined["spin_angle_rms_deg"] < 1e-6 and refined["axis_error_m"] < 1e-3
+
+
+def test_evaluation_splits_axis_and_mask_errors(capture: Path, tmp_path: Path) -> None:
+    """The axis error splits along and across the view; mask errors in and off the edge."""
+    truth = load_truth(capture)
+    shutil.copytree(truth.root / "masks", tmp_path / "masks")
+    grown = tmp_path / "masks" / "000000.png"
+    mask = cv2.imread(str(grown), cv2.IMREAD_GRAYSCALE)
+    mask = cv2.dilate(mask, np.ones((3, 3), np.uint8))
+    cv2.imwrite(str(grown), mask)
+    speck = tmp_path / "masks" / "000001.png"
+    mask = cv2.imread(str(speck), cv2.IMREAD_GRAYSCALE)
+    mask[:4, :4] = 255
+    cv2.imwrite(str(speck), mask)
+    frames = sorted(truth.poses)
+    up = np.mean([truth.poses[f][:3, 2] for f in frames], axis=0)
+    up /= np.linalg.norm(up)
+    origin = np.mean([truth.poses[f][:3, 3] for f in frames], axis=0)
+    ground = origin - (origin @ up) * up
+    ground /= np.linalg.norm(ground)
+    shift = 0.05 * ground + 0.02 * np.cross(up, ground)
+    poses = []
+    for f in frames:
+        T = truth.poses[f].copy()
+        T[:3, 3] += shift
+        poses.append({"frame": f, "T_cam_robot": T.tolist()})
+    (tmp_path / "poses.json").write_text(json.dumps(poses))
+    r = evaluate_poses(tmp_path, capture / "truth")
+    assert r["axis_along_view_m"] == pytest.approx(0.05, abs=1e-3)
+    assert r["axis_across_view_m"] == pytest.approx(0.02, abs=1e-3)
+    errors = r["mask_errors"]
+    assert errors["false_edge_pct"] > 0 and errors["false_off_edge_pct"] > 0
+    assert errors["missed_edge_pct"] == errors["missed_off_edge_pct"] == 0.0
 
 
 def test_eval_bad_inputs(capture: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
