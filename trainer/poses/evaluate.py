@@ -36,12 +36,10 @@ from nerfoot.formats.capture import load_truth
 from nerfoot.formats.poses import read_poses
 from nerfoot.geometry import mask_iou
 from nerfoot.geometry.types import Mat4
+from trainer.nerf.metrics import mask_edge
 
 POSES_JSON = "poses.json"
 REFINED_POSES_JSON = "field/poses.json"
-
-
-_EDGE_KERNEL = np.ones((3, 3), np.uint8)
 
 
 def _mask_scores(work: Path, truth_masks: Path) -> tuple[npt.NDArray[np.float64], dict[str, float]]:
@@ -58,8 +56,7 @@ def _mask_scores(work: Path, truth_masks: Path) -> tuple[npt.NDArray[np.float64]
         est = np.asarray(read) > 0
         truth = np.asarray(cv2.imread(str(truth_path), cv2.IMREAD_GRAYSCALE)) > 0
         ious.append(mask_iou(est, truth))
-        t8 = truth.astype(np.uint8)
-        edge = (cv2.dilate(t8, _EDGE_KERNEL) > 0) & ~(cv2.erode(t8, _EDGE_KERNEL) > 0)
+        edge = mask_edge(truth)
         false, missed = est & ~truth, truth & ~est
         counts["false_edge"] += int((false & edge).sum())
         counts["false_off_edge"] += int((false & ~edge).sum())
