@@ -57,11 +57,9 @@ def _mask_scores(work: Path, truth_masks: Path) -> tuple[npt.NDArray[np.float64]
         truth = np.asarray(cv2.imread(str(truth_path), cv2.IMREAD_GRAYSCALE)) > 0
         ious.append(mask_iou(est, truth))
         edge = mask_edge(truth)
-        false, missed = est & ~truth, truth & ~est
-        counts["false_edge"] += int((false & edge).sum())
-        counts["false_off_edge"] += int((false & ~edge).sum())
-        counts["missed_edge"] += int((missed & edge).sum())
-        counts["missed_off_edge"] += int((missed & ~edge).sum())
+        for kind, wrong in (("false", est & ~truth), ("missed", truth & ~est)):
+            counts[f"{kind}_edge"] += int((wrong & edge).sum())
+            counts[f"{kind}_off_edge"] += int((wrong & ~edge).sum())
         area += int(truth.sum())
     errors = {f"{k}_pct": round(100.0 * v / max(area, 1), 3) for k, v in counts.items()}
     return np.asarray(ious), errors
