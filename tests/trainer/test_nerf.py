@@ -103,6 +103,29 @@ def test_plane_tilt_correction_turns_the_camera_about_the_axis(scene: Scene) -> 
     assert errors.min() > 1.0
 
 
+def test_plane_model_keeps_the_floor_normal_along_held_directions(scene: Scene) -> None:
+    # The scene's lines know the floor normal along `p` (camera frame): however the
+    # turn moves, the normal keeps its component there and the robot does not wobble.
+    up = scene.truth_poses[0][:3, 2]
+    p = np.cross(up, [1.0, 0.0, 0.0])
+    p /= np.linalg.norm(p)
+    turn = torch.tensor([0.03, -0.02])
+    normals = {}
+    for held in ([], [p], [p, np.cross(up, p)]):
+        model = PlanePoses(scene.truth_poses, held=held)
+        with torch.no_grad():
+            model.camera_delta[:2] = turn
+            model.axis_delta[:2] = turn
+        normals[len(held)] = model.poses()[:, :3, 2]
+        assert np.ptp(normals[len(held)], axis=0).max() < 1e-5 or not held  # no wobble
+    assert abs(float(normals[0][0] @ p)) > 0.01  # free: the turn moves it along p
+    assert abs(float(normals[1][0] @ p)) < 1e-4
+    assert float(np.linalg.norm(normals[1][0] - up)) > 0.01  # the other direction is free
+    np.testing.assert_allclose(normals[2][0], up, atol=1e-5)
+    with pytest.raises(ValueError, match="plane pose refinement"):
+        make_pose_model("se3", scene.truth_poses, held=[p])
+
+
 def test_holdout_split_is_every_kth() -> None:
     train, held = split_views(24, 6)
     assert held.tolist() == [3, 9, 15, 21]

@@ -57,6 +57,10 @@ class NerfSettings:
     refine: str = "plane"
     """Joint pose refinement: "off", "se3" (free correction per frame) or "plane" (the spin
     constraint; measured better than se3 at 5 degrees of spin-angle error, docs/nerf.md)."""
+    held_tilt: tuple[tuple[float, float, float], ...] = ()
+    """Camera-frame directions along which the plane refinement keeps the floor normal of
+    the given poses: where the scene's lines know it better than the images
+    (`trainer.poses.scene_lines`)."""
     pose_warmup: int = 100
     """Iterations before pose corrections start to move (the field first gets coarse shape);
     when the time budget binds, the same share of it."""
@@ -92,7 +96,7 @@ class NerfSettings:
         unknown = sorted(set(obj) - known)
         if unknown:
             raise ValueError(f"unknown nerf settings: {', '.join(unknown)}")
-        values: dict[str, Any] = {k: tuple(v) if isinstance(v, list) else v for k, v in obj.items()}
+        values: dict[str, Any] = {k: _tuples(v) for k, v in obj.items()}
         settings = replace(cls(), **values)
         if settings.refine not in REFINE_MODES:
             raise ValueError(f"refine must be one of {REFINE_MODES}, not {settings.refine!r}")
@@ -117,3 +121,8 @@ PROFILES: dict[str, dict[str, Any]] = {
     },
 }
 """Overrides of the defaults per `nerfoot train --profile`."""
+
+
+def _tuples(value: Any) -> Any:
+    """JSON's lists as the settings' (nested) tuples."""
+    return tuple(_tuples(v) for v in value) if isinstance(value, list) else value

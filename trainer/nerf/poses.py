@@ -19,6 +19,7 @@ correction. Left free, the heading drifted by
 from __future__ import annotations
 
 import numpy as np
+import numpy.typing as npt
 import torch
 from torch import Tensor, nn
 
@@ -102,9 +103,16 @@ class PlanePoses(PoseModel):
     T_cam_floor0: Tensor
     yaw0: Tensor
 
-    def __init__(self, poses: Poses, anchor: int | None = None) -> None:
+    tilt_free: Tensor
+
+    def __init__(self, poses: Poses, anchor: int | None = None, held: npt.ArrayLike = ()) -> None:
         super().__init__(poses, anchor)
         T_cf, yaws = fit_plane(poses)
+        self.register_buffer("tilt_free", _tilt_projection(T_cf[:3, :3], held), persistent=False)
+        """(2, 2) projection of the floor frame's turn: the floor normal keeps its given
+        value along the `held` camera-frame directions (known from the scene's lines)."""
+        self.axis_tilt_free = 0.0 if len(np.asarray(held).reshape(-1)) else 1.0
+        """A robot spinning on a floor whose normal is known does not wobble about it."""
         self.register_buffer("T_cam_floor0", torch.as_tensor(T_cf, dtype=torch.float32))
         self.yaw = nn.Parameter(torch.as_tensor(yaws, dtype=torch.float32))
         self.register_buffer("yaw0", self.yaw.detach().clone())
@@ -120,6 +128,8 @@ class PlanePoses(PoseModel):
     def share_from(self, other: PlanePoses) -> None:
         """Take the camera and axis of `other` (frozen): only the spin angles stay free."""
         self.T_cam_floor0.copy_(other.T_cam_floor0)
+        self.tilt_free.copy_(other.tilt_free)
+        self.axis_tilt_free = other.axis_tilt_free
         with torch.no_grad():
             self.camera_delta.copy_(other.camera_delta)
             self.axis_delta.copy_(other.axis_delta)
@@ -136,7 +146,7 @@ class PlanePoses(PoseModel):
     def _axis(self) -> tuple[Tensor, Tensor]:
         """The shared axis correction: rotation (3, 3) and offset (3,) in the robot frame."""
         zero = torch.zeros_like(self.axis_delta[:1])
-        R_ax = so3_exp(torch.cat([self.axis_delta[:2], zero])[None])[0]
+        R_ax = so3_exp(torch.cat([self.axis_tilt_free * self.axis_delta[:2], zero])[None])[0]
         return R_ax, torch.cat([self.axis_delta[2:], zero])
 
     def cam_floor(self) -> tuple[Tensor, Tensor]:
@@ -150,7 +160,9 @@ class PlanePoses(PoseModel):
         degrees with the camera-frame correction, 1.54 -> 0.42 with this one (docs/nerf.md).
         """
         R0, t0 = self.T_cam_floor0[:3, :3], self.T_cam_floor0[:3, 3]
-        turn = torch.cat([self.camera_delta[:2], torch.zeros_like(self.camera_delta[:1])])
+        turn = torch.cat(
+            [self.tilt_free @ self.camera_delta[:2], torch.zeros_like(self.camera_delta[:1])]
+        )
         R = R0 @ so3_exp(turn[None])[0]
         t = R0 @ self.camera_delta[2:] + t0
         return R, t
@@ -169,10 +181,30 @@ class PlanePoses(PoseModel):
 MODELS: dict[str, type[PoseModel]] = {"off": PoseModel, "se3": SE3Poses, "plane": PlanePoses}
 
 
-def make_pose_model(mode: str, poses: Poses, anchor: int | None = None) -> PoseModel:
+def _tilt_projection(R_cam_floor: npt.ArrayLike, held: npt.ArrayLike) -> Tensor:
+    """The (2, 2) projection of a turn (about the floor frame's x, y) that leaves the floor
+    normal unchanged along each orthonormal camera-frame direction in `held` (k, 3)."""
+    P = np.eye(2)
+    for p in np.asarray(held, dtype=np.float64).reshape(-1, 3):
+        q = np.asarray(R_cam_floor, dtype=np.float64).T @ p
+        # A turn w moves the normal (floor frame) by (w_y, -w_x, 0); along q that is
+        # q_x w_y - q_y w_x, zero for w along (q_x, q_y).
+        m = np.array([-q[1], q[0]])
+        P -= np.outer(m, m) / max(float(m @ m), 1e-12)
+    return torch.as_tensor(P, dtype=torch.float32)
+
+
+def make_pose_model(
+    mode: str, poses: Poses, anchor: int | None = None, held: npt.ArrayLike = ()
+) -> PoseModel:
     """The pose model of refinement mode `mode` ("off", "se3" or "plane"); `anchor` is the
     view whose correction is held (the plane model: its spin angle), the heading's
-    reference."""
+    reference; `held` (camera-frame directions) where the plane model keeps the floor
+    normal."""
     if mode not in MODELS:
         raise ValueError(f"unknown pose refinement {mode!r}; modes: {', '.join(MODELS)}")
+    if mode == "plane":
+        return PlanePoses(poses, anchor, held)
+    if len(np.asarray(held).reshape(-1)):
+        raise ValueError(f"a held floor normal needs the plane pose refinement, not {mode!r}")
     return MODELS[mode](poses, anchor)

@@ -8,8 +8,10 @@ Writes `DIR/field/`: `field.pt` (the field, see `trainer.nerf.load_field`), `pos
 from __future__ import annotations
 
 from collections.abc import Mapping
+from dataclasses import replace
 from typing import Any, ClassVar
 
+import cv2
 import numpy as np
 
 from trainer.nerf.config import PROFILES, NerfSettings
@@ -17,10 +19,14 @@ from trainer.nerf.floor import stand_on_floor
 from trainer.nerf.inputs import load_views
 from trainer.nerf.store import save_result, set_threads
 from trainer.nerf.train import recentre, train_field
+from trainer.nerf.views import Views
 from trainer.pipeline.stage import Metrics, Stage, StageContext
+from trainer.poses.scene_lines import PIN_SIGMA_DEG, scene_floor
 
 FIELD_DIR = "field"
 CHECKPOINT = "checkpoint.pt"
+POSES_TILT_SIGMA_DEG = 0.5
+"""Stage poses' floor normal as the scene lines' prior (0.02-0.42 deg off, docs/poses.md)."""
 
 
 class NerfStage(Stage):
@@ -30,7 +36,7 @@ class NerfStage(Stage):
     needs = ("masks", "poses")
     capture_inputs = ("camera", "video", "scale", "facing_camera_frame")
     outputs = (FIELD_DIR,)
-    version = 10
+    version = 11
     profiles: ClassVar[Mapping[str, Mapping[str, Any]]] = {
         name: {**NerfSettings().to_dict(), **over, "max_views": 0 if name == "full" else 200}
         for name, over in PROFILES.items()
@@ -44,6 +50,8 @@ class NerfStage(Stage):
         set_threads()
         views = load_views(ctx.capture, ctx.work, max_views)
         ctx.note(f"nerf: {len(views.frames)} posed views, refine={settings.refine}")
+        if settings.refine == "plane":
+            settings = replace(settings, held_tilt=_held_tilt(ctx, views))
         result = train_field(
             views,
             settings,
@@ -65,3 +73,19 @@ class NerfStage(Stage):
         with ctx.output_dir(FIELD_DIR) as tmp:
             save_result(tmp, result, settings)
         return {k: round(v, 4) if isinstance(v, float) else v for k, v in result.metrics.items()}
+
+
+def _held_tilt(ctx: StageContext, views: Views) -> tuple[tuple[float, float, float], ...]:
+    """The directions in which the scene's lines pin the floor normal (stage poses holds it
+    there too, `trainer.poses.scene_lines`): the field's plane refinement keeps it."""
+    bgr = np.stack([cv2.cvtColor(im, cv2.COLOR_RGB2BGR) for im in views.images])
+    up = views.poses[0][:3, 2]
+    found = scene_floor(bgr, views.masks, views.camera, up, POSES_TILT_SIGMA_DEG)
+    if found is None or not len(found.pinned):
+        return ()
+    off = np.degrees(np.abs(found.pinned @ (found.up - up))).max()
+    if off > PIN_SIGMA_DEG:
+        ctx.note(f"nerf: the poses' floor normal is {off:.2f} deg off the scene lines'; not held")
+        return ()
+    ctx.note(f"nerf: the floor normal is held in {len(found.pinned)} of 2 directions (scene lines)")
+    return tuple((float(x), float(y), float(z)) for x, y, z in found.pinned)

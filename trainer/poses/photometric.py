@@ -70,11 +70,13 @@ def refine_photometric(
     masks: npt.NDArray[np.bool_],
     settings: Mapping[str, Any],
     *,
+    held_tilt: npt.ArrayLike = (),
     track: Track | None = None,
 ) -> PhotometricResult:
     """The spin model after a field training from `model`; `settings` override the field's
     defaults (`NerfSettings`; `max_seconds` is the time budget). `model` must stand on the
-    silhouettes' floor (stage poses' anchor).
+    silhouettes' floor (stage poses' anchor). Its floor normal is kept along the camera-frame
+    directions `held_tilt` (where the scene's lines know it).
 
     Raises ValueError when the masks and poses carve an empty visual hull, or the field
     has no opaque voxel to stand on."""
@@ -82,7 +84,8 @@ def refine_photometric(
     rgb = np.stack([cv2.cvtColor(frames_bgr[f], cv2.COLOR_BGR2RGB) for f in frames])
     poses = np.stack([model.T_cam_robot(f) for f in frames])
     views = Views(capture.camera, frames, rgb, masks[frames], poses)
-    nerf = NerfSettings.from_dict({"eval_frames": 0, **settings})
+    held = np.asarray(held_tilt, dtype=np.float64).reshape(-1, 3).tolist()
+    nerf = NerfSettings.from_dict({"eval_frames": 0, **settings, "held_tilt": held})
     set_threads()
     result = train_field(views, nerf, track=track, anchor_frame=capture.facing_camera_frame)
     trained = [f for f in frames if f not in set(result.heldout)]

@@ -99,6 +99,12 @@ def along_valley(model: SpinModel, dtilt: float) -> SpinModel:
     """
     tilt, roll, _, _ = geometry_params(model)
     up = rot_z(roll) @ np.array([0.0, -np.cos(tilt + dtilt), -np.sin(tilt + dtilt)])
+    return with_up(model, up)
+
+
+def with_up(model: SpinModel, up: Array) -> SpinModel:
+    """The model with the floor normal `up`, the axis foot kept on its image ray and the
+    camera height kept: the images pin that ray far better than the depth along it."""
     ray = model.axis_floor / np.linalg.norm(model.axis_floor)
     depth = model.camera_height / max(float(-(ray @ up)), 1e-3)
     return SpinModel(up=up, axis_floor=depth * ray, angles=model.angles)

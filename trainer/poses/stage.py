@@ -22,7 +22,8 @@ from trainer.poses.anchor import (
 from trainer.poses.circle import fit_circle
 from trainer.poses.fallback import circular_motion
 from trainer.poses.photometric import PhotometricResult, refine_photometric
-from trainer.poses.refine import refine
+from trainer.poses.refine import refine, with_up
+from trainer.poses.scene_lines import SceneFloor, scene_floor
 from trainer.poses.sfm import SfmError, run_sfm
 from trainer.poses.silhouettes import Silhouettes
 from trainer.poses.spin import SpinModel
@@ -36,6 +37,9 @@ PHOTOMETRIC = {"density_res": 64, "feature_res": 32, "batch_rays": 2048}
 it takes 2.6-4x the steps in the same time, and the poses came out better for it (tilt
 0.13 against 0.41 deg on cam1 seed 0, docs/poses.md), its floor contact too. Its time
 budget keeps masks and poses within 3 minutes on 2 cores."""
+SILHOUETTE_TILT_SIGMA_DEG = 1.0
+"""The silhouette refinement's floor normal as the scene lines' prior: it was 0.3-2 deg off
+on the simulated captures (docs/poses.md)."""
 
 
 class PosesStage(Stage):
@@ -45,7 +49,7 @@ class PosesStage(Stage):
     needs = ("masks",)
     capture_inputs = ("camera", "fps", "video", "scale", "facing_camera_frame")
     outputs = ("poses.json", "transforms.json", "images")
-    version = 11
+    version = 12
     profiles: ClassVar = {
         "quick": {
             "sfm_features": 2048,
@@ -54,6 +58,7 @@ class PosesStage(Stage):
             "views": 24,
             "refine_iters": 40,
             "photometric": {**PHOTOMETRIC, "max_seconds": 75.0},
+            "scene_lines": True,
         },
         "full": {
             "sfm_features": 4096,
@@ -62,6 +67,7 @@ class PosesStage(Stage):
             "views": 48,
             "refine_iters": 200,
             "photometric": {**PHOTOMETRIC, "max_seconds": 180.0, "iterations": 6000},
+            "scene_lines": True,
         },
     }
 
@@ -98,7 +104,14 @@ class PosesStage(Stage):
         # Refinement turns all angles a little together (it has no reason not to): the
         # facing frame defines forward, so put its heading back to 0.
         model = set_forward(model, capture.facing_camera_frame, None)
-        found = self._photometric(ctx, model, frames, masks)
+        floor = self._scene_floor(ctx, model, frames, masks)
+        held = np.zeros((0, 3))
+        if floor is not None:
+            figures.update(floor.figures())
+            model = with_up(model, floor.up)
+            model = self._scale_by_length(ctx, self._anchor(ctx, model, sil, views), sil, views)
+            held = floor.pinned
+        found = self._photometric(ctx, model, frames, masks, held_tilt=held)
         if found is not None:
             figures.update(found.figures)
             model = found.model
@@ -123,11 +136,37 @@ class PosesStage(Stage):
         return figures
 
     @staticmethod
+    def _scene_floor(
+        ctx: StageContext,
+        model: SpinModel,
+        frames: npt.NDArray[np.uint8],
+        masks: npt.NDArray[np.bool_],
+    ) -> SceneFloor | None:
+        """The floor normal from the scene's lines (`scene_lines`) where they pin it in at
+        least one direction; else None, and the images decide the tilt."""
+        if not ctx.settings["scene_lines"]:
+            return None
+        found = scene_floor(frames, masks, ctx.capture.camera, model.up, SILHOUETTE_TILT_SIGMA_DEG)
+        if found is None or not len(found.pinned):
+            why = "no vertical or floor line family" if found is None else "too few lines"
+            ctx.note(f"poses: floor normal from the images alone, not the scene's lines: {why}")
+            return None
+        turn = np.degrees(np.arccos(min(1.0, float(found.up @ model.up))))
+        ctx.note(
+            f"poses: floor normal from the scene's lines "
+            f"({found.figures()['scene_line_families']} families) in {len(found.pinned)} of 2 "
+            f"directions, {turn:.2f} deg from the silhouettes'; held there"
+        )
+        return found
+
+    @staticmethod
     def _photometric(
         ctx: StageContext,
         model: SpinModel,
         frames: npt.NDArray[np.uint8],
         masks: npt.NDArray[np.bool_],
+        *,
+        held_tilt: npt.NDArray[np.float64],
     ) -> PhotometricResult | None:
         """The silhouette model refined on the frames' colours (`refine_photometric`);
         None where the profile turns it off or no field can be carved from the model."""
@@ -140,6 +179,7 @@ class PosesStage(Stage):
                 frames,
                 masks,
                 ctx.settings["photometric"],
+                held_tilt=held_tilt,
                 track=lambda steps, total: ctx.progress.track(steps, total, "photometric"),
             )
         except ValueError as exc:
