@@ -229,6 +229,10 @@ def test_fallback_runs_when_sfm_cannot_register(
     # 150 steps of a 32-voxel field touch nowhere near the silhouettes' floor: not trusted.
     assert any("floor from the silhouettes" in n for n in poses.notes), poses.notes
     assert poses.metrics["photometric_iterations"] == 150
+    # Where the floor normal came from is said, and held only where the lines pin it.
+    lines = [n for n in poses.notes if "floor normal from the scene's lines" in n]
+    assert lines or any("floor normal from the images alone" in n for n in poses.notes)
+    assert bool(lines) == (poses.metrics.get("scene_floor_pinned", 0) > 0)
     assert "fallback" in (tmp_path / "train.log").read_text()
     r = evaluate_poses(tmp_path, capture / "truth")
     assert r["posed"] == 36

@@ -151,7 +151,8 @@ class Trainer:
         anchor_frame: int | None = None,
     ) -> None:
         # The untrusted ring's width is resolved here, so checkpoints hold the one used.
-        settings = replace(settings, mask_band_px=edge_ring_px(train.masks, settings.mask_band_px))
+        ring = edge_ring_px(train.masks, settings.mask_band_px, len(settings.held_tilt) == 2)
+        settings = replace(settings, mask_band_px=ring)
         self.settings = settings
         self.device = device
         anchor = None

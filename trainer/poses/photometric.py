@@ -39,8 +39,9 @@ log = logging.getLogger(__name__)
 
 FLOOR_AGREEMENT_M = 0.03
 """The field's contact is the floor when within this of the silhouettes' floor. Measured
-on six captures: 0.2-1.2 cm from it after 1400-1900 steps of the 64-voxel field; 3.0-4.7
-cm below it after 300 steps of stage nerf's 128-voxel one (haze under the wheels)."""
+on six captures: 0.2-1.2 cm from it after 1400-1900 steps of the 64-voxel field, 1.0-1.3
+cm after 850-1240 steps of the 96-voxel one (Session 11); 3.0-4.7 cm below it after 300
+steps of stage nerf's 128-voxel one (haze under the wheels)."""
 
 
 @dataclass
