@@ -341,7 +341,6 @@ def test_the_untrusted_ring_is_a_pixel_round_a_small_robot_only() -> None:
     assert edge_ring_px(np.zeros((3, 24, 32), bool)) == 0
     assert edge_ring_px(robots(int(SMALL_ROBOT_PX) - 30), 2) == 2
     assert edge_ring_px(robots(int(SMALL_ROBOT_PX) - 30), 0) == 0
-    assert edge_ring_px(robots(int(SMALL_ROBOT_PX) - 30), tilt_held=True) == 0  # lines hold it
 
 
 def test_without_a_ring_the_loss_is_the_labelled_one(trained: TrainResult, scene: Scene) -> None:

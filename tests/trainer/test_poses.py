@@ -233,6 +233,8 @@ def test_fallback_runs_when_sfm_cannot_register(
     lines = [n for n in poses.notes if "floor normal from the scene's lines" in n]
     assert lines or any("floor normal from the images alone" in n for n in poses.notes)
     assert bool(lines) == (poses.metrics.get("scene_floor_pinned", 0) > 0)
+    if poses.metrics.get("scene_floor_pinned") == 2:  # the lines hold the tilt: no ring
+        assert poses.metrics["photometric_mask_band_px"] == 0
     assert "fallback" in (tmp_path / "train.log").read_text()
     r = evaluate_poses(tmp_path, capture / "truth")
     assert r["posed"] == 36

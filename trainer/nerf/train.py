@@ -151,16 +151,14 @@ class Trainer:
         anchor_frame: int | None = None,
     ) -> None:
         # The untrusted ring's width is resolved here, so checkpoints hold the one used.
-        ring = edge_ring_px(train.masks, settings.mask_band_px, len(settings.held_tilt) == 2)
-        settings = replace(settings, mask_band_px=ring)
+        settings = replace(settings, mask_band_px=edge_ring_px(train.masks, settings.mask_band_px))
         self.settings = settings
         self.device = device
         anchor = None
         if anchor_frame is not None and len(train.frames):
             anchor = int(np.argmin(np.abs(np.asarray(train.frames) - anchor_frame)))
-        self.poses = make_pose_model(settings.refine, train.poses, anchor, settings.held_tilt).to(
-            device
-        )
+        poses = make_pose_model(settings.refine, train.poses, anchor, settings.held_tilt)
+        self.poses = poses.to(device)
         self.field = build_field(train, self.poses, settings).to(device)
         self.pool = ray_pool(train, device, settings.mask_band_px)
         self.dirs = camera_dirs(train.camera).to(device)

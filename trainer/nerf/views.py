@@ -86,25 +86,19 @@ def pool_rays(R: Tensor, t: Tensor, pool: RayPool, dirs: Tensor, idx: Tensor) ->
     return RayBatch(t[view], d)
 
 
-def edge_ring_px(masks: npt.NDArray[np.bool_], setting: int = -1, tilt_held: bool = False) -> int:
+def edge_ring_px(masks: npt.NDArray[np.bool_], setting: int = -1) -> int:
     """The width of the untrusted ring outside the masks (`NerfSettings.mask_band_px`):
     `setting` when given (>= 0), else 1 px for a small robot (median mask box under
-    `SMALL_ROBOT_PX`) and 0 up close or where the floor normal is held in both directions
-    (`tilt_held`).
+    `SMALL_ROBOT_PX`) and 0 up close.
 
     Far away the masks miss 1-2 px bars of bumper and tyre rim just outside their edge;
     unlabelled, that ring keeps them from carving the robot and pulling the poses (the far
     camera's tilt within 0.5 deg on three seeds, docs/poses.md, Session 8). Up close the
     ring is the base's shadow, which the field must see as floor, the same split as the
-    masks' own repairs (`trainer.masks.thin_parts`). Where the scene's lines hold the tilt
-    the ring has nothing left to give and lets the field grow into the dark contact shadow
-    under the wheels: the far camera's contact came out a grid row (1.9 cm) low on three
-    captures, the axis 1.9-3.2 cm near (docs/poses.md, Session 11).
+    masks' own repairs (`trainer.masks.thin_parts`).
     """
     if setting >= 0:
         return setting
-    if tilt_held:
-        return 0
     boxes = np.array([b for b in (mask_box(m, margin=0) for m in masks) if b is not None])
     return 1 if len(boxes) and robot_size_px(boxes.astype(np.float64)) < SMALL_ROBOT_PX else 0
 

@@ -8,6 +8,13 @@ consistency measure that sees every pixel of every frame, and its plane optimise
 exactly the spin model's parameters (one heading per frame, the shared axis, camera
 height and tilt), with the facing frame's heading held.
 
+Where the scene's lines hold the tilt in both directions, the field trains with no
+untrusted ring outside a far robot's masks (`NerfSettings.mask_band_px`): the ring is
+there for the tilt, and let the field grow into the dark contact shadow under the
+wheels, its contact a grid row (1.9 cm) low on three far captures and the axis 1.9-3.2
+cm near (docs/poses.md, Session 11). Stage nerf keeps its ring: it holds the far robot's
+bumpers in the footprint.
+
 The field's floor contact (`trainer.nerf.floor`) then becomes the floor, and the scale
 follows from `camera_height_m` above it: the silhouettes' floor sits on the wheels'
 tangent points, 1-1.5 cm above the contact, which put the axis 1.5-1.6 cm too far on
@@ -87,6 +94,8 @@ def refine_photometric(
     views = Views(capture.camera, frames, rgb, masks[frames], poses)
     held = np.asarray(held_tilt, dtype=np.float64).reshape(-1, 3).tolist()
     nerf = NerfSettings.from_dict({"eval_frames": 0, **settings, "held_tilt": held})
+    if len(held) == 2 and nerf.mask_band_px < 0:
+        nerf = replace(nerf, mask_band_px=0)
     set_threads()
     result = train_field(views, nerf, track=track, anchor_frame=capture.facing_camera_frame)
     trained = [f for f in frames if f not in set(result.heldout)]

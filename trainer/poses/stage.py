@@ -28,6 +28,8 @@ from trainer.poses.sfm import SfmError, run_sfm
 from trainer.poses.silhouettes import Silhouettes
 from trainer.poses.spin import SpinModel
 
+Floats = npt.NDArray[np.float64]
+
 MAX_CIRCLE_RESIDUAL = 0.02
 """SfM camera centres farther than this (relative to the radius) from a circle: not a spin."""
 MIN_ARC_DEG = 270.0
@@ -106,7 +108,7 @@ class PosesStage(Stage):
         # Refinement turns all angles a little together (it has no reason not to): the
         # facing frame defines forward, so put its heading back to 0.
         model = set_forward(model, capture.facing_camera_frame, None)
-        floor = self._scene_floor(ctx, model, frames, masks)
+        floor = self._scene_floor(ctx, frames, masks, model.up)
         held = np.zeros((0, 3))
         if floor is not None:
             figures.update(floor.figures())
@@ -139,21 +141,19 @@ class PosesStage(Stage):
 
     @staticmethod
     def _scene_floor(
-        ctx: StageContext,
-        model: SpinModel,
-        frames: npt.NDArray[np.uint8],
-        masks: npt.NDArray[np.bool_],
+        ctx: StageContext, frames: npt.NDArray[np.uint8], masks: npt.NDArray[np.bool_], up: Floats
     ) -> SceneFloor | None:
-        """The floor normal from the scene's lines (`scene_lines`) where they pin it in at
-        least one direction; else None, and the images decide the tilt."""
+        """The floor normal from the scene's lines (`scene_lines`), `up` (the silhouettes')
+        its prior, where they pin it in at least one direction; else None, and the images
+        decide the tilt."""
         if not ctx.settings["scene_lines"]:
             return None
-        found = scene_floor(frames, masks, ctx.capture.camera, model.up, SILHOUETTE_TILT_SIGMA_DEG)
+        found = scene_floor(frames, masks, ctx.capture.camera, up, SILHOUETTE_TILT_SIGMA_DEG)
         if found is None or not len(found.pinned):
             why = "no vertical or floor line family" if found is None else "too few lines"
             ctx.note(f"poses: floor normal from the images alone, not the scene's lines: {why}")
             return None
-        turn = np.degrees(np.arccos(min(1.0, float(found.up @ model.up))))
+        turn = np.degrees(np.arccos(min(1.0, float(found.up @ up))))
         ctx.note(
             f"poses: floor normal from the scene's lines "
             f"({found.figures()['scene_line_families']} families) in {len(found.pinned)} of 2 "
@@ -168,7 +168,7 @@ class PosesStage(Stage):
         frames: npt.NDArray[np.uint8],
         masks: npt.NDArray[np.bool_],
         *,
-        held_tilt: npt.NDArray[np.float64],
+        held_tilt: Floats,
     ) -> PhotometricResult | None:
         """The silhouette model refined on the frames' colours (`refine_photometric`);
         None where the profile turns it off or no field can be carved from the model."""
