@@ -221,7 +221,7 @@ def fuse_floor(
     prior = prior_up / np.linalg.norm(prior_up)
     kinds = []
     for d, _, _, _ in families:
-        angle = float(np.degrees(np.arccos(min(1.0, abs(float(d @ prior))))))
+        angle = min(angle_deg(d, prior), angle_deg(-d, prior))
         if angle < CLASSIFY_DEG:
             kinds.append("vertical")
         elif abs(90.0 - angle) < CLASSIFY_DEG:
@@ -258,7 +258,7 @@ def fuse_floor(
     strength, directions = np.linalg.eigh(across @ lines @ across)
     pin = strength > np.deg2rad(PIN_SIGMA_DEG) ** -2
     out = [
-        LineFamily(d, segments, round(length, 1), _angle_deg_of(cov), kind)
+        LineFamily(d, segments, round(length, 1), _sigma_deg(cov), kind)
         for (d, cov, segments, length), kind in zip(families, kinds, strict=True)
     ]
     return SceneFloor(up=up, sigma_deg=sigma, pinned=directions[:, pin].T, families=out)
@@ -281,17 +281,17 @@ def scene_floor(
             "scene lines: %d segments, families %s; floor normal %.3f deg from the prior",
             len(normals),
             ", ".join(f"{f.kind} ({f.segments}, {f.sigma_deg:.3f} deg)" for f in found.families),
-            _angle_deg(found.up, prior_up),
+            angle_deg(found.up, prior_up),
         )
     return found
 
 
-def _angle_deg(a: Array, b: Array) -> float:
+def angle_deg(a: Array, b: Array) -> float:
     """Angle between two directions, degrees."""
     cos = float(a @ b) / float(np.linalg.norm(a) * np.linalg.norm(b))
     return float(np.degrees(np.arccos(np.clip(cos, -1.0, 1.0))))
 
 
-def _angle_deg_of(cov: Array) -> float:
+def _sigma_deg(cov: Array) -> float:
     """The RMS angular standard deviation (degrees) of a direction's covariance."""
     return float(np.degrees(np.sqrt(np.trace(cov) / 2.0)))

@@ -23,7 +23,7 @@ from trainer.poses.circle import fit_circle
 from trainer.poses.fallback import circular_motion
 from trainer.poses.photometric import PhotometricResult, refine_photometric
 from trainer.poses.refine import refine, with_up
-from trainer.poses.scene_lines import SceneFloor, scene_floor
+from trainer.poses.scene_lines import SceneFloor, angle_deg, scene_floor
 from trainer.poses.sfm import SfmError, run_sfm
 from trainer.poses.silhouettes import Silhouettes
 from trainer.poses.spin import SpinModel
@@ -153,7 +153,7 @@ class PosesStage(Stage):
             why = "no vertical or floor line family" if found is None else "too few lines"
             ctx.note(f"poses: floor normal from the images alone, not the scene's lines: {why}")
             return None
-        turn = np.degrees(np.arccos(min(1.0, float(found.up @ up))))
+        turn = angle_deg(found.up, up)
         ctx.note(
             f"poses: floor normal from the scene's lines "
             f"({found.figures()['scene_line_families']} families) in {len(found.pinned)} of 2 "
