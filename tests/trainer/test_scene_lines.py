@@ -28,7 +28,7 @@ def _draw(img: npt.NDArray[np.uint8], a: list[float], b: list[float]) -> None:
 def _room(
     floor_lines: bool = True, poles: bool = True, ramp: bool = False
 ) -> npt.NDArray[np.uint8]:
-    """Six identical frames of a grey room: plank seams on the floor along x, poles."""
+    """Six identical grey frames of a room: plank seams on the floor along x, poles."""
     img = np.full((480, 640), 150, np.uint8)
     if floor_lines:
         for y in np.arange(-2.0, 2.01, 0.3):
@@ -40,8 +40,7 @@ def _room(
         # A sloping handrail family, 12 degrees up: neither vertical nor horizontal.
         for y in np.arange(-1.0, 1.01, 0.25):
             _draw(img, [2.0, y, 0.2], [5.0, y + 0.5, 0.2 + 3.0 * np.tan(np.deg2rad(12))])
-    bgr = cv2.cvtColor(img, cv2.COLOR_GRAY2BGR)
-    return np.stack([bgr] * 6)
+    return np.stack([img] * 6)
 
 
 def _robot_masks() -> npt.NDArray[np.bool_]:

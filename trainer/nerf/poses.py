@@ -111,7 +111,7 @@ class PlanePoses(PoseModel):
         self.register_buffer("tilt_free", _tilt_projection(T_cf[:3, :3], held), persistent=False)
         """(2, 2) projection of the floor frame's turn: the floor normal keeps its given
         value along the `held` camera-frame directions (known from the scene's lines)."""
-        self.axis_tilt_free = 0.0 if len(np.asarray(held).reshape(-1)) else 1.0
+        self.axis_tilt_free = 0.0 if np.size(held) else 1.0
         """A robot spinning on a floor whose normal is known does not wobble about it."""
         self.register_buffer("T_cam_floor0", torch.as_tensor(T_cf, dtype=torch.float32))
         self.yaw = nn.Parameter(torch.as_tensor(yaws, dtype=torch.float32))
@@ -205,6 +205,6 @@ def make_pose_model(
         raise ValueError(f"unknown pose refinement {mode!r}; modes: {', '.join(MODELS)}")
     if mode == "plane":
         return PlanePoses(poses, anchor, held)
-    if len(np.asarray(held).reshape(-1)):
+    if np.size(held):
         raise ValueError(f"a held floor normal needs the plane pose refinement, not {mode!r}")
     return MODELS[mode](poses, anchor)

@@ -78,9 +78,9 @@ class NerfStage(Stage):
 def _held_tilt(ctx: StageContext, views: Views) -> tuple[tuple[float, float, float], ...]:
     """The directions in which the scene's lines pin the floor normal (stage poses holds it
     there too, `trainer.poses.scene_lines`): the field's plane refinement keeps it."""
-    bgr = np.stack([cv2.cvtColor(im, cv2.COLOR_RGB2BGR) for im in views.images])
+    grey = np.stack([cv2.cvtColor(im, cv2.COLOR_RGB2GRAY) for im in views.images])
     up = views.poses[0][:3, 2]
-    found = scene_floor(bgr, views.masks, views.camera, up, POSES_TILT_SIGMA_DEG)
+    found = scene_floor(grey, views.masks, views.camera, up, POSES_TILT_SIGMA_DEG)
     if found is None or not len(found.pinned):
         return ()
     off = np.degrees(np.abs(found.pinned @ (found.up - up))).max()

@@ -106,12 +106,11 @@ class SceneFloor:
 
 
 def background_image(
-    frames_bgr: npt.NDArray[np.uint8], masks: npt.NDArray[np.bool_], step: int = 3
+    grey: npt.NDArray[np.uint8], masks: npt.NDArray[np.bool_], step: int = 3
 ) -> tuple[npt.NDArray[np.uint8], npt.NDArray[np.bool_]]:
-    """The scene without the robot (grey median over every `step`-th frame) and the region
-    the robot sweeps (the union of its masks, grown), where no line is trusted."""
-    grey = np.stack([cv2.cvtColor(f, cv2.COLOR_BGR2GRAY) for f in frames_bgr[::step]])
-    median = np.median(grey, axis=0).astype(np.uint8)
+    """The scene without the robot (the median of every `step`-th grey frame) and the
+    region the robot sweeps (the union of its masks, grown), where no line is trusted."""
+    median = np.median(grey[::step], axis=0).astype(np.uint8)
     kernel = np.ones((2 * EXCLUDE_DILATE_PX + 1,) * 2, np.uint8)
     swept = np.asarray(cv2.dilate(np.asarray(masks.any(axis=0), np.uint8), kernel)) > 0
     return median, swept
@@ -265,16 +264,17 @@ def fuse_floor(
 
 
 def scene_floor(
-    frames_bgr: npt.NDArray[np.uint8],
+    grey: npt.NDArray[np.uint8],
     masks: npt.NDArray[np.bool_],
     camera: Camera,
     prior_up: Array,
     prior_sigma_deg: float,
 ) -> SceneFloor | None:
-    """The floor normal from the scene's lines around the robot, fused with `prior_up` (the
-    spin model's); None when the scene shows no vertical or floor-parallel line family."""
-    grey, swept = background_image(frames_bgr, masks)
-    normals, length = detect_segments(grey, swept, camera)
+    """The floor normal from the scene's lines around the robot in the grey frames (N, H, W),
+    fused with `prior_up` (the spin model's); None when the scene shows no vertical or
+    floor-parallel line family."""
+    background, swept = background_image(grey, masks)
+    normals, length = detect_segments(background, swept, camera)
     found = fuse_floor(line_families(normals, length), prior_up, prior_sigma_deg)
     if found is not None:
         log.info(

@@ -148,7 +148,8 @@ class PosesStage(Stage):
         decide the tilt."""
         if not ctx.settings["scene_lines"]:
             return None
-        found = scene_floor(frames, masks, ctx.capture.camera, up, SILHOUETTE_TILT_SIGMA_DEG)
+        grey = np.stack([cv2.cvtColor(f, cv2.COLOR_BGR2GRAY) for f in frames])
+        found = scene_floor(grey, masks, ctx.capture.camera, up, SILHOUETTE_TILT_SIGMA_DEG)
         if found is None or not len(found.pinned):
             why = "no vertical or floor line family" if found is None else "too few lines"
             ctx.note(f"poses: floor normal from the images alone, not the scene's lines: {why}")
