@@ -7,7 +7,7 @@ import numpy as np
 import numpy.typing as npt
 
 from nerfoot.geometry import Camera, look_at, rotvec_to_matrix
-from trainer.poses.scene_lines import fuse_floor, scene_floor
+from trainer.poses.scene_lines import fuse_floor, refine_segments, scene_floor
 
 CAMERA = Camera(
     width=640, height=480, fx=420.0, fy=420.0, cx=319.5, cy=239.5, dist=(-0.1, 0.02, 0, 0, 0)
@@ -90,3 +90,29 @@ def test_a_plain_scene_gives_nothing() -> None:
     masks = _robot_masks()
     assert scene_floor(_room(False, False), masks, CAMERA, UP, 1.0) is None
     assert fuse_floor([], UP, 1.0) is None
+
+
+def test_a_segment_is_refitted_to_its_edge() -> None:
+    """A blurred, noisy step edge at a sub-pixel position: a segment 0.5 deg and 0.4 px off
+    it comes back onto it."""
+    angle = np.deg2rad(17.0)
+    normal = np.array([-np.sin(angle), np.cos(angle)])
+    centre = np.array([160.3, 120.7])
+    fine = 8  # supersampled, then averaged: an antialiased edge
+    ys, xs = np.mgrid[0 : 240 * fine, 0 : 320 * fine]
+    pts = (np.stack([xs, ys], axis=-1) + 0.5) / fine - 0.5
+    bright = ((pts - centre) @ normal > 0).astype(np.float32) * 120.0 + 60.0
+    img = cv2.resize(bright, (320, 240), interpolation=cv2.INTER_AREA)
+    img = cv2.GaussianBlur(img, (0, 0), 0.6)
+    img += np.random.default_rng(0).normal(0.0, 2.5, img.shape).astype(np.float32)
+    grey = np.clip(img, 0, 255).astype(np.uint8)
+    off = np.deg2rad(0.5)
+    along = np.array([np.cos(angle + off), np.sin(angle + off)])
+    start = centre + 0.4 * normal - 60.0 * along
+    seg = np.array([[*start, *(start + 120.0 * along)]])
+    ((x0, y0, x1, y1),) = refine_segments(grey, seg)
+    direction = np.array([x1 - x0, y1 - y0]) / np.hypot(x1 - x0, y1 - y0)
+    assert np.degrees(np.arcsin(abs(direction @ normal))) < 0.05
+    assert abs((np.array([x0, y0]) - centre) @ normal) < 0.05
+    assert abs((np.array([x1, y1]) - centre) @ normal) < 0.05
+    assert np.hypot(x1 - x0, y1 - y0) > 119.0  # the ends stay where LSD put them

@@ -11,9 +11,10 @@ it. This is the classic calibration of fixed cameras from vanishing points (Capr
 Torre 1990), applied to the one angle the spin cannot see well.
 
 OpenCV's line segment detector (LSD) finds the segments on the undistorted background;
-what is written here is the rest, for which no maintained library exists: RANSAC over
-the segments' interpretation planes for the vanishing directions, each one's covariance
-from its inliers, and their fusion with the spin model's normal as a prior. A family is
+what is written here is the rest, for which no maintained library exists: each segment
+refitted to its sub-pixel edge points, RANSAC over the segments' interpretation planes
+for the vanishing directions, each one's covariance from its inliers, and their fusion
+with the spin model's normal as a prior. A family is
 used only when it is within `CLASSIFY_DEG` of vertical or of horizontal by that prior,
 and one that disagrees with the others beyond `MAX_RESIDUAL_SIGMA` is dropped, so a
 sloping line family (a ramp, stairs) cannot pull the floor.
@@ -42,8 +43,9 @@ INLIER_SINE = float(np.sin(np.deg2rad(0.5)))
 this angle (sine) of it."""
 MAX_FAMILIES = 6
 """Vanishing directions searched, strongest first."""
-MIN_FAMILY_SEGMENTS = 8
-"""A direction needs this many supporting segments..."""
+MIN_FAMILY_SEGMENTS = 6
+"""A direction needs this many supporting segments... (a far camera's vertical family can
+be two cabinet edges and four or five table legs: 7 segments on one of 26 captures)"""
 MIN_FAMILY_LENGTH_PX = 250.0
 """...and this much segment length in total."""
 RANSAC_PAIRS = 2000
@@ -67,6 +69,17 @@ MAX_RESIDUAL_SIGMA = 4.0
 standard deviations is an outlier and is dropped (one at a time, worst first)."""
 EXCLUDE_DILATE_PX = 15
 """Margin around the robot's swept region in which no segment is used."""
+EDGE_REACH_PX = 2.0
+"""How far to each side of an LSD segment its edge is looked for."""
+EDGE_END_PX = 2.0
+"""Edge samples this close to a segment's ends are left out: corners bend the gradient."""
+EDGE_MIN_SAMPLES = 5
+"""A segment with fewer edge samples than this keeps LSD's fit."""
+EDGE_WEAK = 0.3
+"""Edge samples weaker than this share of the segment's median gradient are left out."""
+EDGE_CLIP_SIGMA = 3.0
+"""Edge samples further than this many robust deviations from the fitted line are left
+out (a crossing seam, a knot in the grain), and the line refitted."""
 
 
 @dataclass(frozen=True)
@@ -123,7 +136,7 @@ def detect_segments(
     their interpretation-plane normals (N, 3; unit) and lengths in pixels (N,)."""
     K = camera.K
     dist = np.asarray(camera.dist, dtype=np.float64)
-    flat = np.asarray(cv2.undistort(grey, K, dist))
+    flat = np.asarray(cv2.undistort(grey, K, dist), dtype=np.uint8)
     valid = np.asarray(cv2.undistort(np.full_like(grey, 255), K, dist)) == 255
     blocked = np.asarray(cv2.undistort(excluded.astype(np.uint8) * 255, K, dist)) > 0
     blocked |= cv2.erode(valid.astype(np.uint8), np.ones((7, 7), np.uint8)) == 0
@@ -137,7 +150,8 @@ def detect_segments(
     px = np.clip(samples.round().astype(int), 0, [grey.shape[1] - 1, grey.shape[0] - 1])
     clear = ~blocked[px[..., 1], px[..., 0]].any(axis=1)
     keep = clear & (length >= MIN_SEGMENT_PX)
-    segs, length = segs[keep], length[keep]
+    segs = refine_segments(flat, segs[keep])
+    length = np.hypot(segs[:, 2] - segs[:, 0], segs[:, 3] - segs[:, 1])
     Kinv = np.linalg.inv(K)
     ones = np.ones((len(segs), 1))
     a = np.hstack([segs[:, :2], ones]) @ Kinv.T
@@ -145,6 +159,74 @@ def detect_segments(
     normals: Array = np.cross(a, b)
     normals /= np.linalg.norm(normals, axis=1, keepdims=True)
     return normals, length
+
+
+def refine_segments(grey: npt.NDArray[np.uint8], segs: Array) -> Array:
+    """The segments (N, 4: x0, y0, x1, y1) refitted to the sub-pixel edge points along them.
+
+    LSD fits a rectangle to a region of aligned gradients, and its segments' directions
+    carry that region's noise: on 26 simulated captures its floor and vertical families
+    were 0.05-0.1 deg off, and OpenCV's own refinement (`LSD_REFINE_ADV`) changed nothing.
+    Here each segment's edge is found across it on every pixel along it (the gradient's
+    peak, interpolated), and a line fitted to those points by weighted total least squares,
+    clipping outliers. That halved the far camera's along-view error of the fused normal
+    (docs/poses.md, Session 12).
+    """
+    gx = np.asarray(cv2.Sobel(grey, cv2.CV_32F, 1, 0, ksize=3))
+    gy = np.asarray(cv2.Sobel(grey, cv2.CV_32F, 0, 1, ksize=3))
+    step = 0.25
+    offsets = np.arange(-EDGE_REACH_PX, EDGE_REACH_PX + step / 2, step)
+    out = segs.copy()
+    for k, seg in enumerate(segs):
+        a, b = seg[:2], seg[2:]
+        length = float(np.linalg.norm(b - a))
+        along = (b - a) / length
+        across = np.array([-along[1], along[0]])
+        t = np.arange(EDGE_END_PX, length - EDGE_END_PX + 1e-9, 1.0)
+        if len(t) < EDGE_MIN_SAMPLES:
+            continue
+        at = a + t[:, None, None] * along + offsets[None, :, None] * across
+        mx, my = at[..., 0].astype(np.float32), at[..., 1].astype(np.float32)
+        profile = np.asarray(cv2.remap(gx, mx, my, cv2.INTER_LINEAR)) * across[0]
+        profile += np.asarray(cv2.remap(gy, mx, my, cv2.INTER_LINEAR)) * across[1]
+        profile *= np.sign(profile.sum()) or 1.0
+        found = np.argmax(profile, axis=1)
+        peak = np.clip(found, 1, len(offsets) - 2)
+        rows = np.arange(len(t))
+        left, mid, right = (profile[rows, peak + d] for d in (-1, 0, 1))
+        curve = left - 2.0 * mid + right
+        shift = np.divide(0.5 * (left - right), curve, out=np.zeros_like(curve), where=curve < 0)
+        good = (found == peak) & (mid > EDGE_WEAK * np.median(mid)) & (mid > 0)
+        if good.sum() < EDGE_MIN_SAMPLES:
+            continue
+        cross = offsets[peak] + np.clip(shift, -0.5, 0.5) * step
+        points = a + t[good, None] * along + cross[good, None] * across
+        fitted = _fit_line(points, mid[good].astype(np.float64))
+        if fitted is None:
+            continue
+        centre, direction = fitted
+        direction = direction if direction @ along > 0 else -direction
+        out[k, :2] = centre + ((a - centre) @ direction) * direction
+        out[k, 2:] = centre + ((b - centre) @ direction) * direction
+    return out
+
+
+def _fit_line(points: Array, weight: Array) -> tuple[Array, Array] | None:
+    """Weighted total-least-squares line (a point on it, its unit direction) through
+    `points` (N, 2), refitted without outliers; None when too few points are left."""
+    for _ in range(3):
+        centre = (points * weight[:, None]).sum(axis=0) / weight.sum()
+        spread = ((points - centre) * weight[:, None]).T @ (points - centre)
+        vectors = np.linalg.eigh(spread)[1]
+        residual = (points - centre) @ vectors[:, 0]
+        sigma = 1.4826 * float(np.median(np.abs(residual))) + 1e-3
+        inlier = np.abs(residual) < EDGE_CLIP_SIGMA * sigma
+        if inlier.all():
+            break
+        if inlier.sum() < EDGE_MIN_SAMPLES:
+            return None
+        points, weight = points[inlier], weight[inlier]
+    return centre, vectors[:, 1]
 
 
 def _best_direction(
