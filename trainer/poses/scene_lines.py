@@ -70,7 +70,9 @@ standard deviations is an outlier and is dropped (one at a time, worst first).""
 EXCLUDE_DILATE_PX = 15
 """Margin around the robot's swept region in which no segment is used."""
 EDGE_REACH_PX = 2.0
-"""How far to each side of an LSD segment its edge is looked for."""
+"""How far to each side of an LSD segment its edge is looked for..."""
+EDGE_STEP_PX = 0.25
+"""...in steps of this, before the peak is interpolated."""
 EDGE_END_PX = 2.0
 """Edge samples this close to a segment's ends are left out: corners bend the gradient."""
 EDGE_MIN_SAMPLES = 5
@@ -172,43 +174,51 @@ def refine_segments(grey: npt.NDArray[np.uint8], segs: Array) -> Array:
     clipping outliers. That halved the far camera's along-view error of the fused normal
     (docs/poses.md, Session 12).
     """
-    gx = np.asarray(cv2.Sobel(grey, cv2.CV_32F, 1, 0, ksize=3))
-    gy = np.asarray(cv2.Sobel(grey, cv2.CV_32F, 0, 1, ksize=3))
-    step = 0.25
-    offsets = np.arange(-EDGE_REACH_PX, EDGE_REACH_PX + step / 2, step)
+    gx = np.asarray(cv2.Sobel(grey, cv2.CV_32F, 1, 0, ksize=3), dtype=np.float32)
+    gy = np.asarray(cv2.Sobel(grey, cv2.CV_32F, 0, 1, ksize=3), dtype=np.float32)
     out = segs.copy()
     for k, seg in enumerate(segs):
-        a, b = seg[:2], seg[2:]
-        length = float(np.linalg.norm(b - a))
-        along = (b - a) / length
-        across = np.array([-along[1], along[0]])
-        t = np.arange(EDGE_END_PX, length - EDGE_END_PX + 1e-9, 1.0)
-        if len(t) < EDGE_MIN_SAMPLES:
-            continue
-        at = a + t[:, None, None] * along + offsets[None, :, None] * across
-        mx, my = at[..., 0].astype(np.float32), at[..., 1].astype(np.float32)
-        profile = np.asarray(cv2.remap(gx, mx, my, cv2.INTER_LINEAR)) * across[0]
-        profile += np.asarray(cv2.remap(gy, mx, my, cv2.INTER_LINEAR)) * across[1]
-        profile *= np.sign(profile.sum()) or 1.0
-        found = np.argmax(profile, axis=1)
-        peak = np.clip(found, 1, len(offsets) - 2)
-        rows = np.arange(len(t))
-        left, mid, right = (profile[rows, peak + d] for d in (-1, 0, 1))
-        curve = left - 2.0 * mid + right
-        shift = np.divide(0.5 * (left - right), curve, out=np.zeros_like(curve), where=curve < 0)
-        good = (found == peak) & (mid > EDGE_WEAK * np.median(mid)) & (mid > 0)
-        if good.sum() < EDGE_MIN_SAMPLES:
-            continue
-        cross = offsets[peak] + np.clip(shift, -0.5, 0.5) * step
-        points = a + t[good, None] * along + cross[good, None] * across
-        fitted = _fit_line(points, mid[good].astype(np.float64))
+        found = _edge_points(gx, gy, seg[:2], seg[2:])
+        fitted = None if found is None else _fit_line(*found)
         if fitted is None:
             continue
         centre, direction = fitted
-        direction = direction if direction @ along > 0 else -direction
-        out[k, :2] = centre + ((a - centre) @ direction) * direction
-        out[k, 2:] = centre + ((b - centre) @ direction) * direction
+        direction = direction if direction @ (seg[2:] - seg[:2]) > 0 else -direction
+        out[k, :2] = centre + ((seg[:2] - centre) @ direction) * direction
+        out[k, 2:] = centre + ((seg[2:] - centre) @ direction) * direction
     return out
+
+
+def _edge_points(
+    gx: npt.NDArray[np.float32], gy: npt.NDArray[np.float32], a: Array, b: Array
+) -> tuple[Array, Array] | None:
+    """The edge's sub-pixel points along the segment a-b (one per pixel, (M, 2)) and their
+    gradient strengths (M,): the peak of the gradient across the segment, interpolated
+    by a parabola; None when too few are found."""
+    length = float(np.linalg.norm(b - a))
+    along = (b - a) / length
+    across = np.array([-along[1], along[0]])
+    t = np.arange(EDGE_END_PX, length - EDGE_END_PX + 1e-9, 1.0)
+    if len(t) < EDGE_MIN_SAMPLES:
+        return None
+    offsets = np.arange(-EDGE_REACH_PX, EDGE_REACH_PX + EDGE_STEP_PX / 2, EDGE_STEP_PX)
+    at = (a + t[:, None, None] * along + offsets[None, :, None] * across).astype(np.float32)
+    # One channel at a time: OpenCV's two-channel float remap interpolates more coarsely.
+    profile = np.asarray(cv2.remap(gx, at[..., 0], at[..., 1], cv2.INTER_LINEAR)) * across[0]
+    profile += np.asarray(cv2.remap(gy, at[..., 0], at[..., 1], cv2.INTER_LINEAR)) * across[1]
+    profile *= np.sign(profile.sum()) or 1.0
+    found = np.argmax(profile, axis=1)
+    peak = np.clip(found, 1, len(offsets) - 2)
+    rows = np.arange(len(t))
+    left, mid, right = (profile[rows, peak + d] for d in (-1, 0, 1))
+    curve = left - 2.0 * mid + right
+    shift = np.divide(0.5 * (left - right), curve, out=np.zeros_like(curve), where=curve < 0)
+    good = (found == peak) & (mid > EDGE_WEAK * np.median(mid)) & (mid > 0)
+    if good.sum() < EDGE_MIN_SAMPLES:
+        return None
+    cross = offsets[peak] + np.clip(shift, -0.5, 0.5) * EDGE_STEP_PX
+    points = a + t[good, None] * along + cross[good, None] * across
+    return points, mid[good].astype(np.float64)
 
 
 def _fit_line(points: Array, weight: Array) -> tuple[Array, Array] | None:
