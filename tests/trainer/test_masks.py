@@ -15,7 +15,8 @@ from nerfoot.geometry import mask_iou
 from nerfoot.sim.capture import Placement, generate_capture
 from nerfoot.sim.noise import DetectorNoise
 from trainer.masks.backends import make_backend
-from trainer.masks.background import masked_median
+from trainer.masks import classic
+from trainer.masks.background import Background, masked_median
 from trainer.masks.boxes import complete_boxes
 from trainer.masks.edges import refine_edges
 from trainer.masks.shadows import ShadowModel, evidence
@@ -68,6 +69,32 @@ def test_a_shadow_darkens_but_keeps_chroma() -> None:
     diff, shadow = evidence(frame, background, noise=5.0, shadows=ShadowModel())
     assert shadow[0].all() and not shadow[1:].any()
     assert (diff[:3] > 4).all() and (diff[3] == 0).all()
+
+
+def test_a_grey_wheel_over_never_seen_floor_is_robot(monkeypatch: pytest.MonkeyPatch) -> None:
+    """Under the robot's near side the floor is never seen, and the later passes inpaint
+    it from the shadowed ring around it: a grey wheel hardly differs from that, but its
+    chromaticity is not the floor's; shadowed floor there keeps the floor's."""
+    rng = np.random.default_rng(0)
+    floor = np.full((60, 60, 3), (90.0, 140.0, 180.0), np.float32)
+    seen = np.ones((60, 60), bool)
+    seen[30:50, 10:50] = False
+    inpainted = np.where(seen[..., None], floor, 0.45 * floor).astype(np.float32)
+    model = Background(image=inpainted, seen=seen, gains=np.ones((1, 3), np.float32))
+    frame = floor.copy()
+    frame[10:32, 10:50] = (20.0, 200.0, 220.0)  # the robot's body
+    frame[32:46, 14:28] = 55.0  # a grey wheel, never-seen floor behind it
+    frame[32:46, 34:48] = 0.5 * floor[0, 0]  # shadowed floor, never seen either
+    frame = (frame + rng.normal(0.0, 3.0, frame.shape)).astype(np.float32)
+    in_box = np.zeros((60, 60), bool)
+    in_box[5:55, 5:55] = True
+    backend = classic.ClassicBackend(grabcut_iters=0)
+    mask = backend._difference(frame, model, in_box, ~in_box, floor=floor, thin=False)
+    assert mask[34:44, 16:26].all()
+    assert not mask[34:44, 36:46].any()
+    monkeypatch.setattr(classic, "UNSEEN_CHROMA_TOL", 1.0)
+    before = backend._difference(frame, model, in_box, ~in_box, floor=floor, thin=False)
+    assert before[34:44, 16:26].mean() < 0.1
 
 
 def test_a_thin_bar_next_to_the_robot_is_recovered() -> None:

@@ -12,7 +12,13 @@ from trainer.masks.backends import MaskBackend
 from trainer.masks.background import Background, estimate_background
 from trainer.masks.boxes import box_masks, roi_of
 from trainer.masks.edges import refine_edges
-from trainer.masks.shadows import ShadowModel, evidence, noise_level, shadow_like
+from trainer.masks.shadows import (
+    ShadowModel,
+    chroma_differs,
+    evidence,
+    noise_level,
+    shadow_like,
+)
 from trainer.masks.thin_parts import (
     SMALL_ROBOT_PX,
     fill_unseen_holes,
@@ -24,6 +30,17 @@ from trainer.pipeline.stage import Progress
 CAST_SHADOWS = ShadowModel(ratio_min=0.45, ratio_max=1.9, chroma_tol=0.04)
 """The loose shadow test of the final pass: darker *or brighter* than the background (a
 pixel in the robot's shadow in most frames has a shadowed median), chroma within 0.04."""
+UNSEEN_CHROMA_TOL = 0.06
+"""Where the floor is never seen (under the robot's near side as it spins), a pixel whose
+chromaticity is this far from the first pass's floor is robot. The later passes inpaint
+those pixels from the ring around them, which the robot's shadow darkens in most frames,
+and a dark grey wheel did not differ enough from that: on cam2 seeds 5, 8 and 9 the near
+wheel was lost in a third of the frames, mask IoU 0.85-0.91 (docs/poses.md, Session 12).
+Chromaticity holds in shadow; the first pass's floor is inpainted from beyond the grown
+boxes, where neither the robot nor a missed part of it is. The pixels are added before
+the edges are re-decided, so a rim of blended colour at the silhouette's edge is judged
+like the rest of the edge (cam2 seed 8: IoU 0.947 / 0.928 mean / min against 0.942 /
+0.918 with the pixels added after, Session 13)."""
 
 
 class ClassicBackend(MaskBackend):
@@ -88,15 +105,19 @@ class ClassicBackend(MaskBackend):
         masks = np.zeros((n, y1 - y0, x1 - x0), dtype=bool)
         grow = _disk(self.exclude_px)
         thin = self.thin_parts if self.thin_parts is not None else size < SMALL_ROBOT_PX
+        floor = None
         for p in range(self.passes):
             background = estimate_background(stack, valid)
+            floor = background.image if floor is None else floor
             desc = f"pass {p + 1}/{self.passes}"
             for i in progress.track(range(n), total=n, description=desc):
                 frame = stack[i].astype(np.float32) / background.gains[i]
                 if p == 0:
                     masks[i] = self._seed(frame, background.image, in_box[i], valid[i])
                 else:
-                    masks[i] = self._difference(frame, background, in_box[i], valid[i], thin)
+                    masks[i] = self._difference(
+                        frame, background, in_box[i], valid[i], floor=floor, thin=thin
+                    )
             valid = ~np.stack([cv2.dilate(m.astype(np.uint8), grow) > 0 for m in masks])
         out = np.zeros((n, height, width), dtype=bool)
         out[:, y0:y1, x0:x1] = masks
@@ -117,9 +138,13 @@ class ClassicBackend(MaskBackend):
         model: Background,
         in_box: npt.NDArray[np.bool_],
         outside: npt.NDArray[np.bool_],
+        *,
+        floor: npt.NDArray[np.float32],
         thin: bool,
     ) -> npt.NDArray[np.bool_]:
-        """The final mask: thresholded difference, cast shadows cut away, edges re-decided.
+        """The final mask: thresholded difference, cast shadows cut away, edges re-decided,
+        and where the floor was never seen, what is not of the floor's colour
+        (`UNSEEN_CHROMA_TOL`; `floor` is the first pass's background).
 
         The strict shadow test misses much of a cast shadow next to the robot (the video's
         chroma is blurred there); a looser one catches it but also thin grey parts. So the
@@ -139,7 +164,8 @@ class ClassicBackend(MaskBackend):
             mask = self._grabcut(frame, mask, sure, cast & ~shadow, in_box) | (mask & ~cast)
             if thin:
                 mask = recover_thin_parts(mask, difference)
-        mask = refine_edges(frame, mask)
+        unseen = ~model.seen & in_box & chroma_differs(frame, floor, UNSEEN_CHROMA_TOL)
+        mask = refine_edges(frame, _clean(mask | unseen, self.max_hole_px))
         if thin:
             mask = fill_unseen_holes(mask, model.seen)
         return mask & in_box

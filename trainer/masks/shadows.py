@@ -35,17 +35,34 @@ def evidence(
     return diff.astype(np.float32), shadow_like(frame, background, shadows)
 
 
+MIN_CHROMA_SUM = 60.0
+"""A background darker than this (sum of its channels) carries no reliable chromaticity."""
+
+
 def shadow_like(frame: Image, background: Image, shadows: ShadowModel) -> npt.NDArray[np.bool_]:
     """Pixels that look like the background darkened or lit (same chromaticity)."""
-    fsum = frame.sum(axis=2) + 1.0
-    bsum = background.sum(axis=2) + 1.0
-    ratio = fsum / bsum
-    chroma = np.abs(frame / fsum[..., None] - background / bsum[..., None]).max(axis=2)
+    ratio, chroma, bsum = _compare(frame, background)
     shadow = (ratio >= shadows.ratio_min) & (ratio <= shadows.ratio_max)
     shadow &= chroma <= shadows.chroma_tol
-    # A dark background carries no reliable chromaticity: never call it a shadow there.
-    shadow &= bsum > 60.0
+    shadow &= bsum > MIN_CHROMA_SUM
     return np.asarray(shadow)
+
+
+def chroma_differs(frame: Image, background: Image, tol: float) -> npt.NDArray[np.bool_]:
+    """Pixels whose chromaticity is more than `tol` from the background's, however bright:
+    not the background in any light."""
+    _, chroma, bsum = _compare(frame, background)
+    return np.asarray((chroma > tol) & (bsum > MIN_CHROMA_SUM))
+
+
+def _compare(
+    frame: Image, background: Image
+) -> tuple[npt.NDArray[np.float32], npt.NDArray[np.float32], npt.NDArray[np.float32]]:
+    """Brightness ratio, chromaticity distance (largest channel) and background brightness."""
+    fsum = frame.sum(axis=2) + 1.0
+    bsum = background.sum(axis=2) + 1.0
+    chroma = np.abs(frame / fsum[..., None] - background / bsum[..., None]).max(axis=2)
+    return fsum / bsum, chroma, bsum
 
 
 def noise_level(frame: Image, background: Image, outside: npt.NDArray[np.bool_]) -> float:
