@@ -225,7 +225,7 @@ def test_fallback_runs_when_sfm_cannot_register(
     summary = run_pipeline(capture, tmp_path, until="poses")
     poses = summary.stages[1]
     assert poses.metrics["path"] == "fallback"
-    assert any("feature-free circular-motion fallback" in n for n in poses.notes)
+    assert any("fallback: too few features on the robot" in n for n in poses.notes)
     # 150 steps of a 32-voxel field touch nowhere near the silhouettes' floor: not trusted.
     assert any("floor from the silhouettes" in n for n in poses.notes), poses.notes
     assert poses.metrics["photometric_iterations"] == 150

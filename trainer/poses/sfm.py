@@ -25,6 +25,12 @@ from nerfoot.geometry.types import Mat3
 log = logging.getLogger(__name__)
 
 IMAGE_NAME = "{:06d}.png"
+MIN_FEATURES_PER_INLIER = 2
+"""SfM is tried only with a median of this many features per frame for each inlier match
+COLMAP's mapper wants of its first pair (`init_min_num_inliers`, 100): with fewer, no pair
+has them, and the mapper relaxes until it registers a handful of frames or a wrong
+model. On simulated Husky captures at 92-104 features per frame it registered 7-150
+frames, never on a circle (residual 3-57 % of the radius), in 20-64 s (Session 13)."""
 
 
 @dataclass(frozen=True)
@@ -94,14 +100,16 @@ def run_sfm(
     max_features: int = 2048,
     threads: int = 2,
     erode_px: int = 3,
-    min_features: int = 100,
+    min_features: int | None = None,
     use: Iterable[int] | None = None,
 ) -> SfmResult | None:
     """Reconstruct the robot from masked frames; None when COLMAP registers nothing.
 
     Frames are cropped to the region the robot covers (the crop's principal point is
     shifted accordingly), which makes feature extraction several times faster. Raises
-    `SfmError` when the frames have too few features to be worth matching.
+    `SfmError` when the frames have too few features to be worth matching: a median under
+    `min_features` per frame (None: `MIN_FEATURES_PER_INLIER` times the mapper's
+    `init_min_num_inliers`).
     """
     # COLMAP logs every image at INFO on stderr; keep its warnings only.
     pycolmap.logging.minloglevel = 1
@@ -145,6 +153,9 @@ def run_sfm(
         counts = [db.num_keypoints_for_image(im.image_id) for im in db.read_all_images()]
     finally:
         db.close()
+    options = pycolmap.IncrementalPipelineOptions()
+    if min_features is None:
+        min_features = MIN_FEATURES_PER_INLIER * options.mapper.init_min_num_inliers
     median = float(np.median(counts)) if counts else 0.0
     if median < min_features:
         raise SfmError(
@@ -163,7 +174,6 @@ def run_sfm(
     pycolmap.match_image_pairs(
         database, matching_options=matching, pairing_options=pairing, device=pycolmap.Device.cpu
     )
-    options = pycolmap.IncrementalPipelineOptions()
     options.num_threads = threads
     options.ba_refine_focal_length = False
     options.ba_refine_principal_point = False
