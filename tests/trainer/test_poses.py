@@ -219,6 +219,7 @@ def test_fallback_runs_when_sfm_cannot_register(
             "batch_rays": 512,
             "hull_views": 12,
             "test_pose_iterations": 10,
+            "holdout_every": 0,
         },
     }
     monkeypatch.setattr(PosesStage, "profiles", {"quick": quick, "full": quick})

@@ -65,7 +65,7 @@ class NerfSettings:
     """Iterations before pose corrections start to move (the field first gets coarse shape);
     when the time budget binds, the same share of it."""
     holdout_every: int = 8
-    """Every k-th posed frame is held out for the metrics, never trained on."""
+    """Every k-th posed frame is held out for the metrics, never trained on (0 or 1: none)."""
     eval_frames: int = 6
     """Held-out frames rendered for PSNR/SSIM (evenly spread over the held-out ones)."""
     test_pose_iterations: int = 60

@@ -414,22 +414,26 @@ def train_field(
     training view's). Returns refined poses for every view (held-out ones aligned)."""
     dev = device if device is not None else default_device()
     torch.manual_seed(settings.seed)
+    held: Views | None = heldout
     if heldout is None:
         train_idx, held_idx = split_views(len(views.frames), settings.holdout_every)
-        train, held = views.subset(train_idx), views.subset(held_idx)
+        train = views.subset(train_idx)
+        held = views.subset(held_idx) if len(held_idx) else None
     else:
-        train, held = views, heldout
+        train = views
     trainer = Trainer(train, settings, dev, anchor_frame)
     trainer.fit(checkpoint, track)
     fld = trainer.field
     fld.eval()
     poses = {f: T for f, T in zip(train.frames, trainer.poses.poses(), strict=True)}
-    held_poses = held.poses
     t0 = time.perf_counter()
-    if len(held.frames):
+    scores: dict[str, float] = {}
+    previews: list[tuple[int, npt.NDArray[np.float32], npt.NDArray[np.float32]]] = []
+    if held is not None:
         held_poses = align_heldout(fld, trainer.poses, held, trainer.settings, dev)
         poses.update({f: T for f, T in zip(held.frames, held_poses, strict=True)})
-    scores, previews = evaluate(fld, held, held_poses, settings.eval_frames)
+        scores, previews = evaluate(fld, held, held_poses, settings.eval_frames)
+    held_frames = list(held.frames) if held is not None else []
     metrics: dict[str, Any] = dict(scores)
     metrics.update(
         {
@@ -438,7 +442,7 @@ def train_field(
             "iterations_per_s": round(trainer.iteration / max(trainer.seconds, 1e-9), 2),
             "eval_seconds": round(time.perf_counter() - t0, 2),
             "train_views": len(train.frames),
-            "heldout_views": len(held.frames),
+            "heldout_views": len(held_frames),
             "train_rays": len(trainer.pool.view),
             "mask_band_px": trainer.settings.mask_band_px,
             "hull_voxels": int(fld.occupancy.sum()),
@@ -447,4 +451,4 @@ def train_field(
         }
     )
     log.info("field trained: %s", metrics)
-    return TrainResult(fld, dict(sorted(poses.items())), metrics, list(held.frames), previews)
+    return TrainResult(fld, dict(sorted(poses.items())), metrics, held_frames, previews)

@@ -34,7 +34,13 @@ MAX_CIRCLE_RESIDUAL = 0.02
 """SfM camera centres farther than this (relative to the radius) from a circle: not a spin."""
 MIN_ARC_DEG = 270.0
 """SfM must register frames over most of a turn; headings are not extrapolated further."""
-PHOTOMETRIC = {"density_res": 96, "feature_res": 48, "batch_rays": 2048, "lr_pose": 2e-3}
+PHOTOMETRIC = {
+    "density_res": 96,
+    "feature_res": 48,
+    "batch_rays": 2048,
+    "lr_pose": 2e-3,
+    "holdout_every": 0,
+}
 """The photometric refinement's field: coarser and with smaller batches than stage nerf's,
 it takes more steps in the same time, and the poses came out better for it (tilt 0.13
 against 0.41 deg on cam1 seed 0 at 64 voxels, docs/poses.md). Since the scene's lines
@@ -42,7 +48,9 @@ hold the tilt, its floor contact decides the axis: 96 voxels (rows 1.2 cm) rathe
 (1.9 cm) put the axis within 0.07-1.13 cm on six captures against 0.15-1.44 (Session 11).
 Its time budget keeps masks and poses within 3 minutes on 2 cores, where the headings
 have not converged: twice stage nerf's pose learning rate took cam2 seeds 1 and 2 from
-spin 0.52 and 0.36 deg to 0.45 and 0.31 in the same 75 s (Session 12)."""
+spin 0.52 and 0.36 deg to 0.45 and 0.31 in the same 75 s (Session 12). Every frame is
+posed by the training itself: none is held out, which also saves the held-out frames'
+alignment (7 s of the budget's 82 on cam1, Session 13)."""
 SILHOUETTE_TILT_SIGMA_DEG = 1.0
 """The silhouette refinement's floor normal as the scene lines' prior: it was 0.3-2 deg off
 on the simulated captures (docs/poses.md)."""
@@ -55,7 +63,7 @@ class PosesStage(Stage):
     needs = ("masks",)
     capture_inputs = ("camera", "fps", "video", "scale", "facing_camera_frame")
     outputs = ("poses.json", "transforms.json", "images")
-    version = 13
+    version = 14
     profiles: ClassVar = {
         "quick": {
             "sfm_features": 2048,
