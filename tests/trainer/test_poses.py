@@ -21,7 +21,7 @@ from trainer.pipeline.runner import run_pipeline
 from trainer.pipeline.stage import Progress, StageContext
 from trainer.poses.circle import fit_circle
 from trainer.poses.evaluate import evaluate_poses
-from trainer.poses.photometric import spin_model_of
+from trainer.poses.photometric import height_per_row, spin_model_of
 from trainer.poses.refine import along_valley, geometry_params, model_from_params
 from trainer.poses.sfm import SfmResult, pair_list
 from trainer.poses.silhouettes import Silhouettes
@@ -54,6 +54,19 @@ def test_spin_model_of_poses_gives_the_same_poses() -> None:
     for f in (0, 7, 35):
         np.testing.assert_allclose(back.T_cam_robot(f), m.T_cam_robot(f), atol=1e-9)
     np.testing.assert_allclose(back.up, m.up, atol=1e-12)
+
+
+def test_a_row_of_height_is_measured_where_the_robot_stands() -> None:
+    """The floor agreement bound is in image rows: a far, low camera's row holds more."""
+    focal = 381.0
+    for eye in ((4.4, 0.0, 2.7), (-1.5, 2.4, 2.5)):
+        T = look_at(eye, (0.0, 0.0, 0.0))
+        turned = T @ make_transform(rotvec_to_matrix([0.0, 0.0, 0.7]), np.zeros(3))
+        per_row = height_per_row(np.stack([T, turned]), focal)
+        dz = 0.01
+        top, bottom = (T[:3, :3] @ np.array([0.0, 0.0, z]) + T[:3, 3] for z in (dz, 0.0))
+        rows = focal * (bottom[1] / bottom[2] - top[1] / top[2])
+        assert per_row == pytest.approx(dz / rows, rel=0.01)
 
 
 def test_valley_start_keeps_the_axis_image_ray_and_the_camera_height() -> None:

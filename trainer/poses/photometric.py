@@ -19,7 +19,8 @@ The field's floor contact (`trainer.nerf.floor`) then becomes the floor, and the
 follows from `camera_height_m` above it: the silhouettes' floor sits on the wheels'
 tangent points, 1-1.5 cm above the contact, which put the axis 1.5-1.6 cm too far on
 cam1. It is used only where it agrees with the silhouettes' floor (z = 0 here) within
-`FLOOR_AGREEMENT_M`: a field trained too briefly still holds haze under the wheels.
+`FLOOR_AGREEMENT_PX` image rows of height at the robot: a field trained too briefly still
+holds haze under the wheels.
 """
 
 from __future__ import annotations
@@ -44,11 +45,22 @@ from trainer.poses.spin import SpinModel
 
 log = logging.getLogger(__name__)
 
-FLOOR_AGREEMENT_M = 0.03
-"""The field's contact is the floor when within this of the silhouettes' floor. Measured
-on six captures: 0.2-1.2 cm from it after 1400-1900 steps of the 64-voxel field, 1.0-1.3
-cm after 850-1240 steps of the 96-voxel one (Session 11); 3.0-4.7 cm below it after 300
-steps of stage nerf's 128-voxel one (haze under the wheels)."""
+FLOOR_AGREEMENT_PX = 5.0
+"""The field's contact is the floor when within this many image rows of height (at the
+robot's distance, `height_per_row`) of the silhouettes' floor. That floor sits on the
+lowest mask row, so its error is in pixels: where the masks missed the wheels' bottom
+rows (cam2 seeds 8 and 9, 1.6 cm of height a row) it was 3.5 and 6.0 cm (2.2 and 3.8
+rows) above the field's contact, and the field's was the floor (scale 1.6-2.0 % off with
+the silhouettes'). Elsewhere on 26 captures the two agreed within 1.1-2.3 cm (1-1.5 rows).
+The bound was 3 cm before (Session 13)."""
+
+
+def height_per_row(poses: Poses, focal_px: float) -> float:
+    """Metres of height on the spin axis that one image row spans (median over `poses`)."""
+    R, t = poses[:, :3, :3], poses[:, :3, 3]
+    centres = -np.einsum("nji,nj->ni", R, t)
+    across = np.maximum(np.hypot(centres[:, 0], centres[:, 1]), 1e-6)
+    return float(np.median((centres**2).sum(axis=1) / (focal_px * across)))
 
 
 @dataclass
@@ -101,7 +113,8 @@ def refine_photometric(
     trained = [f for f in frames if f not in set(result.heldout)]
     recentre(result, trained)
     z_contact = contact_height(result.field)
-    field_floor = abs(z_contact) <= FLOOR_AGREEMENT_M
+    agreement = FLOOR_AGREEMENT_PX * height_per_row(poses, capture.camera.fy)
+    field_floor = abs(z_contact) <= agreement
     stack = np.stack([result.poses[f] for f in frames])
     if field_floor:
         reference = np.stack([result.poses[f] for f in trained])
@@ -111,11 +124,12 @@ def refine_photometric(
     m = result.metrics
     log.info(
         "photometric refinement: %d steps in %.0f s; the field touches %.4f m from the "
-        "silhouettes' floor (%s)",
+        "silhouettes' floor (%s: the bound is %.3f m)",
         m["iterations"],
         m["train_seconds"],
         z_contact,
         "used" if field_floor else "not used",
+        agreement,
     )
     figures = {
         "photometric_iterations": m["iterations"],
