@@ -14,8 +14,8 @@ from nerfoot.formats.capture import Box, load_capture, load_truth, write_boxes
 from nerfoot.geometry import mask_iou
 from nerfoot.sim.capture import Placement, generate_capture
 from nerfoot.sim.noise import DetectorNoise
-from trainer.masks.backends import make_backend
 from trainer.masks import classic
+from trainer.masks.backends import make_backend
 from trainer.masks.background import Background, masked_median
 from trainer.masks.boxes import complete_boxes
 from trainer.masks.edges import refine_edges
@@ -80,7 +80,8 @@ def test_a_grey_wheel_over_never_seen_floor_is_robot(monkeypatch: pytest.MonkeyP
     seen = np.ones((60, 60), bool)
     seen[30:50, 10:50] = False
     inpainted = np.where(seen[..., None], floor, 0.45 * floor).astype(np.float32)
-    model = Background(image=inpainted, seen=seen, gains=np.ones((1, 3), np.float32))
+    frames_seen = seen.astype(np.int64)
+    model = Background(image=inpainted, frames_seen=frames_seen, gains=np.ones((1, 3), np.float32))
     frame = floor.copy()
     frame[10:32, 10:50] = (20.0, 200.0, 220.0)  # the robot's body
     frame[32:46, 14:28] = 55.0  # a grey wheel, never-seen floor behind it

@@ -27,10 +27,19 @@ class Background:
 
     image: npt.NDArray[np.float32]
     """(h, w, 3) background colour"""
-    seen: npt.NDArray[np.bool_]
-    """(h, w) pixels observed as background in at least one frame (others are inpainted)"""
+    frames_seen: npt.NDArray[np.int64]
+    """(h, w) how many frames show each pixel as background (0: inpainted)"""
     gains: npt.NDArray[np.float32]
     """(N, 3) per-frame, per-channel gain: frame ≈ gain * background"""
+
+    @property
+    def seen(self) -> npt.NDArray[np.bool_]:
+        """(h, w) pixels observed as background in at least one frame (others inpainted)."""
+        return np.asarray(self.frames_seen > 0)
+
+    def seen_in_under(self, fraction: float) -> npt.NDArray[np.bool_]:
+        """(h, w) pixels observed as background in under `fraction` of the frames."""
+        return np.asarray(self.frames_seen < fraction * len(self.gains))
 
 
 def masked_median(
@@ -89,4 +98,4 @@ def estimate_background(stack: Stack, valid: Valid) -> Background:
             np.clip(first, 0, 255).astype(np.uint8), holes, 5, cv2.INPAINT_TELEA
         ).astype(np.float32)
         image[seen] = first[seen]
-    return Background(image=image, seen=seen, gains=gains)
+    return Background(image=image, frames_seen=count, gains=gains)

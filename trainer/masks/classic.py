@@ -31,16 +31,22 @@ CAST_SHADOWS = ShadowModel(ratio_min=0.45, ratio_max=1.9, chroma_tol=0.04)
 """The loose shadow test of the final pass: darker *or brighter* than the background (a
 pixel in the robot's shadow in most frames has a shadowed median), chroma within 0.04."""
 UNSEEN_CHROMA_TOL = 0.06
-"""Where the floor is never seen (under the robot's near side as it spins), a pixel whose
-chromaticity is this far from the first pass's floor is robot. The later passes inpaint
-those pixels from the ring around them, which the robot's shadow darkens in most frames,
-and a dark grey wheel did not differ enough from that: on cam2 seeds 5, 8 and 9 the near
-wheel was lost in a third of the frames, mask IoU 0.85-0.91 (docs/poses.md, Session 12).
-Chromaticity holds in shadow; the first pass's floor is inpainted from beyond the grown
-boxes, where neither the robot nor a missed part of it is. The pixels are added before
-the edges are re-decided, so a rim of blended colour at the silhouette's edge is judged
-like the rest of the edge (cam2 seed 8: IoU 0.947 / 0.928 mean / min against 0.942 /
-0.918 with the pixels added after, Session 13)."""
+"""Where the floor is rarely seen (under and beside the robot's near side as it spins,
+`RARELY_SEEN`), a pixel whose chromaticity is this far from the first pass's floor is
+robot. The later passes inpaint never-seen pixels from the ring around them, and take the
+median of the few frames that saw the others, both darkened by the robot's shadow in
+most frames; a dark grey wheel did not differ enough from that: on cam2 seeds 5, 8 and 9
+the near wheel was lost in a third of the frames, mask IoU 0.85-0.91 (docs/poses.md,
+Session 12). Chromaticity holds in shadow; the first pass's floor is inpainted from
+beyond the grown boxes, where neither the robot nor a missed part of it is. The pixels
+are added before the edges are re-decided, so a rim of blended colour at the
+silhouette's edge is judged like the rest of the edge (cam2 seed 8: IoU 0.947 / 0.928
+mean / min against 0.942 / 0.918 with the pixels added after, Session 13)."""
+RARELY_SEEN = 1 / 3
+"""The share of frames under which a pixel's floor counts as rarely seen. Measured on six
+captures (Session 13), never-seen pixels only against under 10, 20, 30 and 50 % of the
+frames: cam2 seed 9 IoU 0.943, 0.955, 0.958, 0.965, 0.966 mean; cam1 seed 3's lowest
+frame 0.919, 0.933, 0.943, 0.949, 0.955; false pixels on cam1 seed 2 258 -> 266 a frame."""
 
 
 class ClassicBackend(MaskBackend):
@@ -143,7 +149,7 @@ class ClassicBackend(MaskBackend):
         thin: bool,
     ) -> npt.NDArray[np.bool_]:
         """The final mask: thresholded difference, cast shadows cut away, edges re-decided,
-        and where the floor was never seen, what is not of the floor's colour
+        and where the floor was rarely seen, what is not of the floor's colour
         (`UNSEEN_CHROMA_TOL`; `floor` is the first pass's background).
 
         The strict shadow test misses much of a cast shadow next to the robot (the video's
@@ -164,7 +170,8 @@ class ClassicBackend(MaskBackend):
             mask = self._grabcut(frame, mask, sure, cast & ~shadow, in_box) | (mask & ~cast)
             if thin:
                 mask = recover_thin_parts(mask, difference)
-        unseen = ~model.seen & in_box & chroma_differs(frame, floor, UNSEEN_CHROMA_TOL)
+        rarely = model.seen_in_under(RARELY_SEEN) & in_box
+        unseen = rarely & chroma_differs(frame, floor, UNSEEN_CHROMA_TOL)
         mask = refine_edges(frame, _clean(mask | unseen, self.max_hole_px))
         if thin:
             mask = fill_unseen_holes(mask, model.seen)
