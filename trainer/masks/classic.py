@@ -31,8 +31,8 @@ CAST_SHADOWS = ShadowModel(ratio_min=0.45, ratio_max=1.9, chroma_tol=0.04)
 """The loose shadow test of the final pass: darker *or brighter* than the background (a
 pixel in the robot's shadow in most frames has a shadowed median), chroma within 0.04."""
 UNSEEN_CHROMA_TOL = 0.06
-"""Where the floor is rarely seen (under and beside the robot's near side as it spins,
-`RARELY_SEEN`), a pixel whose chromaticity is this far from the first pass's floor is
+"""Where the floor is never seen (under the robot's near side as it spins), or for a small
+robot rarely seen (`RARELY_SEEN`), a pixel whose chromaticity is this far from the first pass's floor is
 robot. The later passes inpaint never-seen pixels from the ring around them, and take the
 median of the few frames that saw the others, both darkened by the robot's shadow in
 most frames; a dark grey wheel did not differ enough from that: on cam2 seeds 5, 8 and 9
@@ -46,7 +46,10 @@ RARELY_SEEN = 1 / 3
 """The share of frames under which a pixel's floor counts as rarely seen. Measured on six
 captures (Session 13), never-seen pixels only against under 10, 20, 30 and 50 % of the
 frames: cam2 seed 9 IoU 0.943, 0.955, 0.958, 0.965, 0.966 mean; cam1 seed 3's lowest
-frame 0.919, 0.933, 0.943, 0.949, 0.955; false pixels on cam1 seed 2 258 -> 266 a frame."""
+frame 0.919, 0.933, 0.943, 0.949, 0.955; false pixels on cam1 seed 2 258 -> 266 a frame.
+Only for a small robot (`thin`): up close the never-seen rule holds the masks (0.863 the
+lowest frame on 13 cam1 captures), and the rarely-seen one moved the field's floor
+contact a grid row, the axis 1.26-1.99 cm far on four of them against 0.25-0.74."""
 
 
 class ClassicBackend(MaskBackend):
@@ -170,7 +173,7 @@ class ClassicBackend(MaskBackend):
             mask = self._grabcut(frame, mask, sure, cast & ~shadow, in_box) | (mask & ~cast)
             if thin:
                 mask = recover_thin_parts(mask, difference)
-        rarely = model.seen_in_under(RARELY_SEEN) & in_box
+        rarely = (model.seen_in_under(RARELY_SEEN) if thin else ~model.seen) & in_box
         unseen = rarely & chroma_differs(frame, floor, UNSEEN_CHROMA_TOL)
         mask = refine_edges(frame, _clean(mask | unseen, self.max_hole_px))
         if thin:
