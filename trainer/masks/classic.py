@@ -32,16 +32,16 @@ CAST_SHADOWS = ShadowModel(ratio_min=0.45, ratio_max=1.9, chroma_tol=0.04)
 pixel in the robot's shadow in most frames has a shadowed median), chroma within 0.04."""
 UNSEEN_CHROMA_TOL = 0.06
 """Where the floor is never seen (under the robot's near side as it spins), or for a small
-robot rarely seen (`RARELY_SEEN`), a pixel whose chromaticity is this far from the first pass's floor is
-robot. The later passes inpaint never-seen pixels from the ring around them, and take the
-median of the few frames that saw the others, both darkened by the robot's shadow in
-most frames; a dark grey wheel did not differ enough from that: on cam2 seeds 5, 8 and 9
-the near wheel was lost in a third of the frames, mask IoU 0.85-0.91 (docs/poses.md,
-Session 12). Chromaticity holds in shadow; the first pass's floor is inpainted from
-beyond the grown boxes, where neither the robot nor a missed part of it is. The pixels
-are added before the edges are re-decided, so a rim of blended colour at the
-silhouette's edge is judged like the rest of the edge (cam2 seed 8: IoU 0.947 / 0.928
-mean / min against 0.942 / 0.918 with the pixels added after, Session 13)."""
+robot rarely seen (`RARELY_SEEN`), a pixel whose chromaticity is this far from the first
+pass's floor is robot. The later passes inpaint never-seen pixels from the ring around
+them, and take the median of the few frames that saw the others, both darkened by the
+robot's shadow in most frames; a dark grey wheel did not differ enough from that: on cam2
+seeds 5, 8 and 9 the near wheel was lost in a third of the frames, mask IoU 0.85-0.91
+(docs/poses.md, Session 12). Chromaticity holds in shadow; the first pass's floor is
+inpainted from beyond the grown boxes, where neither the robot nor a missed part of it is.
+The pixels are added before the edges are re-decided, so a rim of blended colour at the
+silhouette's edge is judged like the rest of the edge (cam2 seed 8: IoU 0.947 / 0.928 mean
+/ min against 0.942 / 0.918 with the pixels added after, Session 13)."""
 RARELY_SEEN = 1 / 3
 """The share of frames under which a pixel's floor counts as rarely seen. Measured on six
 captures (Session 13), never-seen pixels only against under 10, 20, 30 and 50 % of the
