@@ -35,6 +35,7 @@ import numpy as np
 import numpy.typing as npt
 
 from nerfoot.formats.capture import Capture
+from nerfoot.geometry import invert
 from trainer.nerf.config import NerfSettings
 from trainer.nerf.floor import contact_height, stand_on_floor
 from trainer.nerf.plane import Poses, fit_plane, yaw_of
@@ -57,8 +58,7 @@ The bound was 3 cm before (Session 13)."""
 
 def height_per_row(poses: Poses, focal_px: float) -> float:
     """Metres of height on the spin axis that one image row spans (median over `poses`)."""
-    R, t = poses[:, :3, :3], poses[:, :3, 3]
-    centres = -np.einsum("nji,nj->ni", R, t)
+    centres = np.stack([invert(T)[:3, 3] for T in poses])
     across = np.maximum(np.hypot(centres[:, 0], centres[:, 1]), 1e-6)
     return float(np.median((centres**2).sum(axis=1) / (focal_px * across)))
 
