@@ -32,6 +32,10 @@ has them, and the mapper relaxes until it registers a handful of frames or a wro
 model. On simulated Husky captures at 92-104 features per frame it registered 7-150
 frames, never on a circle (residual 3-57 % of the radius), in 20-64 s (Session 13)."""
 
+PROBE_FRAMES = 15
+"""Frames, evenly spread, whose features decide the gate before all are extracted: on the
+simulated captures, which all fail it, the full extraction was most of SfM's time."""
+
 
 @dataclass(frozen=True)
 class SfmResult:
@@ -109,7 +113,7 @@ def run_sfm(
     shifted accordingly), which makes feature extraction several times faster. Raises
     `SfmError` when the frames have too few features to be worth matching: a median under
     `min_features` per frame (None: `MIN_FEATURES_PER_INLIER` times the mapper's
-    `init_min_num_inliers`).
+    `init_min_num_inliers`), counted on `PROBE_FRAMES` of them.
     """
     # COLMAP logs every image at INFO on stderr; keep its warnings only.
     pycolmap.logging.minloglevel = 1
@@ -119,48 +123,56 @@ def run_sfm(
     images.mkdir(parents=True)
     mask_dir.mkdir()
     chosen = sorted(use) if use is not None else list(range(len(frames)))
-    kernel = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * erode_px + 1,) * 2)
     ys, xs = np.nonzero(masks[chosen].any(axis=0))
     if len(xs) == 0:
         raise SfmError("the masks are empty")
     x0, y0 = max(0, int(xs.min()) - 16), max(0, int(ys.min()) - 16)
-    x1, y1 = int(xs.max()) + 17, int(ys.max()) + 17
-    names = []
-    for f in chosen:
-        name = IMAGE_NAME.format(f)
-        cv2.imwrite(str(images / name), frames[f][y0:y1, x0:x1])
-        m = cv2.erode(masks[f][y0:y1, x0:x1].astype(np.uint8) * 255, kernel)
-        cv2.imwrite(str(mask_dir / f"{name}.png"), m)
-        names.append(name)
-    database = work / "database.db"
-    reader = _camera_reader_options(camera, x0, y0)
-    reader.mask_path = mask_dir
-    extraction = pycolmap.FeatureExtractionOptions()
-    extraction.num_threads = threads
-    extraction.use_gpu = False
-    extraction.sift.max_num_features = max_features
-    pycolmap.extract_features(
-        database,
-        images,
-        image_names=names,
-        camera_mode=pycolmap.CameraMode.SINGLE,
-        reader_options=reader,
-        extraction_options=extraction,
-        device=pycolmap.Device.cpu,
-    )
-    db = pycolmap.Database.open(database)
-    try:
-        counts = [db.num_keypoints_for_image(im.image_id) for im in db.read_all_images()]
-    finally:
-        db.close()
+    crop = (slice(y0, int(ys.max()) + 17), slice(x0, int(xs.max()) + 17))
+    kernel = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * erode_px + 1,) * 2)
+
+    def extract(database: Path, subset: list[int]) -> list[int]:
+        """SIFT features of the frames `subset` into `database`; keypoints per image."""
+        names = []
+        for f in subset:
+            name = IMAGE_NAME.format(f)
+            if not (images / name).exists():
+                cv2.imwrite(str(images / name), frames[f][crop])
+                m = cv2.erode(masks[f][crop].astype(np.uint8) * 255, kernel)
+                cv2.imwrite(str(mask_dir / f"{name}.png"), m)
+            names.append(name)
+        reader = _camera_reader_options(camera, x0, y0)
+        reader.mask_path = mask_dir
+        extraction = pycolmap.FeatureExtractionOptions()
+        extraction.num_threads = threads
+        extraction.use_gpu = False
+        extraction.sift.max_num_features = max_features
+        pycolmap.extract_features(
+            database,
+            images,
+            image_names=names,
+            camera_mode=pycolmap.CameraMode.SINGLE,
+            reader_options=reader,
+            extraction_options=extraction,
+            device=pycolmap.Device.cpu,
+        )
+        db = pycolmap.Database.open(database)
+        try:
+            return [db.num_keypoints_for_image(im.image_id) for im in db.read_all_images()]
+        finally:
+            db.close()
+
     options = pycolmap.IncrementalPipelineOptions()
     if min_features is None:
         min_features = MIN_FEATURES_PER_INLIER * options.mapper.init_min_num_inliers
+    probe = chosen[:: max(1, len(chosen) // PROBE_FRAMES)]
+    counts = extract(work / "probe.db", probe)
     median = float(np.median(counts)) if counts else 0.0
     if median < min_features:
         raise SfmError(
             f"too few features on the robot ({median:.0f} per frame, needs {min_features})"
         )
+    database = work / "database.db"
+    extract(database, chosen)
     pairs_file = work / "pairs.txt"
     pairs = pair_list(chosen, overlap, period)
     pairs_file.write_text(
