@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from concurrent.futures import ThreadPoolExecutor
+from functools import partial
 from typing import ClassVar
 
 import cv2
@@ -26,6 +28,10 @@ from trainer.masks.thin_parts import (
     robot_size_px,
 )
 from trainer.pipeline.stage import Progress
+from trainer.pipeline.threads import cpu_threads
+
+Mask = npt.NDArray[np.bool_]
+Floats = npt.NDArray[np.float32]
 
 CAST_SHADOWS = ShadowModel(ratio_min=0.45, ratio_max=1.9, chroma_tol=0.04)
 """The loose shadow test of the final pass: darker *or brighter* than the background (a
@@ -115,22 +121,48 @@ class ClassicBackend(MaskBackend):
         grow = _disk(self.exclude_px)
         thin = self.thin_parts if self.thin_parts is not None else size < SMALL_ROBOT_PX
         floor = None
-        for p in range(self.passes):
-            background = estimate_background(stack, valid)
-            floor = background.image if floor is None else floor
-            desc = f"pass {p + 1}/{self.passes}"
-            for i in progress.track(range(n), total=n, description=desc):
-                frame = stack[i].astype(np.float32) / background.gains[i]
-                if p == 0:
-                    masks[i] = self._seed(frame, background.image, in_box[i], valid[i])
-                else:
-                    masks[i] = self._difference(
-                        frame, background, in_box[i], valid[i], floor=floor, thin=thin
-                    )
-            valid = ~np.stack([cv2.dilate(m.astype(np.uint8), grow) > 0 for m in masks])
+        # Frames are independent within a pass, and OpenCV and NumPy release the GIL:
+        # threads share the cores without copying the stack to processes.
+        with ThreadPoolExecutor(cpu_threads()) as pool:
+            for p in range(self.passes):
+                background = estimate_background(stack, valid)
+                floor = background.image if floor is None else floor
+                one = partial(
+                    self._frame,
+                    stack=stack,
+                    background=background,
+                    floor=None if p == 0 else floor,
+                    in_box=in_box,
+                    valid=valid,
+                    thin=thin,
+                )
+                desc = f"pass {p + 1}/{self.passes}"
+                done = progress.track(pool.map(one, range(n)), total=n, description=desc)
+                for i, mask in enumerate(done):
+                    masks[i] = mask
+                valid = ~np.stack([cv2.dilate(m.astype(np.uint8), grow) > 0 for m in masks])
         out = np.zeros((n, height, width), dtype=bool)
         out[:, y0:y1, x0:x1] = masks
         return out
+
+    def _frame(
+        self,
+        i: int,
+        *,
+        stack: npt.NDArray[np.uint8],
+        background: Background,
+        floor: Floats | None,
+        in_box: Mask,
+        valid: Mask,
+        thin: bool,
+    ) -> Mask:
+        """Frame `i`'s mask of one pass: the first pass's seed where `floor` is None (the
+        first pass's background, which the later passes take as the floor), else the final
+        difference."""
+        frame = stack[i].astype(np.float32) / background.gains[i]
+        if floor is None:
+            return self._seed(frame, background.image, in_box[i], valid[i])
+        return self._difference(frame, background, in_box[i], valid[i], floor=floor, thin=thin)
 
     def _evidence(
         self,

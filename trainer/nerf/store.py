@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import os
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
@@ -16,6 +15,7 @@ from nerfoot.formats.poses import read_poses, write_poses
 from nerfoot.geometry.types import Mat4
 from trainer.nerf.config import NerfSettings
 from trainer.nerf.field import RadianceField
+from trainer.pipeline.threads import cpu_threads
 
 if TYPE_CHECKING:
     from trainer.nerf.train import TrainResult
@@ -83,8 +83,8 @@ def set_threads() -> int:
     On a machine shared with other busy processes use 1: two OpenMP threads then wait on
     each other far longer than one computes (a 12x slowdown was measured under load 8).
     """
-    threads = int(os.environ.get("NERFOOT_THREADS", "2"))
-    torch.set_num_threads(max(1, threads))
+    threads = cpu_threads()
+    torch.set_num_threads(threads)
     return threads
 
 
