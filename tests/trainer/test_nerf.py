@@ -91,6 +91,34 @@ def test_plane_model_holds_the_anchor_views_heading(scene: Scene) -> None:
     assert errors[3] < 0.05 and np.delete(errors, 3).min() > 2.0
 
 
+def test_plane_model_heading_waves_turn_with_the_heading_and_hold_the_anchor(
+    scene: Scene,
+) -> None:
+    # A once-a-turn heading error is one parameter pair for every frame; the anchor view
+    # keeps its heading, so forward stays put.
+    model = PlanePoses(scene.truth_poses, anchor=3, harmonics=2)
+    np.testing.assert_allclose(model.poses(), scene.truth_poses, atol=1e-5)
+    turned = np.unwrap(model.yaw0.numpy())
+    with torch.no_grad():
+        model.spin_waves[2] = 0.02  # sin(yaw), once a turn
+    change = (model.spin() - model.yaw0).detach().numpy()
+    np.testing.assert_allclose(change, 0.02 * (np.sin(turned) - np.sin(turned[3])), atol=1e-6)
+    with torch.no_grad():
+        model.spin_waves[:] = 0.0
+        model.spin_waves[0] = 0.01  # a spin-rate error: linear in the heading
+    change = (model.spin() - model.yaw0).detach().numpy()
+    np.testing.assert_allclose(
+        np.diff(change) / np.diff(turned), change[0] / (turned[0] - turned[3]), rtol=1e-3
+    )
+    with torch.no_grad():
+        model.spin_waves[:] = 0.0
+        model.spin_waves[2] = 0.02
+    errors = rotation_errors_deg(model.poses(), scene.truth_poses, align=False)
+    assert errors[3] < 0.05 and errors.max() > 1.0
+    with pytest.raises(ValueError, match="plane pose refinement"):
+        make_pose_model("se3", scene.truth_poses, harmonics=2)
+
+
 def test_plane_tilt_correction_turns_the_camera_about_the_axis(scene: Scene) -> None:
     # A tilt of the shared camera turns it about the floor origin on the spin axis, so the
     # robot's origin stays where every camera sees it (a turn about the camera centre

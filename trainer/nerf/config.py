@@ -61,6 +61,9 @@ class NerfSettings:
     """Camera-frame directions along which the plane refinement keeps the floor normal of
     the given poses: where the scene's lines know it better than the images
     (`trainer.poses.scene_lines`)."""
+    spin_harmonics: int = 0
+    """Heading waves (1..k turns per spin) the plane refinement learns on top of the
+    per-frame angles (`trainer.nerf.poses.PlanePoses.spin`)."""
     pose_warmup: int = 100
     """Iterations before pose corrections start to move (the field first gets coarse shape);
     when the time budget binds, the same share of it."""

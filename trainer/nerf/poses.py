@@ -105,7 +105,13 @@ class PlanePoses(PoseModel):
 
     tilt_free: Tensor
 
-    def __init__(self, poses: Poses, anchor: int | None = None, held: npt.ArrayLike = ()) -> None:
+    def __init__(
+        self,
+        poses: Poses,
+        anchor: int | None = None,
+        held: npt.ArrayLike = (),
+        harmonics: int = 0,
+    ) -> None:
         super().__init__(poses, anchor)
         T_cf, yaws = fit_plane(poses)
         self.register_buffer("tilt_free", _tilt_projection(T_cf[:3, :3], held), persistent=False)
@@ -120,10 +126,27 @@ class PlanePoses(PoseModel):
         """Turn of the floor frame about its x and y axes, and its shift (x, y, z)."""
         self.axis_delta = nn.Parameter(torch.zeros(4))
         """Tilt (about x, y) and offset (x, y) of the spin axis in the robot frame."""
+        self.harmonics = harmonics
+        if harmonics > 0:
+            basis = _spin_basis(np.unwrap(yaws), harmonics)
+            self.register_buffer("spin_basis", torch.as_tensor(basis), persistent=False)
+            self.spin_waves = nn.Parameter(torch.zeros(basis.shape[1]))
+            """Amplitudes (radians) of `spin_basis`: shared heading corrections."""
 
     def spin(self) -> Tensor:
-        """The spin angles (N,), the anchor view's held at its given value."""
-        return torch.where(self.held, self.yaw0, self.yaw)
+        """The spin angles (N,), the anchor view's held at its given value.
+
+        A heading error that varies smoothly with the heading (once a turn: 1 degree on cam1
+        seed 3 after 460 steps, Session 14) is a mode of every frame together, but each
+        frame's angle learns from its own few rays of a batch (about 14 of 2048): the
+        shared waves (`_spin_basis`) learn it from all of them."""
+        spin = torch.where(self.held, self.yaw0, self.yaw)
+        if self.harmonics == 0:
+            return spin
+        wave = self.spin_basis @ self.spin_waves
+        if bool(self.held.any()):
+            wave = wave - wave[self.held].mean()
+        return spin + wave
 
     def share_from(self, other: PlanePoses) -> None:
         """Take the camera and axis of `other` (frozen): only the spin angles stay free."""
@@ -181,6 +204,17 @@ class PlanePoses(PoseModel):
 MODELS: dict[str, type[PoseModel]] = {"off": PoseModel, "se3": SE3Poses, "plane": PlanePoses}
 
 
+def _spin_basis(turned: npt.NDArray[np.float64], harmonics: int) -> npt.NDArray[np.float32]:
+    """Shared heading corrections (N, 1 + 2 k) of unwrapped headings `turned` (N,), each of
+    amplitude 1: a spin-rate error (linear in the heading, as far as the loop's closure
+    sees it: 0.9 degrees over a turn on cam1 seed 3), and 1..k waves per turn."""
+    span = max(float(np.ptp(turned)) / 2.0, 1e-9)
+    columns = [(turned - (turned.max() + turned.min()) / 2.0) / span]
+    for k in range(1, harmonics + 1):
+        columns += [np.cos(k * turned), np.sin(k * turned)]
+    return np.stack(columns, axis=1).astype(np.float32)
+
+
 def _tilt_projection(R_cam_floor: npt.ArrayLike, held: npt.ArrayLike) -> Tensor:
     """The (2, 2) projection of a turn (about the floor frame's x, y) that leaves the floor
     normal unchanged along each orthonormal camera-frame direction in `held` (k, 3)."""
@@ -195,16 +229,22 @@ def _tilt_projection(R_cam_floor: npt.ArrayLike, held: npt.ArrayLike) -> Tensor:
 
 
 def make_pose_model(
-    mode: str, poses: Poses, anchor: int | None = None, held: npt.ArrayLike = ()
+    mode: str,
+    poses: Poses,
+    anchor: int | None = None,
+    held: npt.ArrayLike = (),
+    harmonics: int = 0,
 ) -> PoseModel:
     """The pose model of refinement mode `mode` ("off", "se3" or "plane"); `anchor` is the
     view whose correction is held (the plane model: its spin angle), the heading's
     reference; `held` (camera-frame directions) where the plane model keeps the floor
-    normal."""
+    normal; `harmonics` how many shared heading waves it learns (`PlanePoses.spin`)."""
     if mode not in MODELS:
         raise ValueError(f"unknown pose refinement {mode!r}; modes: {', '.join(MODELS)}")
     if mode == "plane":
-        return PlanePoses(poses, anchor, held)
-    if np.size(held):
-        raise ValueError(f"a held floor normal needs the plane pose refinement, not {mode!r}")
+        return PlanePoses(poses, anchor, held, harmonics)
+    if np.size(held) or harmonics:
+        raise ValueError(
+            f"a held floor normal and heading waves need the plane pose refinement, not {mode!r}"
+        )
     return MODELS[mode](poses, anchor)

@@ -157,7 +157,9 @@ class Trainer:
         anchor = None
         if anchor_frame is not None and len(train.frames):
             anchor = int(np.argmin(np.abs(np.asarray(train.frames) - anchor_frame)))
-        poses = make_pose_model(settings.refine, train.poses, anchor, settings.held_tilt)
+        poses = make_pose_model(
+            settings.refine, train.poses, anchor, settings.held_tilt, settings.spin_harmonics
+        )
         self.poses = poses.to(device)
         self.field = build_field(train, self.poses, settings).to(device)
         self.pool = ray_pool(train, device, settings.mask_band_px)

@@ -40,6 +40,7 @@ PHOTOMETRIC = {
     "batch_rays": 2048,
     "lr_pose": 2e-3,
     "holdout_every": 0,
+    "spin_harmonics": 2,
 }
 """The photometric refinement's field: coarser and with smaller batches than stage nerf's,
 it takes more steps in the same time, and the poses came out better for it (tilt 0.13
@@ -50,7 +51,10 @@ Its time budget keeps masks and poses within 3 minutes on 2 cores, where the hea
 have not converged: twice stage nerf's pose learning rate took cam2 seeds 1 and 2 from
 spin 0.52 and 0.36 deg to 0.45 and 0.31 in the same 75 s (Session 12). Every frame is
 posed by the training itself: none is held out, which also saves the held-out frames'
-alignment (7 s of the budget's 82 on cam1, Session 13)."""
+alignment (7 s of the budget's 82 on cam1, Session 13). Its heading error was mostly shared
+by the frames, a spin-rate error and a wave once a turn (1.0 deg on cam1 seed 3 at 460
+steps): two waves and the rate learnt from every ray (`spin_harmonics`) took the spin of
+cam1 seeds 3 and 5 from 1.01 and 0.70 deg to 0.32 and 0.30 in as many steps (Session 14)."""
 SILHOUETTE_TILT_SIGMA_DEG = 1.0
 """The silhouette refinement's floor normal as the scene lines' prior: it was 0.3-2 deg off
 on the simulated captures (docs/poses.md)."""
@@ -63,7 +67,7 @@ class PosesStage(Stage):
     needs = ("masks",)
     capture_inputs = ("camera", "fps", "video", "scale", "facing_camera_frame")
     outputs = ("poses.json", "transforms.json", "images")
-    version = 14
+    version = 15
     profiles: ClassVar = {
         "quick": {
             "sfm_features": 2048,
