@@ -102,7 +102,7 @@ class PlanePoses(PoseModel):
     mode = "plane"
     T_cam_floor0: Tensor
     yaw0: Tensor
-
+    spin_basis: Tensor
     tilt_free: Tensor
 
     def __init__(
