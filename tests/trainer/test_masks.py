@@ -23,6 +23,7 @@ from trainer.masks.shadows import ShadowModel, evidence
 from trainer.masks.temporal import repair_outliers
 from trainer.masks.thin_parts import fill_unseen_holes, recover_thin_parts
 from trainer.pipeline.runner import run_pipeline
+from trainer.pipeline.stage import Progress
 
 
 def test_missing_boxes_are_interpolated() -> None:
@@ -181,3 +182,20 @@ def test_masks_with_ten_percent_of_boxes_missing(sparse_capture: Path, tmp_path:
     assert np.mean(ious) > 0.8 and min(ious) > 0.6
     state = json.loads((tmp_path / "work" / ".nerfoot" / "state" / "masks.json").read_text())
     assert state["metrics"] == stage.metrics
+
+
+@pytest.mark.slow
+def test_masks_do_not_depend_on_the_threads(
+    sparse_capture: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    # Frames are segmented in a thread pool; each must come out as it would alone.
+    capture = load_capture(sparse_capture)
+    frames = capture.load_frames()[:12]
+    boxes, _ = complete_boxes(capture.boxes, 12)
+    out = []
+    for threads in ("1", "3"):
+        monkeypatch.setenv("NERFOOT_THREADS", threads)
+        out.append(
+            classic.ClassicBackend().segment(frames, boxes, Progress("masks", enabled=False))
+        )
+    np.testing.assert_array_equal(out[0], out[1])

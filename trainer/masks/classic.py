@@ -159,6 +159,9 @@ class ClassicBackend(MaskBackend):
         """Frame `i`'s mask of one pass: the first pass's seed where `floor` is None (the
         first pass's background, which the later passes take as the floor), else the final
         difference."""
+        # GrabCut's k-means draws from OpenCV's random generator, one per thread: seeded
+        # per frame, a mask does not depend on which thread made it, or after which frame.
+        cv2.setRNGSeed(i)
         frame = stack[i].astype(np.float32) / background.gains[i]
         if floor is None:
             return self._seed(frame, background.image, in_box[i], valid[i])
