@@ -12,13 +12,7 @@ from nerfoot.geometry.transforms import invert, make_transform, rot_z
 from trainer.nerf import render_view
 from trainer.nerf.config import NerfSettings
 from trainer.nerf.field import RadianceField
-from trainer.nerf.floor import (
-    KNEE_FRACTION,
-    contact_height,
-    mean_camera_height,
-    solid_rows,
-    stand_on_floor,
-)
+from trainer.nerf.floor import contact_height, mean_camera_height, stand_on_floor
 from trainer.nerf.hull import grid_points
 from trainer.nerf.store import new_field
 
@@ -29,9 +23,7 @@ LIFT = 0.12
 BLOCK = (-0.3, -0.2, LIFT, 0.3, 0.2, LIFT + 0.3)
 
 
-def _floating_block(
-    sheet: bool = False, tall: float = BLOCK[5] - LIFT, skirt: bool = False
-) -> RadianceField:
+def _floating_block(sheet: bool = False, tall: float = BLOCK[5] - LIFT) -> RadianceField:
     fld = new_field(
         torch.tensor([-0.5, -0.5, -0.05]),
         torch.tensor([0.5, 0.5, 0.6]),
@@ -44,12 +36,6 @@ def _floating_block(
     )
     lo, hi = np.array(BLOCK[:3]), np.array([*BLOCK[3:5], LIFT + tall])
     inside = np.all((centres >= lo) & (centres <= hi), axis=-1)
-    if skirt:
-        # The row under the block holds a twentieth of its cross-section, as a round
-        # wheel's bottom fills the rows under the knee in part.
-        row = float(fld.hull_cell[2])
-        under = np.abs(centres[..., 2] - (centres[inside][:, 2].min() - row)) < 0.5 * row
-        inside |= under & (np.abs(centres[..., 0]) <= 0.1) & (np.abs(centres[..., 1]) <= 0.03)
     if sheet:
         # One voxel row at the bottom of the box, 1/8 of the block's cross-section: the
         # kind of sheet a field can leave under a robot's shadow.
@@ -81,17 +67,6 @@ def _poses() -> np.ndarray:
 def test_contact_height_is_the_block_bottom() -> None:
     fld = _floating_block()
     assert contact_height(fld) == pytest.approx(LIFT, abs=float(fld.hull_cell[2]))
-
-
-def test_the_contact_falls_between_rows_only_where_the_images_resolve_finer() -> None:
-    fld = _floating_block(skirt=True)
-    heights, counts = solid_rows(fld)
-    row = float(heights[1] - heights[0])
-    knee = contact_height(fld)
-    assert counts[np.argmin(np.abs(heights - (knee - row)))] < KNEE_FRACTION * counts.max()
-    assert contact_height(fld, image_row_m=1.5 * row) == knee  # the images see no finer
-    between = contact_height(fld, image_row_m=0.5 * row)
-    assert knee - row < between < knee - 0.8 * row  # a twentieth: near the row below
 
 
 def test_a_one_row_sheet_under_the_robot_is_not_its_contact() -> None:

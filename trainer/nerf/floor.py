@@ -57,34 +57,18 @@ def solid_rows(fld: RadianceField) -> tuple[npt.NDArray[np.float64], npt.NDArray
     return heights, solid.sum(axis=(1, 2)).astype(np.int64)
 
 
-def contact_height(fld: RadianceField, image_row_m: float | None = None) -> float:
+def contact_height(fld: RadianceField) -> float:
     """Height (robot frame, m) where the field's robot touches the floor: the lowest row
     of the hull grid that starts `KNEE_ROWS` rows each with `KNEE_FRACTION` of the fullest
-    row's solid voxels.
-
-    Where the images resolve finer than the grid (`image_row_m`, the height one image row
-    spans at the robot, under a grid row), the height is interpolated between that row
-    and the one below, where the profile crosses `KNEE_FRACTION`: up close the wheels'
-    round bottoms fill the rows under the knee in part. Measured on the photometric
-    fields of 26 captures (Session 14): on cam1 (image rows 1.1 cm, grid rows 1.2 cm) the
-    axis was 0.05-0.56 cm off against 0.04-1.59 at the row; on cam2 (image rows 1.6 cm)
-    the row was better (0.04-0.93 against 0.42-1.41): there a grid row is finer than
-    the images saw, and the rows under the knee hold only the fog of a pixel's blur."""
+    row's solid voxels."""
     heights, counts = solid_rows(fld)
     if counts.max() == 0:
         raise ValueError("the field has no opaque voxel: cannot find the robot's floor contact")
-    threshold = KNEE_FRACTION * counts.max()
-    full = counts >= threshold
+    full = counts >= KNEE_FRACTION * counts.max()
     run = np.convolve(full.astype(np.int64), np.ones(KNEE_ROWS, np.int64))[KNEE_ROWS - 1 :]
     starts = np.flatnonzero(run == KNEE_ROWS)
     # A body under KNEE_ROWS rows tall has no run: its lowest full row, then.
-    k = int(starts[0]) if len(starts) else int(np.argmax(full))
-    row = float(heights[1] - heights[0])
-    if image_row_m is None or image_row_m >= row or k == 0:
-        return float(heights[k])
-    below, at = float(counts[k - 1]), float(counts[k])
-    share = float(np.clip((threshold - below) / max(at - below, 1e-9), 0.0, 1.0))
-    return float(heights[k - 1] + share * row)
+    return float(heights[int(starts[0]) if len(starts) else int(np.argmax(full))])
 
 
 def mean_camera_height(poses: Poses) -> float:

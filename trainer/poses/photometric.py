@@ -112,9 +112,8 @@ def refine_photometric(
     result = train_field(views, nerf, track=track, anchor_frame=capture.facing_camera_frame)
     trained = [f for f in frames if f not in set(result.heldout)]
     recentre(result, trained)
-    image_row = height_per_row(poses, capture.camera.fy)
-    z_contact = contact_height(result.field, image_row)
-    agreement = FLOOR_AGREEMENT_PX * image_row
+    z_contact = contact_height(result.field)
+    agreement = FLOOR_AGREEMENT_PX * height_per_row(poses, capture.camera.fy)
     field_floor = abs(z_contact) <= agreement
     stack = np.stack([result.poses[f] for f in frames])
     if field_floor:
