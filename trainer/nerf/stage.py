@@ -15,12 +15,13 @@ import cv2
 import numpy as np
 
 from trainer.nerf.config import PROFILES, NerfSettings
-from trainer.nerf.floor import stand_on_floor
+from trainer.nerf.floor import contact_height, stand_on_floor
 from trainer.nerf.inputs import load_views
 from trainer.nerf.store import save_result, set_threads
 from trainer.nerf.train import recentre, train_field
 from trainer.nerf.views import Views
 from trainer.pipeline.stage import Metrics, Stage, StageContext
+from trainer.poses.photometric import FLOOR_AGREEMENT_PX, height_per_row
 from trainer.poses.scene_lines import PIN_SIGMA_DEG, scene_floor
 
 FIELD_DIR = "field"
@@ -36,7 +37,7 @@ class NerfStage(Stage):
     needs = ("masks", "poses")
     capture_inputs = ("camera", "video", "scale", "facing_camera_frame")
     outputs = (FIELD_DIR,)
-    version = 12
+    version = 13
     profiles: ClassVar[Mapping[str, Mapping[str, Any]]] = {
         name: {**NerfSettings().to_dict(), **over, "max_views": 0 if name == "full" else 200}
         for name, over in PROFILES.items()
@@ -62,11 +63,24 @@ class NerfStage(Stage):
         trained = [f for f in result.poses if f not in set(result.heldout)]
         recentre(result, trained)
         frames = list(result.poses)
+        stack = np.stack([result.poses[f] for f in frames])
+        z_contact = contact_height(result.field)
+        # Stage poses stood the robot on its own field's contact; this field's is trusted
+        # within the same bound. The demo's field (session 14) held a sheet of haze at the
+        # hull's bottom, 6.0 cm under that floor, and the footprint shrank 2.4 % with it.
+        bound = FLOOR_AGREEMENT_PX * height_per_row(stack, ctx.capture.camera.fy)
+        if abs(z_contact) > bound:
+            ctx.note(
+                f"nerf: the field touches {z_contact:+.3f} m from the poses' floor (bound "
+                f"{bound:.3f} m): the poses' floor is kept"
+            )
+            z_contact = 0.0
         moved, figures = stand_on_floor(
             result.field,
-            np.stack([result.poses[f] for f in frames]),
+            stack,
             np.stack([result.poses[f] for f in trained]),
             ctx.capture.camera_height_m,
+            z_contact=z_contact,
         )
         result.poses = dict(zip(frames, moved, strict=True))
         result.metrics.update(figures)
