@@ -16,12 +16,13 @@ from nerfoot.errors import InputError
 from nerfoot.formats.capture import load_capture, load_truth
 from nerfoot.geometry import Camera, invert, look_at, make_transform, rotvec_to_matrix
 from nerfoot.sim.capture import Placement, generate_capture
+from trainer.nerf.floor import height_per_row
 from trainer.nerfstudio import transform_matrix, transforms
 from trainer.pipeline.runner import run_pipeline
 from trainer.pipeline.stage import Progress, StageContext
 from trainer.poses.circle import fit_circle
 from trainer.poses.evaluate import evaluate_poses
-from trainer.poses.photometric import height_per_row, spin_model_of
+from trainer.poses.photometric import spin_model_of
 from trainer.poses.refine import along_valley, geometry_params, model_from_params
 from trainer.poses.sfm import SfmResult, pair_list
 from trainer.poses.silhouettes import Silhouettes

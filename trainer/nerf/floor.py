@@ -38,6 +38,29 @@ KNEE_ROWS = 3
 a one-row sheet at the hull's bottom, 6 cm under the wheels, with 12 % of the fullest row:
 taken for the contact, it shrank the scene by 3.3 % (axis 6.2 cm off). The wheels give a
 rising run; a sheet gives one row."""
+FLOOR_AGREEMENT_PX = 5.0
+"""A field's contact is the floor when within this many image rows of height (at the
+robot's distance, `height_per_row`) of the silhouettes' floor. That floor sits on the
+lowest mask row, so its error is in pixels: where the masks missed the wheels' bottom
+rows (cam2 seeds 8 and 9, 1.6 cm of height a row) it was 3.5 and 6.0 cm (2.2 and 3.8
+rows) above the field's contact, and the field's was the floor (scale 1.6-2.0 % off with
+the silhouettes'). Elsewhere on 26 captures the two agreed within 1.1-2.3 cm (1-1.5 rows).
+The bound was 3 cm before (Session 13)."""
+
+
+def height_per_row(poses: Poses, focal_px: float) -> float:
+    """Metres of height on the spin axis that one image row spans (median over `poses`)."""
+    centres = np.stack([invert(T)[:3, 3] for T in poses])
+    across = np.maximum(np.hypot(centres[:, 0], centres[:, 1]), 1e-6)
+    return float(np.median((centres**2).sum(axis=1) / (focal_px * across)))
+
+
+def contact_and_bound(fld: RadianceField, poses: Poses, focal_px: float) -> tuple[float, float]:
+    """The field's `contact_height` and the distance (m) from the poses' floor (z = 0)
+    within which it is trusted: `FLOOR_AGREEMENT_PX` rows of `height_per_row`."""
+    return contact_height(fld), FLOOR_AGREEMENT_PX * height_per_row(poses, focal_px)
+
+
 MAX_SCALE_CHANGE = 0.25
 """A re-anchor that would scale the scene by more than this is refused (a broken field)."""
 

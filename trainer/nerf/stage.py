@@ -15,13 +15,12 @@ import cv2
 import numpy as np
 
 from trainer.nerf.config import PROFILES, NerfSettings
-from trainer.nerf.floor import contact_height, stand_on_floor
+from trainer.nerf.floor import contact_and_bound, stand_on_floor
 from trainer.nerf.inputs import load_views
 from trainer.nerf.store import save_result, set_threads
 from trainer.nerf.train import recentre, train_field
 from trainer.nerf.views import Views
 from trainer.pipeline.stage import Metrics, Stage, StageContext
-from trainer.poses.photometric import FLOOR_AGREEMENT_PX, height_per_row
 from trainer.poses.scene_lines import PIN_SIGMA_DEG, scene_floor
 
 FIELD_DIR = "field"
@@ -64,11 +63,10 @@ class NerfStage(Stage):
         recentre(result, trained)
         frames = list(result.poses)
         stack = np.stack([result.poses[f] for f in frames])
-        z_contact = contact_height(result.field)
         # Stage poses stood the robot on its own field's contact; this field's is trusted
         # within the same bound. The demo's field (session 14) held a sheet of haze at the
-        # hull's bottom, 6.0 cm under that floor, and the footprint shrank 2.4 % with it.
-        bound = FLOOR_AGREEMENT_PX * height_per_row(stack, ctx.capture.camera.fy)
+        # hull's bottom, 6.0 cm under that floor, and it scaled the scene by 0.976.
+        z_contact, bound = contact_and_bound(result.field, stack, ctx.capture.camera.fy)
         if abs(z_contact) > bound:
             ctx.note(
                 f"nerf: the field touches {z_contact:+.3f} m from the poses' floor (bound "

@@ -19,8 +19,8 @@ The field's floor contact (`trainer.nerf.floor`) then becomes the floor, and the
 follows from `camera_height_m` above it: the silhouettes' floor sits on the wheels'
 tangent points, 1-1.5 cm above the contact, which put the axis 1.5-1.6 cm too far on
 cam1. It is used only where it agrees with the silhouettes' floor (z = 0 here) within
-`FLOOR_AGREEMENT_PX` image rows of height at the robot: a field trained too briefly still
-holds haze under the wheels.
+`trainer.nerf.floor.FLOOR_AGREEMENT_PX` image rows of height at the robot: a field
+trained too briefly still holds haze under the wheels.
 """
 
 from __future__ import annotations
@@ -35,9 +35,8 @@ import numpy as np
 import numpy.typing as npt
 
 from nerfoot.formats.capture import Capture
-from nerfoot.geometry import invert
 from trainer.nerf.config import NerfSettings
-from trainer.nerf.floor import contact_height, stand_on_floor
+from trainer.nerf.floor import contact_and_bound, stand_on_floor
 from trainer.nerf.plane import Poses, fit_plane, yaw_of
 from trainer.nerf.store import set_threads
 from trainer.nerf.train import Track, recentre, train_field
@@ -45,22 +44,6 @@ from trainer.nerf.views import Views
 from trainer.poses.spin import SpinModel
 
 log = logging.getLogger(__name__)
-
-FLOOR_AGREEMENT_PX = 5.0
-"""The field's contact is the floor when within this many image rows of height (at the
-robot's distance, `height_per_row`) of the silhouettes' floor. That floor sits on the
-lowest mask row, so its error is in pixels: where the masks missed the wheels' bottom
-rows (cam2 seeds 8 and 9, 1.6 cm of height a row) it was 3.5 and 6.0 cm (2.2 and 3.8
-rows) above the field's contact, and the field's was the floor (scale 1.6-2.0 % off with
-the silhouettes'). Elsewhere on 26 captures the two agreed within 1.1-2.3 cm (1-1.5 rows).
-The bound was 3 cm before (Session 13)."""
-
-
-def height_per_row(poses: Poses, focal_px: float) -> float:
-    """Metres of height on the spin axis that one image row spans (median over `poses`)."""
-    centres = np.stack([invert(T)[:3, 3] for T in poses])
-    across = np.maximum(np.hypot(centres[:, 0], centres[:, 1]), 1e-6)
-    return float(np.median((centres**2).sum(axis=1) / (focal_px * across)))
 
 
 @dataclass
@@ -112,8 +95,7 @@ def refine_photometric(
     result = train_field(views, nerf, track=track, anchor_frame=capture.facing_camera_frame)
     trained = [f for f in frames if f not in set(result.heldout)]
     recentre(result, trained)
-    z_contact = contact_height(result.field)
-    agreement = FLOOR_AGREEMENT_PX * height_per_row(poses, capture.camera.fy)
+    z_contact, agreement = contact_and_bound(result.field, poses, capture.camera.fy)
     field_floor = abs(z_contact) <= agreement
     stack = np.stack([result.poses[f] for f in frames])
     if field_floor:
