@@ -12,7 +12,7 @@ from nerfoot.geometry.transforms import invert, make_transform, rot_z
 from trainer.nerf import render_view
 from trainer.nerf.config import NerfSettings
 from trainer.nerf.field import RadianceField
-from trainer.nerf.floor import contact_height, mean_camera_height, stand_on_floor
+from trainer.nerf.floor import SUBROWS, contact_height, mean_camera_height, stand_on_floor
 from trainer.nerf.hull import grid_points
 from trainer.nerf.store import new_field
 
@@ -77,6 +77,25 @@ def test_a_one_row_sheet_under_the_robot_is_not_its_contact() -> None:
 def test_a_body_thinner_than_the_run_still_has_its_contact() -> None:
     fld = _floating_block(tall=0.012)  # one hull row: no run of KNEE_ROWS rows
     assert contact_height(fld) == pytest.approx(LIFT, abs=float(fld.hull_cell[2]))
+
+
+def test_the_contact_is_found_between_the_grid_rows() -> None:
+    # A field whose solid bottom crosses 0.6 of the way from one voxel row to the next:
+    # the rows' centres alone put the contact at the next row, 0.4 of a row high.
+    fld = _floating_block()
+    centres = grid_points(
+        fld.box_min.numpy().astype(np.float64),
+        fld.box_max.numpy().astype(np.float64),
+        tuple(fld.density.shape[2:]),
+    )
+    row = float(fld.hull_cell[2])
+    bottom = float(centres[8, 0, 0, 2]) + 0.6 * row
+    under_block = (np.abs(centres[..., 0]) <= 0.3) & (np.abs(centres[..., 1]) <= 0.2)
+    # Opacity 1/2 over one voxel length is a raw density of 0: linear in z, it crosses there.
+    ramp = np.clip(2.0 * (centres[..., 2] - bottom) / row, -12.0, 8.0)
+    with torch.no_grad():
+        fld.density[0, 0] = torch.as_tensor(np.where(under_block, ramp, -12.0))
+    assert 0.0 <= contact_height(fld) - bottom <= row / SUBROWS + 1e-6
 
 
 @pytest.mark.slow

@@ -26,18 +26,27 @@ log = logging.getLogger(__name__)
 OPAQUE = 0.5
 """A voxel whose own opacity exceeds this is solid."""
 KNEE_FRACTION = 0.1
-"""The contact is the lowest grid row holding at least this share of the fullest row's
+"""The contact is the lowest height holding at least this share of the fullest height's
 solid voxels: a few wheel-bottom voxels per row still count, the thin fog a field leaves
 in the unseen cone under the robot does not. Chosen on three stage-input fields of the
 Husky whose true floor is known: errors -0.1, -0.5, +0.5 cm (5 %: -1.0, -0.5, -1.4 cm).
 The lowest solid voxel of the largest connected body was up to 20 cm high: a round
 wheel's bottom is seen by no camera above it and is often not joined to the body."""
 KNEE_ROWS = 3
-"""The contact row must also start a run of this many rows that meet `KNEE_FRACTION`
+"""The contact must also start a run of this many grid rows that meet `KNEE_FRACTION`
 (about 2.6 cm on the quick grid). A field from stage inputs (cam1 seed 1, session 4) left
 a one-row sheet at the hull's bottom, 6 cm under the wheels, with 12 % of the fullest row:
 taken for the contact, it shrank the scene by 3.3 % (axis 6.2 cm off). The wheels give a
 rising run; a sheet gives one row."""
+SUBROWS = 4
+"""Heights sampled per row of the hull grid: its centre, then every quarter row up to the
+next. The density grid is trilinear, so the field's solid surface crosses a row anywhere,
+and at the centres alone the contact moved by a whole row (1.2 cm, 1-1.5 cm of axis)
+between runs of one capture. Replayed on 58 photometric fields of 26 captures (Session
+15), the axis went over 1 cm on 1 (worst 1.26, mean 0.40 cm) against 5 at the centres
+(1.59, 0.46); on the final code's 26, on none (0.84) against 2 (1.13). The same four
+heights shifted by an eighth of a row did worse (mean 0.45 cm): the rule has that much
+play, so it is the grid refined, its own samples kept, not a tuned phase."""
 FLOOR_AGREEMENT_PX = 5.0
 """A field's contact is the floor when within this many image rows of height (at the
 robot's distance, `height_per_row`) of the silhouettes' floor. That floor sits on the
@@ -67,30 +76,37 @@ MAX_SCALE_CHANGE = 0.25
 
 @torch.no_grad()
 def solid_rows(fld: RadianceField) -> tuple[npt.NDArray[np.float64], npt.NDArray[np.int64]]:
-    """Heights (nz,) of the hull grid's rows and how many solid voxels each row holds."""
+    """Heights, rising, and how many hull voxels are solid at each: `SUBROWS` heights a
+    row of the hull grid, from its centre up, each with the row's voxels moved to it."""
     box_min = fld.box_min.cpu().numpy().astype(np.float64)
     box_max = fld.box_max.cpu().numpy().astype(np.float64)
     occupancy = fld.occupancy.cpu().numpy()
-    centres = grid_points(box_min, box_max, occupancy.shape)
-    pts = torch.as_tensor(centres[occupancy], dtype=torch.float32, device=fld.box_min.device)
-    tau = fld.optical_depth(pts) * (float(fld.hull_cell.min()) / fld.unit_length)
-    solid = np.zeros(occupancy.shape, bool)
-    solid[occupancy] = (1.0 - torch.exp(-tau)).cpu().numpy() > OPAQUE
-    heights = np.linspace(box_min[2], box_max[2], occupancy.shape[0])
-    return heights, solid.sum(axis=(1, 2)).astype(np.int64)
+    rows = np.linspace(box_min[2], box_max[2], occupancy.shape[0])
+    centres = grid_points(box_min, box_max, occupancy.shape)[occupancy]
+    row_of = np.nonzero(occupancy)[0]
+    offsets = np.arange(SUBROWS) / SUBROWS * (rows[1] - rows[0])
+    scale = float(fld.hull_cell.min()) / fld.unit_length
+    counts = np.zeros((len(rows), SUBROWS), np.int64)
+    for k, dz in enumerate(offsets):
+        moved = centres + np.array([0.0, 0.0, dz])
+        pts = torch.as_tensor(moved, dtype=torch.float32, device=fld.box_min.device)
+        solid = (1.0 - torch.exp(-fld.optical_depth(pts) * scale)).cpu().numpy() > OPAQUE
+        counts[:, k] = np.bincount(row_of[solid], minlength=len(rows))
+    return (rows[:, None] + offsets[None, :]).ravel(), counts.ravel()
 
 
 def contact_height(fld: RadianceField) -> float:
-    """Height (robot frame, m) where the field's robot touches the floor: the lowest row
-    of the hull grid that starts `KNEE_ROWS` rows each with `KNEE_FRACTION` of the fullest
-    row's solid voxels."""
+    """Height (robot frame, m) where the field's robot touches the floor: the lowest of
+    `solid_rows`' heights that starts `KNEE_ROWS` rows of heights each with `KNEE_FRACTION`
+    of the fullest one's solid voxels."""
     heights, counts = solid_rows(fld)
     if counts.max() == 0:
         raise ValueError("the field has no opaque voxel: cannot find the robot's floor contact")
     full = counts >= KNEE_FRACTION * counts.max()
-    run = np.convolve(full.astype(np.int64), np.ones(KNEE_ROWS, np.int64))[KNEE_ROWS - 1 :]
-    starts = np.flatnonzero(run == KNEE_ROWS)
-    # A body under KNEE_ROWS rows tall has no run: its lowest full row, then.
+    span = KNEE_ROWS * SUBROWS
+    run = np.convolve(full.astype(np.int64), np.ones(span, np.int64))[span - 1 :]
+    starts = np.flatnonzero(run == span)
+    # A body under KNEE_ROWS rows tall has no run: its lowest full height, then.
     return float(heights[int(starts[0]) if len(starts) else int(np.argmax(full))])
 
 
