@@ -28,6 +28,7 @@ from nerfoot.geometry.types import Mat4
 from nerfoot.sim.bullet import p
 from nerfoot.sim.quiet import c_output_to_log
 from nerfoot.sim.render import Light, projection_matrix, render, view_matrix
+from nerfoot.sim.urdf_textures import paint_textures
 
 log = logging.getLogger(__name__)
 
@@ -79,15 +80,19 @@ def resolve_urdf(robot: str) -> tuple[str, Path]:
 
 
 def load_body(client: int, urdf: Path, position: tuple[float, float, float] = (0, 0, 0)) -> int:
-    """Load a URDF into a pybullet client as a fixed, kinematic body."""
+    """Load a URDF into a pybullet client as a fixed, kinematic body, with the textures its
+    materials name."""
     try:
         with c_output_to_log():
-            body = p.loadURDF(
-                str(urdf), basePosition=position, useFixedBase=True, physicsClientId=client
+            body = int(
+                p.loadURDF(
+                    str(urdf), basePosition=position, useFixedBase=True, physicsClientId=client
+                )
             )
-        return int(body)
     except p.error as exc:
         raise InputError(f"pybullet cannot load this URDF ({exc})", path=urdf) from None
+    paint_textures(client, body, urdf)
+    return body
 
 
 def _top_camera(

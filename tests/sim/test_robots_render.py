@@ -11,12 +11,13 @@ import pybullet as p
 import pybullet_data
 import pytest
 
+from nerfoot.errors import InputError
 from nerfoot.geometry import Camera, look_at, mask_iou
 from nerfoot.geometry.polygon import rasterize
 from nerfoot.geometry.transforms import apply, make_transform, rot_z
 from nerfoot.sim.render import Light, render
-from nerfoot.sim.robots import robot_model
-from tests.sim.conftest import BOX_EXTENT
+from nerfoot.sim.robots import load_body, robot_model
+from tests.sim.conftest import BOX_EXTENT, write_painted_box
 
 
 @pytest.mark.parametrize(("width", "height"), [(640, 480), (320, 240)])
@@ -68,6 +69,39 @@ def test_box_robot_footprint_is_exact(box_urdf: Path) -> None:
     assert model.height_m == pytest.approx(0.3, abs=0.003)
     assert model.ground_offset_m == pytest.approx(0.0, abs=0.003)
     assert model.name == "boxbot" and model.wheels == ()
+
+
+def test_a_urdf_texture_is_painted_on_its_own_visual(tmp_path: Path) -> None:
+    # pybullet's importer leaves a box plain whatever its URDF material's texture says.
+    urdf = write_painted_box(tmp_path)
+    client = p.connect(p.DIRECT)
+    try:
+        body = load_body(client, urdf)
+        camera = Camera(320, 240, 300.0, 300.0, 159.5, 119.5)
+        T = look_at([0.0, 0.0, 3.0], [0.0, 0.0, 0.0], up=(1.0, 0.0, 0.0))
+        frame = render(client, camera, T, Light())
+    finally:
+        p.disconnect(client)
+    assert (frame.segmentation == body).any()
+
+    def patch(x: float, z: float) -> np.ndarray:
+        u, v = camera.project_from(T, np.array([[x, 0.0, z]]))[0].round().astype(int)
+        return frame.bgr[v - 6 : v + 7, u - 6 : u + 7].reshape(-1, 3).astype(np.float64)
+
+    painted, plain = patch(-0.2, 0.35), patch(0.2, 0.55)
+    assert painted.std(axis=0).max() > 20.0
+    assert plain.std(axis=0).max() < 3.0 and plain.mean(axis=0)[0] > plain.mean(axis=0)[2]
+
+
+def test_a_missing_urdf_texture_names_the_link(tmp_path: Path) -> None:
+    urdf = write_painted_box(tmp_path)
+    (tmp_path / "blobs.png").unlink()
+    client = p.connect(p.DIRECT)
+    try:
+        with pytest.raises(InputError, match=r"paintbot\.urdf: link 'base': material: texture"):
+            load_body(client, urdf)
+    finally:
+        p.disconnect(client)
 
 
 def _stl_vertices(path: Path) -> np.ndarray:
