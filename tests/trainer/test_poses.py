@@ -16,6 +16,7 @@ from nerfoot.errors import InputError
 from nerfoot.formats.capture import load_capture, load_truth
 from nerfoot.geometry import Camera, invert, look_at, make_transform, rotvec_to_matrix
 from nerfoot.sim.capture import Placement, generate_capture
+from tests.sim.conftest import write_painted_box
 from trainer.nerf.floor import height_per_row
 from trainer.nerfstudio import transform_matrix, transforms
 from trainer.pipeline.runner import run_pipeline
@@ -216,27 +217,30 @@ def test_poses_stage_needs_every_mask(capture: Path, tmp_path: Path) -> None:
         stage.run(ctx)
 
 
+SMALL = {
+    **PosesStage.profiles["quick"],
+    "views": 12,
+    "refine_iters": 12,
+    "photometric": {
+        "density_res": 32,
+        "feature_res": 16,
+        "iterations": 150,
+        "max_seconds": 0,
+        "batch_rays": 512,
+        "hull_views": 12,
+        "test_pose_iterations": 10,
+        "holdout_every": 0,
+    },
+}
+"""Stage poses' quick profile cut to a test's size: a 32-voxel field trained 150 steps."""
+
+
 @pytest.mark.slow
 def test_fallback_runs_when_sfm_cannot_register(
     capture: Path, tmp_path: Path, monkeypatch: pytest.MonkeyPatch
 ) -> None:
     """A plain-coloured robot at 320x240 has too few features: the fallback says so."""
-    quick = {
-        **PosesStage.profiles["quick"],
-        "views": 12,
-        "refine_iters": 12,
-        "photometric": {
-            "density_res": 32,
-            "feature_res": 16,
-            "iterations": 150,
-            "max_seconds": 0,
-            "batch_rays": 512,
-            "hull_views": 12,
-            "test_pose_iterations": 10,
-            "holdout_every": 0,
-        },
-    }
-    monkeypatch.setattr(PosesStage, "profiles", {"quick": quick, "full": quick})
+    monkeypatch.setattr(PosesStage, "profiles", {"quick": SMALL, "full": SMALL})
     summary = run_pipeline(capture, tmp_path, until="poses")
     poses = summary.stages[1]
     assert poses.metrics["path"] == "fallback"
@@ -268,6 +272,31 @@ def test_fallback_runs_when_sfm_cannot_register(
     np.testing.assert_allclose(
         rebuilt["frames"][3]["transform_matrix"], meta["frames"][3]["transform_matrix"], atol=1e-9
     )
+
+
+@pytest.mark.slow
+def test_poses_come_from_sfm_on_a_painted_robot(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """A robot with features enough registers in COLMAP, and the circle through its cameras
+    gives the poses: the path a textured real robot takes."""
+    capture = tmp_path / "painted"
+    generate_capture(
+        capture,
+        robot=str(write_painted_box(tmp_path)),
+        frames=40,
+        seed=2,
+        placement=Placement(distance_m=1.6, height_m=1.5),
+    )
+    monkeypatch.setattr(PosesStage, "profiles", {"quick": SMALL, "full": SMALL})
+    poses = run_pipeline(capture, tmp_path / "work", until="poses").stages[1]
+    assert poses.metrics["path"] == "sfm", poses.notes
+    assert poses.metrics["sfm_registered"] >= 36
+    assert any(n.startswith("poses from SfM") for n in poses.notes)
+    r = evaluate_poses(tmp_path / "work", capture / "truth")
+    assert r["posed"] == 40
+    assert r["spin_angle_rms_deg"] < 1.0 and r["camera_tilt_error_deg"] < 1.0
+    assert r["axis_error_m"] < 0.03
 
 
 def _model_from(work: Path) -> SpinModel:

@@ -37,6 +37,12 @@ PROBE_FRAMES = 15
 simulated captures, which all fail it, the full extraction was most of SfM's time."""
 
 
+RANDOM_SEED = 0
+"""COLMAP's RANSAC draws (two-view verification and the mapper's) are seeded, so one
+capture reconstructs alike from run to run: unseeded, a painted box's 40 frames
+registered all 40 in four runs of six and 3 in the other two (Session 15)."""
+
+
 @dataclass(frozen=True)
 class SfmResult:
     """Registered frames: `R[f]`, `t[f]` map SfM-world points into camera f (x_c = R x + t)."""
@@ -183,8 +189,14 @@ def run_sfm(
     matching.use_gpu = False
     pairing = pycolmap.ImportedPairingOptions()
     pairing.match_list_path = pairs_file
+    verification = pycolmap.TwoViewGeometryOptions()
+    verification.ransac.random_seed = RANDOM_SEED
     pycolmap.match_image_pairs(
-        database, matching_options=matching, pairing_options=pairing, device=pycolmap.Device.cpu
+        database,
+        matching_options=matching,
+        pairing_options=pairing,
+        verification_options=verification,
+        device=pycolmap.Device.cpu,
     )
     options.num_threads = threads
     options.ba_refine_focal_length = False
@@ -192,7 +204,7 @@ def run_sfm(
     options.ba_refine_extra_params = False
     options.multiple_models = False
     options.extract_colors = False
-    options.random_seed = 0
+    options.random_seed = RANDOM_SEED
     out = work / "sparse"
     out.mkdir()
     models = pycolmap.incremental_mapping(database, images, out, options)
