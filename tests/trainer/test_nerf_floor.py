@@ -12,7 +12,15 @@ from nerfoot.geometry.transforms import invert, make_transform, rot_z
 from trainer.nerf import render_view
 from trainer.nerf.config import NerfSettings
 from trainer.nerf.field import RadianceField
-from trainer.nerf.floor import SUBROWS, contact_height, mean_camera_height, stand_on_floor
+from trainer.nerf.floor import (
+    BLUR_LIFT,
+    SUBROWS,
+    contact_height,
+    height_per_row,
+    image_blur_lift,
+    mean_camera_height,
+    stand_on_floor,
+)
 from trainer.nerf.hull import grid_points
 from trainer.nerf.store import new_field
 
@@ -96,6 +104,15 @@ def test_the_contact_is_found_between_the_grid_rows() -> None:
     with torch.no_grad():
         fld.density[0, 0] = torch.as_tensor(np.where(under_block, ramp, -12.0))
     assert 0.0 <= contact_height(fld) - bottom <= row / SUBROWS + 1e-6
+
+
+def test_a_coarse_image_lifts_the_contact_by_half_its_excess_row() -> None:
+    fld, poses = _floating_block(), _poses()
+    row = float(fld.hull_cell[2])
+    fine_focal = 1.5 * height_per_row(poses, 1.0) / row  # image rows 2/3 of a grid row
+    assert image_blur_lift(fld, poses, fine_focal) == 0.0
+    coarse_focal = 0.5 * height_per_row(poses, 1.0) / row  # image rows twice a grid row
+    assert image_blur_lift(fld, poses, coarse_focal) == pytest.approx(BLUR_LIFT * row)
 
 
 @pytest.mark.slow

@@ -70,6 +70,23 @@ def contact_and_bound(fld: RadianceField, poses: Poses, focal_px: float) -> tupl
     return contact_height(fld), FLOOR_AGREEMENT_PX * height_per_row(poses, focal_px)
 
 
+BLUR_LIFT = 0.5
+"""Where an image row at the robot spans more height than a row of the hull grid, the
+field's bottom is blurred by the image, not the grid, and its knee lies low by about this
+share of the difference (`image_blur_lift`). On 29 photometric fields of cam2 (image rows
+1.6 cm, grid rows 1.22; three runs) the contact that zeroes the axis lay 0.15-0.23 cm
+above the knee on average, 0.4-0.6 of the difference; on cam1's (1.1 cm, under the grid's
+1.19) it lay under it, where nothing is added. Replayed, cam2's axis came to a mean of
+0.19-0.28 cm against 0.36-0.38 with the knee alone, worst 0.73 against 0.93 (Session 15)."""
+
+
+def image_blur_lift(fld: RadianceField, poses: Poses, focal_px: float) -> float:
+    """Metres to add to the field's `contact_height`: `BLUR_LIFT` of the height by which an
+    image row at the robot (`height_per_row`) exceeds a row of the hull grid, else 0."""
+    excess = height_per_row(poses, focal_px) - float(fld.hull_cell[2])
+    return BLUR_LIFT * max(excess, 0.0)
+
+
 MAX_SCALE_CHANGE = 0.25
 """A re-anchor that would scale the scene by more than this is refused (a broken field)."""
 

@@ -20,7 +20,9 @@ follows from `camera_height_m` above it: the silhouettes' floor sits on the whee
 tangent points, 1-1.5 cm above the contact, which put the axis 1.5-1.6 cm too far on
 cam1. It is used only where it agrees with the silhouettes' floor (z = 0 here) within
 `trainer.nerf.floor.FLOOR_AGREEMENT_PX` image rows of height at the robot: a field
-trained too briefly still holds haze under the wheels.
+trained too briefly still holds haze under the wheels. Where an image row spans more height
+than a grid row (a far camera), the contact is lifted by half the difference
+(`trainer.nerf.floor.image_blur_lift`): the image blurs the field's bottom.
 """
 
 from __future__ import annotations
@@ -36,7 +38,7 @@ import numpy.typing as npt
 
 from nerfoot.formats.capture import Capture
 from trainer.nerf.config import NerfSettings
-from trainer.nerf.floor import contact_and_bound, stand_on_floor
+from trainer.nerf.floor import contact_and_bound, image_blur_lift, stand_on_floor
 from trainer.nerf.plane import Poses, fit_plane, yaw_of
 from trainer.nerf.store import set_threads
 from trainer.nerf.train import Track, recentre, train_field
@@ -96,6 +98,7 @@ def refine_photometric(
     trained = [f for f in frames if f not in set(result.heldout)]
     recentre(result, trained)
     z_contact, agreement = contact_and_bound(result.field, poses, capture.camera.fy)
+    z_contact += image_blur_lift(result.field, poses, capture.camera.fy)
     field_floor = abs(z_contact) <= agreement
     stack = np.stack([result.poses[f] for f in frames])
     if field_floor:
