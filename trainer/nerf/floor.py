@@ -44,9 +44,10 @@ next. The density grid is trilinear, so the field's solid surface crosses a row 
 and at the centres alone the contact moved by a whole row (1.2 cm, 1-1.5 cm of axis)
 between runs of one capture. Replayed on 58 photometric fields of 26 captures (Session
 15), the axis went over 1 cm on 1 (worst 1.26, mean 0.40 cm) against 5 at the centres
-(1.59, 0.46); on the final code's 26, on none (0.84) against 2 (1.13). The same four
+(1.59, 0.46); on Session 14's last run's 26, on none (0.84) against 2 (1.13). The same four
 heights shifted by an eighth of a row did worse (mean 0.45 cm): the rule has that much
-play, so it is the grid refined, its own samples kept, not a tuned phase."""
+play, so it is the grid refined, its own samples kept, not a tuned phase. On a far camera
+it sits low (`BLUR_LIFT`)."""
 FLOOR_AGREEMENT_PX = 5.0
 """A field's contact is the floor when within this many image rows of height (at the
 robot's distance, `height_per_row`) of the silhouettes' floor. That floor sits on the
