@@ -91,7 +91,9 @@ def load_body(client: int, urdf: Path, position: tuple[float, float, float] = (0
             )
     except p.error as exc:
         raise InputError(f"pybullet cannot load this URDF ({exc})", path=urdf) from None
-    paint_textures(client, body, urdf)
+    painted = paint_textures(client, body, urdf)
+    if painted:
+        log.info("%s: %d visuals painted with their URDF textures", urdf.name, painted)
     return body
 
 

@@ -20,11 +20,7 @@ def visual_textures(urdf: Path) -> dict[str, list[Path | None]]:
     """Per link name, the texture file of each of its visuals (None: no texture), resolved
     against the URDF's folder. Raises InputError for a texture file that is not there."""
     root = ET.parse(urdf).getroot()
-    named = {
-        m.get("name"): m.find("texture")
-        for m in root.findall("material")
-        if m.find("texture") is not None
-    }
+    named = {m.get("name"): m.find("texture") for m in root.findall("material")}
     out: dict[str, list[Path | None]] = {}
     for link in root.findall("link"):
         files: list[Path | None] = []
