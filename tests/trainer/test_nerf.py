@@ -16,6 +16,7 @@ from nerfoot.geometry.transforms import make_transform, rot_z
 from tests.trainer.nerf_scene import Scene, make_scene
 from trainer.nerf import load_field, load_refined_poses, render_view
 from trainer.nerf.config import NerfSettings
+from trainer.nerf.field import RadianceField
 from trainer.nerf.plane import Poses, fit_plane, rotation_errors_deg
 from trainer.nerf.poses import PlanePoses, SE3Poses, make_pose_model
 from trainer.nerf.store import save_result
@@ -198,6 +199,24 @@ def test_training_resumes_from_its_checkpoint(scene: Scene, tmp_path: Path) -> N
         assert torch.equal(a, b)
     other = NerfSettings.from_dict({**TINY, "iterations": 21, "refine": "plane"})
     assert not Trainer(scene.views, other, torch.device("cpu")).load_checkpoint(ckpt)
+
+
+@pytest.mark.slow
+def test_a_probe_reads_the_field_at_its_marks_and_resumes(scene: Scene, tmp_path: Path) -> None:
+    settings = NerfSettings.from_dict({**TINY, "iterations": 20, "refine": "plane"})
+    seen: list[int] = []
+
+    def probe(fld: RadianceField) -> float:
+        seen.append(trainer.iteration)
+        return float(fld.density.sum())
+
+    ckpt = tmp_path / "checkpoint.pt"
+    trainer = Trainer(scene.views, settings, torch.device("cpu"), probe=(probe, (0.5, 1.0)))
+    trainer.fit(ckpt)
+    assert seen == [10, 20] and sorted(trainer.readings) == [0.5, 1.0]
+    assert trainer.readings[1.0] == pytest.approx(float(trainer.field.density.sum()))
+    resumed = Trainer(scene.views, settings, torch.device("cpu"), probe=(probe, (0.5, 1.0)))
+    assert resumed.load_checkpoint(ckpt) and resumed.readings == trainer.readings
 
 
 @pytest.mark.slow

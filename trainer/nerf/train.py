@@ -46,6 +46,9 @@ log = logging.getLogger(__name__)
 Track = Callable[[Iterable[int], int], Iterator[int]]
 """A progress wrapper: `track(items, total)` yields the items."""
 
+Probe = Callable[[RadianceField], float]
+"""A reading taken of the field while it trains (`train_field`'s `probe`)."""
+
 CHECKPOINT_FORMAT = 1
 _PRUNE_OPACITY = 1e-3
 
@@ -62,6 +65,8 @@ class TrainResult:
         default_factory=list
     )
     """(frame, masked truth, render) of the evaluated held-out views."""
+    readings: dict[float, float] = field(default_factory=dict)
+    """The probe's readings of the field by the progress (0..1) at which each was taken."""
 
 
 def recentre(result: TrainResult, frames: list[int]) -> npt.NDArray[np.float64]:
@@ -149,6 +154,7 @@ class Trainer:
         settings: NerfSettings,
         device: torch.device,
         anchor_frame: int | None = None,
+        probe: tuple[Probe, tuple[float, ...]] | None = None,
     ) -> None:
         # The untrusted ring's width is resolved here, so checkpoints hold the one used.
         settings = replace(settings, mask_band_px=edge_ring_px(train.masks, settings.mask_band_px))
@@ -167,6 +173,8 @@ class Trainer:
         self.gen = torch.Generator(device=device).manual_seed(settings.seed)
         self.iteration = 0
         self.seconds = 0.0
+        self.probe = probe
+        self.readings: dict[float, float] = {}
         self.schedule = _resolution_schedule(self.field, settings)
         self.field.resize(*self.schedule[0][1:])
         self.optimizer = self._make_optimizer(None)
@@ -263,6 +271,17 @@ class Trainer:
             self.field.set_occupancy(self.field.occupancy & (busy[0, 0] > 0))
         return int(self.field.occupancy.sum())
 
+    def _read_probe(self) -> None:
+        """Read the probe at each of its marks that training has reached since the last."""
+        if self.probe is None:
+            return
+        read, marks = self.probe
+        done = self.progress()
+        for mark in marks:
+            if mark <= done and mark not in self.readings:
+                with torch.no_grad():
+                    self.readings[mark] = float(read(self.field))
+
     def state(self) -> dict[str, Any]:
         """Everything needed to resume."""
         return {
@@ -274,6 +293,7 @@ class Trainer:
             "poses": self.poses.state_dict(),
             "optimizer": self.optimizer.state_dict(),
             "generator": self.gen.get_state(),
+            "readings": dict(self.readings),
         }
 
     def save_checkpoint(self, path: Path) -> None:
@@ -298,6 +318,7 @@ class Trainer:
         self.gen.set_state(state["generator"])
         self.iteration = int(state["iteration"])
         self.seconds = float(state["seconds"])
+        self.readings = dict(state.get("readings", {}))
         log.info("resumed from %s at iteration %d", path, self.iteration)
         return True
 
@@ -323,6 +344,7 @@ class Trainer:
                     -10 * np.log10(max(mse, 1e-10)),
                     self.iteration / max(self.seconds, 1e-9),
                 )
+            self._read_probe()
             if checkpoint is not None and self.iteration % s.checkpoint_every == 0:
                 self.save_checkpoint(checkpoint)
             if s.max_seconds > 0 and self.seconds >= s.max_seconds:
@@ -406,6 +428,7 @@ def train_field(
     device: torch.device | None = None,
     heldout: Views | None = None,
     anchor_frame: int | None = None,
+    probe: tuple[Probe, tuple[float, ...]] | None = None,
 ) -> TrainResult:
     """Train the field on `views`, refine their poses, and measure held-out quality.
 
@@ -413,7 +436,9 @@ def train_field(
     (then all of `views` train). `checkpoint` (a file path) makes the training resumable;
     `track` wraps the step loop (a progress bar). `anchor_frame` (the capture's
     `facing_camera_frame`) is the frame whose heading refinement keeps (the nearest
-    training view's). Returns refined poses for every view (held-out ones aligned)."""
+    training view's). `probe` (a reading and the progress marks, 0..1, at which to take it)
+    reads the field as it trains, into `TrainResult.readings`. Returns refined poses for
+    every view (held-out ones aligned)."""
     dev = device if device is not None else default_device()
     torch.manual_seed(settings.seed)
     held: Views | None = heldout
@@ -423,7 +448,7 @@ def train_field(
         held = views.subset(held_idx) if len(held_idx) else None
     else:
         train = views
-    trainer = Trainer(train, settings, dev, anchor_frame)
+    trainer = Trainer(train, settings, dev, anchor_frame, probe)
     trainer.fit(checkpoint, track)
     fld = trainer.field
     fld.eval()
@@ -453,4 +478,6 @@ def train_field(
         }
     )
     log.info("field trained: %s", metrics)
-    return TrainResult(fld, dict(sorted(poses.items())), metrics, held_frames, previews)
+    return TrainResult(
+        fld, dict(sorted(poses.items())), metrics, held_frames, previews, trainer.readings
+    )

@@ -15,7 +15,8 @@ wheels, its contact a grid row (1.9 cm) low on three far captures and the axis 1
 cm near (docs/poses.md, Session 11). Stage nerf keeps its ring: it holds the far robot's
 bumpers in the footprint.
 
-The field's floor contact (`trainer.nerf.floor`) then becomes the floor, and the scale
+The field's floor contact (`trainer.nerf.floor`), the median of its readings over the
+last third of training (`CONTACT_READINGS`), then becomes the floor, and the scale
 follows from `camera_height_m` above it: the silhouettes' floor sits on the wheels'
 tangent points, 1-1.5 cm above the contact, which put the axis 1.5-1.6 cm too far on
 cam1. It is used only where it agrees with the silhouettes' floor (z = 0 here) within
@@ -38,7 +39,7 @@ import numpy.typing as npt
 
 from nerfoot.formats.capture import Capture
 from trainer.nerf.config import NerfSettings
-from trainer.nerf.floor import contact_and_bound, image_blur_lift, stand_on_floor
+from trainer.nerf.floor import contact_and_bound, contact_height, image_blur_lift, stand_on_floor
 from trainer.nerf.plane import Poses, fit_plane, yaw_of
 from trainer.nerf.store import set_threads
 from trainer.nerf.train import Track, recentre, train_field
@@ -46,6 +47,14 @@ from trainer.nerf.views import Views
 from trainer.poses.spin import SpinModel
 
 log = logging.getLogger(__name__)
+
+CONTACT_READINGS = (0.7, 0.8, 0.9)
+"""Shares of training at which the field's floor contact is also read; the floor is the
+median of these readings and the last. On cam1 one field's contact jumped by a grid row
+between readings a tenth of training apart (cam1 seed 1: +0.43 cm at 0.7-0.9, -0.15 cm at
+the end, where the truth's floor lay at +1.18; the axis 1.09 cm), while the truth's floor
+moved by 0.2-0.5 cm: one reading is a noisy measure of where the field stands
+(Session 16)."""
 
 
 @dataclass
@@ -94,10 +103,17 @@ def refine_photometric(
     if len(held) == 2 and nerf.mask_band_px < 0:
         nerf = replace(nerf, mask_band_px=0)
     set_threads()
-    result = train_field(views, nerf, track=track, anchor_frame=capture.facing_camera_frame)
+    result = train_field(
+        views,
+        nerf,
+        track=track,
+        anchor_frame=capture.facing_camera_frame,
+        probe=(contact_height, CONTACT_READINGS),
+    )
     trained = [f for f in frames if f not in set(result.heldout)]
     recentre(result, trained)
-    z_contact, agreement = contact_and_bound(result.field, poses, capture.camera.fy)
+    z_last, agreement = contact_and_bound(result.field, poses, capture.camera.fy)
+    z_contact = float(np.median([*result.readings.values(), z_last]))
     z_contact += image_blur_lift(result.field, poses, capture.camera.fy)
     field_floor = abs(z_contact) <= agreement
     stack = np.stack([result.poses[f] for f in frames])
@@ -121,6 +137,9 @@ def refine_photometric(
         "photometric_seconds": m["train_seconds"],
         "photometric_axis_shift_m": m["axis_shift_m"],
         "photometric_contact_m": round(z_contact, 5),
+        "photometric_contact_readings_m": [
+            round(z, 5) for z in (*result.readings.values(), z_last)
+        ],
         "photometric_mask_band_px": m["mask_band_px"],
     }
     return PhotometricResult(spin_model_of(stack, frames), field_floor, figures)
