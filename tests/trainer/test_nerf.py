@@ -214,7 +214,7 @@ def test_a_probe_reads_the_field_at_its_marks_and_resumes(scene: Scene, tmp_path
     trainer = Trainer(scene.views, settings, torch.device("cpu"), probe=(probe, (0.5, 1.0)))
     trainer.fit(ckpt)
     assert seen == [10, 20] and sorted(trainer.readings) == [0.5, 1.0]
-    assert trainer.readings[1.0] == pytest.approx(float(trainer.field.density.sum()))
+    assert trainer.readings[1.0] == pytest.approx(float(trainer.field.density.detach().sum()))
     resumed = Trainer(scene.views, settings, torch.device("cpu"), probe=(probe, (0.5, 1.0)))
     assert resumed.load_checkpoint(ckpt) and resumed.readings == trainer.readings
 

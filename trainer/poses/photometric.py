@@ -39,6 +39,7 @@ import numpy.typing as npt
 
 from nerfoot.formats.capture import Capture
 from trainer.nerf.config import NerfSettings
+from trainer.nerf.field import RadianceField
 from trainer.nerf.floor import contact_and_bound, contact_height, image_blur_lift, stand_on_floor
 from trainer.nerf.plane import Poses, fit_plane, yaw_of
 from trainer.nerf.store import set_threads
@@ -55,6 +56,15 @@ between readings a tenth of training apart (cam1 seed 1: +0.43 cm at 0.7-0.9, -0
 the end, where the truth's floor lay at +1.18; the axis 1.09 cm), while the truth's floor
 moved by 0.2-0.5 cm: one reading is a noisy measure of where the field stands
 (Session 16)."""
+
+
+def _contact_reading(fld: RadianceField) -> float:
+    """The field's `contact_height` while it trains; NaN (no reading) before it holds an
+    opaque voxel."""
+    try:
+        return contact_height(fld)
+    except ValueError:
+        return float("nan")
 
 
 @dataclass
@@ -108,12 +118,12 @@ def refine_photometric(
         nerf,
         track=track,
         anchor_frame=capture.facing_camera_frame,
-        probe=(contact_height, CONTACT_READINGS),
+        probe=(_contact_reading, CONTACT_READINGS),
     )
     trained = [f for f in frames if f not in set(result.heldout)]
     recentre(result, trained)
     z_last, agreement = contact_and_bound(result.field, poses, capture.camera.fy)
-    z_contact = float(np.median([*result.readings.values(), z_last]))
+    z_contact = float(np.nanmedian([*result.readings.values(), z_last]))
     z_contact += image_blur_lift(result.field, poses, capture.camera.fy)
     field_floor = abs(z_contact) <= agreement
     stack = np.stack([result.poses[f] for f in frames])
@@ -138,7 +148,7 @@ def refine_photometric(
         "photometric_axis_shift_m": m["axis_shift_m"],
         "photometric_contact_m": round(z_contact, 5),
         "photometric_contact_readings_m": [
-            round(z, 5) for z in (*result.readings.values(), z_last)
+            round(z, 5) if np.isfinite(z) else None for z in (*result.readings.values(), z_last)
         ],
         "photometric_mask_band_px": m["mask_band_px"],
     }
