@@ -51,11 +51,12 @@ log = logging.getLogger(__name__)
 
 CONTACT_READINGS = (0.7, 0.8, 0.9)
 """Shares of training at which the field's floor contact is also read; the floor is the
-median of these readings and the last. On cam1 one field's contact jumped by a grid row
-between readings a tenth of training apart (cam1 seed 1: +0.43 cm at 0.7-0.9, -0.15 cm at
-the end, where the truth's floor lay at +1.18; the axis 1.09 cm), while the truth's floor
-moved by 0.2-0.5 cm: one reading is a noisy measure of where the field stands
-(Session 16)."""
+median of these readings and the last. On cam1 a field's contact jumps by half a grid row
+or more between readings a tenth of training apart (cam1 seed 1: +0.43 cm at 0.7-0.9,
+-0.15 cm at the end, with the truth's floor at +1.18): one reading is a noisy measure of
+where the field stands. On 26 captures at 1000 steps the median took that capture's axis
+from 1.09 to 0.53 cm and cam1 seed 9's from 0.05 to 0.55; over 1 cm on 1 capture against
+2, the mean 0.38 cm either way (Session 16). On cam2 the four readings agreed on all 13."""
 
 
 def _contact_reading(fld: RadianceField) -> float:
