@@ -46,8 +46,9 @@ log = logging.getLogger(__name__)
 Track = Callable[[Iterable[int], int], Iterator[int]]
 """A progress wrapper: `track(items, total)` yields the items."""
 
-Probe = Callable[[RadianceField], float]
-"""A reading taken of the field while it trains (`train_field`'s `probe`)."""
+Probe = tuple[Callable[[RadianceField], float], tuple[float, ...]]
+"""A reading of the field and the progress marks (0..1) at which training takes it
+(`train_field`'s `probe`)."""
 
 CHECKPOINT_FORMAT = 1
 _PRUNE_OPACITY = 1e-3
@@ -154,7 +155,7 @@ class Trainer:
         settings: NerfSettings,
         device: torch.device,
         anchor_frame: int | None = None,
-        probe: tuple[Probe, tuple[float, ...]] | None = None,
+        probe: Probe | None = None,
     ) -> None:
         # The untrusted ring's width is resolved here, so checkpoints hold the one used.
         settings = replace(settings, mask_band_px=edge_ring_px(train.masks, settings.mask_band_px))
@@ -428,7 +429,7 @@ def train_field(
     device: torch.device | None = None,
     heldout: Views | None = None,
     anchor_frame: int | None = None,
-    probe: tuple[Probe, tuple[float, ...]] | None = None,
+    probe: Probe | None = None,
 ) -> TrainResult:
     """Train the field on `views`, refine their poses, and measure held-out quality.
 
@@ -436,9 +437,8 @@ def train_field(
     (then all of `views` train). `checkpoint` (a file path) makes the training resumable;
     `track` wraps the step loop (a progress bar). `anchor_frame` (the capture's
     `facing_camera_frame`) is the frame whose heading refinement keeps (the nearest
-    training view's). `probe` (a reading and the progress marks, 0..1, at which to take it)
-    reads the field as it trains, into `TrainResult.readings`. Returns refined poses for
-    every view (held-out ones aligned)."""
+    training view's). `probe` reads the field as it trains, into `TrainResult.readings`.
+    Returns refined poses for every view (held-out ones aligned)."""
     dev = device if device is not None else default_device()
     torch.manual_seed(settings.seed)
     held: Views | None = heldout

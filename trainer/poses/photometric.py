@@ -124,7 +124,8 @@ def refine_photometric(
     trained = [f for f in frames if f not in set(result.heldout)]
     recentre(result, trained)
     z_last, agreement = contact_and_bound(result.field, poses, capture.camera.fy)
-    z_contact = float(np.nanmedian([*result.readings.values(), z_last]))
+    readings = [*result.readings.values(), z_last]
+    z_contact = float(np.nanmedian(readings))
     z_contact += image_blur_lift(result.field, poses, capture.camera.fy)
     field_floor = abs(z_contact) <= agreement
     stack = np.stack([result.poses[f] for f in frames])
@@ -149,7 +150,7 @@ def refine_photometric(
         "photometric_axis_shift_m": m["axis_shift_m"],
         "photometric_contact_m": round(z_contact, 5),
         "photometric_contact_readings_m": [
-            round(z, 5) if np.isfinite(z) else None for z in (*result.readings.values(), z_last)
+            round(z, 5) if np.isfinite(z) else None for z in readings
         ],
         "photometric_mask_band_px": m["mask_band_px"],
     }
