@@ -7,6 +7,7 @@ from pathlib import Path
 
 import cv2
 import numpy as np
+import numpy.typing as npt
 import pytest
 
 from nerfoot.errors import InputError
@@ -97,6 +98,72 @@ def test_a_grey_wheel_over_never_seen_floor_is_robot(monkeypatch: pytest.MonkeyP
     monkeypatch.setattr(classic, "UNSEEN_CHROMA_TOL", 1.0)
     before = backend._difference(frame, model, in_box, ~in_box, floor=floor, thin=False)
     assert before[34:44, 16:26].mean() < 0.1
+
+
+def _scene(frames_seen: int, total: int, behind: tuple[float, float, float]) -> Background:
+    """A 60x60 lit floor whose rows 30-50 (columns 10-50) were seen as floor in
+    `frames_seen` of `total` frames, with background colour `behind` there."""
+    floor = np.full((60, 60, 3), (90.0, 140.0, 180.0), np.float32)
+    count = np.full((60, 60), total, np.int64)
+    count[30:50, 10:50] = frames_seen
+    image = floor.copy()
+    image[30:50, 10:50] = behind
+    return Background(image=image, frames_seen=count, gains=np.ones((total, 3), np.float32))
+
+
+Region = tuple[slice, slice]
+
+
+def _segment_scene(
+    model: Background, parts: list[tuple[Region, tuple[float, float, float]]]
+) -> npt.NDArray[np.bool_]:
+    """The final pass's mask of a frame with a yellow body and `parts` painted over the
+    lit floor, with noise; the robot may be anywhere in rows 5-55."""
+    rng = np.random.default_rng(0)
+    floor = np.full((60, 60, 3), (90.0, 140.0, 180.0), np.float32)
+    frame = floor.copy()
+    frame[10:30, 10:50] = (20.0, 200.0, 220.0)
+    for region, colour in parts:
+        frame[region] = colour
+    frame = (frame + rng.normal(0.0, 3.0, frame.shape)).astype(np.float32)
+    in_box = np.zeros((60, 60), bool)
+    in_box[5:55, 5:55] = True
+    backend = classic.ClassicBackend(grabcut_iters=0)
+    return backend._difference(frame, model, in_box, ~in_box, floor=floor, thin=False)
+
+
+WHEEL: Region = (slice(32, 46), slice(14, 28))
+BESIDE: Region = (slice(32, 46), slice(34, 48))
+INSIDE: tuple[Region, Region] = (slice(34, 44), slice(16, 26)), (slice(34, 44), slice(36, 46))
+
+
+def test_a_grey_wheel_over_rarely_seen_floor_is_robot_up_close(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    """Floor seen in a few frames, mostly in the robot's shadow, has a shadowed median: a
+    dark grey tyre is too close to it in brightness for the threshold, not in chromaticity.
+    Up close too (cam1 seed 14 lost its near wheels' lower halves, Session 17)."""
+    model = _scene(5, 30, (63.0, 98.0, 126.0))
+    parts = [(WHEEL, (70.0, 75.0, 78.0)), (BESIDE, (63.0, 98.0, 126.0))]
+    mask = _segment_scene(model, parts)
+    assert mask[INSIDE[0]].all()
+    assert not mask[INSIDE[1]].any()
+    monkeypatch.setattr(classic, "RARELY_SEEN", 0.0)
+    assert _segment_scene(model, parts)[INSIDE[0]].mean() < 0.1
+
+
+def test_a_deep_shadow_over_never_seen_floor_is_not_robot(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    """Where no frame saw the floor its inpainted brightness is a guess: a shadow at 0.4 of
+    it keeps the floor's chromaticity and is not robot; a dark grey tyre there still is."""
+    model = _scene(0, 30, (90.0, 140.0, 180.0))
+    parts = [(WHEEL, (40.0, 45.0, 48.0)), (BESIDE, (36.0, 56.0, 72.0))]
+    mask = _segment_scene(model, parts)
+    assert mask[INSIDE[0]].all()
+    assert not mask[INSIDE[1]].any()
+    monkeypatch.setattr(classic, "UNSEEN_SHADOW_RATIO", 0.55)
+    assert _segment_scene(model, parts)[INSIDE[1]].all()
 
 
 def test_a_thin_bar_next_to_the_robot_is_recovered() -> None:

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from concurrent.futures import ThreadPoolExecutor
+from dataclasses import replace
 from functools import partial
 from typing import ClassVar
 
@@ -37,25 +38,38 @@ CAST_SHADOWS = ShadowModel(ratio_min=0.45, ratio_max=1.9, chroma_tol=0.04)
 """The loose shadow test of the final pass: darker *or brighter* than the background (a
 pixel in the robot's shadow in most frames has a shadowed median), chroma within 0.04."""
 UNSEEN_CHROMA_TOL = 0.06
-"""Where the floor is never seen (under the robot's near side as it spins), or for a small
-robot rarely seen (`RARELY_SEEN`), a pixel whose chromaticity is this far from the first
-pass's floor is robot. The later passes inpaint never-seen pixels from the ring around
-them, and take the median of the few frames that saw the others, both darkened by the
-robot's shadow in most frames; a dark grey wheel did not differ enough from that: on cam2
-seeds 5, 8 and 9 the near wheel was lost in a third of the frames, mask IoU 0.85-0.91
-(docs/poses.md, Session 12). Chromaticity holds in shadow; the first pass's floor is
-inpainted from beyond the grown boxes, where neither the robot nor a missed part of it is.
-The pixels are added before the edges are re-decided, so a rim of blended colour at the
-silhouette's edge is judged like the rest of the edge (cam2 seed 8: IoU 0.947 / 0.928 mean
-/ min against 0.942 / 0.918 with the pixels added after, Session 13)."""
+"""Where the floor is rarely seen (`RARELY_SEEN`: under and beside the robot's near side
+as it spins), a pixel whose chromaticity is this far from the first pass's floor is robot.
+The later passes inpaint never-seen pixels from the ring around them, and take the median
+of the few frames that saw the others, both darkened by the robot's shadow in most
+frames; a dark grey wheel did not differ enough from that: on cam2 seeds 5, 8 and 9 the
+near wheel was lost in a third of the frames, mask IoU 0.85-0.91 (docs/poses.md, Session
+12). Chromaticity holds in shadow; the first pass's floor is inpainted from beyond the
+grown boxes, where neither the robot nor a missed part of it is. The pixels are added
+before the edges are re-decided, so a rim of blended colour at the silhouette's edge is
+judged like the rest of the edge (cam2 seed 8: IoU 0.947 / 0.928 mean / min against
+0.942 / 0.918 with the pixels added after, Session 13)."""
 RARELY_SEEN = 1 / 3
 """The share of frames under which a pixel's floor counts as rarely seen. Measured on six
 captures (Session 13), never-seen pixels only against under 10, 20, 30 and 50 % of the
 frames: cam2 seed 9 IoU 0.943, 0.955, 0.958, 0.965, 0.966 mean; cam1 seed 3's lowest
 frame 0.919, 0.933, 0.943, 0.949, 0.955; false pixels on cam1 seed 2 258 -> 266 a frame.
-Only for a small robot (`thin`): up close the never-seen rule holds the masks (0.863 the
-lowest frame on 13 cam1 captures), and the rarely-seen one moved the field's floor
-contact a grid row, the axis 1.26-1.99 cm far on four of them against 0.25-0.74."""
+Sessions 13-16 kept it to a small robot: up close it moved the field's floor contact a
+grid row (the axis 1.26-1.99 cm far on four cam1 captures against 0.25-0.74). Since
+Session 17 it holds for every robot: on cam1 seed 14 the near wheels' lower halves are
+dark grey tyre over wood seen in 16 of 150 frames, in shadow; only 49 grey levels from
+that median against a threshold of 68, they were lost (IoU 0.930 / 0.886 mean / min,
+0.965 / 0.945 with the rule), and on 19 cam1 captures the lowest frame went from
+0.864-0.961 to 0.945-0.960."""
+UNSEEN_SHADOW_RATIO = 0.3
+"""Where no frame saw the floor, both shadow tests reach down to this share of the
+background's brightness (elsewhere 0.55 and 0.45). The background there is inpainted from
+the ring around, lit or shadowed: its brightness is a guess, its chromaticity the floor's.
+Seed 14's light casts shadows at 0.47 of the lit floor, and on cam2 its cast shadow beside
+the robot, never seen, was taken for robot: 1 % of the robot's area a frame more than 2
+px off the true outline, IoU 0.951 mean; 0.961 with the deeper test (cam2 seed 12: 0.952
+-> 0.963). On 38 captures (seeds 0-18, two placements) it took those false pixels from
+0.16 % to 0.05 % of the area and the worst mean IoU from 0.951 to 0.955 (Session 17)."""
 
 
 class ClassicBackend(MaskBackend):
@@ -101,6 +115,8 @@ class ClassicBackend(MaskBackend):
         self.thin_parts = thin_parts
         self.shadows = ShadowModel()
         self.cast_shadows = CAST_SHADOWS
+        self.unseen_shadows = replace(self.shadows, ratio_min=UNSEEN_SHADOW_RATIO)
+        self.unseen_cast_shadows = replace(self.cast_shadows, ratio_min=UNSEEN_SHADOW_RATIO)
 
     def segment(
         self,
@@ -194,23 +210,28 @@ class ClassicBackend(MaskBackend):
         chroma is blurred there); a looser one catches it but also thin grey parts. So the
         loose shadow seeds GrabCut's background (its colour model keeps the robot's dark
         parts), and difference pixels that are not even loosely shadow-like (rails, thin
-        parts GrabCut's smoothness drops) are added back. With `thin` (a small robot), the
-        difference's ring around the result is added too and holes over never-seen
-        background are filled (`thin_parts`).
+        parts GrabCut's smoothness drops) are added back. Where the floor was never seen,
+        both shadow tests reach deeper (`UNSEEN_SHADOW_RATIO`). With `thin` (a small
+        robot), the difference's ring around the result is added too and holes over
+        never-seen background are filled (`thin_parts`).
         """
         background = model.image
         diff, shadow = self._evidence(frame, background, outside)
+        cast = shadow_like(frame, background, self.cast_shadows)
+        never = ~model.seen
+        if never.any():
+            shadow |= never & shadow_like(frame, background, self.unseen_shadows)
+            cast |= never & shadow_like(frame, background, self.unseen_cast_shadows)
         difference = _clean((diff > self.threshold) & ~shadow & in_box, self.max_hole_px)
         mask = difference
-        cast = shadow_like(frame, background, self.cast_shadows)
         if mask.sum() >= 30 and self.grabcut_iters > 0:
             sure = _sure(diff > 2.5 * self.threshold, mask)
             mask = self._grabcut(frame, mask, sure, cast & ~shadow, in_box) | (mask & ~cast)
             if thin:
                 mask = recover_thin_parts(mask, difference)
-        rarely = (model.seen_in_under(RARELY_SEEN) if thin else ~model.seen) & in_box
-        unseen = rarely & chroma_differs(frame, floor, UNSEEN_CHROMA_TOL)
-        mask = refine_edges(frame, _clean(mask | unseen, self.max_hole_px))
+        rarely = model.seen_in_under(RARELY_SEEN) & in_box
+        off_colour = rarely & chroma_differs(frame, floor, UNSEEN_CHROMA_TOL)
+        mask = refine_edges(frame, _clean(mask | off_colour, self.max_hole_px))
         if thin:
             mask = fill_unseen_holes(mask, model.seen)
         return mask & in_box

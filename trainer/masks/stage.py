@@ -29,7 +29,7 @@ class MasksStage(Stage):
     name = "masks"
     capture_inputs = ("video", "boxes")
     outputs = ("masks",)
-    version = 8
+    version = 9
     profiles: ClassVar = {
         "quick": {"backend": "classic", "options": {"grabcut_iters": 2, "passes": 2}},
         "full": {"backend": "classic", "options": {"grabcut_iters": 4, "passes": 3}},
