@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import time
 from pathlib import Path
 from typing import ClassVar
 
@@ -16,6 +17,7 @@ from nerfoot.formats.capture import Box, write_boxes, write_capture_json
 from nerfoot.geometry import Camera
 from trainer.pipeline.runner import run_pipeline
 from trainer.pipeline.stage import Metrics, Stage, StageContext
+from trainer.pipeline.threads import thread_map
 
 RUNS: list[str] = []
 FAIL: set[str] = set()
@@ -141,3 +143,14 @@ def test_cli_bad_input_exits_2(tmp_path: Path, capsys: pytest.CaptureFixture[str
     cap = make_capture(tmp_path / "cap")
     assert main(["train", str(cap), "--work", str(tmp_path / "w"), "--until", "nope"]) == 2
     assert "unknown stage" in capsys.readouterr().err
+
+
+def test_thread_map_keeps_the_order_of_its_items(monkeypatch: pytest.MonkeyPatch) -> None:
+    """Results come in the items' order whatever finishes first, on any thread count."""
+    monkeypatch.setenv("NERFOOT_THREADS", "3")
+
+    def slow_square(x: int) -> int:
+        time.sleep(0.02 * (5 - x))
+        return x * x
+
+    assert list(thread_map(slow_square, range(6))) == [0, 1, 4, 9, 16, 25]

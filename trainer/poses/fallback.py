@@ -157,7 +157,8 @@ def circular_motion(
             views,
             half_range=half_range,
             steps=steps,
-            track=lambda fs: progress.track(fs, len(fs), "fallback headings"),
+            progress=progress,
+            label="fallback headings",
         )
         model = replace(model, angles=smooth_headings(found, n, 7))
         model = fit_geometry(model, coh, iters)

@@ -24,6 +24,7 @@ from scipy.signal import savgol_filter
 
 from nerfoot.geometry import rot_z
 from trainer.pipeline.stage import Progress
+from trainer.pipeline.threads import thread_map
 from trainer.poses.anchor import robot_radius
 from trainer.poses.coherence import Coherence
 from trainer.poses.silhouettes import Silhouettes
@@ -111,9 +112,11 @@ def with_up(model: SpinModel, up: Array) -> SpinModel:
 
 
 def fit_geometry_starts(model: SpinModel, coh: Coherence, iters: int) -> SpinModel:
-    """`fit_geometry` from the model and from starts along the tilt-depth valley; the best."""
+    """`fit_geometry` from the model and from starts along the tilt-depth valley; the best.
+
+    The fits are independent: they run in threads."""
     starts = [model] + [along_valley(model, float(np.deg2rad(d))) for d in VALLEY_STARTS_DEG]
-    return min((fit_geometry(m, coh, iters) for m in starts), key=coh.penalty)
+    return min(thread_map(lambda m: fit_geometry(m, coh, iters), starts), key=coh.penalty)
 
 
 def search_headings(
@@ -123,25 +126,30 @@ def search_headings(
     *,
     half_range: float,
     steps: int,
-    track: Callable[[Sequence[int]], Any],
+    progress: Progress,
+    label: str,
 ) -> dict[int, float]:
-    """Best heading of each frame on a grid of `steps` within +-`half_range` of its own."""
+    """Best heading of each frame on a grid of `steps` within +-`half_range` of its own.
+
+    Each frame is searched against the same table of the views: the frames run in threads."""
     points, owner = coh.all_rays(model)
     table = coh.depth_table(model, points)
     grid = np.linspace(-half_range, half_range, steps)
-    out: dict[int, float] = {}
-    for f in track(frames):
+
+    def best(f: int) -> float:
         cand = (model.angles[f] + grid).tolist()
         pen = coh.frame_penalties(model, f, cand, table=table, owner=owner, points=points)
         k = int(np.argmin(pen))
-        best = cand[k]
+        heading = cand[k]
         if 0 < k < steps - 1:
             a, b, c = pen[k - 1], pen[k], pen[k + 1]
             denom = a - 2 * b + c
             if denom > 1e-12:
-                best += float(0.5 * (a - c) / denom) * (grid[1] - grid[0])
-        out[f] = best
-    return out
+                heading += float(0.5 * (a - c) / denom) * (grid[1] - grid[0])
+        return heading
+
+    found = progress.track(thread_map(best, frames), len(frames), label)
+    return dict(zip(frames, found, strict=True))
 
 
 def smooth_headings(angles: dict[int, float], n: int, window: int) -> dict[int, float]:
@@ -171,18 +179,14 @@ def refine(
     if anchor is not None:
         model = anchor(model)
     for degrees, steps in ((3.0, 7), (1.0, 5)):
-        label = f"headings +-{degrees:.0f} deg"
-
-        def track(fs: Sequence[int], label: str = label) -> Any:
-            return progress.track(fs, len(fs), label)
-
         found = search_headings(
             model,
             coh,
             list(range(n)),
             half_range=float(np.deg2rad(degrees)),
             steps=steps,
-            track=track,
+            progress=progress,
+            label=f"headings +-{degrees:.0f} deg",
         )
         model = replace(model, angles=smooth_headings(found, n, 7))
     model = fit_geometry_starts(model, coh, iters)
