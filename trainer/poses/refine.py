@@ -4,7 +4,8 @@ The geometry (camera tilt and roll, the axis position on the floor) is fitted by
 Powell's method on the coherence penalty of a set of views, the camera height held at
 its anchored value; each frame's heading is then searched on a grid about its current
 value against the hull of the views, and the headings are smoothed in time (the spin
-rate varies smoothly). The floor is re-anchored after each geometry fit. Each geometry fit
+rate varies smoothly); both run twice (`REFINE_ROUNDS`). The floor is re-anchored after
+each geometry fit. Each geometry fit
 also starts from 1 and 2 degrees more and less tilt along the tilt-depth valley (the axis
 foot on its image ray) and keeps the most coherent: from its single start Powell's method
 stopped 1.3 degrees and 6 cm short of a more coherent geometry on cam1 seed 0.
@@ -162,6 +163,15 @@ def smooth_headings(angles: dict[int, float], n: int, window: int) -> dict[int, 
     return dict(enumerate(full.tolist()))
 
 
+REFINE_ROUNDS = 2
+"""Rounds of geometry fit, then heading search. Headings searched under the first round's
+geometry keep a once-per-turn wave that made up for its axis (4.9 and 5.0 deg on cam1
+seeds 3 and 16 after a single round, with the second geometry fit last), and the
+photometric step's 1000 steps left 0.66 and 0.73 deg of spin RMS from there; searched
+again under the second round's geometry, the wave was 3.6 and 3.0 deg and the spin 0.46
+and 0.42 (Session 17)."""
+
+
 def refine(
     model: SpinModel,
     sil: Silhouettes,
@@ -171,27 +181,25 @@ def refine(
     progress: Progress,
     anchor: Callable[[SpinModel], SpinModel] | None = None,
 ) -> tuple[SpinModel, dict[str, Any]]:
-    """Geometry fit, heading search on every frame, geometry fit again; figures of it."""
+    """Rounds of geometry fit (re-anchored) and heading search on every frame; figures."""
     n = len(sil.masks)
     coh = coherence_for(model, sil, views)
     before = coh.penalty(model)
-    model = fit_geometry_starts(model, coh, iters)
-    if anchor is not None:
-        model = anchor(model)
-    for degrees, steps in ((3.0, 7), (1.0, 5)):
-        found = search_headings(
-            model,
-            coh,
-            list(range(n)),
-            half_range=float(np.deg2rad(degrees)),
-            steps=steps,
-            progress=progress,
-            label=f"headings +-{degrees:.0f} deg",
-        )
-        model = replace(model, angles=smooth_headings(found, n, 7))
-    model = fit_geometry_starts(model, coh, iters)
-    if anchor is not None:
-        model = anchor(model)
+    for _ in range(REFINE_ROUNDS):
+        model = fit_geometry_starts(model, coh, iters)
+        if anchor is not None:
+            model = anchor(model)
+        for degrees, steps in ((3.0, 7), (1.0, 5)):
+            found = search_headings(
+                model,
+                coh,
+                list(range(n)),
+                half_range=float(np.deg2rad(degrees)),
+                steps=steps,
+                progress=progress,
+                label=f"headings +-{degrees:.0f} deg",
+            )
+            model = replace(model, angles=smooth_headings(found, n, 7))
     after = coh.penalty(model)
     log.info("refinement: coherence penalty %.4f -> %.4f", before, after)
     return model, {"coherence_before": round(before, 5), "coherence_after": round(after, 5)}

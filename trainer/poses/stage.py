@@ -73,7 +73,7 @@ class PosesStage(Stage):
     needs = ("masks",)
     capture_inputs = ("camera", "fps", "video", "scale", "facing_camera_frame")
     outputs = ("poses.json", "transforms.json", "images")
-    version = 20
+    version = 21
     profiles: ClassVar = {
         "quick": {
             "sfm_features": 2048,
