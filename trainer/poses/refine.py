@@ -141,7 +141,7 @@ def search_headings(
         cand = (model.angles[f] + grid).tolist()
         pen = coh.frame_penalties(model, f, cand, table=table, owner=owner, points=points)
         k = int(np.argmin(pen))
-        heading = cand[k]
+        heading = float(cand[k])
         if 0 < k < steps - 1:
             a, b, c = pen[k - 1], pen[k], pen[k + 1]
             denom = a - 2 * b + c
