@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 from pathlib import Path
+from typing import NamedTuple
 
 import cv2
 import numpy as np
@@ -137,33 +138,49 @@ BESIDE: Region = (slice(32, 46), slice(34, 48))
 INSIDE: tuple[Region, Region] = (slice(34, 44), slice(16, 26)), (slice(34, 44), slice(36, 46))
 
 
-def test_a_grey_wheel_over_rarely_seen_floor_is_robot_up_close(
-    monkeypatch: pytest.MonkeyPatch,
+class RarelySeen(NamedTuple):
+    """A tyre and shadowed floor over floor seen in `frames_seen` of 30 frames (background
+    `behind` there), and the rule without which the mask goes wrong."""
+
+    frames_seen: int
+    behind: tuple[float, float, float]
+    tyre: tuple[float, float, float]
+    beside: tuple[float, float, float]
+    rule: tuple[str, float]
+    without_it_loses_the_tyre: bool
+
+
+@pytest.mark.parametrize(
+    "case",
+    [
+        # Floor seen in a few frames, mostly in the robot's shadow, has a shadowed median: a
+        # dark grey tyre is too close to it in brightness for the threshold, not in
+        # chromaticity; up close too (cam1 seed 14 lost its near wheels' lower halves,
+        # Session 17).
+        RarelySeen(5, (63, 98, 126), (70, 75, 78), (63, 98, 126), ("RARELY_SEEN", 0.0), True),
+        # Where no frame saw the floor its inpainted brightness is a guess: a shadow at 0.4
+        # of it keeps the floor's chromaticity and is not robot; a dark grey tyre there
+        # still is. With the usual shadow floor the shadow is taken for robot.
+        RarelySeen(
+            0, (90, 140, 180), (40, 45, 48), (36, 56, 72), ("UNSEEN_SHADOW_RATIO", 0.55), False
+        ),
+    ],
+    ids=["rarely-seen-tyre", "never-seen-deep-shadow"],
+)
+def test_a_tyre_is_robot_and_shadowed_floor_is_not_where_the_floor_was_rarely_seen(
+    monkeypatch: pytest.MonkeyPatch, case: RarelySeen
 ) -> None:
-    """Floor seen in a few frames, mostly in the robot's shadow, has a shadowed median: a
-    dark grey tyre is too close to it in brightness for the threshold, not in chromaticity.
-    Up close too (cam1 seed 14 lost its near wheels' lower halves, Session 17)."""
-    model = _scene(5, 30, (63.0, 98.0, 126.0))
-    parts = [(WHEEL, (70.0, 75.0, 78.0)), (BESIDE, (63.0, 98.0, 126.0))]
+    model = _scene(case.frames_seen, 30, case.behind)
+    parts = [(WHEEL, case.tyre), (BESIDE, case.beside)]
     mask = _segment_scene(model, parts)
     assert mask[INSIDE[0]].all()
     assert not mask[INSIDE[1]].any()
-    monkeypatch.setattr(classic, "RARELY_SEEN", 0.0)
-    assert _segment_scene(model, parts)[INSIDE[0]].mean() < 0.1
-
-
-def test_a_deep_shadow_over_never_seen_floor_is_not_robot(
-    monkeypatch: pytest.MonkeyPatch,
-) -> None:
-    """Where no frame saw the floor its inpainted brightness is a guess: a shadow at 0.4 of
-    it keeps the floor's chromaticity and is not robot; a dark grey tyre there still is."""
-    model = _scene(0, 30, (90.0, 140.0, 180.0))
-    parts = [(WHEEL, (40.0, 45.0, 48.0)), (BESIDE, (36.0, 56.0, 72.0))]
-    mask = _segment_scene(model, parts)
-    assert mask[INSIDE[0]].all()
-    assert not mask[INSIDE[1]].any()
-    monkeypatch.setattr(classic, "UNSEEN_SHADOW_RATIO", 0.55)
-    assert _segment_scene(model, parts)[INSIDE[1]].all()
+    monkeypatch.setattr(classic, *case.rule)
+    without = _segment_scene(model, parts)
+    if case.without_it_loses_the_tyre:
+        assert without[INSIDE[0]].mean() < 0.1
+    else:
+        assert without[INSIDE[1]].all()
 
 
 def test_a_thin_bar_next_to_the_robot_is_recovered() -> None:
