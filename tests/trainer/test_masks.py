@@ -69,7 +69,7 @@ def test_a_shadow_darkens_but_keeps_chroma() -> None:
     frame[0] = background[0] * 0.7  # shadow: darker, same chromaticity
     frame[1] = (20.0, 200.0, 220.0)  # robot: another colour
     frame[2] = (15.0, 20.0, 25.0)  # dark robot part: far darker than a shadow
-    diff, shadow = evidence(frame, background, noise=5.0, shadows=ShadowModel())
+    diff, (shadow,) = evidence(frame, background, noise=5.0, shadows=(ShadowModel(),))
     assert shadow[0].all() and not shadow[1:].any()
     assert (diff[:3] > 4).all() and (diff[3] == 0).all()
 

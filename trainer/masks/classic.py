@@ -20,7 +20,6 @@ from trainer.masks.shadows import (
     chroma_differs,
     evidence,
     noise_level,
-    shadow_like,
 )
 from trainer.masks.thin_parts import (
     SMALL_ROBOT_PX,
@@ -188,9 +187,12 @@ class ClassicBackend(MaskBackend):
         frame: npt.NDArray[np.float32],
         background: npt.NDArray[np.float32],
         outside: npt.NDArray[np.bool_],
-    ) -> tuple[npt.NDArray[np.float32], npt.NDArray[np.bool_]]:
+        *shadows: ShadowModel,
+    ) -> tuple[npt.NDArray[np.float32], list[npt.NDArray[np.bool_]]]:
+        """The colour difference in noise units, and the mask of each shadow test
+        (`shadows`, default the strict one)."""
         noise = noise_level(frame, background, outside)
-        return evidence(frame, background, noise, self.shadows)
+        return evidence(frame, background, noise, shadows or (self.shadows,))
 
     def _difference(
         self,
@@ -216,12 +218,18 @@ class ClassicBackend(MaskBackend):
         never-seen background are filled (`thin_parts`).
         """
         background = model.image
-        diff, shadow = self._evidence(frame, background, outside)
-        cast = shadow_like(frame, background, self.cast_shadows)
+        diff, (shadow, cast, deep, deep_cast) = self._evidence(
+            frame,
+            background,
+            outside,
+            self.shadows,
+            self.cast_shadows,
+            self.unseen_shadows,
+            self.unseen_cast_shadows,
+        )
         never = ~model.seen
-        if never.any():
-            shadow |= never & shadow_like(frame, background, self.unseen_shadows)
-            cast |= never & shadow_like(frame, background, self.unseen_cast_shadows)
+        shadow |= never & deep
+        cast |= never & deep_cast
         difference = _clean((diff > self.threshold) & ~shadow & in_box, self.max_hole_px)
         mask = difference
         if mask.sum() >= 30 and self.grabcut_iters > 0:
@@ -265,7 +273,7 @@ class ClassicBackend(MaskBackend):
         outside: npt.NDArray[np.bool_],
     ) -> npt.NDArray[np.bool_]:
         """A rough mask with a rough background: difference seeds, GrabCut in the box."""
-        diff, shadow = self._evidence(frame, background, outside)
+        diff, (shadow,) = self._evidence(frame, background, outside)
         fg = (diff > self.seed_threshold) & ~shadow & in_box
         fg = cv2.morphologyEx(fg.astype(np.uint8), cv2.MORPH_OPEN, _disk(1)) > 0
         if fg.sum() < 30 or self.grabcut_iters <= 0:

@@ -7,6 +7,7 @@ by a brightness ratio in a shadow's range, with the same chromaticity, is not th
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -25,27 +26,34 @@ class ShadowModel:
 
 
 def evidence(
-    frame: Image, background: Image, noise: float, shadows: ShadowModel
-) -> tuple[npt.NDArray[np.float32], npt.NDArray[np.bool_]]:
-    """Per pixel: the colour difference in units of the noise level, and the shadow mask.
+    frame: Image, background: Image, noise: float, shadows: Sequence[ShadowModel]
+) -> tuple[npt.NDArray[np.float32], list[npt.NDArray[np.bool_]]]:
+    """Per pixel: the colour difference in units of the noise level, and the shadow mask of
+    each of `shadows` (one comparison of the frame with the background serves them all).
 
     `frame` and `background` are (h, w, 3) float, the frame already gain-compensated.
     """
     diff = np.linalg.norm(frame - background, axis=2) / max(noise, 1e-3)
-    return diff.astype(np.float32), shadow_like(frame, background, shadows)
+    return diff.astype(np.float32), shadow_tests(frame, background, shadows)
 
 
 MIN_CHROMA_SUM = 60.0
 """A background darker than this (sum of its channels) carries no reliable chromaticity."""
 
 
-def shadow_like(frame: Image, background: Image, shadows: ShadowModel) -> npt.NDArray[np.bool_]:
-    """Pixels that look like the background darkened or lit (same chromaticity)."""
+def shadow_tests(
+    frame: Image, background: Image, shadows: Sequence[ShadowModel]
+) -> list[npt.NDArray[np.bool_]]:
+    """For each of `shadows`: the pixels that look like the background darkened or lit
+    (same chromaticity)."""
     ratio, chroma, bsum = _compare(frame, background)
-    shadow = (ratio >= shadows.ratio_min) & (ratio <= shadows.ratio_max)
-    shadow &= chroma <= shadows.chroma_tol
-    shadow &= bsum > MIN_CHROMA_SUM
-    return np.asarray(shadow)
+    bright = bsum > MIN_CHROMA_SUM
+    return [
+        np.asarray(
+            (ratio >= m.ratio_min) & (ratio <= m.ratio_max) & (chroma <= m.chroma_tol) & bright
+        )
+        for m in shadows
+    ]
 
 
 def chroma_differs(frame: Image, background: Image, tol: float) -> npt.NDArray[np.bool_]:
