@@ -148,8 +148,7 @@ def circular_motion(
     # Fit the most coherent hypotheses (a wrong start can rank a right one second, unless
     # the first is clearly ahead).
     close = [h for h in hypotheses[:2] if h[0] < 1.5 * hypotheses[0][0]]
-    fitted = [(coh.penalty(m := fit_geometry(h[4], coh, iters)), m) for h in close]
-    model = min(fitted, key=lambda f: f[0])[1]
+    model = min((fit_geometry(h[4], coh, iters) for h in close), key=lambda fit: fit[0])[1]
     for half_range, steps in ((np.deg2rad(24.0), 17), (np.deg2rad(6.0), 9)):
         found = search_headings(
             model,
@@ -161,5 +160,5 @@ def circular_motion(
             label="fallback headings",
         )
         model = replace(model, angles=smooth_headings(found, n, 7))
-        model = fit_geometry(model, coh, iters)
+        _, model = fit_geometry(model, coh, iters)
     return model

@@ -72,8 +72,9 @@ def coherence_for(model: SpinModel, sil: Silhouettes, views: list[int]) -> Coher
     return Coherence(sil, views, radius=radius, top=min(0.9 * model.camera_height, 2 * radius))
 
 
-def fit_geometry(model: SpinModel, coh: Coherence, iters: int) -> SpinModel:
-    """Powell's method on (tilt, roll, axis position), camera height and headings fixed."""
+def fit_geometry(model: SpinModel, coh: Coherence, iters: int) -> tuple[float, SpinModel]:
+    """Powell's method on (tilt, roll, axis position), camera height and headings fixed:
+    the fitted model and its coherence penalty."""
     height = model.camera_height
     x0 = geometry_params(model)
     scale = np.array([np.deg2rad(1.0), np.deg2rad(1.0), 0.02 * height, 0.02 * height])
@@ -82,10 +83,8 @@ def fit_geometry(model: SpinModel, coh: Coherence, iters: int) -> SpinModel:
         return coh.penalty(model_from_params(x0 + z * scale, height, model.angles))
 
     res = minimize(cost, np.zeros(4), method="Powell", options={"maxfev": iters, "xtol": 0.05})
-    log.debug(
-        "geometry fit: penalty %.4f -> %.4f in %d evaluations", cost(np.zeros(4)), res.fun, res.nfev
-    )
-    return model_from_params(x0 + res.x * scale, height, model.angles)
+    log.debug("geometry fit: penalty %.4f in %d evaluations", res.fun, res.nfev)
+    return float(res.fun), model_from_params(x0 + res.x * scale, height, model.angles)
 
 
 VALLEY_STARTS_DEG = (-2.0, -1.0, 1.0, 2.0)
@@ -117,7 +116,8 @@ def fit_geometry_starts(model: SpinModel, coh: Coherence, iters: int) -> SpinMod
 
     The fits are independent: they run in threads."""
     starts = [model] + [along_valley(model, float(np.deg2rad(d))) for d in VALLEY_STARTS_DEG]
-    return min(thread_map(lambda m: fit_geometry(m, coh, iters), starts), key=coh.penalty)
+    fits = thread_map(lambda m: fit_geometry(m, coh, iters), starts)
+    return min(fits, key=lambda fit: fit[0])[1]
 
 
 def search_headings(
