@@ -2,10 +2,11 @@
 
 from __future__ import annotations
 
+import bisect
 import logging
 import threading
 import time
-from collections import Counter
+from collections import Counter, deque
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from typing import Any
@@ -22,6 +23,7 @@ from drivers.transport import Role, Transport, check_robot_id, transport_class
 log = logging.getLogger(__name__)
 
 DEFAULT_VALIDITY_MS = 200
+_SENT_KEPT = 1024  # (seq, send time) pairs kept to match acknowledgements: > 10 s at 100 Hz
 
 
 @dataclass
@@ -54,7 +56,10 @@ class CommandLink(Closing):
         self._counter = SendCounter()
         self._freshness = Freshness()
         self._status: RobotStatus | None = None
+        self._status_t: float | None = None
         self._status_lock = threading.Lock()
+        self._sent: deque[tuple[int, float]] = deque(maxlen=_SENT_KEPT)
+        self._acked_index = -1  # position in _sent of the newest frame the robot acknowledged
         self._send_lock = threading.Lock()
         self._closed = False
         try:
@@ -79,6 +84,10 @@ class CommandLink(Closing):
         """Emergency stop: the robot stops and ignores motion until a stop command."""
         return self._send(Kind.ESTOP, 0.0, 0.0, validity_ms)
 
+    def send_reset(self, validity_ms: int = DEFAULT_VALIDITY_MS) -> Command:
+        """Release a latched emergency stop; the robot stays stopped until a new command."""
+        return self._send(Kind.RESET, 0.0, 0.0, validity_ms)
+
     def send_heartbeat(self, validity_ms: int = DEFAULT_VALIDITY_MS) -> Command:
         """A signed keep-alive; it never extends motion, the robot only answers with status."""
         return self._send(Kind.HEARTBEAT, 0.0, 0.0, validity_ms)
@@ -93,6 +102,24 @@ class CommandLink(Closing):
         """The latest authentic status reply from the robot, if any."""
         with self._status_lock:
             return self._status
+
+    @property
+    def status_t(self) -> float | None:
+        """When (gateway monotonic s) the latest authentic status reply arrived."""
+        with self._status_lock:
+            return self._status_t
+
+    def unacked_s(self, now: float) -> float:
+        """How long the robot has left this link's frames unacknowledged: `now` minus the send
+        time of the oldest frame newer than the last one its status acknowledged (0 when it
+        acknowledged everything sent). A robot that rejects our frames, or a link that delays
+        them, shows here within a status period; the status is signed, so no one else can
+        acknowledge on the robot's behalf."""
+        with self._status_lock:
+            first = self._acked_index + 1
+            if first >= len(self._sent):
+                return 0.0
+            return max(0.0, now - self._sent[first][1])
 
     def close(self) -> None:
         """Close the transport; safe to call more than once."""
@@ -126,6 +153,10 @@ class CommandLink(Closing):
                 self.stats.send_errors += 1
                 raise
             self.stats.sent += 1
+            with self._status_lock:
+                if len(self._sent) == self._sent.maxlen:
+                    self._acked_index = max(-1, self._acked_index - 1)
+                self._sent.append((command.seq, time.monotonic()))
         log.debug("sent %s to %s: %s", kind.name, self.robot_id, command)
         return command
 
@@ -149,6 +180,11 @@ class CommandLink(Closing):
         self._freshness.commit(verdict)
         with self._status_lock:
             self._status = decoded.message
+            self._status_t = time.monotonic()
+            seqs = [seq for seq, _ in self._sent]
+            self._acked_index = max(
+                self._acked_index, bisect.bisect_right(seqs, decoded.message.last_seq) - 1
+            )
         self.stats.status_received += 1
 
 

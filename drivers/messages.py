@@ -17,9 +17,11 @@ class Kind(enum.IntEnum):
     ESTOP = 3
     HEARTBEAT = 4
     STATUS = 5
+    RESET = 6
+    """releases a latched emergency stop and moves nothing (ISO 13850)"""
 
 
-COMMAND_KINDS = frozenset({Kind.VELOCITY, Kind.STOP, Kind.ESTOP, Kind.HEARTBEAT})
+COMMAND_KINDS = frozenset({Kind.VELOCITY, Kind.STOP, Kind.ESTOP, Kind.HEARTBEAT, Kind.RESET})
 
 
 @dataclass(frozen=True)
@@ -27,7 +29,7 @@ class Command:
     """A gateway-to-robot message as actually sent (after clamping) or as accepted.
 
     `seq` is the link's freshness counter, `t` the gateway's monotonic clock in seconds,
-    `validity_ms` how long after `t` the command may be acted on. Stop, estop and
+    `validity_ms` how long after `t` the command may be acted on. Stop, estop, reset and
     heartbeat carry v = w = 0.
     """
 

@@ -40,6 +40,7 @@ PAYLOAD = {
     Kind.ESTOP: 0,
     Kind.HEARTBEAT: 0,
     Kind.STATUS: _STATUS.size,
+    Kind.RESET: 0,
 }
 MIN_FRAME = _LEAD.size + 1 + _FIXED.size + TAG_SIZE
 MAX_FRAME = _LEAD.size + ID_MAX + _FIXED.size + max(PAYLOAD.values()) + TAG_SIZE

@@ -153,6 +153,13 @@ class SafetyConfig(_Section):
     min_confidence: float = Field(default=0.5, ge=0, le=1, description="lowest mask confidence")
     inference_budget_ms: float = Field(default=80.0, gt=0, description="slower = overrun")
     tick_ms: float = Field(default=20.0, gt=0, description="supervisor check period")
+    ack_timeout_ms: float = Field(
+        default=500.0,
+        gt=0,
+        description="a robot that leaves the gateway's frames unacknowledged in its signed "
+        "status this long is stopped (robot_rejects or link_delay); above the receiver's "
+        "status period (100 ms) plus the round trip",
+    )
     gate_m: float = Field(default=0.5, gt=0, description="tracker gate on position jumps")
 
 
@@ -166,6 +173,11 @@ class ZenohConfig(_Section):
     multicast_scouting: bool = Field(default=False, description="multicast scouting")
     config: Path | None = Field(
         default=None, description="zenoh JSON5 config file (TLS, access control), applied first"
+    )
+    operator_key_file: Path | None = Field(
+        default=None,
+        description="operator key file (mode 600, `nerfoot keygen --operator`): goals and "
+        "e-stop releases on zenoh must be signed with it; without one both are refused",
     )
 
 
@@ -187,6 +199,12 @@ class EdgeConfig(_Section):
     safety: SafetyConfig = Field(default_factory=SafetyConfig, description="safety supervisor")
     zenoh: ZenohConfig = Field(default_factory=ZenohConfig, description="zenoh session")
     http: HttpConfig = Field(default_factory=HttpConfig, description="HTTP server")
+    state_dir: Path | None = Field(
+        default=None,
+        description="folder of the daemon's persisted state (e-stop latches, operator "
+        "counters); default $STATE_DIRECTORY (systemd), $NERFOOT_STATE_DIR, or the XDG state "
+        "folder",
+    )
 
     @model_validator(mode="after")
     def _references(self) -> EdgeConfig:
@@ -267,6 +285,10 @@ def resolve(config: EdgeConfig, base: Path) -> EdgeConfig:
         data["robots"][rid]["key_file"] = base / config.robots[rid].key_file
     if config.zenoh.config is not None:
         data["zenoh"]["config"] = base / config.zenoh.config
+    if config.zenoh.operator_key_file is not None:
+        data["zenoh"]["operator_key_file"] = base / config.zenoh.operator_key_file
+    if config.state_dir is not None:
+        data["state_dir"] = base / config.state_dir
     for name, cam in config.cameras.items():
         if cam.floor.mask is not None:
             data["cameras"][name]["floor"]["mask"] = base / cam.floor.mask
