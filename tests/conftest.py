@@ -9,8 +9,20 @@ from __future__ import annotations
 
 import importlib.util
 
+import pytest
+
 _NEEDS = {"trainer/*": "torch", "sim/*": "pybullet"}
 
 collect_ignore_glob = [
     pattern for pattern, module in _NEEDS.items() if importlib.util.find_spec(module) is None
 ]
+
+
+@pytest.fixture(autouse=True)
+def _private_state_dir(
+    tmp_path_factory: pytest.TempPathFactory, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """Every test (and every process it starts) keeps its persisted state (e-stop latches,
+    replay counters) in a folder of its own: a latch left by one test must never stop the
+    robots of the next, nor land in the home folder of whoever runs the suite."""
+    monkeypatch.setenv("NERFOOT_STATE_DIR", str(tmp_path_factory.mktemp("state")))
