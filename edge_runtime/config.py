@@ -3,6 +3,11 @@
 Pydantic models with unknown keys forbidden and a description on every field (Frigate's
 model): a typo is an error with its key path, never a silently ignored setting. Secrets
 are not in the file: robots name key files (systemd credentials in production).
+
+A config that validates must also work: non-finite numbers, a validity window the drivers
+refuse, limits a transport cannot carry, transport options its backend refuses and key
+files `drivers.load_key` refuses are all errors here, with their key paths, rather than a
+daemon whose every send (stops included) raises at run time.
 """
 
 from __future__ import annotations
@@ -11,6 +16,7 @@ import tomllib
 from pathlib import Path
 from typing import Any, Literal
 
+import numpy as np
 from pydantic import (
     BaseModel,
     ConfigDict,
@@ -20,14 +26,25 @@ from pydantic import (
     field_validator,
     model_validator,
 )
+from pydantic_core import PydanticCustomError
 
+from drivers.errors import DriverError
+from drivers.messages import Limits
+from drivers.transport import Role, check_robot_id, transport_class
 from nerfoot.errors import InputError
 
 Point = tuple[float, float]
 
+VALIDITY_MS_MAX = Limits().validity_ms_max
+"""the longest validity window the drivers let a gateway grant (drivers.Limits)"""
+WIRE_SPEED_MAX = float(np.finfo(np.float32).max)
+"""the wire frame (zenoh, serial) carries v and w as float32"""
+_PROBLEMS = "cross_checks"
+
 
 class _Section(BaseModel):
-    model_config = ConfigDict(extra="forbid", frozen=True)
+    # no inf or NaN anywhere: a limit of inf clamps nothing, a NaN compares false everywhere
+    model_config = ConfigDict(extra="forbid", frozen=True, allow_inf_nan=False)
 
 
 class BundleConfig(_Section):
@@ -128,6 +145,11 @@ class RobotConfig(_Section):
         watchdog = info.data.get("watchdog_ms")
         if watchdog is not None and v >= watchdog:
             raise ValueError(f"must be shorter than the robot's watchdog_ms ({watchdog})")
+        if v > VALIDITY_MS_MAX:
+            raise ValueError(
+                f"must be at most {VALIDITY_MS_MAX} (drivers.Limits.validity_ms_max): the "
+                "drivers refuse to send a longer window, stops included"
+            )
         return v
 
 
@@ -187,6 +209,18 @@ class HttpConfig(_Section):
     host: str = Field(default="127.0.0.1", description="bind address")
     port: int = Field(default=8080, ge=0, le=65535, description="port (0 = any free port)")
     live_fps: float = Field(default=5.0, gt=0, description="live view frame rate")
+    token_file: Path | None = Field(
+        default=None,
+        description="bearer token file (mode 600, 64 hex digits: `nerfoot keygen --out FILE`); "
+        "when set, every page needs `Authorization: Bearer <token>`, the `nerfoot_token` "
+        "cookie or `?token=` once (which sets the cookie)",
+    )
+    max_live_clients: int = Field(
+        default=4,
+        ge=1,
+        description="live-view streams served at once, more get 503: each one renders and "
+        "JPEG-encodes a frame on a worker thread at live_fps, on the cores that run inference",
+    )
 
 
 class EdgeConfig(_Section):
@@ -207,7 +241,9 @@ class EdgeConfig(_Section):
     )
 
     @model_validator(mode="after")
-    def _references(self) -> EdgeConfig:
+    def _cross_checks(self) -> EdgeConfig:
+        """References between sections, and each robot's settings against what its
+        transport can do; each problem as `key.path: message` (see `config_errors`)."""
         problems = []
         for name, cam in self.cameras.items():
             problems += [
@@ -221,13 +257,61 @@ class EdgeConfig(_Section):
                 for g in robot.goals
                 if g.camera not in self.cameras
             ]
+            problems += _robot_problems(rid, robot)
         if problems:
-            raise ValueError("; ".join(problems))
+            raise PydanticCustomError(
+                _PROBLEMS, "{summary}", {"summary": "; ".join(problems), "problems": problems}
+            )
         return self
+
+
+def _robot_problems(rid: str, robot: RobotConfig) -> list[str]:
+    """What would make opening or sending to robot `rid` fail: an id the drivers refuse,
+    options its transport's own model refuses, limits its encoding cannot carry."""
+    problems = []
+    try:
+        check_robot_id(rid)
+    except DriverError as exc:
+        problems.append(f"robots.{rid}: {exc}")
+    try:
+        # the backend's constructor validates its options (and opens nothing)
+        transport_class(robot.transport)(rid, Role.GATEWAY, robot.options)
+    except DriverError as exc:
+        problems.append(f"robots.{rid}.options: {exc}")
+    cap = _speed_cap(robot.transport)
+    for name in ("v_max", "w_max"):
+        value = getattr(robot.limits, name)
+        if value > cap:
+            problems.append(
+                f"robots.{rid}.limits.{name}: {value} is more than the {robot.transport} "
+                f"transport carries ({cap:g})"
+            )
+    return problems
+
+
+def _speed_cap(transport: str) -> float:
+    """The largest |v| (m/s) and |w| (rad/s) a transport's encoding carries."""
+    if transport == "can":
+        from drivers.can.codec import VELOCITY_MAX  # noqa: PLC0415  (cantools, CAN only)
+
+        return VELOCITY_MAX
+    return WIRE_SPEED_MAX
 
 
 def _key_path(loc: tuple[int | str, ...]) -> str:
     return ".".join(str(p) for p in loc) or "(top)"
+
+
+def _messages(exc: ValidationError) -> list[str]:
+    """Every error of a validation as `key.path: message`; the cross-checks' problems,
+    which carry their own key paths, one per line."""
+    out = []
+    for e in exc.errors():
+        if e["type"] == _PROBLEMS:
+            out += e["ctx"]["problems"]
+        else:
+            out.append(f"{_key_path(e['loc'])}: {e['msg']}")
+    return out
 
 
 def config_errors(path: Path) -> tuple[EdgeConfig | None, list[str]]:
@@ -242,22 +326,76 @@ def config_errors(path: Path) -> tuple[EdgeConfig | None, list[str]]:
     try:
         config = EdgeConfig.model_validate(raw)
     except ValidationError as exc:
-        return None, [f"{_key_path(e['loc'])}: {e['msg']}" for e in exc.errors()]
+        return None, [" ".join(e.split()) for e in _messages(exc)]
     base = path.parent
     errors = []
     if not (base / config.bundle.path / "bundle.json").is_file():
         errors.append(f"bundle.path: no bundle.json in {base / config.bundle.path}")
     else:
         errors += _bundle_errors(config, base / config.bundle.path)
-    for rid, robot in config.robots.items():
-        if not (base / robot.key_file).is_file():
-            errors.append(f"robots.{rid}.key_file: no such file {base / robot.key_file}")
-    if config.zenoh.config is not None and not (base / config.zenoh.config).is_file():
-        errors.append(f"zenoh.config: no such file {base / config.zenoh.config}")
+    errors += _file_errors(resolve(config, base))
+    return config, [" ".join(e.split()) for e in errors]  # one line each (zenoh's span several)
+
+
+def _file_errors(config: EdgeConfig) -> list[str]:
+    """The files a resolved config names, read as the daemon will read them: key files
+    through `drivers.load_key` (mode 600, 32 bytes), zenoh configs and endpoints through
+    the zenoh config builder, mask images present."""
+    from drivers import load_key  # noqa: PLC0415  (drivers' key rules, one copy)
+
+    errors = []
+    keys: dict[str, Path | None] = {
+        f"robots.{rid}.key_file": robot.key_file for rid, robot in config.robots.items()
+    }
+    keys["zenoh.operator_key_file"] = config.zenoh.operator_key_file
+    keys["http.token_file"] = config.http.token_file
+    for where, key_file in keys.items():
+        if key_file is None:
+            continue
+        try:
+            load_key(key_file)
+        except DriverError as exc:
+            errors.append(f"{where}: {exc}")
+    sessions = {
+        f"robots.{rid}.options": robot.options
+        for rid, robot in config.robots.items()
+        if robot.transport == "zenoh"
+    }
+    if config.zenoh.enabled:
+        z = config.zenoh
+        sessions["zenoh"] = {
+            "mode": z.mode,
+            "connect": z.connect,
+            "listen": z.listen or None,
+            "config": z.config,
+            "multicast_scouting": z.multicast_scouting,
+        }
+    for where, options in sessions.items():
+        errors += [f"{where}{e}" for e in _zenoh_errors(options)]
     for name, cam in config.cameras.items():
-        if cam.floor.mask is not None and not (base / cam.floor.mask).is_file():
-            errors.append(f"cameras.{name}.floor.mask: no such file {base / cam.floor.mask}")
-    return config, errors
+        if cam.floor.mask is not None and not cam.floor.mask.is_file():
+            errors.append(f"cameras.{name}.floor.mask: no such file {cam.floor.mask}")
+    return errors
+
+
+def _zenoh_errors(options: dict[str, Any]) -> list[str]:
+    """Why the drivers' zenoh config builder would refuse `options` (its config file missing
+    or not a zenoh config, an endpoint zenoh cannot parse), each as `.key: message` or
+    `: message` to follow the section's key path; empty when it would not."""
+    import zenoh  # noqa: PLC0415  (only for configs that use it)
+
+    from drivers.transports.zenoh import ZenohOptions, session_config  # noqa: PLC0415
+
+    opts = ZenohOptions.model_validate(options)  # already checked by the transport
+    if opts.config is not None and not opts.config.is_file():
+        return [f".config: no such file {opts.config}"]
+    try:
+        session_config(opts)
+    except DriverError as exc:
+        return [f".config: {exc}"]
+    except zenoh.ZError as exc:
+        return [f": zenoh refuses these settings: {exc}"]
+    return []
 
 
 def _bundle_errors(config: EdgeConfig, root: Path) -> list[str]:
@@ -281,14 +419,18 @@ def resolve(config: EdgeConfig, base: Path) -> EdgeConfig:
     """The config with its relative paths made relative to `base` (the file's folder)."""
     data = config.model_dump()
     data["bundle"]["path"] = base / config.bundle.path
-    for rid in config.robots:
-        data["robots"][rid]["key_file"] = base / config.robots[rid].key_file
+    for rid, robot in config.robots.items():
+        data["robots"][rid]["key_file"] = base / robot.key_file
+        if robot.transport == "zenoh" and robot.options.get("config") is not None:
+            data["robots"][rid]["options"]["config"] = base / robot.options["config"]
     if config.zenoh.config is not None:
         data["zenoh"]["config"] = base / config.zenoh.config
     if config.zenoh.operator_key_file is not None:
         data["zenoh"]["operator_key_file"] = base / config.zenoh.operator_key_file
     if config.state_dir is not None:
         data["state_dir"] = base / config.state_dir
+    if config.http.token_file is not None:
+        data["http"]["token_file"] = base / config.http.token_file
     for name, cam in config.cameras.items():
         if cam.floor.mask is not None:
             data["cameras"][name]["floor"]["mask"] = base / cam.floor.mask

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import re
 import subprocess
 import sys
 from collections.abc import Callable
@@ -11,6 +12,7 @@ from typing import Any
 import pytest
 
 from edge_runtime.config import EdgeConfig, config_errors, load_config
+from nerfoot.cli import main
 from nerfoot.errors import InputError
 from tests.edge.harness import write_toml
 
@@ -91,5 +93,105 @@ def test_check_config_cli(tmp_path: Path, make_config: Callable[..., dict[str, A
 def test_example_configs_validate(name: str) -> None:
     path = ROOT / "deploy" / name
     config, errors = config_errors(path)
-    schema_errors = [e for e in errors if " no such file " not in e and " no bundle.json " not in e]
+    absent = ("no such file", "no bundle.json")  # the bundle and keys of a real install
+    schema_errors = [e for e in errors if not any(a in e.lower() for a in absent)]
     assert config is not None and not schema_errors, errors
+
+
+def _key(path: Path, data: bytes, mode: int = 0o600) -> str:
+    path.write_bytes(data)
+    path.chmod(mode)
+    return str(path)
+
+
+# Each case validated before and failed only at run time: the drivers raise on every send
+# (stops included), refuse to open the link, or the daemon runs with a link it never opens.
+UNWORKABLE: dict[str, tuple[Callable[[dict[str, Any], Path], None], str]] = {
+    "validity above the drivers' cap": (
+        lambda c, _: c["robots"]["r1"].update(validity_ms=2000, watchdog_ms=3000),
+        r"robots\.r1\.validity_ms: Value error, must be at most 1000 ",
+    ),
+    "infinite speed limit": (
+        lambda c, _: c["robots"]["r1"]["limits"].update(v_max=float("inf")),
+        r"robots\.r1\.limits\.v_max: Input should be a finite number",
+    ),
+    "NaN threshold": (
+        lambda c, _: c.update(safety={"min_confidence": float("nan")}),
+        r"safety\.min_confidence: Input should be a finite number",
+    ),
+    "NaN floor point": (
+        lambda c, _: c["cameras"]["cam0"]["floor"].update(
+            polygons=[[[0.0, 0.0], [1.0, float("nan")], [1.0, 1.0]]]
+        ),
+        r"cameras\.cam0\.floor\.polygons\.0\.1\.1: Input should be a finite number",
+    ),
+    "speed classic CAN cannot carry": (
+        lambda c, _: c["robots"]["r1"].update(
+            transport="can", limits={"v_max": 0.5, "w_max": 40.0}
+        ),
+        r"robots\.r1\.limits\.w_max: 40\.0 is more than the can transport carries \(32\.767\)",
+    ),
+    "option the zenoh transport refuses": (
+        lambda c, _: c["robots"]["r1"].update(options={"conect": ["tcp/127.0.0.1:7447"]}),
+        r"robots\.r1\.options: zenoh options: conect: Extra inputs are not permitted",
+    ),
+    "serial without a port": (
+        lambda c, _: c["robots"]["r1"].update(transport="serial"),
+        r"robots\.r1\.options: serial options: port: Field required",
+    ),
+    "endpoint zenoh cannot parse": (
+        lambda c, _: c["robots"]["r1"].update(options={"connect": ["127.0.0.1:7447"]}),
+        r"robots\.r1\.options: zenoh refuses these settings: .*127\.0\.0\.1:7447",
+    ),
+    "robot id the drivers refuse": (
+        lambda c, _: (
+            c["robots"].update({"r/1": c["robots"].pop("r1")}),
+            c["cameras"]["cam0"].update(robots=["r/1"]),
+        ),
+        r"robots\.r/1: robot_id: 'r/1' must be 1 to 32 letters",
+    ),
+    "key file others can read": (
+        lambda c, d: c["robots"]["r1"].update(key_file=_key(d / "k", b"7" * 64, 0o644)),
+        r"robots\.r1\.key_file: \S+/k: key file is accessible by group or others \(mode 644\)",
+    ),
+    "key file of 16 bytes": (
+        lambda c, d: c["robots"]["r1"].update(key_file=_key(d / "k", b"7" * 32 + b"\n")),
+        r"robots\.r1\.key_file: \S+/k: key file must hold 32 raw bytes or 64 hex digits",
+    ),
+    "operator key file others can read": (
+        lambda c, d: c["zenoh"].update(operator_key_file=_key(d / "op", b"7" * 64, 0o640)),
+        r"zenoh\.operator_key_file: \S+/op: key file is accessible by group or others",
+    ),
+    "token file others can read": (
+        lambda c, d: c["http"].update(token_file=_key(d / "tok", b"7" * 64, 0o604)),
+        r"http\.token_file: \S+/tok: key file is accessible by group or others",
+    ),
+    "zenoh config that is not one": (
+        lambda c, d: c["zenoh"].update(enabled=True, config=_key(d / "z.json5", b"{mode: 3")),
+        r"zenoh\.config: \S+/z\.json5: not a valid zenoh config",
+    ),
+    "daemon endpoint zenoh cannot parse": (
+        lambda c, _: c["zenoh"].update(enabled=True, listen=["localhost"]),
+        r"zenoh: zenoh refuses these settings: .*localhost",
+    ),
+}
+
+
+@pytest.mark.parametrize("case", sorted(UNWORKABLE))
+def test_unworkable_config_is_exit_2_with_key_path(
+    case: str,
+    tmp_path: Path,
+    make_config: Callable[..., dict[str, Any]],
+    capsys: pytest.CaptureFixture[str],
+) -> None:
+    change, expected = UNWORKABLE[case]
+    cfg = make_config("video.avi")
+    change(cfg, tmp_path)
+    path = write_toml(tmp_path / "edge.toml", cfg)
+    assert main(["edge", "check-config", str(path)]) == 2
+    lines = capsys.readouterr().err.strip().splitlines()
+    assert len(lines) == 1, lines
+    assert re.match(re.escape(f"{path}: ") + expected, lines[0]), lines[0]
+    with pytest.raises(InputError) as refused:
+        load_config(path)
+    assert re.match(re.escape(f"{path}: ") + expected, " ".join(str(refused.value).split()))
