@@ -24,10 +24,11 @@ from nerfoot.formats.bundle import Bundle, Precision
 log = logging.getLogger(__name__)
 
 
-def open_session(path: Path, threads: int = 2) -> Any:
+def open_session(model: Path | bytes, threads: int = 2) -> Any:
     """An onnxruntime CPU session as a gateway runs it: `threads` intra-op threads, fully
     optimised, sequential, and no busy-waiting between runs (with several cameras' sessions
     on 2 cores, spinning idle pools stole the cores from the session with work: measured 10x).
+    `model` is an ONNX file or its bytes (the gateway passes the bytes it verified).
     """
     import onnxruntime as ort  # noqa: PLC0415  (heavy; the CLI registers without it)
 
@@ -38,7 +39,8 @@ def open_session(path: Path, threads: int = 2) -> Any:
     options.execution_mode = ort.ExecutionMode.ORT_SEQUENTIAL
     options.graph_optimization_level = ort.GraphOptimizationLevel.ORT_ENABLE_ALL
     options.add_session_config_entry("session.intra_op.allow_spinning", "0")
-    return ort.InferenceSession(str(path), sess_options=options, providers=["CPUExecutionProvider"])
+    source = model if isinstance(model, bytes) else str(model)
+    return ort.InferenceSession(source, sess_options=options, providers=["CPUExecutionProvider"])
 
 
 def model_input(
@@ -103,12 +105,15 @@ class Segmentation:
 
 
 class Segmenter:
-    """An onnxruntime session on one of the bundle's models."""
+    """An onnxruntime session on one of the bundle's models, built from the bytes the
+    bundle hashed (the file is not opened again: a swap after the check cannot run)."""
 
     def __init__(self, bundle: Bundle, precision: Precision = "int8", threads: int = 2) -> None:
         path = bundle.model_path(precision)
         try:
-            self._session = open_session(path, threads)
+            self._session = open_session(bundle.model_bytes(precision), threads)
+        except InputError:
+            raise
         except Exception as exc:  # onnxruntime's errors are untyped
             raise InputError(f"onnxruntime cannot load the model ({exc})", path=path) from None
         spec = bundle.spec.model

@@ -4,22 +4,29 @@ The trainer's bundle stage writes a bundle with `write_bundle`; the gateway open
 `load_bundle`, which refuses (with `InputError` naming the file and the field) a bundle
 whose format, hashes, footprint, cameras or ONNX input/output names and shapes do not
 match SPEC, so a daemon never drives a robot from a bundle it cannot trust.
+
+File names in bundle.json are plain names inside the bundle (no separators, no `..`, no
+symbolic links), each file is read once, and the models are kept as the bytes that were
+hashed: a file swapped after the check is never the one run. Any I/O error is InputError.
 """
 
 from __future__ import annotations
 
+import errno
 import hashlib
 import json
 import logging
+import os
 import shutil
+import stat
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Literal
+from typing import Annotated, Any, Literal
 
 import numpy as np
 import numpy.typing as npt
-from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator
+from pydantic import AfterValidator, BaseModel, ConfigDict, Field, ValidationError, field_validator
 
 from nerfoot.atomic import atomic_path
 from nerfoot.errors import InputError
@@ -33,6 +40,17 @@ BUNDLE_JSON = "bundle.json"
 Precision = Literal["fp32", "int8"]
 PRECISIONS: tuple[Precision, ...] = ("fp32", "int8")
 _HASH_CHUNK = 1 << 20
+
+
+def _plain_name(name: str) -> str:
+    """`name` if it names a file directly inside the bundle folder: no separator, no `.` or
+    `..`, nothing absolute (a bundle must not make the gateway hash and run outside files)."""
+    if name in ("", ".", "..") or any(c in name for c in "/\\\0"):
+        raise ValueError(f"{name!r} is not a plain file name inside the bundle")
+    return name
+
+
+PlainName = Annotated[str, AfterValidator(_plain_name)]
 
 
 def _matrix(value: Any, rows: int, cols: int, name: str) -> list[list[float]]:
@@ -115,8 +133,8 @@ class OutputSpec(_Strict):
 class ModelSpec(_Strict):
     """bundle.json `model`: the two ONNX files and their contract."""
 
-    fp32: str = Field(default="model.onnx", description="fp32 ONNX file")
-    int8: str = Field(default="model.int8.onnx", description="statically quantised ONNX file")
+    fp32: PlainName = Field(default="model.onnx", description="fp32 ONNX file")
+    int8: PlainName = Field(default="model.int8.onnx", description="statically quantised ONNX file")
     input: InputSpec
     outputs: OutputSpec
     threshold: float = Field(default=0.5, gt=0, lt=1, description="sigmoid(logit) threshold")
@@ -131,6 +149,17 @@ class BundleSpec(_Strict):
     model: ModelSpec
     metrics: dict[str, Any] = Field(default_factory=dict)
     files: dict[str, str] = Field(description="file name -> sha256 hex digest")
+
+    @field_validator("files")
+    @classmethod
+    def _plain_names(cls, v: dict[str, str]) -> dict[str, str]:
+        for name in v:
+            _plain_name(name)
+        return v
+
+    def model_file(self, precision: Precision) -> str:
+        """The file name of the model of `precision`."""
+        return self.model.int8 if precision == "int8" else self.model.fp32
 
 
 @dataclass(frozen=True)
@@ -151,10 +180,19 @@ class Bundle:
     spec: BundleSpec
     footprint: Footprint
     cameras: Mapping[str, BundleCamera]
+    models: Mapping[Precision, bytes]
+    """the ONNX bytes of each precision loaded, exactly as hashed"""
 
     def model_path(self, precision: Precision = "int8") -> Path:
-        """The ONNX file of `precision` ("fp32" or "int8")."""
-        return self.root / (self.spec.model.int8 if precision == "int8" else self.spec.model.fp32)
+        """The ONNX file of `precision` ("fp32" or "int8"), for tools that take a path; the
+        gateway runs `model_bytes`, which cannot have changed since they were hashed."""
+        return self.root / self.spec.model_file(precision)
+
+    def model_bytes(self, precision: Precision = "int8") -> bytes:
+        """The verified ONNX bytes of `precision` (InputError if it was not loaded)."""
+        if precision not in self.models:
+            raise InputError(f"the {precision} model was not loaded", path=self.root)
+        return self.models[precision]
 
     def camera(self, name: str) -> BundleCamera:
         """The calibration camera `name`, or an InputError listing the known ones."""
@@ -197,23 +235,47 @@ def _parse(path: Path) -> BundleSpec:
         raise InputError(err["msg"], path=path, field=_field_name(err["loc"])) from None
 
 
-def _verify_files(root: Path, spec: BundleSpec, precisions: Sequence[Precision]) -> None:
+def _read_plain(path: Path) -> bytes:
+    """The bytes of the regular file `path`, never through a symbolic link, read once;
+    any I/O error (missing, permission, EIO, a name too long) as InputError."""
+    try:
+        fd = os.open(path, os.O_RDONLY | os.O_NOFOLLOW | os.O_NONBLOCK | os.O_CLOEXEC)
+    except FileNotFoundError:
+        raise InputError("file listed in bundle.json is missing", path=path) from None
+    except OSError as exc:
+        if exc.errno == errno.ELOOP:
+            raise InputError("is a symbolic link, not a file in the bundle", path=path) from None
+        raise InputError(f"cannot read: {exc.strerror}", path=path) from None
+    try:
+        with os.fdopen(fd, "rb") as f:
+            if not stat.S_ISREG(os.fstat(f.fileno()).st_mode):
+                raise InputError("not a regular file", path=path)
+            return f.read()
+    except OSError as exc:
+        raise InputError(f"cannot read: {exc.strerror}", path=path) from None
+
+
+def _verify_files(
+    root: Path, spec: BundleSpec, precisions: Sequence[Precision]
+) -> dict[Precision, bytes]:
+    """Check every listed file's sha256; the model bytes of `precisions`, as hashed."""
     meta = root / BUNDLE_JSON
     for precision in precisions:
-        name = spec.model.int8 if precision == "int8" else spec.model.fp32
+        name = spec.model_file(precision)
         if name not in spec.files:
             raise InputError("no sha256 for this model file", path=meta, field=f"files.{name}")
+    verified = {}
     for name, expected in spec.files.items():
-        path = root / name
-        if not path.is_file():
-            raise InputError("file listed in bundle.json is missing", path=path)
-        actual = sha256_file(path)
+        data = _read_plain(root / name)
+        actual = hashlib.sha256(data).hexdigest()
         if actual != expected.lower():
             raise InputError(
                 f"sha256 mismatch: file has {actual[:12]}..., bundle.json says {expected[:12]}...",
                 path=meta,
                 field=f"files.{name}",
             )
+        verified[name] = data
+    return {p: verified[spec.model_file(p)] for p in precisions}
 
 
 def _geometry(root: Path, spec: BundleSpec) -> tuple[Footprint, dict[str, BundleCamera]]:
@@ -239,8 +301,9 @@ def _dims(shape: Sequence[Any]) -> list[int | None]:
     return [d if isinstance(d, int) and d > 0 else None for d in shape]
 
 
-def _verify_model(path: Path, spec: BundleSpec, meta: Path) -> None:
-    """Open `path` in onnxruntime and check its input and outputs against bundle.json."""
+def _verify_model(model: bytes, path: Path, spec: BundleSpec, meta: Path) -> None:
+    """Open `model` (the bytes of `path`) in onnxruntime and check its input and outputs
+    against bundle.json."""
     import onnxruntime as ort  # noqa: PLC0415  (heavy: only when a bundle is verified)
 
     options = ort.SessionOptions()
@@ -249,7 +312,7 @@ def _verify_model(path: Path, spec: BundleSpec, meta: Path) -> None:
     options.intra_op_num_threads = 1
     try:
         session = ort.InferenceSession(
-            str(path), sess_options=options, providers=["CPUExecutionProvider"]
+            model, sess_options=options, providers=["CPUExecutionProvider"]
         )
     except Exception as exc:  # onnxruntime raises its own untyped errors for bad files
         raise InputError(f"onnxruntime cannot load the model ({exc})", path=path) from None
@@ -292,20 +355,18 @@ def load_bundle(
 ) -> Bundle:
     """Open and verify a bundle folder: format, schema, sha256 of every file, footprint,
     cameras, and (with `verify_models`) each model of `precisions` opened in onnxruntime
-    with its input and output names and shapes checked. Raises InputError naming the file
-    and field of the first problem."""
+    with its input and output names and shapes checked; the bundle keeps those models'
+    bytes. Raises InputError naming the file and field of the first problem."""
     root = Path(root)
     meta = root / BUNDLE_JSON
     spec = _parse(meta)
-    _verify_files(root, spec, precisions)
+    models = _verify_files(root, spec, precisions)
     footprint, cameras = _geometry(root, spec)
     if verify_models:
-        for precision in precisions:
-            _verify_model(
-                root / (spec.model.int8 if precision == "int8" else spec.model.fp32), spec, meta
-            )
+        for precision, model in models.items():
+            _verify_model(model, root / spec.model_file(precision), spec, meta)
     log.info("bundle %s verified (robot %s, %d cameras)", root, spec.robot.name, len(cameras))
-    return Bundle(root=root, spec=spec, footprint=footprint, cameras=cameras)
+    return Bundle(root=root, spec=spec, footprint=footprint, cameras=cameras, models=models)
 
 
 def camera_entry(camera: Camera, T_cam_floor: npt.ArrayLike) -> dict[str, Any]:

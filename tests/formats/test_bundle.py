@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import os
 from pathlib import Path
 
 import numpy as np
@@ -99,3 +100,74 @@ def test_tampered_model_and_wrong_shape(bundle_dir: Path, tmp_path: Path) -> Non
 def test_missing_bundle(tmp_path: Path) -> None:
     with pytest.raises(InputError, match="not a bundle"):
         load_bundle(tmp_path)
+
+
+@pytest.mark.parametrize(
+    ("field", "name"),
+    [
+        ("model.int8", "../model.int8.onnx"),
+        ("model.fp32", "ABSOLUTE"),
+        ("model.int8", "sub/model.int8.onnx"),
+        ("files", "../outside.onnx"),
+        ("files", ".."),
+    ],
+)
+def test_file_names_must_be_plain(bundle_dir: Path, tmp_path: Path, field: str, name: str) -> None:
+    # a real file outside the bundle, with its true hash: only the name is wrong
+    root = _copy(bundle_dir, tmp_path / "b")
+    outside = tmp_path / "outside.onnx"
+    outside.write_bytes((root / "model.int8.onnx").read_bytes())
+    name = str(outside) if name == "ABSOLUTE" else name
+    meta = json.loads((root / "bundle.json").read_text())
+    if field == "files":
+        meta["files"][name] = sha256_file(outside)
+    else:
+        meta["model"][field.split(".")[1]] = name
+        meta["files"][name] = sha256_file(outside)
+    (root / "bundle.json").write_text(json.dumps(meta))
+    with pytest.raises(InputError) as err:
+        load_bundle(root)
+    assert f"bundle.json: {field}: " in str(err.value)
+    assert "is not a plain file name inside the bundle" in str(err.value)
+
+
+def test_symlinked_model_is_refused(bundle_dir: Path, tmp_path: Path) -> None:
+    root = _copy(bundle_dir, tmp_path / "b")
+    outside = tmp_path / "outside.onnx"
+    (root / "model.int8.onnx").rename(outside)
+    (root / "model.int8.onnx").symlink_to(outside)  # same bytes, same hash, outside the bundle
+    with pytest.raises(InputError, match=r"model\.int8\.onnx: is a symbolic link"):
+        load_bundle(root)
+
+
+def test_name_too_long_is_an_input_error(bundle_dir: Path, tmp_path: Path) -> None:
+    # ENAMETOOLONG: a plain name the kernel refuses, an OSError even for root
+    root = _copy(bundle_dir, tmp_path / "b")
+    meta = json.loads((root / "bundle.json").read_text())
+    meta["files"]["m" * 300] = "0" * 64
+    (root / "bundle.json").write_text(json.dumps(meta))
+    with pytest.raises(InputError, match="cannot read: File name too long"):
+        load_bundle(root)
+
+
+@pytest.mark.skipif(os.geteuid() == 0, reason="root reads a mode-000 file")
+def test_unreadable_model_is_an_input_error(bundle_dir: Path, tmp_path: Path) -> None:
+    root = _copy(bundle_dir, tmp_path / "b")
+    (root / "model.int8.onnx").chmod(0)
+    with pytest.raises(InputError, match="cannot read: Permission denied"):
+        load_bundle(root)
+
+
+def test_model_runs_from_the_bytes_hashed(bundle_dir: Path, tmp_path: Path) -> None:
+    from edge_runtime.perception.segmenter import Segmenter
+
+    root = _copy(bundle_dir, tmp_path / "b")
+    bundle = load_bundle(root, precisions=("int8",))
+    camera, _ = default_camera()
+    image = np.zeros((camera.height, camera.width, 3), np.uint8)
+    # swapped after the check for a valid model of another input size, then removed: the
+    # segmenter runs the verified model all the same
+    (root / "model.int8.onnx").write_bytes(build_model(64, 48, quantize_input=True))
+    assert Segmenter(bundle, "int8", threads=1).infer(image).image_size == image.shape[1::-1]
+    (root / "model.int8.onnx").unlink()
+    assert Segmenter(bundle, "int8", threads=1).infer(image).image_size == image.shape[1::-1]
