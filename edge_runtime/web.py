@@ -1,24 +1,42 @@
 """HTTP: Prometheus `/metrics`, `/status` JSON and a live view page per camera (MJPEG).
 
 Overlays are drawn and JPEG-encoded on a worker thread only while someone watches, at
-`http.live_fps`, so the live view costs nothing on the control path.
+`http.live_fps`, so the live view costs nothing on the control path; at most
+`http.max_live_clients` watch at once. With `http.token_file` every page needs the token:
+`Authorization: Bearer <token>` (Prometheus' `bearer_token_file`), or the `nerfoot_token`
+cookie, which a browser gets by opening any page once with `?token=<token>` (redirected to
+the same page without it, so the token stays out of history and referrers). No route takes
+a request body: one is refused with 413 and the connection closed unread. Access logs name
+the path without its query, so a token never reaches a log.
 """
 
 from __future__ import annotations
 
 import asyncio
+import hmac
 import html
 import logging
+from collections.abc import Awaitable, Callable
+from pathlib import Path
 
 from aiohttp import web
+from aiohttp.abc import AbstractAccessLogger
 from prometheus_client import CONTENT_TYPE_LATEST, generate_latest
 
+from drivers import load_key
 from edge_runtime.daemon import EdgeDaemon
 from edge_runtime.overlay import render_jpeg
 
 log = logging.getLogger(__name__)
 
 DAEMON = web.AppKey("daemon", EdgeDaemon)
+TOKEN = web.AppKey("token", str)
+TOKEN_COOKIE = "nerfoot_token"
+TOKEN_QUERY = "token"
+REQUEST_BODY_MAX = 1024
+"""aiohttp's client_max_size: no route reads a body (they are all GET), so any is refused"""
+
+Handler = Callable[[web.Request], Awaitable[web.StreamResponse]]
 
 _PAGE = """<!doctype html>
 <html><head><meta charset="utf-8"><title>NeRFoot live: {cam}</title>
@@ -78,14 +96,53 @@ async def _live(request: web.Request) -> web.Response:
     return web.Response(text=page, content_type="text/html")
 
 
+class LiveSlots:
+    """Counts the live-view renders in progress (streams and single frames) against
+    `http.max_live_clients`: each renders on the cores that run inference."""
+
+    def __init__(self, limit: int) -> None:
+        self.limit = limit
+        self.active = 0
+
+    def take(self) -> None:
+        """Hold a slot, or raise 503 when all are taken."""
+        if self.active >= self.limit:
+            raise web.HTTPServiceUnavailable(
+                text=f"live view: {self.limit} clients already (http.max_live_clients)",
+                headers={"Retry-After": "5"},
+            )
+        self.active += 1
+
+    def give(self) -> None:
+        """Release a slot taken with `take`."""
+        self.active -= 1
+
+
+LIVE = web.AppKey("live", LiveSlots)
+
+
 async def _frame(request: web.Request) -> web.Response:
     daemon, cam = request.app[DAEMON], _camera(request)
-    jpeg = await asyncio.get_running_loop().run_in_executor(None, render_jpeg, daemon, cam)
+    slots = request.app[LIVE]
+    slots.take()
+    try:
+        jpeg = await asyncio.get_running_loop().run_in_executor(None, render_jpeg, daemon, cam)
+    finally:
+        slots.give()
     return web.Response(body=jpeg, content_type="image/jpeg")
 
 
 async def _stream(request: web.Request) -> web.StreamResponse:
     daemon, cam = request.app[DAEMON], _camera(request)
+    slots = request.app[LIVE]
+    slots.take()
+    try:
+        return await _stream_frames(request, daemon, cam)
+    finally:
+        slots.give()
+
+
+async def _stream_frames(request: web.Request, daemon: EdgeDaemon, cam: str) -> web.StreamResponse:
     response = web.StreamResponse(
         headers={
             "Content-Type": "multipart/x-mixed-replace; boundary=frame",
@@ -106,10 +163,86 @@ async def _stream(request: web.Request) -> web.StreamResponse:
     return response
 
 
+@web.middleware
+async def _no_body(request: web.Request, handler: Handler) -> web.StreamResponse:
+    """413 for any request body, without reading it (with `lingering_time=0` the server
+    closes the connection instead of draining the body): every route is a GET."""
+    if request.body_exists:
+        response = web.Response(status=413, text="these routes take no request body")
+        response.force_close()
+        return response
+    return await handler(request)
+
+
+def _presented_token(request: web.Request) -> tuple[str, bool]:
+    """The token the client presents and whether it came in the query string."""
+    auth = request.headers.get("Authorization", "")
+    scheme, _, value = auth.partition(" ")
+    if scheme.lower() == "bearer" and value.strip():
+        return value.strip(), False
+    if TOKEN_QUERY in request.query:
+        return request.query[TOKEN_QUERY], True
+    return request.cookies.get(TOKEN_COOKIE, ""), False
+
+
+@web.middleware
+async def _auth(request: web.Request, handler: Handler) -> web.StreamResponse:
+    """With a token configured: 401 unless the request presents it (constant-time compare).
+    A token in the query sets the cookie and redirects to the page without it."""
+    token = request.app[TOKEN]
+    if not token:
+        return await handler(request)
+    presented, in_query = _presented_token(request)
+    if not hmac.compare_digest(presented.lower().encode(), token.encode()):
+        log.debug("http: %s %s refused: no valid token", request.method, request.path)
+        raise web.HTTPUnauthorized(
+            text="token required (see http.token_file)",
+            headers={"WWW-Authenticate": 'Bearer realm="nerfoot"'},
+        )
+    if in_query:
+        query = request.rel_url.query.copy()
+        del query[TOKEN_QUERY]
+        response = web.Response(
+            status=303, headers={"Location": str(request.rel_url.with_query(query))}
+        )
+        response.set_cookie(TOKEN_COOKIE, token, httponly=True, samesite="Strict", path="/")
+        return response
+    return await handler(request)
+
+
+async def _no_referrer(request: web.Request, response: web.StreamResponse) -> None:
+    response.headers["Referrer-Policy"] = "no-referrer"
+
+
+class AccessLog(AbstractAccessLogger):
+    """One debug line per request: method, path without its query (never a token), status."""
+
+    def log(self, request: web.BaseRequest, response: web.StreamResponse, time: float) -> None:
+        """Log one finished request."""
+        self.logger.debug(
+            "%s %s %s %d %.1f ms",
+            request.remote,
+            request.method,
+            request.path,
+            response.status,
+            time * 1e3,
+        )
+
+
+def load_token(path: Path | None) -> str:
+    """The bearer token in `path` (a key file: mode 600, 64 hex digits, `nerfoot keygen`),
+    as lowercase hex; empty when no file is configured (no authentication)."""
+    return "" if path is None else load_key(path).hex()
+
+
 def make_app(daemon: EdgeDaemon) -> web.Application:
-    """The aiohttp application of one daemon."""
-    app = web.Application()
+    """The aiohttp application of one daemon (the token file is read here)."""
+    http = daemon.config.http
+    app = web.Application(middlewares=[_no_body, _auth], client_max_size=REQUEST_BODY_MAX)
     app[DAEMON] = daemon
+    app[TOKEN] = load_token(http.token_file)
+    app[LIVE] = LiveSlots(http.max_live_clients)
+    app.on_response_prepare.append(_no_referrer)
     app.router.add_get("/", _index)
     app.router.add_get("/status", _status)
     app.router.add_get("/metrics", _metrics)
@@ -121,7 +254,14 @@ def make_app(daemon: EdgeDaemon) -> web.Application:
 
 async def start_http(daemon: EdgeDaemon) -> web.AppRunner:
     """Serve the app on `http.host:http.port`; the bound port goes to `daemon.http_port`."""
-    runner = web.AppRunner(make_app(daemon), handle_signals=False, shutdown_timeout=1.0)
+    runner = web.AppRunner(
+        make_app(daemon),
+        handle_signals=False,
+        shutdown_timeout=1.0,
+        access_log_class=AccessLog,
+        access_log=log,
+        lingering_time=0,  # an unread body closes the connection: never drained
+    )
     await runner.setup()
     site = web.TCPSite(runner, daemon.config.http.host, daemon.config.http.port)
     await site.start()
@@ -129,8 +269,9 @@ async def start_http(daemon: EdgeDaemon) -> web.AppRunner:
     sockets = getattr(server, "sockets", None) or []
     daemon.http_port = sockets[0].getsockname()[1] if sockets else daemon.config.http.port
     log.info(
-        "http on %s:%d (/status, /metrics, /live/<camera>)",
+        "http on %s:%d (/status, /metrics, /live/<camera>; %s)",
         daemon.config.http.host,
         daemon.http_port,
+        "token required" if daemon.config.http.token_file else "no token",
     )
     return runner
