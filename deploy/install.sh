@@ -22,6 +22,7 @@ id nerfoot >/dev/null 2>&1 || useradd --system --home-dir /var/lib/nerfoot --she
 install -d -m 755 "$prefix" "$prefix/share/docs"
 install -d -m 750 -o root -g nerfoot /etc/nerfoot
 install -d -m 700 -o root -g root /etc/nerfoot/keys
+install -d -m 750 -o root -g nerfoot /etc/nerfoot/zenoh /etc/nerfoot/tls
 install -d -m 755 -o nerfoot -g nerfoot /var/lib/nerfoot
 
 # the gateway environment: the base package only (onnxruntime, zenoh, OpenCV...), no torch
@@ -34,6 +35,15 @@ if [[ ! -f /etc/nerfoot/edge.toml ]]; then
     install -m 640 -o root -g nerfoot "$config_example" /etc/nerfoot/edge.toml
     echo "installed an example config: edit /etc/nerfoot/edge.toml, then:"
 fi
+# zenoh TLS and access-control examples the config names; an existing one is kept
+for zconf in "$here"/zenoh/*.json5; do
+    target="/etc/nerfoot/zenoh/$(basename "$zconf")"
+    [[ -f "$target" ]] || install -m 640 -o root -g nerfoot "$zconf" "$target"
+done
+# the HTTP bearer token (a key file: mode 600, reaches the daemon as a systemd credential)
+if [[ ! -f /etc/nerfoot/keys/http.token ]]; then
+    "$prefix/venv/bin/nerfoot" keygen --out /etc/nerfoot/keys/http.token
+fi
 install -m 644 "$here/nerfoot-edge.service" /etc/systemd/system/nerfoot-edge.service
 systemctl daemon-reload
 
@@ -42,6 +52,11 @@ next steps:
   1. copy the model bundle to /var/lib/nerfoot/bundle (nerfoot-bundle/1 from 'nerfoot train')
   2. per robot: nerfoot keygen --out /etc/nerfoot/keys/<robot>.key (same key on the robot), a
      LoadCredential=<robot>.key:/etc/nerfoot/keys/<robot>.key line in the unit (systemctl edit)
-  3. nerfoot edge check-config /etc/nerfoot/edge.toml   # every error with its key path
-  4. systemctl enable --now nerfoot-edge; live view on http://<gateway>:8080/
+  3. the operator key: nerfoot keygen --operator --out /etc/nerfoot/keys/operator.key (the same
+     key on each operator console: it signs goals and e-stop releases)
+  4. certificates in /etc/nerfoot/tls (deploy/zenoh/README.md), addresses in /etc/nerfoot/zenoh
+  5. nerfoot edge check-config /etc/nerfoot/edge.toml   # every error with its key path
+  6. systemctl enable --now nerfoot-edge; HTTP listens on 127.0.0.1 only:
+       ssh -L 8080:127.0.0.1:8080 <gateway>, then open
+       http://127.0.0.1:8080/?token=<the 64 hex digits of /etc/nerfoot/keys/http.token>
 MSG
