@@ -133,7 +133,12 @@ class RobotConfig(_Section):
     options: dict[str, Any] = Field(default_factory=dict, description="transport options")
     key_file: Path = Field(description="per-robot secret key file (mode 600)")
     limits: LimitsConfig = Field(description="velocity and acceleration limits")
-    watchdog_ms: int = Field(default=500, gt=0, description="the robot receiver's timeout")
+    watchdog_ms: int = Field(
+        default=500,
+        gt=0,
+        le=10_000,
+        description="the robot receiver's timeout (drivers.Receiver accepts up to 10 s)",
+    )
     validity_ms: int = Field(default=300, gt=0, description="validity window of each command")
     goals: list[GoalConfig] = Field(
         default_factory=list, description="a goal per camera (its floor frame), from the start"
@@ -160,7 +165,7 @@ class PlannerConfig(_Section):
         default="footprint", description="check the real footprint or its bounding box"
     )
     horizon_s: float = Field(default=1.0, gt=0, description="arc horizon, seconds")
-    steps: int = Field(default=20, ge=2, description="samples along each arc")
+    steps: int = Field(default=20, ge=3, description="samples along each arc (the planner needs 3)")
     n_v: int = Field(default=16, ge=1, description="linear velocity samples")
     n_w: int = Field(default=16, ge=1, description="angular velocity samples")
     margin_m: float = Field(default=0.02, ge=0, description="clearance kept from forbidden floor")
@@ -334,6 +339,7 @@ def config_errors(path: Path) -> tuple[EdgeConfig | None, list[str]]:
     else:
         errors += _bundle_errors(config, base / config.bundle.path)
     errors += _file_errors(resolve(config, base))
+    errors += _planner_errors(config)
     return config, [" ".join(e.split()) for e in errors]  # one line each (zenoh's span several)
 
 
@@ -376,6 +382,20 @@ def _file_errors(config: EdgeConfig) -> list[str]:
         if cam.floor.mask is not None and not cam.floor.mask.is_file():
             errors.append(f"cameras.{name}.floor.mask: no such file {cam.floor.mask}")
     return errors
+
+
+def _planner_errors(config: EdgeConfig) -> list[str]:
+    """The planner's own refusal of its parameters (options merged in) at each camera's
+    frame rate; the daemon would otherwise refuse them at start, as `bundle_invalid`."""
+    from edge_runtime.planning import planner_params  # noqa: PLC0415  (imports this module)
+
+    errors = set()
+    for cam in config.cameras.values():
+        try:
+            planner_params(config.planner, cam.fps)
+        except InputError as exc:
+            errors.add(str(exc))
+    return sorted(errors)
 
 
 def _zenoh_errors(options: dict[str, Any]) -> list[str]:

@@ -170,6 +170,22 @@ UNWORKABLE: dict[str, tuple[Callable[[dict[str, Any], Path], None], str]] = {
         lambda c, d: c["zenoh"].update(enabled=True, config=_key(d / "z.json5", b"{mode: 3")),
         r"zenoh\.config: \S+/z\.json5: not a valid zenoh config",
     ),
+    "planner option the planner refuses": (
+        lambda c, _: c.update(planner={"options": {"horizon": 2.0}}),
+        r"planner\.options: unknown planner parameters: horizon",
+    ),
+    "planner option out of its range": (
+        lambda c, _: c.update(planner={"options": {"margin_m": -0.1}}),
+        r"planner\.options: horizon_s, period_s must be > 0 and margin_m >= 0",
+    ),
+    "fewer arc samples than the planner needs": (
+        lambda c, _: c.update(planner={"steps": 2}),
+        r"planner\.steps: Input should be greater than or equal to 3",
+    ),
+    "watchdog the receiver refuses": (
+        lambda c, _: c["robots"]["r1"].update(watchdog_ms=20_000),
+        r"robots\.r1\.watchdog_ms: Input should be less than or equal to 10000",
+    ),
     "daemon endpoint zenoh cannot parse": (
         lambda c, _: c["zenoh"].update(enabled=True, listen=["localhost"]),
         r"zenoh: zenoh refuses these settings: .*localhost",
