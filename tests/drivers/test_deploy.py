@@ -5,6 +5,9 @@ from __future__ import annotations
 
 import ipaddress
 import json
+import shutil
+import subprocess
+import time
 import tomllib
 from pathlib import Path
 from typing import Any
@@ -79,3 +82,84 @@ def test_example_gateways_use_tls_acl_and_loopback_http(name: str) -> None:
         link = zenoh.Config.from_file(str(_shipped(robot["options"]["config"])))
         assert _json(link, "transport/link/tls/enable_mtls") is True
         assert all(e.startswith("tls/") for e in robot["options"]["connect"])
+
+
+def _certificates(folder: Path, names: list[str]) -> None:
+    """A test CA and a certificate per common name, each valid for 127.0.0.1 (openssl)."""
+
+    def openssl(*args: str) -> None:
+        subprocess.run(["openssl", *args], cwd=folder, check=True, capture_output=True)
+
+    ec = ["-newkey", "ec", "-pkeyopt", "ec_paramgen_curve:P-256", "-nodes"]
+    openssl(
+        "req",
+        "-x509",
+        *ec,
+        "-days",
+        "2",
+        "-subj",
+        "/CN=test-ca",
+        "-keyout",
+        "ca.key",
+        "-out",
+        "ca.pem",
+    )
+    (folder / "san.ext").write_text("subjectAltName=IP:127.0.0.1\n")
+    for cn in names:
+        openssl("req", *ec, "-subj", f"/CN={cn}", "-keyout", f"{cn}.key", "-out", f"{cn}.csr")
+        openssl(
+            "x509", "-req", "-in", f"{cn}.csr", "-CA", "ca.pem", "-CAkey", "ca.key",
+            "-CAcreateserial", "-days", "2", "-extfile", "san.ext", "-out", f"{cn}.pem",
+        )  # fmt: skip
+
+
+def _tls(config: zenoh.Config, folder: Path, cn: str) -> zenoh.Config:
+    files = {"root_ca_certificate": "ca.pem"}
+    for end in ("listen", "connect"):
+        files |= {f"{end}_private_key": f"{cn}.key", f"{end}_certificate": f"{cn}.pem"}
+    for option, name in files.items():
+        config.insert_json5(f"transport/link/tls/{option}", json.dumps(str(folder / name)))
+    return config
+
+
+def _console(folder: Path, cn: str, port: int) -> zenoh.Session:
+    """An operator console: a peer that connects to the daemon with certificate `cn`."""
+    config = zenoh.Config()
+    config.insert_json5("scouting/multicast/enabled", "false")
+    config.insert_json5("listen/endpoints", "[]")
+    config.insert_json5("connect/endpoints", json.dumps([f"tls/127.0.0.1:{port}"]))
+    config.insert_json5("transport/link/tls/enable_mtls", "true")
+    return zenoh.open(_tls(config, folder, cn))
+
+
+@pytest.mark.skipif(shutil.which("openssl") is None, reason="openssl makes the certificates")
+def test_edge_acl_lets_only_the_operator_certificate_request(tmp_path: Path) -> None:
+    # the shipped daemon config, with test certificates and a loopback port
+    _certificates(tmp_path, ["nerfoot-gateway", "nerfoot-operator", "intruder"])
+    port = free_port()
+    config = zenoh.Config.from_file(str(DEPLOY / "edge-tls.json5"))
+    config.insert_json5("listen/endpoints", json.dumps([f"tls/127.0.0.1:{port}"]))
+    requests: list[bytes] = []
+    with zenoh.open(_tls(config, tmp_path, "nerfoot-gateway")) as daemon:
+
+        def heard(sample: zenoh.Sample) -> None:
+            requests.append(sample.payload.to_bytes())
+
+        subs = [daemon.declare_subscriber(f"nerfoot/r1/{key}", heard) for key in ("estop", "goal")]
+        # a certificate from the same CA under another name connects, and is not heard
+        with _console(tmp_path, "intruder", port) as intruder:
+            wait_for(lambda: list(daemon.info.peers_zid()), 10, "the intruder connected")
+            for _ in range(10):  # as long as the operator's first request takes to arrive
+                intruder.put("nerfoot/r1/estop", b"clear")
+                intruder.put("nerfoot/r1/goal", b"{}")
+                time.sleep(0.05)
+        with _console(tmp_path, "nerfoot-operator", port) as operator:
+
+            def arrived() -> bool:
+                operator.put("nerfoot/r1/estop", b"stop")
+                return bool(requests)
+
+            wait_for(arrived, 10, "the operator's e-stop request")
+        assert set(requests) == {b"stop"}
+        for sub in subs:
+            sub.undeclare()
