@@ -211,3 +211,19 @@ def test_unworkable_config_is_exit_2_with_key_path(
     with pytest.raises(InputError) as refused:
         load_config(path)
     assert re.match(re.escape(f"{path}: ") + expected, " ".join(str(refused.value).split()))
+
+
+def test_check_config_stays_light(
+    tmp_path: Path, make_config: Callable[..., dict[str, Any]]
+) -> None:
+    # the cross-checks reuse the drivers' and planner's own rules, not onnxruntime or aiohttp
+    path = write_toml(tmp_path / "edge.toml", make_config("video.avi"))
+    probe = (
+        "import sys; from nerfoot.cli import main; status = main(['edge', 'check-config', "
+        f"{str(path)!r}]); heavy = {{'onnxruntime', 'torch', 'aiohttp'}} & set(sys.modules); "
+        "print(status, sorted(heavy))"
+    )
+    out = subprocess.run(
+        [sys.executable, "-c", probe], capture_output=True, text=True, check=True, cwd=ROOT
+    )
+    assert out.stdout.split() == ["0", "[]"], out.stderr
