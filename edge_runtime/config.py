@@ -223,8 +223,9 @@ class HttpConfig(_Section):
     max_live_clients: int = Field(
         default=4,
         ge=1,
-        description="live-view streams served at once, more get 503: each one renders and "
-        "JPEG-encodes a frame on a worker thread at live_fps, on the cores that run inference",
+        description="live-view renders served at once, more get 503: each stream draws and "
+        "encodes a frame at live_fps (6.5 ms of CPU at 640x480, measured), so 4 at 5 fps take "
+        "13 % of one core, about what one 15 fps camera's control path takes",
     )
 
 
