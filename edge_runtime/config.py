@@ -321,8 +321,10 @@ def _messages(exc: ValidationError) -> list[str]:
 
 
 def config_errors(path: Path) -> tuple[EdgeConfig | None, list[str]]:
-    """Parse and validate `path`; every problem as `key.path: message`, plus file checks
-    (bundle folder, key files and mask images exist) that need no heavy imports."""
+    """Parse and validate `path`; every problem as `key.path: message` on one line: the
+    schema and cross-checks, then what the daemon would refuse at start (the bundle's
+    files and hashes, key files, zenoh settings, mask images, planner parameters), checked
+    with the drivers' and planner's own code and no heavy imports (models are not opened)."""
     try:
         raw = tomllib.loads(path.read_text(encoding="utf-8"))
     except (OSError, UnicodeDecodeError) as exc:
