@@ -23,9 +23,10 @@ from aiohttp import web
 from aiohttp.abc import AbstractAccessLogger
 from prometheus_client import CONTENT_TYPE_LATEST, generate_latest
 
-from drivers import load_key
+from drivers import DriverError, load_key
 from edge_runtime.daemon import EdgeDaemon
 from edge_runtime.overlay import render_jpeg
+from nerfoot.errors import InputError
 
 log = logging.getLogger(__name__)
 
@@ -231,8 +232,14 @@ class AccessLog(AbstractAccessLogger):
 
 def load_token(path: Path | None) -> str:
     """The bearer token in `path` (a key file: mode 600, 64 hex digits, `nerfoot keygen`),
-    as lowercase hex; empty when no file is configured (no authentication)."""
-    return "" if path is None else load_key(path).hex()
+    as lowercase hex; empty when no file is configured (no authentication). A file that
+    went bad since the config was checked is an InputError (exit 2), as at check time."""
+    if path is None:
+        return ""
+    try:
+        return load_key(path).hex()
+    except DriverError as exc:
+        raise InputError(str(exc), field="http.token_file") from None
 
 
 def make_app(daemon: EdgeDaemon) -> web.Application:
