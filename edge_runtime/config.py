@@ -30,7 +30,7 @@ from pydantic_core import PydanticCustomError
 
 from drivers.errors import DriverError
 from drivers.messages import Limits
-from drivers.transport import Role, check_robot_id, transport_class
+from drivers.transport import Role, check_robot_id, parse_options, transport_class
 from nerfoot.errors import InputError
 
 Point = tuple[float, float]
@@ -284,6 +284,8 @@ def _robot_problems(rid: str, robot: RobotConfig) -> list[str]:
         transport_class(robot.transport)(rid, Role.GATEWAY, robot.options)
     except DriverError as exc:
         problems.append(f"robots.{rid}.options: {exc}")
+    else:
+        problems += _can_problems(rid, robot)
     cap = _speed_cap(robot.transport)
     for name in ("v_max", "w_max"):
         value = getattr(robot.limits, name)
@@ -293,6 +295,22 @@ def _robot_problems(rid: str, robot: RobotConfig) -> list[str]:
                 f"transport carries ({cap:g})"
             )
     return problems
+
+
+def _can_problems(rid: str, robot: RobotConfig) -> list[str]:
+    """A python-can interface name python-can does not know: the link would never open
+    (the daemon retries it for ever, the robot stopped)."""
+    if robot.transport != "can":
+        return []
+    from can.interfaces import VALID_INTERFACES  # noqa: PLC0415  (python-can, CAN only)
+
+    from drivers.transports.can import CanOptions  # noqa: PLC0415
+
+    interface = parse_options(CanOptions, "can", robot.options).interface
+    if interface in VALID_INTERFACES:
+        return []
+    known = ", ".join(sorted(VALID_INTERFACES))
+    return [f"robots.{rid}.options.interface: python-can has no {interface!r} (has: {known})"]
 
 
 def _speed_cap(transport: str) -> float:

@@ -131,6 +131,10 @@ UNWORKABLE: dict[str, tuple[Callable[[dict[str, Any], Path], None], str]] = {
         ),
         r"robots\.r1\.limits\.w_max: 40\.0 is more than the can transport carries \(32\.767\)",
     ),
+    "CAN interface python-can does not have": (
+        lambda c, _: c["robots"]["r1"].update(transport="can", options={"interface": "sockcan"}),
+        r"robots\.r1\.options\.interface: python-can has no 'sockcan' \(has: .*socketcan",
+    ),
     "option the zenoh transport refuses": (
         lambda c, _: c["robots"]["r1"].update(options={"conect": ["tcp/127.0.0.1:7447"]}),
         r"robots\.r1\.options: zenoh options: conect: Extra inputs are not permitted",
