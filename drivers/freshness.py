@@ -1,16 +1,20 @@
 """Replay and staleness checks on the receiving side of a link (docs/protocol.md, "Freshness").
 
-The sender's counter (`seq`) must strictly increase. A gateway starts its counter at its
-wall-clock time in microseconds, so a restarted gateway continues above where the old one
-stopped and is never locked out. The sender's timestamp is on its own monotonic clock;
-the receiver learns the clock offset from the least-delayed message of the sender's session
-(a min filter that may drift 200 ppm), and a message whose delay exceeds its validity window
-is stale. `check` has no side effect; only `commit` changes state, after everything passed.
+The sender's counter (`seq`) must strictly increase, and stay above `floor` (what a
+receiver restored from its state file). A gateway starts its counter at its wall-clock time
+in microseconds, so a restarted gateway continues above where the old one stopped and is
+never locked out.
 
-A receiver that has just started knows no counter yet, so it would take a recorded message
-as the start of a session. Where gateway and robot keep wall clocks in step (NTP/PTP), a
-`max_skew_s` closes that gap: the counter (wall-clock microseconds at the sender) must be
-within that many seconds of the receiver's wall clock.
+Because the counter is the sender's wall clock, `now - seq / 1e6` (receiver monotonic
+minus sender wall clock) is one clock offset for every session of every sender that keeps
+its wall clock. The receiver keeps the lowest such offset seen since it started (a minimum
+filter allowed to drift 200 ppm): a message whose offset exceeds that minimum by more than
+its validity window is stale. The minimum is shared across sessions, so a delay introduced
+when a new gateway session starts is measured against the undelayed sessions before it.
+`check` has no side effect; only `commit` changes state, after everything passed.
+
+Where gateway and robot keep wall clocks in step (NTP/PTP), `max_skew_s` also refuses a
+counter that far from the receiver's wall clock.
 """
 
 from __future__ import annotations
@@ -35,31 +39,34 @@ class Verdict:
 
 
 class Freshness:
-    """The receiving end's view of one sender: its session, last counter and clock offset."""
+    """The receiving end's view of its senders: the session, last counter and clock offset.
 
-    def __init__(self, max_skew_s: float | None = None) -> None:
+    `floor` is a counter nothing at or below may pass (restored after a restart).
+    """
+
+    def __init__(self, max_skew_s: float | None = None, floor: int = 0) -> None:
         self.max_skew_s = max_skew_s
+        self.floor = floor
         self.last_seq: int | None = None
         self.session: int | None = None
-        self._offset_s = 0.0
+        self._offset_s: float | None = None
         self._offset_at = 0.0
 
     def check(
-        self, session: int, seq: int, t: float, validity_ms: int, now: float, *, wall: float = 0.0
+        self, session: int, seq: int, validity_ms: int, now: float, *, wall: float = 0.0
     ) -> Verdict:
         """Judge a message that has already passed authentication; changes nothing.
 
         `now` is the receiver's monotonic clock, `wall` its wall clock (used with max_skew_s).
         """
-        if self.last_seq is not None and seq <= self.last_seq:
+        if seq <= max(self.floor, self.last_seq or 0):
             return Verdict(REPLAY)
         if self.max_skew_s is not None and abs(seq / 1e6 - wall) > self.max_skew_s:
             return Verdict(STALE, age_s=wall - seq / 1e6)
-        sample = now - t
-        if session == self.session:
+        sample = now - seq / 1e6
+        offset = sample
+        if self._offset_s is not None:
             offset = min(self._offset_s + DRIFT * (now - self._offset_at), sample)
-        else:
-            offset = sample  # first message of a new session: it defines zero delay
         age = sample - offset
         if age * 1000.0 > validity_ms:
             return Verdict(STALE, age_s=age)

@@ -77,15 +77,18 @@ class CommandLink(Closing):
         return self._send(Kind.VELOCITY, cv, cw, validity_ms)
 
     def send_stop(self, validity_ms: int = DEFAULT_VALIDITY_MS) -> Command:
-        """Ask the robot to stop (and clear an emergency stop)."""
+        """Ask the robot to stop. A latched emergency stop stays latched: only `send_reset`
+        releases it."""
         return self._send(Kind.STOP, 0.0, 0.0, validity_ms)
 
     def send_estop(self, validity_ms: int = DEFAULT_VALIDITY_MS) -> Command:
-        """Emergency stop: the robot stops and ignores motion until a stop command."""
+        """Emergency stop: the robot stops and latches (also across its reboots, with a state
+        file); it ignores velocity commands, and a stop leaves the latch, until `send_reset`."""
         return self._send(Kind.ESTOP, 0.0, 0.0, validity_ms)
 
     def send_reset(self, validity_ms: int = DEFAULT_VALIDITY_MS) -> Command:
-        """Release a latched emergency stop; the robot stays stopped until a new command."""
+        """Release a latched emergency stop (the only command that does); the robot stays
+        stopped until a new velocity command."""
         return self._send(Kind.RESET, 0.0, 0.0, validity_ms)
 
     def send_heartbeat(self, validity_ms: int = DEFAULT_VALIDITY_MS) -> Command:
@@ -172,7 +175,7 @@ class CommandLink(Closing):
 
     def _take_status(self, decoded: Authentic) -> None:
         verdict = self._freshness.check(
-            decoded.session, decoded.seq, decoded.t, decoded.validity_ms, time.monotonic()
+            decoded.session, decoded.seq, decoded.validity_ms, time.monotonic()
         )
         if verdict.reason is not None or not isinstance(decoded.message, RobotStatus):
             self.stats.rejected[verdict.reason or MALFORMED] += 1

@@ -1,19 +1,21 @@
 """The robot end of a link: verify, enforce the watchdog, clamp, hand setpoints to an output.
 
-Everything happens on one worker thread: the transport only queues received units, so no
-callback ever blocks and the watchdog deadline is the queue's wait timeout.
+The transport's thread authenticates each unit and queues the outcome in a bounded inbox
+(drivers/inbox.py: junk has its own room and never pushes out an authentic frame); all the
+rest happens on one worker thread, whose wait on the inbox is the watchdog deadline. Any
+exception on the worker applies a stop, is logged and counted, and the loop goes on.
 """
 
 from __future__ import annotations
 
 import logging
-import queue
 import threading
 import time
 from abc import ABC, abstractmethod
 from collections import Counter
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
+from pathlib import Path
 from typing import Any, Self
 
 from drivers.closing import Closing
@@ -21,18 +23,27 @@ from drivers.codec import INTERNAL, MALFORMED, Authentic, Rejection
 from drivers.counter import SendCounter
 from drivers.errors import ConfigError, TransportError
 from drivers.freshness import Freshness
+from drivers.inbox import Inbox
 from drivers.keys import KEY_SIZE
 from drivers.messages import Command, Kind, Limits, RobotState, RobotStatus
+from drivers.receiver_state import ReceiverState, load_receiver_state, save_receiver_state
 from drivers.transport import Role, check_robot_id, transport_class
 
 log = logging.getLogger(__name__)
+
+PERSIST_PERIOD_US = 1_000_000  # the counter is stored each time it runs this far (1 s)
+# a restored counter floor: the stored value plus one period (what may have been acted on
+# after the last write) plus one more as margin; a live gateway's counter (its wall clock)
+# is past it by the time a rebooted robot listens again
+REPLAY_MARGIN_US = 2 * PERSIST_PERIOD_US
 
 
 @dataclass(frozen=True)
 class Setpoint:
     """What the receiver told the actuators: velocities, when (robot monotonic s) and why.
 
-    `reason` is command, watchdog, estop or stop; `seq` the command's counter (0 if none).
+    `reason` is command, watchdog, estop, stop or reset; `seq` the command's counter (0 if
+    none).
     """
 
     t: float
@@ -72,13 +83,21 @@ class CallbackOutput(ActuatorOutput):
 
 @dataclass
 class ReceiverStats:
-    """Counters of one receiver."""
+    """Counters of one receiver.
+
+    `failures` counts exceptions outside message handling (a bug; each applied a stop),
+    `dropped_junk` rejections and `dropped_authentic` authentic frames the full inbox
+    dropped (drivers/inbox.py).
+    """
 
     accepted: int = 0
     applied: int = 0
     watchdog_stops: int = 0
     ignored_estopped: int = 0
     status_sent: int = 0
+    failures: int = 0
+    dropped_junk: int = 0
+    dropped_authentic: int = 0
     rejected: Counter[str] = field(default_factory=Counter)
 
 
@@ -87,10 +106,16 @@ class Receiver(Closing):
 
     A velocity command holds until its validity window ends or `timeout_s` passes without a
     newer valid command, whichever is first; then the receiver applies a stop (reason
-    watchdog). An emergency stop latches until a stop command. Commands are clamped to
-    `limits`. Status replies go back every `status_period_s`. With synchronised clocks,
-    `max_clock_skew_s` also refuses messages whose counter is that far from the robot's wall
-    clock (closing the replay window after a robot restart). Call `start` (or use `with`).
+    watchdog). An emergency stop latches (ISO 13850): velocity commands are ignored and
+    counted, a stop leaves the latch as it is, and only a reset releases it; a reset moves
+    nothing (the robot stays stopped until a new velocity command). Commands are clamped to
+    `limits`. Status replies go back every `status_period_s`.
+
+    With `state_path`, the replay counter and the latch survive a crash or reboot
+    (drivers/receiver_state.py; docs/protocol.md, "Receiver state"): a corrupt or unreadable
+    file is a ConfigError naming it. With synchronised clocks, `max_clock_skew_s` also
+    refuses messages whose counter is that far from the robot's wall clock. Call `start`
+    (or use `with`).
     """
 
     def __init__(
@@ -106,6 +131,7 @@ class Receiver(Closing):
         on_reject: Callable[[Rejected], None] | None = None,
         status_period_s: float = 0.1,
         max_clock_skew_s: float | None = None,
+        state_path: Path | None = None,
     ) -> None:
         check_robot_id(robot_id)
         if len(key) != KEY_SIZE:
@@ -116,11 +142,15 @@ class Receiver(Closing):
             raise ConfigError(f"status_period_s: must be in (0, 10], got {status_period_s}")
         if max_clock_skew_s is not None and not max_clock_skew_s > 0.0:
             raise ConfigError(f"max_clock_skew_s: must be > 0, got {max_clock_skew_s}")
+        stored = (
+            load_receiver_state(state_path, robot_id) if state_path is not None else ReceiverState()
+        )
         self.robot_id = robot_id
         self.limits = limits or Limits()
         self.timeout_s = timeout_s
         self.stats = ReceiverStats()
-        self.setpoint = Setpoint(time.monotonic(), 0.0, 0.0, "stop")
+        self._estopped = stored.estopped
+        self.setpoint = Setpoint(time.monotonic(), 0.0, 0.0, "estop" if self._estopped else "stop")
         self._output = (
             output
             if isinstance(output, ActuatorOutput) or output is None
@@ -128,23 +158,31 @@ class Receiver(Closing):
         )
         self._on_reject = on_reject
         self._status_period = status_period_s
+        self._state_path = state_path
+        self._stored_seq = stored.last_seq
+        self._latch_unsaved = False
+        self._output_failed = False
+        floor = 0 if stored.last_seq is None else stored.last_seq + REPLAY_MARGIN_US
+        self._freshness = Freshness(max_clock_skew_s, floor=floor)
         self._transport = transport_class(transport)(robot_id, Role.ROBOT, options or {})
         self._codec = self._transport.codec(key)
-        self._freshness = Freshness(max_clock_skew_s)
         self._counter = SendCounter()
-        self._units: queue.SimpleQueue[Any] = queue.SimpleQueue()
+        self._inbox: Inbox[Authentic, Rejection] = Inbox()
         self._expiry: float | None = None
-        self._estopped = False
         self._next_status = 0.0
         self._stop = threading.Event()
         self._thread = threading.Thread(target=self._run, name=f"receiver-{robot_id}", daemon=True)
         self._started = False
+        if self._estopped:
+            log.warning(
+                "%s starts e-stopped (%s): only a signed reset releases it", robot_id, state_path
+            )
 
     def start(self) -> Self:
         """Open the transport and start the worker thread (a failed open starts nothing)."""
         if not self._started:
             try:
-                self._transport.open(self._units.put)
+                self._transport.open(self._receive)
             except BaseException:
                 self._transport.close()  # `codec` may already hold the bus (CAN)
                 raise
@@ -157,6 +195,11 @@ class Receiver(Closing):
         """Whether the transport is up."""
         return self._transport.connected
 
+    @property
+    def estopped(self) -> bool:
+        """Whether the emergency stop is latched."""
+        return self._estopped
+
     def close(self) -> None:
         """Stop the worker, apply a final stop and close the transport; idempotent."""
         if self._stop.is_set():
@@ -164,40 +207,68 @@ class Receiver(Closing):
         self._stop.set()
         if self._started:
             self._thread.join(timeout=2.0)
-            if self.setpoint.v or self.setpoint.w:
-                self._apply(time.monotonic(), 0.0, 0.0, "stop", 0)
+            self._fail_safe(time.monotonic(), "stop")
+            try:
+                self._save_latch()
+            except OSError:
+                log.exception("%s: e-stop latch not stored on close", self.robot_id)
         self._transport.close()
 
     def __enter__(self) -> Self:
         return self.start()
 
-    def _run(self) -> None:
-        while not self._stop.is_set():
-            now = time.monotonic()
-            deadline = min(self._next_status, self._expiry or self._next_status, now + 0.1)
-            try:
-                unit = self._units.get(timeout=max(0.0, deadline - now))
-            except queue.Empty:
-                unit = None
-            now = time.monotonic()
-            try:
-                if unit is not None:
-                    self._handle(unit, now)
-            except Exception:
-                # a bug must never kill the watchdog: count it, stop the robot, carry on
-                log.exception("receiver for %s failed on a message; stopping", self.robot_id)
-                self.stats.rejected[INTERNAL] += 1
-                self._expiry = now
-            self._tick(time.monotonic())
+    # -- transport thread
 
-    def _handle(self, unit: Any, now: float) -> None:
-        decoded = self._codec.decode(unit, self._freshness)
+    def _receive(self, unit: Any) -> None:
+        # authenticate here, on the transport's thread, so junk never reaches the worker's
+        # authentic room (drivers/inbox.py). The codec only reads the worker's freshness
+        # state (CAN: the last counter, to rebuild bits not sent); a read that races a commit
+        # rebuilds a wrong counter, which fails the tag: refused, never accepted.
+        try:
+            decoded = self._codec.decode(unit, self._freshness)
+        except Exception:
+            log.exception("decoder for %s failed on a unit", self.robot_id)
+            decoded = Rejection(INTERNAL, "decoder failed")
         if decoded is None:
             return
         if isinstance(decoded, Rejection):
-            self._reject(now, decoded.reason, decoded.detail)
+            self._inbox.put_junk(decoded)
+        else:
+            self._inbox.put_authentic(decoded)
+
+    # -- worker thread
+
+    def _run(self) -> None:
+        while not self._stop.is_set():
+            try:
+                self._step()
+            except Exception:
+                # a bug must never kill the watchdog: log it, stop the robot, carry on
+                log.exception("receiver for %s failed; stopping the robot", self.robot_id)
+                self.stats.failures += 1
+                self._fail_safe(time.monotonic(), "watchdog")
+
+    def _step(self) -> None:
+        now = time.monotonic()
+        deadline = min(self._next_status, self._expiry or self._next_status, now + 0.1)
+        item = self._inbox.get(max(0.0, deadline - now))
+        now = time.monotonic()
+        if item is not None:
+            try:
+                self._handle(item, now)
+            except Exception:
+                log.exception("receiver for %s failed on a message; stopping", self.robot_id)
+                self.stats.rejected[INTERNAL] += 1
+                self._fail_safe(now, "watchdog")
+        self._tick(time.monotonic())
+
+    def _handle(self, item: Authentic | Rejection, now: float) -> None:
+        if isinstance(item, Authentic):
+            self._act(item, now)
             return
-        self._act(decoded, now)
+        self._reject(now, item.reason, item.detail)
+        if item.reason == INTERNAL:
+            self._fail_safe(now, "watchdog")
 
     def _act(self, decoded: Authentic, now: float) -> None:
         command = decoded.message
@@ -206,12 +277,13 @@ class Receiver(Closing):
             return
         validity = min(decoded.validity_ms, self.limits.validity_ms_max)
         verdict = self._freshness.check(
-            decoded.session, decoded.seq, decoded.t, validity, now, wall=time.time()
+            decoded.session, decoded.seq, validity, now, wall=time.time()
         )
         if verdict.reason is not None:
             self._reject(now, verdict.reason, f"age {verdict.age_s * 1000:.1f} ms")
             return
-        # verified and fresh: only now does anything change
+        # verified and fresh: stored before it is acted on, then nothing else can fail it
+        self._store_counter(verdict.session, verdict.seq)
         self._freshness.commit(verdict)
         self.stats.accepted += 1
         if command.kind is Kind.VELOCITY:
@@ -222,32 +294,89 @@ class Receiver(Closing):
             self._expiry = min(now + self.timeout_s, now + validity / 1000.0 - verdict.age_s)
             self._apply(now, v, w, "command", command.seq)
         elif command.kind is Kind.STOP:
-            self._estopped = False
-            self._expiry = None
+            self._expiry = None  # a latched e-stop stays latched: only a reset releases it
             self._apply(now, 0.0, 0.0, "stop", command.seq)
         elif command.kind is Kind.ESTOP:
-            self._estopped = True
-            self._expiry = None
-            self._apply(now, 0.0, 0.0, "estop", command.seq)
-            self._next_status = now  # tell the gateway at once
+            self._latch(now, command.seq)
+        elif command.kind is Kind.RESET:
+            self._reset(now, command.seq)
+
+    def _latch(self, now: float, seq: int) -> None:
+        self._expiry = None
+        self._next_status = now  # tell the gateway at once
+        if not self._estopped:
+            self._estopped = self._latch_unsaved = True
+        try:
+            self._apply(now, 0.0, 0.0, "estop", seq)
+        finally:
+            self._save_latch()
+
+    def _reset(self, now: float, seq: int) -> None:
+        if self._estopped:
+            # stored released before it is released: a failed write leaves the robot latched
+            self._save(seq, estopped=False)
+            self._estopped = self._latch_unsaved = False
+            log.info("%s: emergency stop released by a signed reset", self.robot_id)
+        self._expiry = None
+        self._next_status = now
+        self._apply(now, 0.0, 0.0, "reset", seq)
 
     def _tick(self, now: float) -> None:
+        if self._output_failed:
+            self._fail_safe(now, "watchdog")
         if self._expiry is not None and now >= self._expiry:
             self._expiry = None
             self.stats.watchdog_stops += 1
             self._apply(now, 0.0, 0.0, "watchdog", 0)
+        self.stats.dropped_junk = self._inbox.dropped_junk
+        self.stats.dropped_authentic = self._inbox.dropped_authentic
         if now >= self._next_status:
             self._next_status = now + self._status_period
             self._send_status(now)
+        self._save_latch()  # retried here until a write succeeds
+
+    def _fail_safe(self, now: float, reason: str) -> None:
+        """Stop the robot after a failure; never raises (an output that fails is logged and
+        retried on every tick until it takes the stop)."""
+        self._expiry = None
+        if not (self.setpoint.v or self.setpoint.w or self._output_failed):
+            return
+        try:
+            self._apply(now, 0.0, 0.0, reason, 0)
+        except Exception:
+            log.exception("actuator output of %s failed to stop", self.robot_id)
 
     def _apply(self, now: float, v: float, w: float, reason: str, seq: int) -> None:
         self.setpoint = Setpoint(now, v, w, reason, seq)
         self.stats.applied += 1
         if self._output is not None:
-            try:
-                self._output.apply(self.setpoint)
-            except Exception:
-                log.exception("actuator output failed on %s", self.setpoint)
+            self._output_failed = True
+            self._output.apply(self.setpoint)
+            self._output_failed = False
+
+    def _store_counter(self, session: int, seq: int) -> None:
+        # MAVLink 2's rule, tighter: before the first command of a session is acted on, and
+        # whenever the counter has run PERSIST_PERIOD_US past the stored value. So nothing
+        # acted on lies more than that above what is stored (REPLAY_MARGIN_US covers it).
+        stored = self._stored_seq
+        if (
+            session == self._freshness.session
+            and stored is not None
+            and seq <= stored + PERSIST_PERIOD_US
+        ):
+            return
+        self._save(seq, estopped=self._estopped)
+
+    def _save_latch(self) -> None:
+        if self._latch_unsaved:
+            self._save(self._freshness.last_seq, estopped=self._estopped)
+            self._latch_unsaved = False
+
+    def _save(self, seq: int | None, *, estopped: bool) -> None:
+        if self._state_path is None:
+            return
+        save_receiver_state(self._state_path, self.robot_id, ReceiverState(seq, estopped))
+        self._stored_seq = seq
 
     def _reject(self, now: float, reason: str, detail: str) -> None:
         self.stats.rejected[reason] += 1
@@ -268,7 +397,7 @@ class Receiver(Closing):
             self.setpoint.v,
             self.setpoint.w,
             self._freshness.last_seq or 0,
-            sum(self.stats.rejected.values()),
+            sum(self.stats.rejected.values()) + self.stats.dropped_junk,
             self._counter.next(),
             now,
             self._counter.session,

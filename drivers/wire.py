@@ -30,6 +30,7 @@ DOMAIN = b"nerfoot/wire/1"
 TAG_SIZE = 16
 ID_MAX = 32
 STATUS_VALIDITY_MS = 1000  # how late a status reply may arrive and still be believed
+U32_MAX = (1 << 32) - 1  # the status's rejected count saturates here
 _LEAD = struct.Struct("<BBB")
 _FIXED = struct.Struct("<IQQH")
 _VELOCITY = struct.Struct("<ff")
@@ -62,7 +63,11 @@ class WireCodec(Codec[bytes]):
         else:
             kind, validity = Kind.STATUS, STATUS_VALIDITY_MS
             payload = _STATUS.pack(
-                message.state, message.v, message.w, message.last_seq, message.rejected
+                message.state,
+                message.v,
+                message.w,
+                message.last_seq,
+                min(message.rejected, U32_MAX),
             )
         body = (
             _LEAD.pack(VERSION, kind, len(self._robot))

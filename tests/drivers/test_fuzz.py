@@ -33,7 +33,7 @@ def command(kind: Kind = Kind.VELOCITY) -> Command:
 def synced() -> Freshness:
     """Freshness state of a receiver that has accepted this session's messages so far."""
     fresh = Freshness()
-    verdict = fresh.check(counter.session, counter.next(), time.monotonic(), 200, time.monotonic())
+    verdict = fresh.check(counter.session, counter.next(), 200, time.monotonic())
     fresh.commit(verdict)
     return fresh
 
@@ -170,7 +170,7 @@ def test_freshness_accepts_only_increasing_counters_and_rejections_change_nothin
     for session, seq, delay, validity in msgs:
         now += 0.01
         before = (fresh.last_seq, fresh.session, fresh._offset_s, fresh._offset_at)
-        verdict = fresh.check(session, seq, now - delay, validity, now)
+        verdict = fresh.check(session, seq, validity, now + delay)
         if verdict.reason is None:
             fresh.commit(verdict)
             accepted.append(seq)

@@ -74,28 +74,38 @@ def test_restarted_gateway_is_not_locked_out(transport: str, key: bytes, tmp_pat
         assert not rx.stats.rejected.get("replay")
 
 
-def test_estop_latches_until_stop(key: bytes, tmp_path: Path) -> None:
-    with (
-        pair("can", key, tmp_path) as (rx, applied, opts, _),
-        open_link("can", ROBOT, key, options=opts) as link,
-    ):
-        link.send_velocity(0.4, 0.0)
-        link.send_estop()
-        wait_for(lambda: len(applied) >= 2)
-        link.send_velocity(0.5, 0.0)
-        wait_for(lambda: rx.stats.ignored_estopped == 1)
-        link.send_stop()
-        link.send_velocity(0.6, 0.0)
-        wait_for(lambda: len(applied) >= 4)
-        assert [s.reason for s in applied[:4]] == ["command", "estop", "stop", "command"]
-        assert applied[3].v == pytest.approx(0.6, abs=1e-3)
+@pytest.mark.parametrize("transport", ["zenoh", "serial", "can", "can-fd"])
+def test_only_a_reset_releases_an_estop_and_it_moves_nothing(
+    transport: str, key: bytes, tmp_path: Path
+) -> None:
+    """ISO 13850 on the robot: a stop leaves an e-stop latched (velocity is ignored and
+    counted, the status says ESTOPPED); a signed reset releases it and applies no motion."""
+    name = transport.removesuffix("-fd")
+    with pair(name, key, tmp_path) as (rx, applied, opts, _):
+        tx_opts = opts | ({"fd": True} if transport == "can-fd" else {})
+        with open_link(name, ROBOT, key, options=tx_opts) as link:
+            if name == "zenoh":
+                wait_for(lambda: link.connected, 10, "zenoh")
 
-        def moving() -> bool:
+            def state() -> str | None:
+                return None if link.status is None else link.status.state.name
+
+            link.send_velocity(0.4, 0.0, validity_ms=1000)
+            wait_for(lambda: len(applied) >= 1, 10, "the first command")
+            link.send_estop()
+            link.send_stop()
+            link.send_velocity(0.5, 0.0)
+            wait_for(lambda: rx.stats.ignored_estopped == 1, 5, "the ignored command")
+            wait_for(lambda: state() == "ESTOPPED", 5, "a status saying ESTOPPED")
+            assert rx.estopped
+            link.send_reset()
+            wait_for(lambda: len(applied) >= 4, 5, "the reset")
+            wait_for(lambda: state() == "STOPPED", 5, "a status saying STOPPED")
+            assert not rx.estopped and (applied[3].v, applied[3].w) == (0.0, 0.0)
             link.send_velocity(0.6, 0.0)
-            time.sleep(0.04)
-            return link.status is not None and link.status.state.name == "MOVING"
-
-        wait_for(moving, 5, "a status saying the robot moves")
+            wait_for(lambda: len(applied) >= 5, 5, "a command after the reset")
+    assert [s.reason for s in applied[:5]] == ["command", "estop", "stop", "reset", "command"]
+    assert applied[4].v == pytest.approx(0.6, abs=1e-3)
 
 
 def test_validity_window_stops_before_timeout(key: bytes, tmp_path: Path) -> None:
