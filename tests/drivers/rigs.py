@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import itertools
 import time
-from collections.abc import Iterator, Sequence
+from collections.abc import Callable, Iterator, Sequence
 from contextlib import contextmanager
 from dataclasses import dataclass, field, replace
 from pathlib import Path
@@ -84,8 +84,15 @@ def flip_last(unit: Any) -> Any:
 
 
 @contextmanager
-def rig(transport: str, key: bytes, tmp_path: Path, timeout_s: float = 0.3) -> Iterator[Rig]:
-    """A Receiver for ROBOT on `transport` and a raw gateway transport connected to it."""
+def rig(
+    transport: str,
+    key: bytes,
+    tmp_path: Path,
+    timeout_s: float = 0.3,
+    on_setpoint: Callable[[Setpoint], None] | None = None,
+) -> Iterator[Rig]:
+    """A Receiver for ROBOT on `transport` and a raw gateway transport connected to it;
+    `on_setpoint` also sees each setpoint, on the receiver's thread, once it is recorded."""
     modem = None
     if transport == "zenoh":
         port = free_port()
@@ -99,13 +106,19 @@ def rig(transport: str, key: bytes, tmp_path: Path, timeout_s: float = 0.3) -> I
         rx_opts = tx_opts = {"channel": channel, "fd": False}
     setpoints: list[Setpoint] = []
     rejected: list[Rejected] = []
+
+    def output(setpoint: Setpoint) -> None:
+        setpoints.append(setpoint)
+        if on_setpoint is not None:
+            on_setpoint(setpoint)
+
     receiver = Receiver(
         transport=transport,
         robot_id=ROBOT,
         key=key,
         options=rx_opts,
         timeout_s=timeout_s,
-        output=setpoints.append,
+        output=output,
         on_reject=rejected.append,
     )
     raw = transport_class(transport)(ROBOT, Role.GATEWAY, tx_opts)
