@@ -5,12 +5,14 @@ from __future__ import annotations
 import json
 import subprocess
 import sys
+from collections.abc import Callable
 from pathlib import Path
 
 import pytest
 
 from drivers import load_key
-from tests.drivers.conftest import ROBOT, free_port
+from drivers.nullmodem import NullModem
+from tests.drivers.conftest import ROBOT, Listener, free_port
 
 pytestmark = pytest.mark.gateway
 
@@ -143,3 +145,26 @@ def test_bench_transport_reports_latency_and_rate() -> None:
     can = json.loads(done.stdout)["transports"]["can"]
     assert can["latency_ms"]["n"] == 20 and can["latency_ms"]["p50"] > 0
     assert can["msgs_per_s"] > 0 and can["rejected"] == 0
+
+
+def test_keygen_operator_says_where_the_key_belongs(tmp_path: Path) -> None:
+    out = tmp_path / "operator.key"
+    done = nerfoot("keygen", "--operator", "--out", str(out))
+    assert done.returncode == 0, done.stderr
+    assert len(load_key(out)) == 32
+    assert "operator machines and the gateway, never to a robot" in done.stdout
+
+
+def test_send_estop_and_reset_reach_listen(
+    listener: Callable[[list[str]], Listener], key_file: Path, tmp_path: Path
+) -> None:
+    """One signed e-stop latches the listening robot; one signed reset releases it."""
+    with NullModem(tmp_path / "tty") as modem:
+        common = ["--transport", "serial", "--robot", ROBOT, "--key", str(key_file)]
+        proc = listener([*common, "--port", str(modem.a)])
+        for flag, state in (("--estop", "estopped"), ("--reset", "stopped")):
+            done = nerfoot("robot", "send", *common, "--port", str(modem.b), flag, "--json")
+            assert done.returncode == 0, done.stderr
+            summary = json.loads(done.stdout)
+            assert summary["acknowledged"] and summary["status"]["state"] == state
+        assert [s["reason"] for s in proc.setpoints()] == ["estop", "reset"]
