@@ -8,7 +8,9 @@ from pathlib import Path
 
 import pytest
 
+from drivers import Command, Kind
 from drivers.can.codec import CanFrame
+from drivers.counter import SendCounter
 from drivers.serial_framing import frame
 from tests.drivers.conftest import wait_for
 from tests.drivers.rigs import Rig, flip_last, rig
@@ -95,3 +97,29 @@ def test_serial_resynchronises_after_garbage(key: bytes, tmp_path: Path) -> None
         wait_for(lambda: len(r.setpoints) > before[0], 5, "a setpoint")
         assert r.setpoints[-1].v == pytest.approx(0.4, abs=1e-3)
         assert "malformed" in [x.reason for x in r.rejected]
+
+
+@pytest.mark.parametrize("transport", ["zenoh", "can"])
+def test_a_delay_from_the_start_of_a_new_session_is_stale(
+    transport: str, key: bytes, tmp_path: Path
+) -> None:
+    """Finding 6: the clock offset was learnt from each session's first frame, so a link that
+    delayed a new gateway session from its start went unseen. The lowest offset seen across
+    sessions (the counter is the sender's wall clock) exposes it; a normal restart passes."""
+    delay_s = 0.5
+    with rig(transport, key, tmp_path) as r:
+        assert send(r, r.encode(r.command(0.1))) == "command"
+        time.sleep(delay_s + 0.1)  # the first gateway is gone; a new one starts, delayed
+        delayed = SendCounter()
+        outcomes = []
+        for _ in range(10):
+            r._can_codecs.clear()  # CAN: a SYNC frame with each, it names the new session
+            seq = delayed.next() - round(delay_s * 1e6)
+            late = Command(
+                Kind.VELOCITY, 0.2, 0.0, seq, time.monotonic() - delay_s, 200, delayed.session
+            )
+            outcomes.append(send(r, r.encode(late)))
+        assert outcomes == ["stale"] * 10
+        r.counter = SendCounter()  # a gateway restarted normally
+        r._can_codecs.clear()
+        assert send(r, r.encode(r.command(0.3))) == "command"
