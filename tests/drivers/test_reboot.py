@@ -15,9 +15,11 @@ from typing import Any
 
 import pytest
 
-from drivers import Command, Kind, Receiver, RobotStatus, Role, load_key, open_link
+from drivers import Command, Kind, Receiver, RobotStatus, Role, Setpoint, load_key, open_link
+from drivers import receiver as receiver_module
 from drivers.counter import SendCounter
 from drivers.freshness import Freshness
+from drivers.receiver import PERSIST_PERIOD_US
 from drivers.receiver_state import ReceiverState, load_receiver_state, save_receiver_state
 from drivers.transports.zenoh import ZenohTransport
 from drivers.wire import WireCodec
@@ -247,3 +249,37 @@ def test_state_defaults_to_the_state_folder(
     done = nerfoot("robot", "state", "--robot", ROBOT, "--json")
     assert done.returncode == 0, done.stderr
     assert json.loads(done.stdout)["state"] == str(tmp_path / f"receiver-{ROBOT}.json")
+
+
+def test_the_counter_is_stored_before_it_is_acted_on_and_about_once_a_second(
+    key: bytes, tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """Whenever a command is applied, the file already holds a counter at most one persist
+    period below it; and that costs about one write a second, not one per command."""
+    state = tmp_path / "rx.json"
+    writes: list[int | None] = []
+    store = receiver_module.save_receiver_state
+
+    def counting(path: Path, robot_id: str, value: ReceiverState) -> None:
+        writes.append(value.last_seq)
+        store(path, robot_id, value)
+
+    monkeypatch.setattr(receiver_module, "save_receiver_state", counting)
+    lag_us: list[int] = []
+
+    def output(setpoint: Setpoint) -> None:
+        if setpoint.reason == "command":
+            stored = load_receiver_state(state, ROBOT).last_seq
+            lag_us.append(setpoint.seq - (stored or 0))
+
+    options = {"channel": "persist"}
+    with (
+        Receiver("can", ROBOT, key, options=options, state_path=state, output=output),
+        open_link("can", ROBOT, key, options=options) as link,
+    ):
+        for _ in range(50):  # 50 commands over 1.5 s
+            link.send_velocity(0.1, 0.0, validity_ms=1000)
+            time.sleep(0.03)
+        wait_for(lambda: len(lag_us) == 50, 5, "the commands")
+    assert lag_us[0] == 0 and all(0 <= lag <= PERSIST_PERIOD_US for lag in lag_us)
+    assert 2 <= len(writes) <= 3

@@ -13,7 +13,7 @@ from typing import Any
 import pytest
 
 from drivers import Setpoint, open_link
-from drivers.inbox import JUNK_ROOM
+from drivers.inbox import JUNK_ROOM, Inbox
 from drivers.wire import U32_MAX
 from tests.drivers.conftest import ROBOT, wait_for
 from tests.drivers.rigs import flip_last, rig
@@ -104,3 +104,14 @@ def test_a_junk_flood_is_dropped_and_never_ahead_of_a_command(key: bytes, tmp_pa
         assert [round(s.v, 3) for s in r.setpoints if s.reason == "command"] == [0.1, 0.5]
         assert r.receiver._inbox.dropped_junk == flood - JUNK_ROOM
         wait_for(lambda: r.receiver.stats.dropped_junk == flood - JUNK_ROOM, 5, "the count")
+
+
+def test_a_full_authentic_room_drops_its_oldest_frame() -> None:
+    """Only a stalled worker fills it; a newer command supersedes an older one."""
+    inbox: Inbox[int, str] = Inbox(authentic_room=2, junk_room=1)
+    for item in (1, 2, 3):
+        inbox.put_authentic(item)
+    inbox.put_junk("a")
+    inbox.put_junk("b")
+    assert [inbox.get(0.0) for _ in range(4)] == [2, 3, "a", None]
+    assert (inbox.dropped_authentic, inbox.dropped_junk) == (1, 1)
