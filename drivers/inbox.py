@@ -2,8 +2,9 @@
 
 The transport thread authenticates each unit (cheap: lengths, robot id, one HMAC) and puts
 the outcome here; the worker thread takes it. Junk costs the transport thread a tag check
-and the worker nothing, and it lands in its own room, so a flood of it can fill only that
-room and never push out an authentic frame. Both rooms are bounded, so memory is too:
+and the worker at most one count per rejection kept; it lands in its own room, so a flood
+of it can fill only that room and never push out an authentic frame. Both rooms are
+bounded, so memory is too:
 
 * junk room full: new rejections are dropped and counted (their reason is lost, their
   number is not: the robot's status reports it);

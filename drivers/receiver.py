@@ -358,6 +358,8 @@ class Receiver(Closing):
         # MAVLink 2's rule, tighter: before the first command of a session is acted on, and
         # whenever the counter has run PERSIST_PERIOD_US past the stored value. So nothing
         # acted on lies more than that above what is stored (REPLAY_MARGIN_US covers it).
+        # The write (one fsync: milliseconds on flash) runs here on the worker, before the
+        # command acts; that delay, once a second, is the price of never acting unstored.
         stored = self._stored_seq
         if (
             session == self._freshness.session
