@@ -142,9 +142,15 @@ class Receiver(Closing):
             raise ConfigError(f"status_period_s: must be in (0, 10], got {status_period_s}")
         if max_clock_skew_s is not None and not max_clock_skew_s > 0.0:
             raise ConfigError(f"max_clock_skew_s: must be > 0, got {max_clock_skew_s}")
-        stored = (
-            load_receiver_state(state_path, robot_id) if state_path is not None else ReceiverState()
-        )
+        stored = ReceiverState()
+        if state_path is not None:
+            stored = load_receiver_state(state_path, robot_id)
+            try:  # written back at once: a folder that cannot take it fails here, not mid-run
+                save_receiver_state(state_path, robot_id, stored)
+            except OSError as exc:
+                raise ConfigError(
+                    f"{state_path}: cannot write state file: {exc.strerror}"
+                ) from None
         self.robot_id = robot_id
         self.limits = limits or Limits()
         self.timeout_s = timeout_s

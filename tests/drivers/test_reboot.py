@@ -212,6 +212,19 @@ def test_a_corrupt_state_file_refuses_to_start(
     assert field_name in done.stderr
 
 
+@pytest.mark.skipif(not Path("/proc/self").exists(), reason="needs Linux /proc")
+def test_a_state_file_that_cannot_be_written_refuses_to_start(key_file: Path) -> None:
+    """Found at start, not at the first command (which would then never be acted on); /proc
+    reads as a folder without the file and takes no new file, even from root."""
+    state = Path("/proc/nerfoot-receiver.json")
+    done = nerfoot(
+        *("robot", "listen", "--transport", "can", "--robot", ROBOT),
+        *("--key", str(key_file), "--state", str(state), "--duration", "1"),
+    )
+    assert done.returncode == 2
+    assert done.stderr.count("\n") == 1 and f"{state}: cannot write state file" in done.stderr
+
+
 def test_forget_counter_recovers_a_lockout_and_keeps_the_latch(
     key: bytes, key_file: Path, tmp_path: Path
 ) -> None:
@@ -282,4 +295,4 @@ def test_the_counter_is_stored_before_it_is_acted_on_and_about_once_a_second(
             time.sleep(0.03)
         wait_for(lambda: len(lag_us) == 50, 5, "the commands")
     assert lag_us[0] == 0 and all(0 <= lag <= PERSIST_PERIOD_US for lag in lag_us)
-    assert 2 <= len(writes) <= 3
+    assert writes[0] is None and 2 <= len(writes[1:]) <= 3  # the write-back at start, then
