@@ -295,4 +295,4 @@ def test_the_counter_is_stored_before_it_is_acted_on_and_about_once_a_second(
             time.sleep(0.03)
         wait_for(lambda: len(lag_us) == 50, 5, "the commands")
     assert lag_us[0] == 0 and all(0 <= lag <= PERSIST_PERIOD_US for lag in lag_us)
-    assert writes[0] is None and 2 <= len(writes[1:]) <= 3  # the write-back at start, then
+    assert writes[0] is None and 2 <= len(writes[1:]) <= 3  # start, then ~1 a second
