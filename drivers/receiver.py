@@ -166,6 +166,7 @@ class Receiver(Closing):
         self._status_period = status_period_s
         self._state_path = state_path
         self._stored_seq = stored.last_seq
+        self._stored_session: int | None = None  # the session _store_counter last stored
         self._latch_unsaved = False
         self._output_failed = False
         floor = 0 if stored.last_seq is None else stored.last_seq + REPLAY_MARGIN_US
@@ -288,16 +289,24 @@ class Receiver(Closing):
         if verdict.reason is not None:
             self._reject(now, verdict.reason, f"age {verdict.age_s * 1000:.1f} ms")
             return
-        # verified and fresh: stored before it is acted on, then nothing else can fail it
-        self._store_counter(verdict.session, verdict.seq)
+        # verified and fresh. What a replay could misuse (motion, a release) is stored
+        # before it acts; a stop acts first, so a failing disk never delays or blocks one
+        stored_first = command.kind in (Kind.VELOCITY, Kind.RESET)
+        if stored_first:
+            self._store_counter(verdict.session, verdict.seq)
         self._freshness.commit(verdict)
         self.stats.accepted += 1
+        self._dispatch(command, validity, verdict.age_s, now)
+        if not stored_first:
+            self._store_counter(verdict.session, verdict.seq)
+
+    def _dispatch(self, command: Command, validity: int, age_s: float, now: float) -> None:
         if command.kind is Kind.VELOCITY:
             if self._estopped:
                 self.stats.ignored_estopped += 1
                 return
             v, w = self.limits.clamp(command.v, command.w)
-            self._expiry = min(now + self.timeout_s, now + validity / 1000.0 - verdict.age_s)
+            self._expiry = min(now + self.timeout_s, now + validity / 1000.0 - age_s)
             self._apply(now, v, w, "command", command.seq)
         elif command.kind is Kind.STOP:
             self._expiry = None  # a latched e-stop stays latched: only a reset releases it
@@ -361,19 +370,20 @@ class Receiver(Closing):
             self._output_failed = False
 
     def _store_counter(self, session: int, seq: int) -> None:
-        # MAVLink 2's rule, tighter: before the first command of a session is acted on, and
-        # whenever the counter has run PERSIST_PERIOD_US past the stored value. So nothing
+        # MAVLink 2's rule, tighter: for the first command of a session, and whenever the
+        # counter has run PERSIST_PERIOD_US past the stored value. So no motion or release
         # acted on lies more than that above what is stored (REPLAY_MARGIN_US covers it).
-        # The write (one fsync: milliseconds on flash) runs here on the worker, before the
-        # command acts; that delay, once a second, is the price of never acting unstored.
+        # The write (one fsync: milliseconds on flash) runs here on the worker; that delay,
+        # once a second, is the price of never moving on an unstored counter.
         stored = self._stored_seq
         if (
-            session == self._freshness.session
+            session == self._stored_session
             and stored is not None
             and seq <= stored + PERSIST_PERIOD_US
         ):
             return
         self._save(seq, estopped=self._estopped)
+        self._stored_session = session
 
     def _save_latch(self) -> None:
         if self._latch_unsaved:

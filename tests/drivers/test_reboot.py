@@ -296,3 +296,37 @@ def test_the_counter_is_stored_before_it_is_acted_on_and_about_once_a_second(
         wait_for(lambda: len(lag_us) == 50, 5, "the commands")
     assert lag_us[0] == 0 and all(0 <= lag <= PERSIST_PERIOD_US for lag in lag_us)
     assert writes[0] is None and 2 <= len(writes[1:]) <= 3  # start, then ~1 a second
+
+
+def test_a_failing_state_disk_blocks_motion_never_a_stop(
+    key: bytes, tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """Motion waits for its counter to be stored, so a disk fault refuses it (and stops the
+    robot); an e-stop acts first and latches in memory, and its write is retried."""
+    state = tmp_path / "rx.json"
+    disk_ok = [True]
+    store = receiver_module.save_receiver_state
+
+    def flaky(path: Path, robot_id: str, value: ReceiverState) -> None:
+        if not disk_ok[0]:
+            raise OSError(5, "Input/output error")
+        store(path, robot_id, value)
+
+    monkeypatch.setattr(receiver_module, "save_receiver_state", flaky)
+    options = {"channel": "flaky-disk"}
+    applied: list[Setpoint] = []
+    with (
+        Receiver("can", ROBOT, key, options=options, state_path=state, output=applied.append) as rx,
+        open_link("can", ROBOT, key, options=options) as link,
+    ):
+        disk_ok[0] = False
+        link.send_velocity(0.3, 0.0)
+        wait_for(lambda: rx.stats.rejected["internal"] == 1, 5, "the refused command")
+        assert applied == [] and rx.stats.accepted == 0
+        time.sleep(0.55)  # classic CAN: the next message carries a SYNC (nothing was accepted)
+        link.send_estop()
+        wait_for(lambda: applied, 5, "the e-stop")
+        assert applied[0].reason == "estop" and rx.estopped
+        assert not load_receiver_state(state, ROBOT).estopped  # not stored yet
+        disk_ok[0] = True
+        wait_for(lambda: load_receiver_state(state, ROBOT).estopped, 5, "the retried write")
