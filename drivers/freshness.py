@@ -41,12 +41,17 @@ class Verdict:
 class Freshness:
     """The receiving end's view of its senders: the session, last counter and clock offset.
 
-    `floor` is a counter nothing at or below may pass (restored after a restart).
+    `floor` is a counter nothing at or below may pass (restored after a restart). With
+    `across_sessions` False the offset is learnt anew from each session's first message:
+    for an end whose sender's wall clock need not be right (docs/protocol.md, "Delay bound").
     """
 
-    def __init__(self, max_skew_s: float | None = None, floor: int = 0) -> None:
+    def __init__(
+        self, max_skew_s: float | None = None, floor: int = 0, *, across_sessions: bool = True
+    ) -> None:
         self.max_skew_s = max_skew_s
         self.floor = floor
+        self.across_sessions = across_sessions
         self.last_seq: int | None = None
         self.session: int | None = None
         self._offset_s: float | None = None
@@ -65,7 +70,7 @@ class Freshness:
             return Verdict(STALE, age_s=wall - seq / 1e6)
         sample = now - seq / 1e6
         offset = sample
-        if self._offset_s is not None:
+        if self._offset_s is not None and (self.across_sessions or session == self.session):
             offset = min(self._offset_s + DRIFT * (now - self._offset_at), sample)
         age = sample - offset
         if age * 1000.0 > validity_ms:

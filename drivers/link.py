@@ -54,7 +54,10 @@ class CommandLink(Closing):
         self._transport = transport
         self._codec = transport.codec(key)
         self._counter = SendCounter()
-        self._freshness = Freshness()
+        # the robot's wall clock need not be right (a robot without a battery-backed clock
+        # boots behind), and a delayed status only makes acknowledgements look older, which
+        # unacked_s reports: so the offset of its status is learnt per robot session
+        self._freshness = Freshness(across_sessions=False)
         self._status: RobotStatus | None = None
         self._status_t: float | None = None
         self._status_lock = threading.Lock()
