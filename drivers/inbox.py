@@ -11,7 +11,7 @@ bounded, so memory is too:
 * authentic room full (the worker is stalled): the oldest frame is dropped and counted,
   since a newer command supersedes it and its validity window has likely passed anyway.
 
-The worker always empties the authentic room first, so junk never delays a command.
+The worker always empties the authentic room first, so queued junk never delays a command.
 """
 
 from __future__ import annotations
