@@ -56,6 +56,18 @@ class Facts:
     track_t: float | None
     """time of the track's last accepted measurement"""
     confidence: float
+    robot_rejects: bool = False
+    """the robot's signed status shows it refusing this gateway's frames"""
+    link_delay: bool = False
+    """frames left unacknowledged past safety.ack_timeout_ms (robot_rejects not shown)"""
+    motion_mismatch: bool = False
+    """the footprint's motion contradicts the commanded motion (`edge_runtime.motion`)"""
+
+
+def _older_than(now: float, t: float | None, limit_s: float) -> bool:
+    """Whether `t` is missing, not finite, or more than `limit_s` before `now` (written so
+    that NaN counts as too old: a NaN comparison is always False)."""
+    return t is None or not math.isfinite(t) or not now - t <= limit_s
 
 
 class SafetySupervisor:
@@ -68,20 +80,20 @@ class SafetySupervisor:
         """The most important reason to stop now, or None."""
         c = self.config
         checks = (
+            (f.estop, StopReason.ESTOP),  # first: an e-stop is never reported as anything else
             (not f.bundle_ok, StopReason.BUNDLE_INVALID),
-            (f.estop, StopReason.ESTOP),
             (not f.transport_ok, StopReason.TRANSPORT_ERROR),
+            (f.robot_rejects, StopReason.ROBOT_REJECTS),
+            (f.link_delay, StopReason.LINK_DELAY),
             (not f.ready, StopReason.NOT_READY),
+            (_older_than(f.now, f.frame_t, c.frame_budget_ms / 1e3), StopReason.STALE_FRAME),
             (
-                f.frame_t is None or (f.now - f.frame_t) * 1e3 > c.frame_budget_ms,
-                StopReason.STALE_FRAME,
-            ),
-            (
-                f.inference_s is not None and f.inference_s * 1e3 > c.inference_budget_ms,
+                f.inference_s is not None and not f.inference_s * 1e3 <= c.inference_budget_ms,
                 StopReason.INFERENCE_OVERRUN,
             ),
-            (f.track_t is None or f.now - f.track_t > c.track_loss_s, StopReason.LOST_TRACK),
-            (f.confidence < c.min_confidence, StopReason.LOW_CONFIDENCE),
+            (_older_than(f.now, f.track_t, c.track_loss_s), StopReason.LOST_TRACK),
+            (not f.confidence >= c.min_confidence, StopReason.LOW_CONFIDENCE),  # NaN: stop
+            (f.motion_mismatch, StopReason.MOTION_MISMATCH),
         )
         return next((reason for failed, reason in checks if failed), None)
 

@@ -3,6 +3,8 @@
 An alpha-beta filter on (x, y, yaw): cheap, predictable, and enough at camera rates; a
 measurement farther from the prediction than the gate is rejected (a wrong component or
 a wrong half-turn must not teleport the robot), and a track unseen for `loss_s` is lost.
+A measurement with a non-finite pose, time or confidence is rejected too: NaN fails every
+gate comparison, so it would otherwise pass and keep a track alive forever.
 """
 
 from __future__ import annotations
@@ -50,8 +52,12 @@ class Tracker:
         self.track: Track | None = None
 
     def update(self, pose: Pose2D, t: float, confidence: float) -> bool:
-        """Feed a measurement; False when it was gated out."""
+        """Feed a measurement; False when it was gated out or is not finite."""
         tr = self.track
+        if not all(math.isfinite(a) for a in (pose.x, pose.y, pose.yaw, t, confidence)):
+            if tr is not None:
+                tr.rejected += 1
+            return False
         if tr is None or t - tr.t > self.loss_s:
             self.track = Track(pose, 0.0, 0.0, 0.0, t, confidence)
             return True

@@ -69,6 +69,33 @@ def test_tracker_gates_and_loses() -> None:
     assert tr.update(Pose2D(3.0, 0.0, 0.0), t=1.5, confidence=0.9)  # lost, then re-acquired
 
 
+@pytest.mark.parametrize(
+    "bad",
+    [
+        {"pose": Pose2D(math.nan, 0.0, 0.0)},
+        {"pose": Pose2D(0.5, math.inf, 0.0)},
+        {"pose": Pose2D(0.5, 0.0, math.nan)},
+        {"confidence": math.nan},
+    ],
+    ids=["nan_x", "inf_y", "nan_yaw", "nan_confidence"],
+)
+def test_tracker_refuses_non_finite_measurements(bad: dict[str, object]) -> None:
+    """NaN fails every gate comparison: without the check it would pass and keep the track
+    alive for ever (issue 25, finding 8)."""
+    tr = Tracker(gate_m=0.3, loss_s=0.5)
+    assert not tr.update(**{"pose": Pose2D(0.5, 0.0, 0.0), "t": 0.0, "confidence": 0.9, **bad})  # type: ignore[arg-type]
+    assert tr.track is None  # a first measurement that is not finite starts no track
+    assert tr.update(Pose2D(0.5, 0.0, 0.0), t=0.1, confidence=0.9)
+    for i in range(2, 20):  # only non-finite measurements from now on
+        assert not tr.update(
+            **{"pose": Pose2D(0.5, 0.0, 0.0), "t": 0.1 * i, "confidence": 0.9, **bad}
+        )  # type: ignore[arg-type]
+    track = tr.track
+    assert track is not None and track.rejected == 18
+    assert all(math.isfinite(v) for v in (track.pose.x, track.pose.y, track.pose.yaw, track.vx))
+    assert not tr.alive(1.9)  # the track times out: lost_track follows
+
+
 def test_handover_with_hysteresis() -> None:
     a, b = Tracker(0.5, 0.5), Tracker(0.5, 0.5)
     a.update(Pose2D(0, 0, 0), 0.0, 0.9)

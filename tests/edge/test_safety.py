@@ -40,6 +40,15 @@ OK = Facts(
         ({"track_t": 9.0}, StopReason.LOST_TRACK),
         ({"track_t": None}, StopReason.LOST_TRACK),
         ({"confidence": 0.2}, StopReason.LOW_CONFIDENCE),
+        ({"robot_rejects": True}, StopReason.ROBOT_REJECTS),
+        ({"link_delay": True}, StopReason.LINK_DELAY),
+        ({"motion_mismatch": True}, StopReason.MOTION_MISMATCH),
+        # NaN anywhere is a stop: a NaN comparison is always False (issue 25, finding 8)
+        ({"confidence": math.nan}, StopReason.LOW_CONFIDENCE),
+        ({"frame_t": math.nan}, StopReason.STALE_FRAME),
+        ({"inference_s": math.nan}, StopReason.INFERENCE_OVERRUN),
+        ({"track_t": math.nan}, StopReason.LOST_TRACK),
+        ({"track_t": math.inf}, StopReason.LOST_TRACK),
     ],
 )
 def test_each_reason(change: dict[str, object], reason: StopReason) -> None:
@@ -50,6 +59,15 @@ def test_each_reason(change: dict[str, object], reason: StopReason) -> None:
 
 def test_most_important_reason_wins() -> None:
     facts = dataclasses.replace(OK, estop=True, frame_t=None, confidence=0.0)
+    assert SafetySupervisor(SafetyConfig()).check(facts) is StopReason.ESTOP
+
+
+def test_estop_outranks_everything() -> None:
+    """An e-stopped robot is reported (and stopped) as e-stopped whatever else fails: a
+    routine reason must never stand in for it (issue 25, finding 1)."""
+    facts = dataclasses.replace(
+        OK, estop=True, bundle_ok=False, transport_ok=False, robot_rejects=True
+    )
     assert SafetySupervisor(SafetyConfig()).check(facts) is StopReason.ESTOP
 
 
