@@ -66,6 +66,12 @@ class CameraSource(ABC):
     def close(self) -> None:
         """Release the stream; idempotent."""
 
+    def stream_ms(self) -> float | None:
+        """The stream's own timestamp of the image `read` returned last, in ms, where the
+        source has one (None, or <= 0, when it has not): the reader refuses an image whose
+        timestamp does not advance as a repeat."""
+        return None
+
 
 def create_source(config: CameraConfig, context: Mapping[str, Any] | None = None) -> CameraSource:
     """Instantiate the backend `config.kind` from the registry (imported lazily)."""

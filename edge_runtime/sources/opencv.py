@@ -48,6 +48,12 @@ class OpenCVSource(CameraSource):
             return None
         return np.asarray(image, dtype=np.uint8)
 
+    def stream_ms(self) -> float | None:
+        """`CAP_PROP_POS_MSEC` of the last frame read (file position, stream pts, V4L2 buffer
+        time; 0 where the backend has none)."""
+        cap = getattr(self, "_cap", None)
+        return None if cap is None else float(cap.get(cv2.CAP_PROP_POS_MSEC))
+
     def close(self) -> None:
         """Release the capture."""
         cap = getattr(self, "_cap", None)

@@ -4,19 +4,44 @@ Decoding runs in this thread so the asyncio loop never blocks on a stream; the l
 told about each new frame through `notify` (called from this thread, so it must be
 thread-safe, e.g. `loop.call_soon_threadsafe`). A frame that is replaced before the
 daemon took it counts as a drop: the daemon always works on the newest frame.
+
+A frozen camera (a stuck encoder, a decoder handing back its last picture) delivers the
+same picture again and again, each with a fresh read time. Such a repeat is not published:
+an image whose content digest equals the previous one's, or whose stream timestamp (where
+the source has one) does not advance, only counts in `repeats`. To the daemon the camera
+then delivers nothing: its frames go stale and the stall logic reopens the source.
 """
 
 from __future__ import annotations
 
+import hashlib
 import logging
+import math
 import threading
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
 
-from edge_runtime.sources.base import CameraSource, Frame, SourceError
+import numpy as np
+
+from edge_runtime.sources.base import CameraSource, Frame, Image, SourceError
 
 log = logging.getLogger(__name__)
+
+DIGEST_ROW_STRIDE = 4
+"""The digest reads every 4th image row, full width: 1.1 ms per 1080p BGR frame against
+4.2 ms for every row (blake2b, one core of the dev box). Sound for the purpose: a repeated
+picture always has an equal digest; a new picture that differed only in skipped rows would
+be taken for a repeat, which stops the robot (never the reverse), and sensor noise changes
+every row of a real camera's picture."""
+
+
+def image_digest(image: Image) -> bytes:
+    """A 128-bit digest of an image's shape and every DIGEST_ROW_STRIDE-th row."""
+    rows = np.ascontiguousarray(image[::DIGEST_ROW_STRIDE])
+    h = hashlib.blake2b(repr(image.shape).encode(), digest_size=16)
+    h.update(rows.data)
+    return h.digest()
 
 
 @dataclass
@@ -28,6 +53,8 @@ class ReaderCounters:
     reconnects: int = 0
     stalls: int = 0
     errors: int = 0
+    repeats: int = 0
+    """images refused as repeats of the previous one (a frozen camera)"""
 
 
 class CameraReader:
@@ -49,6 +76,8 @@ class CameraReader:
         self._thread = threading.Thread(target=self._run, name=f"camera-{name}", daemon=True)
         self._last_frame_t = time.monotonic()
         self._stalled = False
+        self._last_digest: bytes | None = None
+        self._last_stream_ms: float | None = None
         self.connected = False
         self.finished = False
 
@@ -98,11 +127,25 @@ class CameraReader:
         if self._notify is not None:
             self._notify()
 
+    def _repeated(self, image: Image) -> bool:
+        """Whether `image` repeats the previous one (same content, or a stream timestamp
+        that did not advance); remembers it for the next call."""
+        stuck = False
+        stream_ms = self.source.stream_ms()
+        if stream_ms is not None and math.isfinite(stream_ms) and stream_ms > 0.0:
+            stuck = self._last_stream_ms is not None and stream_ms <= self._last_stream_ms
+            self._last_stream_ms = stream_ms
+        digest = image_digest(image)
+        same = digest == self._last_digest
+        self._last_digest = digest
+        return stuck or same
+
     def _open(self) -> bool:
         backoff = self.config.backoff_min_s
         while not self._stop.is_set():
             try:
                 self.source.open()
+                self._last_stream_ms = None  # a reopened stream restarts its timestamps
                 self.connected = True
                 self._reopen.clear()
                 return True
@@ -143,8 +186,17 @@ class CameraReader:
                 continue
             if not self.source.paced and now < next_t:
                 continue  # live stream faster than the fps cap: skip, never queue
-            self._publish(Frame(self.name, image, now, seq))
-            seq += 1
+            if self._repeated(image):
+                self._count_repeat()
+            else:
+                self._publish(Frame(self.name, image, now, seq))
+                seq += 1
             next_t = max(next_t + period, now - period)
             if self.source.paced:
                 self._stop.wait(max(0.0, next_t - time.monotonic()))
+
+    def _count_repeat(self) -> None:
+        self.counters.repeats += 1
+        n = self.counters.repeats
+        if n & (n - 1) == 0:  # logged at 1, 2, 4, 8...: a frozen camera must not flood the log
+            log.warning("camera %s: picture repeated (%d so far), not a new frame", self.name, n)

@@ -1,7 +1,9 @@
 """Synthetic live source: renders the robots of a `SyntheticWorld` (closed-loop tests, bench).
 
 The world comes from the daemon's context (`context["world"]`), so the same kinematic
-robots that apply the received commands are the ones the camera sees.
+robots that apply the received commands are the ones the camera sees. Options: `camera`
+(the view), `noise` (read noise, grey levels, default 1; 0 gives the bare render, which
+the reader refuses as repeats while nothing moves), `seed` (of the noise, default 0).
 """
 
 from __future__ import annotations
@@ -9,6 +11,7 @@ from __future__ import annotations
 from typing import Any
 
 from edge_runtime.sources.base import CameraSource, Image, SourceError
+from edge_runtime.sources.noise import DEFAULT_SIGMA, ReadNoise
 
 
 class SyntheticSource(CameraSource):
@@ -22,12 +25,14 @@ class SyntheticSource(CameraSource):
         if world is None:
             raise SourceError("synthetic source needs a world in the daemon context")
         self._world = world
-        self._name = str(self.config.options.get("camera", self.config.source))
+        opts = self.config.options
+        self._name = str(opts.get("camera", self.config.source))
+        self._noise = ReadNoise(float(opts.get("noise", DEFAULT_SIGMA)), int(opts.get("seed", 0)))
 
     def read(self) -> Image | None:
-        """The world as this camera sees it now."""
+        """The world as this camera sees it now, with sensor noise."""
         image: Image = self._world.render(self._name)
-        return image
+        return self._noise.apply(image)
 
     def close(self) -> None:
         """Nothing to release."""

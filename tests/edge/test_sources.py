@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import asyncio
+import itertools
 import threading
 import time
 from pathlib import Path
@@ -14,7 +15,8 @@ import pytest
 from aiohttp import web
 
 from edge_runtime.config import CameraConfig, FloorConfig
-from edge_runtime.sources.base import create_source
+from edge_runtime.sources.base import CameraSource, Image, create_source
+from edge_runtime.sources.noise import ReadNoise
 from edge_runtime.sources.reader import CameraReader
 from edge_runtime.synthetic.scene import SyntheticScene
 from nerfoot.geometry import Pose2D
@@ -54,8 +56,8 @@ def test_video_file_newest_frame_and_drops(tmp_path: Path, scene: SyntheticScene
 
 
 def test_folder_source_loops(tmp_path: Path, scene: SyntheticScene) -> None:
-    for i in range(3):
-        cv2.imwrite(str(tmp_path / f"{i:04d}.png"), scene.render([Pose2D(1.0, 0.0, 0.0)]))
+    for i in range(3):  # three different pictures: the same one again would be a repeat
+        cv2.imwrite(str(tmp_path / f"{i:04d}.png"), scene.render([Pose2D(1.0 + 0.1 * i, 0.0, 0.0)]))
     cfg = _camera(str(tmp_path), kind="folder", fps=100.0, loop=True)
     reader = CameraReader("cam0", create_source(cfg))
     reader.start()
@@ -88,12 +90,12 @@ def test_stall_is_detected_once(tmp_path: Path, scene: SyntheticScene) -> None:
 
 
 class _MjpegServer:
-    """An HTTP MJPEG stream (what IP cameras serve) on 127.0.0.1, that can go away."""
+    """An HTTP MJPEG stream (what IP cameras serve) on 127.0.0.1, that can go away. It cycles
+    through pictures with sensor noise, as a real camera does (one picture would repeat)."""
 
     def __init__(self, image: npt.NDArray[np.uint8]) -> None:
-        ok, buf = cv2.imencode(".jpg", image)
-        assert ok
-        self.jpeg = buf.tobytes()
+        noise = ReadNoise(2.0, seed=0)
+        self.jpegs = [cv2.imencode(".jpg", noise.apply(image))[1].tobytes() for _ in range(8)]
         self.loop = asyncio.new_event_loop()
         self.runner: web.AppRunner | None = None
         threading.Thread(target=self.loop.run_forever, daemon=True).start()
@@ -103,10 +105,12 @@ class _MjpegServer:
             headers={"Content-Type": "multipart/x-mixed-replace; boundary=frame"}
         )
         await r.prepare(request)
-        head = f"--frame\r\nContent-Type: image/jpeg\r\nContent-Length: {len(self.jpeg)}\r\n\r\n"
-        while True:
-            await r.write(head.encode() + self.jpeg + b"\r\n")
+        for i in itertools.count():
+            jpeg = self.jpegs[i % len(self.jpegs)]
+            head = f"--frame\r\nContent-Type: image/jpeg\r\nContent-Length: {len(jpeg)}\r\n\r\n"
+            await r.write(head.encode() + jpeg + b"\r\n")
             await asyncio.sleep(0.03)
+        return r
 
     def start(self, port: int) -> None:
         async def up() -> None:
@@ -152,3 +156,86 @@ def test_http_stream_reconnects(scene: SyntheticScene) -> None:
     finally:
         reader.stop()
         server.loop.call_soon_threadsafe(server.loop.stop)
+
+
+class _Replay(CameraSource):
+    """Hands out the given pictures in turn, then the last one for ever, each with the given
+    stream timestamp (what a decoder stuck on its last picture does)."""
+
+    def __init__(self, cfg: CameraConfig, images: list[Image], stamps: list[float]) -> None:
+        super().__init__(cfg, {})
+        self.images, self.stamps, self.i = images, stamps, 0
+
+    def open(self) -> None:
+        """Nothing to open."""
+
+    def read(self) -> Image | None:
+        """The next picture (the last one again once all were read)."""
+        self.i += 1
+        return self.images[min(self.i, len(self.images)) - 1]
+
+    def stream_ms(self) -> float | None:
+        """The timestamp of the picture read last."""
+        return self.stamps[min(self.i, len(self.stamps)) - 1]
+
+    def close(self) -> None:
+        """Nothing to close."""
+
+
+def _pictures(scene: SyntheticScene, n: int) -> list[Image]:
+    return [scene.render([Pose2D(0.8 + 0.05 * i, 0.0, 0.0)]) for i in range(n)]
+
+
+def test_repeated_picture_is_not_a_new_frame(scene: SyntheticScene) -> None:
+    cfg = _camera("replay", fps=120.0, stall_s=0.3)
+    reader = CameraReader("cam0", _Replay(cfg, _pictures(scene, 3), [0.0]))
+    reader.start()
+    try:
+        wait(lambda: reader.counters.repeats >= 20, what="repeats")
+        assert reader.counters.frames == 3  # the frozen picture was published once only
+        wait(lambda: reader.check_stall(time.monotonic()), what="a stall")  # no new frames
+    finally:
+        reader.stop()
+    assert reader.latest() is not None and reader.latest().seq == 2  # type: ignore[union-attr]
+
+
+def test_stream_timestamp_that_does_not_advance_is_a_repeat(scene: SyntheticScene) -> None:
+    noise = ReadNoise(1.0, seed=1)
+    images = [noise.apply(img) for img in _pictures(scene, 6)]
+    # 0 = the backend has no timestamp (never judged); then 40, 80, then stuck at 80
+    stamps = [0.0, 40.0, 80.0, 80.0, 80.0, 120.0]
+    reader = CameraReader("cam0", _Replay(_camera("replay", fps=120.0), images, stamps))
+    reader.start()
+    try:
+        wait(lambda: reader.counters.repeats >= 5, what="repeats")
+    finally:
+        reader.stop()
+    assert reader.counters.frames == 4  # 0, 40, 80 and 120 ms; the two stuck at 80 refused
+
+
+def test_frozen_video_file_is_seen_through_opencv(tmp_path: Path, scene: SyntheticScene) -> None:
+    video = tmp_path / "frozen.avi"
+    scene.write_video(str(video), [Pose2D(0.9, 0.1, 0.2)] * 10, fps=30)
+    reader = CameraReader("cam0", create_source(_camera(str(video), fps=120.0)))
+    reader.start()
+    try:
+        wait(lambda: reader.finished, what="the end of the file")
+    finally:
+        reader.stop()
+    assert (reader.counters.frames, reader.counters.repeats) == (1, 9)
+
+
+def test_simulated_camera_has_sensor_noise(scene: SyntheticScene) -> None:
+    from edge_runtime.synthetic.world import SyntheticWorld
+
+    world = SyntheticWorld({"cam0": scene}, {"r1": Pose2D(1.0, 0.0, 0.0)})  # nothing moves
+    frames = []
+    for noise in (1.0, 0.0):
+        cfg = _camera("cam0", kind="synthetic", options={"noise": noise, "seed": 3})
+        source = create_source(cfg, {"world": world})
+        source.open()
+        frames.append([source.read() for _ in range(3)])
+    noisy, bare = frames
+    assert all((a != b).any() for a, b in itertools.pairwise(noisy))  # never the same twice
+    assert all((a == b).all() for a, b in itertools.pairwise(bare))
+    assert np.abs(noisy[0].astype(int) - bare[0]).mean() < 1.5  # small beside the picture
