@@ -161,6 +161,18 @@ class SafetyConfig(_Section):
         "status period (100 ms) plus the round trip",
     )
     gate_m: float = Field(default=0.5, gt=0, description="tracker gate on position jumps")
+    motion_window_ms: float = Field(
+        default=1000.0,
+        gt=0,
+        description="longest window over which the footprint's motion is compared with the "
+        "commands sent (motion_mismatch); a motion_mismatch stop lasts this long",
+    )
+    motion_latency_ms: float = Field(
+        default=300.0,
+        ge=0,
+        description="latency allowed between a command and the frames that show its effect "
+        "(camera capture-to-read delay plus the link): IP cameras add 100-300 ms",
+    )
 
 
 class ZenohConfig(_Section):

@@ -4,6 +4,13 @@ asyncio orchestrates; decoding runs on each camera's reader thread, inference an
 pose fit on each camera's worker thread, sends on each robot's link thread, so the loop
 never blocks. A supervisor tick re-checks every robot's safety facts on its own clock,
 so a robot is sent a stop even when no frame arrives at all.
+
+An e-stop latches per robot, persists in `<state_dir>/estop.json` across restarts, and
+while it holds the robot is sent nothing but e-stops; only an operator's verified clear
+(the bus calls `_on_estop(rid, False)`) releases it, with a signed reset, and drops the
+robot's goals so it stays stopped until a new one. The robot's signed status is read on
+each tick (`edge_runtime.acks`) and the footprint's motion is compared with the commands
+(`edge_runtime.motion`): both are stop reasons.
 """
 
 from __future__ import annotations
@@ -12,14 +19,18 @@ import asyncio
 import collections
 import functools
 import logging
+import math
 import time
 from collections.abc import Callable, Coroutine, Mapping
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any
 
+from edge_runtime.acks import AckMonitor, AckVerdict
 from edge_runtime.config import EdgeConfig, RobotConfig
+from edge_runtime.estop import EstopLatches, estop_path
 from edge_runtime.metrics import EdgeMetrics
+from edge_runtime.motion import MotionCheck
 from edge_runtime.perception.handover import Handover
 from edge_runtime.perception.pose import Observation, PoseFitter
 from edge_runtime.perception.segmenter import Segmenter
@@ -28,6 +39,7 @@ from edge_runtime.pipeline import CameraPipeline, Perception
 from edge_runtime.planning import Planning
 from edge_runtime.robot import LinkFactory, RobotChannel
 from edge_runtime.safety import Facts, SafetySupervisor, StopReason
+from edge_runtime.safety_metrics import SafetyCollector
 from edge_runtime.sources.base import Frame, create_source
 from edge_runtime.sources.reader import CameraReader
 from nerfoot.errors import InputError
@@ -91,7 +103,7 @@ class EdgeDaemon:
         self.config = config
         self.context = dict(context or {})
         self.pipelines: dict[str, CameraPipeline] = {}
-        self.metrics = EdgeMetrics(lambda: {n: p.reader for n, p in self.pipelines.items()})
+        self.metrics = EdgeMetrics(self._readers)
         self.supervisor = SafetySupervisor(config.safety)
         self.channels = {
             rid: RobotChannel(rid, rc, link_factory or open_robot_link, self.metrics)
@@ -99,7 +111,19 @@ class EdgeDaemon:
         }
         self.handover = {rid: Handover(rid) for rid in config.robots}
         self.views: dict[str, dict[str, CameraView]] = {rid: {} for rid in config.robots}
-        self.estop = dict.fromkeys(config.robots, False)
+        self.latches = EstopLatches(estop_path(config.state_dir), config.robots)
+        for rid, ch in self.channels.items():
+            ch.estopped = self.latches.latched(rid)
+        self._state_pool = ThreadPoolExecutor(1, thread_name_prefix="state")
+        """writes state files in order, off the loop"""
+        ack_timeout_s = config.safety.ack_timeout_ms / 1e3
+        self._ack_monitors = {rid: AckMonitor(ack_timeout_s) for rid in config.robots}
+        self.acks = {rid: AckVerdict(None, 0.0, None, None) for rid in config.robots}
+        """robot id -> what its signed status said at the last tick"""
+        self.motion: dict[str, MotionCheck] = {}
+        """robot id -> its motion check (made once the bundle gives the footprint)"""
+        self._motion_camera: dict[str, str | None] = dict.fromkeys(config.robots)
+        self.metrics.registry.register(SafetyCollector(self._readers, lambda: self.acks))
         self.bundle: Bundle | None = None
         self.bundle_error: str | None = None
         self.segmenter: Segmenter | None = None
@@ -116,6 +140,9 @@ class EdgeDaemon:
         self._next_status = 0.0
         self._pending: set[asyncio.Task[Any]] = set()
 
+    def _readers(self) -> dict[str, CameraReader]:
+        return {name: pipe.reader for name, pipe in self.pipelines.items()}
+
     # ---- start and stop -------------------------------------------------------------------
 
     async def start(self) -> None:
@@ -128,6 +155,8 @@ class EdgeDaemon:
             log.error("bundle refused, robots kept stopped: %s", exc)
         for ch in self.channels.values():
             await ch.ensure_link(time.monotonic())
+            if ch.estopped:  # latched before the restart: e-stop before anything else
+                await ch.stop(StopReason.ESTOP, estop=True)
         if self.bundle is not None:
             self._build_pipelines(loop)
         if self.config.zenoh.enabled:
@@ -182,6 +211,18 @@ class EdgeDaemon:
         for rid, rc in self.config.robots.items():
             for goal in rc.goals:
                 self.planning.set_goal(rid, goal.camera, goal)
+        points = self.bundle.footprint.points
+        extent_m = float((points.max(axis=0) - points.min(axis=0)).max())
+        for rid, rc in self.config.robots.items():
+            check = MotionCheck(
+                extent_m,
+                v_max=rc.limits.v_max,
+                a_max=rc.limits.a_max,
+                window_s=safety.motion_window_ms / 1e3,
+                latency_s=safety.motion_latency_ms / 1e3,
+            )
+            self.motion[rid] = check
+            self.channels[rid].on_motion = check.command
 
     def stop(self) -> None:
         """Ask `run` to shut down (safe from a signal handler)."""
@@ -211,25 +252,61 @@ class EdgeDaemon:
             self.bus.close()
         for ch in self.channels.values():
             await ch.close()
+        self._state_pool.shutdown(wait=True)  # a pending latch reaches the disk
         log.info("edge daemon stopped")
 
     # ---- requests from zenoh --------------------------------------------------------------
 
+    @property
+    def estop(self) -> dict[str, bool]:
+        """Robot id -> whether its e-stop is latched."""
+        return {rid: self.latches.latched(rid) for rid in self.channels}
+
     def _on_goal(self, rid: str, msg: Any) -> None:
         if self.planning is None:
             return
-        error = self.planning.goal_from_message(rid, msg, set(self.config.cameras))
+        try:
+            error = self.planning.goal_from_message(rid, msg, set(self.config.cameras))
+        except Exception as exc:  # nothing a message holds may end the handler
+            error = f"{type(exc).__name__}: {exc}"
         if error:
             log.warning("robot %s: goal refused: %s", rid, error)
 
     def _on_estop(self, rid: str, active: bool) -> None:
-        self.estop[rid] = active
-        ch = self.channels[rid]
+        """`active`: latch robot `rid`'s e-stop (any request, authenticated or not);
+        otherwise an operator's verified clear: release it with a reset."""
         if active:
-            self._background(ch.stop(StopReason.ESTOP, estop=True))
+            self.latches.latch(rid)
+            self.channels[rid].estopped = True
+            self._background(self._latch(rid))
         else:
-            log.info("robot %s: e-stop request cleared", rid)
-            self._background(ch.release_estop())
+            self._background(self._clear(rid, self.latches.epoch(rid)))
+
+    async def _latch(self, rid: str) -> None:
+        log.warning("robot %s: e-stop latched", rid)
+        await self.channels[rid].stop(StopReason.ESTOP, estop=True)
+        try:
+            await asyncio.get_running_loop().run_in_executor(self._state_pool, self.latches.save)
+        except (OSError, ValueError) as exc:
+            log.error("robot %s: e-stop not persisted (held until restart): %s", rid, exc)
+
+    async def _clear(self, rid: str, epoch: int) -> None:
+        if not self.latches.latched(rid):
+            return
+        loop = asyncio.get_running_loop()
+        try:
+            cleared = await loop.run_in_executor(self._state_pool, self.latches.clear, rid, epoch)
+        except (OSError, ValueError) as exc:
+            log.error("robot %s: e-stop clear not persisted, robot kept e-stopped: %s", rid, exc)
+            return
+        if not cleared or self.latches.latched(rid):
+            log.warning("robot %s: e-stop clear overtaken by a newer e-stop", rid)
+            return
+        log.warning("robot %s: e-stop cleared by the operator: reset, waiting for a goal", rid)
+        if self.planning is not None:
+            self.planning.clear_goals(rid)
+        if not await self.channels[rid].release_estop(StopReason.NO_GOAL):
+            log.error("robot %s: reset not sent; the robot stays e-stopped", rid)
 
     def _background(self, coro: Coroutine[Any, Any, Any]) -> None:
         # the loop keeps only weak references to tasks: hold one until it is done
@@ -286,15 +363,30 @@ class EdgeDaemon:
             obs = seen
             if seen is not None and not tracker.update(seen.pose, seen.t, seen.confidence):
                 obs = None
+            confidence = None if seen is None else seen.confidence
             self.views[rid][pipe.name] = CameraView(
                 per.frame.t,
                 per.segmentation.seconds,
                 obs,
-                None if seen is None else seen.confidence,
+                None if confidence is None else _finite_or_zero(confidence),
             )
         for rid in pipe.trackers:
             if self._controller(rid, now) == pipe.name:
+                self._watch_motion(rid, pipe.name, self.views[rid][pipe.name].observation, now)
                 await self._control(rid, pipe, per, now)
+
+    def _watch_motion(self, rid: str, camera: str, obs: Observation | None, now: float) -> None:
+        check = self.motion.get(rid)
+        if check is None:
+            return
+        if self._motion_camera[rid] != camera:  # another camera: another floor frame
+            check.reset()
+            self._motion_camera[rid] = camera
+        if obs is not None:
+            check.observe(obs.t, obs.pose)
+        holding = check.holding(now)
+        if check.mismatch(now) and not holding:
+            log.warning("robot %s: footprint motion contradicts the commands", rid)
 
     def _controller(self, rid: str, now: float) -> str | None:
         trackers = {n: p.trackers[rid] for n, p in self.pipelines.items() if rid in p.trackers}
@@ -317,19 +409,24 @@ class EdgeDaemon:
         cam = self.handover[rid].camera
         view = self.views[rid].get(cam) if cam else None
         track = self.pipelines[cam].trackers[rid].track if cam in self.pipelines else None
+        ack = self.acks[rid].reason
+        check = self.motion.get(rid)
         return Facts(
             now=now,
             bundle_ok=self.bundle is not None,
             ready=self.ready,
-            estop=self.estop[rid],
+            estop=self.latches.latched(rid),
             transport_ok=self.channels[rid].transport_ok,
             frame_t=view.frame_t if view else None,
             inference_s=view.inference_s if view else None,
             track_t=track.t if track else None,
             confidence=min(
-                track.confidence if track else 0.0,
+                _finite_or_zero(track.confidence) if track else 0.0,
                 view.seen_confidence if view and view.seen_confidence is not None else 1.0,
             ),
+            robot_rejects=ack is StopReason.ROBOT_REJECTS,
+            link_delay=ack is StopReason.LINK_DELAY,
+            motion_mismatch=check is not None and check.holding(now),
         )
 
     async def _control(self, rid: str, pipe: CameraPipeline, per: Perception, now: float) -> None:
@@ -384,6 +481,7 @@ class EdgeDaemon:
             self.metrics.fps.labels(pipe.name).set(pipe.fps(now))
         for rid, ch in self.channels.items():
             await ch.ensure_link(now)
+            self._check_acks(rid, time.monotonic())
             reason = self.supervisor.check(self.facts(rid, now))
             if reason is not None:
                 await ch.stop(reason, estop=reason is StopReason.ESTOP)
@@ -393,6 +491,24 @@ class EdgeDaemon:
             self._next_status = now + _STATUS_PERIOD_S
             for rid in self.channels:
                 self.bus.publish(rid, self.robot_status(rid, now))
+
+    def _check_acks(self, rid: str, now: float) -> None:
+        ch = self.channels[rid]
+        link = ch.link
+        if link is None:
+            return
+        before = self.acks[rid].reason
+        verdict = self._ack_monitors[rid].update(link.unacked_s(now), link.status, ch.last_seq)
+        self.acks[rid] = verdict
+        if verdict.reason is not before:
+            log.warning(
+                "robot %s: acknowledgements %s (unacked %.0f ms, robot rejected %s, state %s)",
+                rid,
+                verdict.reason.value if verdict.reason else "ok again",
+                verdict.unacked_s * 1e3,
+                verdict.rejected,
+                verdict.state,
+            )
 
     # ---- status ---------------------------------------------------------------------------
 
@@ -413,8 +529,13 @@ class EdgeDaemon:
             "tracked": bool(track and now - track.t <= self.config.safety.track_loss_s),
             "command": {"v": ch.last[0], "w": ch.last[1]},
             "stopped": ch.stop_reason.value if ch.stop_reason else None,
-            "estop": self.estop[rid],
+            "estop": self.latches.latched(rid),
             "transport_ok": ch.transport_ok,
+            "robot_state": self.acks[rid].state,
+            "robot_rejects": self.acks[rid].reason is StopReason.ROBOT_REJECTS,
+            "robot_rejected": self.acks[rid].rejected,
+            "unacked_ms": self.acks[rid].unacked_s * 1e3,
+            "motion_mismatch": rid in self.motion and self.motion[rid].holding(now),
             "link_connected": bool(ch.link is not None and ch.link.connected),
             "handovers": self.handover[rid].handovers,
             "goal": self.planning.goal_json(rid, cam) if self.planning and cam else None,
@@ -435,6 +556,7 @@ class EdgeDaemon:
                 "reconnects": c.reconnects,
                 "stalls": c.stalls,
                 "errors": c.errors,
+                "repeats": c.repeats,
                 "last_frame_age_ms": None if last is None else (now - last) * 1e3,
             }
         return {
@@ -449,3 +571,8 @@ class EdgeDaemon:
             "cameras": cameras,
             "robots": {rid: self.robot_status(rid, now) for rid in self.channels},
         }
+
+
+def _finite_or_zero(confidence: float) -> float:
+    """A confidence that is not a finite number counts as none (low_confidence follows)."""
+    return confidence if math.isfinite(confidence) else 0.0

@@ -99,6 +99,11 @@ class Planning:
         if planner is not None:
             planner.reset()
 
+    def clear_goals(self, rid: str) -> None:
+        """Drop every goal of robot `rid` (after an e-stop reset it waits for a new one)."""
+        for key in [k for k in self._goals if k[0] == rid]:
+            del self._goals[key]
+
     def goal_from_message(self, rid: str, msg: Any, cameras: set[str]) -> str | None:
         """A goal from zenoh; returns why it was refused, or None."""
         try:

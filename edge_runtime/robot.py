@@ -4,7 +4,8 @@ Serial and CAN sends run in order on a worker thread per robot (a write may bloc
 asyncio loop must not); zenoh puts, which never block, go out from the loop; opening and
 closing links always use the thread. A failed send marks the
 transport down (the supervisor then stops the robot for `transport_error`) and the link is
-reopened with backoff on the supervisor's tick.
+reopened with backoff on the supervisor's tick. While `estopped` is set the channel sends
+nothing but e-stops, whatever it is asked to send (ISO 13850: only a reset releases).
 """
 
 from __future__ import annotations
@@ -51,8 +52,14 @@ class RobotChannel:
         self._retry_t = 0.0
         self._backoff = 0.5
         self.last_send_t = 0.0
+        self.last_seq = 0
+        """freshness counter of the newest frame sent on the current link (0: none yet)"""
         self.halted = False
         """set at shutdown: from then on only stops go out"""
+        self.estopped = False
+        """set while the robot's e-stop is latched: from then on only e-stops go out"""
+        self.on_motion: Callable[[float, float], None] | None = None
+        """told (send time, linear speed) of every command that went out (0 for stops)"""
 
     async def _call(self, fn: Callable[..., Any], *args: Any) -> Any:
         if self._inline:
@@ -61,6 +68,7 @@ class RobotChannel:
 
     def _open(self) -> None:
         self.link = self._factory(self.rid, self.config)
+        self.last_seq = 0
 
     async def _in_thread(self, fn: Callable[[], Any]) -> Any:
         return await asyncio.get_running_loop().run_in_executor(self._pool, fn)
@@ -91,7 +99,7 @@ class RobotChannel:
         if link is None or not (self.transport_ok or force):
             return False
         try:
-            await self._call(getattr(link, fn_name), *args)
+            sent = await self._call(getattr(link, fn_name), *args)
         except (DriverError, OSError) as exc:
             if self.transport_ok:
                 log.error("robot %s: send failed: %s", self.rid, exc)
@@ -99,12 +107,13 @@ class RobotChannel:
             return False
         self.transport_ok = True
         self.last_send_t = time.monotonic()
+        self.last_seq = int(getattr(sent, "seq", self.last_seq))
         self.metrics.commands.labels(self.rid, fn_name.removeprefix("send_")).inc()
         return True
 
     async def drive(self, v: float, w: float) -> tuple[float, float] | None:
         """Send (v, w) after the limits; returns what was sent, or None if it failed."""
-        if self.halted:
+        if self.halted or self.estopped:
             return None
         now = time.monotonic()
         cv, cw = self.limiter.apply(v, w, self.last, now - self._last_t)
@@ -114,12 +123,19 @@ class RobotChannel:
             log.info("robot %s: driving again (was stopped: %s)", self.rid, self.stop_reason)
         self.stop_reason = None
         self.last, self._last_t = (cv, cw), now
+        self._moved(now, cv)
         return cv, cw
+
+    def _moved(self, t: float, v: float) -> None:
+        if self.on_motion is not None:
+            self.on_motion(t, v)
 
     async def stop(self, reason: StopReason, estop: bool = False) -> bool:
         """Send a stop (or an e-stop) for `reason`: at once when the reason is new, then
         re-sent at most every 100 ms while it lasts. Logged and counted once per stop.
-        Returns whether a command went out now."""
+        Returns whether a command went out now. While `estopped`, every stop is an e-stop."""
+        if self.estopped:
+            reason, estop = StopReason.ESTOP, True
         now = time.monotonic()
         new = reason != self.stop_reason
         if new:
@@ -135,14 +151,21 @@ class RobotChannel:
         )
         if sent:
             self._stop_sent_t = now
+            self._moved(now, 0.0)
         self.last, self._last_t = (0.0, 0.0), now
         return sent
 
-    async def release_estop(self) -> None:
-        """After an e-stop request is cleared: a plain stop (the robot's e-stop latches
-        until one), so the supervisor's other checks decide again."""
-        self.stop_reason = StopReason.NOT_READY
-        await self._send("send_stop", self.config.validity_ms, force=True)
+    async def release_estop(self, then: StopReason) -> bool:
+        """After an operator cleared the e-stop: a signed reset, the only command that
+        releases the robot's latch. The reset moves nothing; stops for `then` follow until
+        the supervisor and planner allow motion. Returns whether the reset went out."""
+        self.estopped = False
+        self.stop_reason = then
+        sent = await self._send("send_reset", self.config.validity_ms, force=True)
+        if sent:
+            self._stop_sent_t = time.monotonic()
+            self._moved(self._stop_sent_t, 0.0)
+        return sent
 
     async def close(self) -> None:
         """Close the link and its thread."""

@@ -10,10 +10,13 @@ from typing import Any
 import numpy as np
 import pytest
 
+from edge_runtime.config import EdgeConfig
 from edge_runtime.synthetic.model import make_synthetic_bundle
 from edge_runtime.synthetic.scene import SyntheticScene, default_camera
+from edge_runtime.synthetic.world import SyntheticWorld
 from nerfoot.formats.bundle import Bundle
-from nerfoot.geometry import Footprint
+from nerfoot.geometry import Footprint, Pose2D
+from tests.edge.harness import config, link_options
 
 FOOTPRINT = Footprint.rectangle(-0.3, 0.4, -0.25, 0.25)
 FLOOR = [[-0.5, -1.5], [3.0, -1.5], [3.0, 1.5], [-0.5, 1.5]]
@@ -79,5 +82,26 @@ def config_dict(bundle: Bundle, key_file: Path, source: str, **over: Any) -> dic
 def make_config(bundle: Bundle, key_file: Path) -> Callable[..., dict[str, Any]]:
     def make(source: str = "unused", **over: Any) -> dict[str, Any]:
         return config_dict(bundle, key_file, source, **over)
+
+    return make
+
+
+@pytest.fixture
+def world(scene: SyntheticScene) -> SyntheticWorld:
+    """One robot in front of the camera, driven by what its receiver applies."""
+    return SyntheticWorld({"cam0": scene}, {"r1": Pose2D(0.6, 0.0, 0.0)})
+
+
+@pytest.fixture
+def loop_config(make_config: Callable[..., dict[str, Any]]) -> Callable[..., EdgeConfig]:
+    """A closed-loop config: the synthetic camera, the robot's link to a receiver on `port`."""
+
+    def make(port: int, **over: Any) -> EdgeConfig:
+        raw = make_config("cam0", **over)
+        raw["cameras"]["cam0"]["kind"] = "synthetic"
+        raw["robots"]["r1"]["options"] = link_options(port)
+        raw["safety"] = {"frame_budget_ms": 150, "track_loss_s": 0.3, "min_confidence": 0.6}
+        raw["safety"].update(over.get("safety", {}))
+        return config(raw)
 
     return make

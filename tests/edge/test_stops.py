@@ -18,35 +18,15 @@ import pytest
 from edge_runtime.config import SafetyConfig
 from edge_runtime.daemon import EdgeDaemon
 from edge_runtime.synthetic.closedloop import DaemonThread
-from edge_runtime.synthetic.scene import SyntheticScene
 from edge_runtime.synthetic.world import SyntheticWorld
 from nerfoot.cli.cmd_bench_transport import free_port
 from nerfoot.formats.bundle import Bundle
-from nerfoot.geometry import Pose2D
-from tests.edge.harness import Robot, config, link_options, receiver, wait
+from tests.edge.harness import Robot, receiver, wait
 
 pytestmark = [pytest.mark.gateway, pytest.mark.slow]
 
 STOPS = {"stop", "estop", "watchdog"}
 DEADLINE_S = 0.2
-
-
-@pytest.fixture
-def world(scene: SyntheticScene) -> SyntheticWorld:
-    return SyntheticWorld({"cam0": scene}, {"r1": Pose2D(0.6, 0.0, 0.0)})
-
-
-@pytest.fixture
-def loop_config(make_config: Callable[..., dict[str, Any]]) -> Callable[..., Any]:
-    def make(port: int, **over: Any) -> Any:
-        raw = make_config("cam0", **over)
-        raw["cameras"]["cam0"]["kind"] = "synthetic"
-        raw["robots"]["r1"]["options"] = link_options(port)
-        raw["safety"] = {"frame_budget_ms": 150, "track_loss_s": 0.3, "min_confidence": 0.6}
-        raw["safety"].update(over.get("safety", {}))
-        return config(raw)
-
-    return make
 
 
 @pytest.fixture
@@ -174,13 +154,18 @@ def test_estop_request_on_zenoh(
         sp = wait(lambda: robot.first({"estop"}, t0), timeout=2.0, what="an e-stop")
         assert sp.t - t0 <= DEADLINE_S
         assert not robot.driving(sp.t + 0.05)
-        state = json.loads(wait(lambda: status, what="status")[-1].payload.to_bytes())
-        assert state["robot"] == "r1"
-        operator.put("nerfoot/r1/estop", "clear")
-        t_clear = time.monotonic()
-        wait(lambda: robot.driving(t_clear), what="driving again after clear")
+        wait(lambda: status and json.loads(status[-1].payload.to_bytes())["estop"], what="status")
+        assert json.loads(status[-1].payload.to_bytes())["robot"] == "r1"
         sub.undeclare()
-        assert d.daemon.estop["r1"] is False
+        # the bus calls this for an operator-signed clear only (tests/edge/test_bus.py):
+        # a reset, and the robot waits for a new goal
+        d.call(d.daemon._on_estop, "r1", False)
+        wait(lambda: d.daemon.estop["r1"] is False, what="the clear")
+        t_clear = time.monotonic()
+        time.sleep(0.3)
+        assert not robot.driving(t_clear)
+        d.call(d.daemon._on_goal, "r1", {"camera": "cam0", "waypoints": [[2.5, 0.0]]})
+        wait(lambda: robot.driving(t_clear), what="driving again after a new goal")
 
 
 def test_bad_bundle_keeps_robot_stopped(
