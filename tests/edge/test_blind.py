@@ -77,6 +77,7 @@ def test_a_frozen_picture_is_stale(
         t0 = time.monotonic()
         freeze.set()
         sp = wait(lambda: robot.first(STOPS, t0), timeout=2.0, what="a stop")
+        print(f"frozen picture -> stop applied by the robot: {(sp.t - t0) * 1e3:.0f} ms")
         assert sp.t - t0 <= cfg.safety.frame_budget_ms / 1e3 + DEADLINE_S
         assert d.daemon.channels["r1"].stop_reason.value == "stale_frame"  # type: ignore[union-attr]
         time.sleep(0.3)
@@ -99,6 +100,7 @@ def test_a_robot_that_does_not_move_is_a_motion_mismatch(
         DaemonThread(EdgeDaemon(loop_config(port), context={"world": world})) as d,
     ):
         wait(lambda: robot.driving(0.0), what="velocity commands")
+        t_drive = next(sp.t for sp in robot.since(0.0) if sp.reason == "command")
         reason = wait(
             lambda: (
                 d.daemon.status()["robots"]["r1"]["motion_mismatch"]
@@ -109,6 +111,7 @@ def test_a_robot_that_does_not_move_is_a_motion_mismatch(
         )
         assert reason.value == "motion_mismatch"
         t_stop = time.monotonic()
+        print(f"wheels off the ground -> motion_mismatch after {t_stop - t_drive:.2f} s of driving")
         time.sleep(0.3)
         assert not robot.driving(t_stop)  # held for a window, not one frame
 
