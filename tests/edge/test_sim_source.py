@@ -29,9 +29,11 @@ def test_sim_source_renders_moving_robot() -> None:
         first = source.read()
         pose["r1"] = Pose2D(0.6, 0.3, 1.0)
         second = source.read()
+        again = source.read()  # the robot stood still: sensor noise, not the same picture
         source.close()
         cam, _ = world.cameras["cam1"]
         assert first is not None and second is not None
         assert first.shape == (cam.height, cam.width, 3)
         assert (first != second).any()  # the robot moved in the picture
+        assert again is not None and (again != second).any()  # never a repeat to the reader
         assert world.robot_pose("r1") == pose["r1"]
