@@ -291,8 +291,8 @@ class EdgeDaemon:
             log.error("robot %s: e-stop not persisted (held until restart): %s", rid, exc)
 
     async def _clear(self, rid: str, epoch: int) -> None:
-        if not self.latches.latched(rid):
-            return
+        if not self.latches.latched(rid) and self.acks[rid].state != "estopped":
+            return  # neither this gateway nor the robot holds an e-stop
         loop = asyncio.get_running_loop()
         try:
             cleared = await loop.run_in_executor(self._state_pool, self.latches.clear, rid, epoch)

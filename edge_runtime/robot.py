@@ -98,6 +98,9 @@ class RobotChannel:
         link = self.link
         if link is None or not (self.transport_ok or force):
             return False
+        if self.estopped and fn_name != "send_estop":
+            log.error("robot %s: %s refused while e-stopped", self.rid, fn_name)
+            return False
         try:
             sent = await self._call(getattr(link, fn_name), *args)
         except (DriverError, OSError) as exc:

@@ -8,6 +8,7 @@ for an operator-signed clear (tests/edge/test_bus.py); here the daemon is called
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import time
 from collections.abc import Callable, Iterator
@@ -194,3 +195,23 @@ def test_a_goal_that_raises_does_not_end_the_handler(
         time.sleep(0.2)
         assert errors == []
         assert robot.driving(time.monotonic() - 0.15)  # still driving to its goal
+
+
+@pytest.mark.slow
+def test_clear_releases_a_robot_estopped_elsewhere(
+    cfg: EdgeConfig, robot: Robot, world: SyntheticWorld
+) -> None:
+    """A robot whose own latch survived (its state file) while this gateway's did not
+    (another gateway machine): the operator's clear must still reach it."""
+    with DaemonThread(EdgeDaemon(cfg, context={"world": world})) as d:
+        wait(lambda: robot.driving(0.0), what="the robot driving")
+        d.call(d.daemon._on_estop, "r1", False)  # nothing latched anywhere: nothing sent
+        time.sleep(0.2)
+        assert _sent(d, "reset") == 0
+        monitor = d.daemon._ack_monitors["r1"]
+        judge = monitor.update  # the robot's signed status says it is e-stopped
+        monitor.update = lambda *a: dataclasses.replace(judge(*a), state="estopped")  # type: ignore[method-assign]
+        wait(lambda: d.daemon.status()["robots"]["r1"]["robot_state"] == "estopped")
+        d.call(d.daemon._on_estop, "r1", False)
+        wait(lambda: _sent(d, "reset") == 1, what="a reset")
+        assert d.daemon.status()["robots"]["r1"]["stopped"] == "no_goal"
