@@ -6,6 +6,8 @@ import math
 import random
 
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from edge_runtime.motion import MIN_OBSERVATIONS, POSE_NOISE_FRACTION, MotionCheck
 from nerfoot.geometry import Pose2D
@@ -109,3 +111,23 @@ def test_reset_forgets_the_other_cameras_frame() -> None:
         check.command(i / FPS, 0.0)
         check.observe(i / FPS, Pose2D(2.0, 1.0, 0.0))
         assert not check.mismatch(i / FPS)
+
+
+any_float = st.floats(allow_nan=True, allow_infinity=True)
+Event = tuple[bool, float, float, float, float]
+
+
+@settings(max_examples=200, deadline=None)
+@given(
+    st.lists(
+        st.tuples(st.booleans(), st.floats(0, 100), any_float, any_float, any_float), max_size=60
+    )
+)
+def test_never_raises_whatever_it_is_fed(events: list[Event]) -> None:
+    check = _check()
+    for is_command, t, a, b, c in sorted(events, key=lambda e: e[1]):
+        if is_command:
+            check.command(t, a if math.isfinite(a) else 0.0)
+        else:
+            check.observe(t, Pose2D(a, b, c))
+        assert check.mismatch(t) in (True, False)
