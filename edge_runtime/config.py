@@ -162,10 +162,11 @@ class SafetyConfig(_Section):
     )
     gate_m: float = Field(default=0.5, gt=0, description="tracker gate on position jumps")
     motion_window_ms: float = Field(
-        default=1000.0,
+        default=1500.0,
         gt=0,
         description="longest window over which the footprint's motion is compared with the "
-        "commands sent (motion_mismatch); a motion_mismatch stop lasts this long",
+        "commands sent (motion_mismatch; turns slower than 1.2 rad per window are not "
+        "judged); a motion_mismatch stop lasts this long",
     )
     motion_latency_ms: float = Field(
         default=300.0,

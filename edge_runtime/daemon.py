@@ -218,6 +218,8 @@ class EdgeDaemon:
                 extent_m,
                 v_max=rc.limits.v_max,
                 a_max=rc.limits.a_max,
+                w_max=rc.limits.w_max,
+                alpha_max=rc.limits.alpha_max,
                 window_s=safety.motion_window_ms / 1e3,
                 latency_s=safety.motion_latency_ms / 1e3,
             )
@@ -379,8 +381,9 @@ class EdgeDaemon:
         check = self.motion.get(rid)
         if check is None:
             return
-        if self._motion_camera[rid] != camera:  # another camera: another floor frame
-            check.reset()
+        track = self.pipelines[camera].trackers[rid].track
+        if self._motion_camera[rid] != camera or (track is not None and track.hits == 1):
+            check.reset()  # another camera's floor frame, or a new track: start afresh
             self._motion_camera[rid] = camera
         if obs is not None:
             check.observe(obs.t, obs.pose)

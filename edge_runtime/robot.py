@@ -58,8 +58,8 @@ class RobotChannel:
         """set at shutdown: from then on only stops go out"""
         self.estopped = False
         """set while the robot's e-stop is latched: from then on only e-stops go out"""
-        self.on_motion: Callable[[float, float], None] | None = None
-        """told (send time, linear speed) of every command that went out (0 for stops)"""
+        self.on_motion: Callable[[float, float, float], None] | None = None
+        """told (send time, v, w) of every command that went out (0, 0 for stops)"""
 
     async def _call(self, fn: Callable[..., Any], *args: Any) -> Any:
         if self._inline:
@@ -126,12 +126,12 @@ class RobotChannel:
             log.info("robot %s: driving again (was stopped: %s)", self.rid, self.stop_reason)
         self.stop_reason = None
         self.last, self._last_t = (cv, cw), now
-        self._moved(now, cv)
+        self._moved(now, cv, cw)
         return cv, cw
 
-    def _moved(self, t: float, v: float) -> None:
+    def _moved(self, t: float, v: float, w: float) -> None:
         if self.on_motion is not None:
-            self.on_motion(t, v)
+            self.on_motion(t, v, w)
 
     async def stop(self, reason: StopReason, estop: bool = False) -> bool:
         """Send a stop (or an e-stop) for `reason`: at once when the reason is new, then
@@ -154,7 +154,7 @@ class RobotChannel:
         )
         if sent:
             self._stop_sent_t = now
-            self._moved(now, 0.0)
+            self._moved(now, 0.0, 0.0)
         self.last, self._last_t = (0.0, 0.0), now
         return sent
 
@@ -167,7 +167,7 @@ class RobotChannel:
         sent = await self._send("send_reset", self.config.validity_ms, force=True)
         if sent:
             self._stop_sent_t = time.monotonic()
-            self._moved(self._stop_sent_t, 0.0)
+            self._moved(self._stop_sent_t, 0.0, 0.0)
         return sent
 
     async def close(self) -> None:
