@@ -3,6 +3,8 @@
 A goal arrives from the config file or as JSON on zenoh `nerfoot/<robot>/goal`:
 `{"camera": "cam0", "pose": [x, y, yaw]}` or
 `{"camera": "cam0", "waypoints": [[x, y], ...], "yaw": 1.57, "tolerance_m": 0.1}`.
+Bad input, NaN and infinity included, is an `InputError` naming the field, never another
+exception: a goal comes from the network.
 """
 
 from __future__ import annotations
@@ -18,6 +20,9 @@ from nerfoot.errors import InputError
 from nerfoot.geometry import Pose2D
 
 Point = tuple[float, float]
+MAX_WAYPOINTS = 256
+"""Waypoints one goal may hold: a route across a floor has a handful, and the planner and
+/status handle each goal's list on the event loop."""
 
 
 @dataclass(frozen=True)
@@ -31,8 +36,8 @@ class Goal:
     camera: str | None = None
 
     def __post_init__(self) -> None:
-        if not self.waypoints:
-            raise ValueError("a goal needs at least one waypoint")
+        if not 1 <= len(self.waypoints) <= MAX_WAYPOINTS:
+            raise ValueError(f"a goal needs 1 to {MAX_WAYPOINTS} waypoints")
         flat = [c for p in self.waypoints for c in p]
         if not all(math.isfinite(c) for c in flat) or any(len(p) != 2 for p in self.waypoints):
             raise ValueError("waypoints must be finite (x, y) pairs")
@@ -62,27 +67,30 @@ class Goal:
         """Parse a goal message; bad input raises `InputError` naming `source` and the field."""
         try:
             obj = json.loads(payload) if isinstance(payload, bytes | str) else payload
-        except (json.JSONDecodeError, UnicodeDecodeError) as exc:
-            raise InputError(f"not valid JSON: {exc}", path=source) from exc
+        except (ValueError, RecursionError) as exc:  # JSONDecodeError, UnicodeDecodeError
+            raise InputError(f"not valid JSON: {exc}", path=source) from None
         try:
             msg = _GoalMessage.model_validate(obj)
         except ValidationError as exc:
             raise InputError.from_validation(exc, path=source) from exc
-        if msg.pose is not None:
-            return cls.pose(
-                *msg.pose,
+        try:  # what the message model does not check, Goal does
+            if msg.pose is not None:
+                return cls.pose(
+                    *msg.pose,
+                    tolerance_m=msg.tolerance_m,
+                    yaw_tolerance_rad=msg.yaw_tolerance_rad,
+                    camera=msg.camera,
+                )
+            assert msg.waypoints is not None
+            return cls(
+                waypoints=tuple(msg.waypoints),
+                yaw=msg.yaw,
                 tolerance_m=msg.tolerance_m,
                 yaw_tolerance_rad=msg.yaw_tolerance_rad,
                 camera=msg.camera,
             )
-        assert msg.waypoints is not None
-        return cls(
-            waypoints=tuple(msg.waypoints),
-            yaw=msg.yaw,
-            tolerance_m=msg.tolerance_m,
-            yaw_tolerance_rad=msg.yaw_tolerance_rad,
-            camera=msg.camera,
-        )
+        except ValueError as exc:
+            raise InputError(str(exc), path=source) from None
 
     def to_json(self) -> dict[str, Any]:
         """The message form (`from_json` reads it back)."""
@@ -102,8 +110,12 @@ class _GoalMessage(BaseModel):
     pose: tuple[float, float, float | None] | None = Field(
         default=None, description="[x, y, yaw] (yaw may be null)"
     )
-    waypoints: list[Point] | None = Field(default=None, min_length=1, description="[[x, y], ...]")
-    yaw: float | None = Field(default=None, description="heading at the last waypoint, radians")
+    waypoints: list[Point] | None = Field(
+        default=None, min_length=1, max_length=MAX_WAYPOINTS, description="[[x, y], ...]"
+    )
+    yaw: float | None = Field(
+        default=None, allow_inf_nan=False, description="heading at the last waypoint, radians"
+    )
     tolerance_m: float = Field(default=0.15, gt=0, allow_inf_nan=False)
     yaw_tolerance_rad: float = Field(default=0.2, gt=0, allow_inf_nan=False)
 

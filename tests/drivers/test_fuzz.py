@@ -7,7 +7,7 @@ import time
 from dataclasses import replace
 
 import pytest
-from hypothesis import HealthCheck, given, settings
+from hypothesis import given
 from hypothesis import strategies as st
 
 from drivers import Command, Kind, RobotState, RobotStatus, Role
@@ -17,12 +17,12 @@ from drivers.counter import SendCounter
 from drivers.freshness import Freshness
 from drivers.serial_framing import MAX_ENCODED, Deframer, SerialCodec
 from drivers.wire import MAX_FRAME, WireCodec
+from tests.fuzzing import FUZZ
 
 pytestmark = pytest.mark.gateway
 
 KEY = bytes(range(32))
 ROBOT = "husky1"
-FUZZ = settings(max_examples=300, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 counter = SendCounter()
 
 
