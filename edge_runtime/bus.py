@@ -1,13 +1,23 @@
-"""The daemon's zenoh session: robot state out, goals and e-stop requests in.
+"""The daemon's zenoh session: robot state out, signed goals and e-stop requests in.
 
 Key expressions (`nerfoot/<robot>/cmd` and `nerfoot/<robot>/status` belong to the
 drivers' signed wire protocol):
 - `nerfoot/<robot>/edge/status`: JSON robot state, published by the daemon;
-- `nerfoot/<robot>/goal`: JSON `{"camera": name, "waypoints": [[x, y], ...]}`;
-- `nerfoot/<robot>/estop`: `stop` (or anything else) latches an e-stop, `clear` clears it.
-An e-stop request is honoured unauthenticated: stopping is always safe; clearing it
-only lets the supervisor's other checks decide again. Callbacks hand over to the loop
-with `call_soon_threadsafe` and never block.
+- `nerfoot/<robot>/goal`: a goal frame signed under the operator key (drivers/operator.py)
+  carrying JSON `{"camera": name, "waypoints": [[x, y], ...]}`;
+- `nerfoot/<robot>/estop`: anything that is not a verified clear latches an e-stop (plain
+  `stop`, a signed estop frame, junk: stopping is always allowed); only a verified, fresh
+  clear frame signed after the latest e-stop arrived releases it.
+
+Without `zenoh.operator_key_file` every goal and clear is refused. Refusals are counted per
+robot and reason (`EdgeBus.rejected`, metric `nerfoot_edge_operator_rejected_total`); the
+last accepted counter per robot is kept in `<state_dir>/operator.json`, so a restarted
+daemon never accepts a message twice.
+
+Threads: zenoh callbacks only look at a message's size and claimed kind; an e-stop is handed
+to the loop at once (`call_soon_threadsafe`), goals and clears go to one worker thread
+through a bounded queue, which verifies, persists the counter and then hands over. So an
+e-stop never waits behind a verification or an fsync, and nothing blocks the loop.
 """
 
 from __future__ import annotations
@@ -15,17 +25,253 @@ from __future__ import annotations
 import asyncio
 import json
 import logging
+import queue
+import threading
+import time
+from collections import Counter
 from collections.abc import Callable, Iterable
-from typing import Any
+from pathlib import Path
+from typing import Any, NamedTuple, Protocol
 
+from drivers import ConfigError, KeyFileError, load_key
+from drivers.codec import INTERNAL, Rejection
+from drivers.operator import (
+    MAX_FRAME,
+    TOO_LARGE,
+    OperatorCounters,
+    OperatorKind,
+    OperatorVerifier,
+    parse_json,
+    peek_kind,
+)
+from drivers.state import default_state_dir
 from edge_runtime.config import ZenohConfig
+from edge_runtime.metrics import EdgeMetrics
 from nerfoot.errors import InputError
 
 log = logging.getLogger(__name__)
 
+STATE_FILE = "operator.json"
+QUEUE_SIZE = 32
+"""Goals and clears waiting for verification; operators send a few a minute, so a full
+queue is a flood, and its newest messages are refused (`busy`)."""
+
+NO_KEY = "no_key"
+BUSY = "busy"
+BEFORE_ESTOP = "before_estop"
+STATE_ERROR = "state_error"
+
+
+class Payload(Protocol):
+    """What the bus reads of a zenoh sample's payload (zenoh.ZBytes)."""
+
+    def __len__(self) -> int: ...
+
+    def to_bytes(self) -> bytes: ...
+
+
+class Sample(Protocol):
+    """What the bus reads of a zenoh sample."""
+
+    @property
+    def payload(self) -> Payload: ...
+
+
+class _Pending(NamedTuple):
+    robot: str
+    kind: OperatorKind
+    frame: bytes
+
+
+class OperatorInbox:
+    """Verifies what arrives on the goal and e-stop keys, and hands it to the event loop.
+
+    `on_goal(rid, obj)` gets the parsed JSON of a verified, fresh goal; `on_estop(rid, True)`
+    every message on the e-stop key that is not a verified clear, `on_estop(rid, False)`
+    a verified, fresh clear signed after the latest e-stop arrived. Both run on `loop`.
+    """
+
+    def __init__(
+        self,
+        robots: Iterable[str],
+        loop: asyncio.AbstractEventLoop,
+        on_goal: Callable[[str, Any], None],
+        on_estop: Callable[[str, bool], None],
+        *,
+        key: bytes | None,
+        state_path: Path,
+        metrics: EdgeMetrics | None = None,
+    ) -> None:
+        self._robots = list(robots)
+        self._loop = loop
+        self._on_goal = on_goal
+        self._on_estop = on_estop
+        self._metrics = metrics
+        self._verifiers = (
+            {rid: OperatorVerifier(key, rid) for rid in self._robots} if key is not None else None
+        )
+        try:
+            self._counters = OperatorCounters(state_path)
+        except ConfigError as exc:
+            raise InputError(str(exc), field="state_dir") from None
+        self._lock = threading.Lock()
+        self._rejected: dict[str, Counter[str]] = {rid: Counter() for rid in self._robots}
+        self._logged: set[tuple[str, str]] = set()
+        # a clear signed before this (wall clock) never releases: the latest e-stop's arrival,
+        # at first the start, so a clear signed before a restart cannot release anything
+        started = time.time()
+        self._latched_at = dict.fromkeys(self._robots, started)
+        self._latch_scheduled: set[str] = set()
+        self._queue: queue.Queue[_Pending | None] = queue.Queue(QUEUE_SIZE)
+        self._worker = threading.Thread(target=self._work, name="operator-inbox", daemon=True)
+        self._worker.start()
+
+    @property
+    def rejected(self) -> dict[str, Counter[str]]:
+        """Refused goals and clears so far, per robot and reason (a copy, for /status)."""
+        with self._lock:
+            return {rid: Counter(c) for rid, c in self._rejected.items()}
+
+    def goal_callback(self, rid: str) -> Callable[[Sample], None]:
+        """The zenoh callback of `nerfoot/<rid>/goal` (runs on a zenoh thread, never blocks)."""
+
+        def cb(sample: Sample) -> None:
+            if len(sample.payload) > MAX_FRAME:  # dropped before it is even copied
+                self._reject(rid, Rejection(TOO_LARGE, f"{len(sample.payload)} bytes"))
+                return
+            self._enqueue(_Pending(rid, OperatorKind.GOAL, sample.payload.to_bytes()))
+
+        return cb
+
+    def estop_callback(self, rid: str) -> Callable[[Sample], None]:
+        """The zenoh callback of `nerfoot/<rid>/estop`: latch now, unless it claims to be a
+        clear, which the worker verifies (runs on a zenoh thread, never blocks)."""
+
+        def cb(sample: Sample) -> None:
+            if len(sample.payload) <= MAX_FRAME:
+                frame = sample.payload.to_bytes()
+                if peek_kind(frame) is OperatorKind.CLEAR:
+                    self._enqueue(_Pending(rid, OperatorKind.CLEAR, frame))
+                    return
+            self._latch(rid)
+
+        return cb
+
+    def drain(self, timeout: float = 5.0) -> bool:
+        """Wait until every queued message has been handled; False on timeout (tests)."""
+        done = self._queue.all_tasks_done
+        with done:
+            return done.wait_for(lambda: not self._queue.unfinished_tasks, timeout)
+
+    def close(self) -> None:
+        """Stop the worker (messages still queued are dropped)."""
+        while True:
+            try:
+                self._queue.put_nowait(None)
+                break
+            except queue.Full:
+                self._queue.get_nowait()
+                self._queue.task_done()
+        self._worker.join(timeout=2.0)
+
+    # ---- zenoh threads ----------------------------------------------------------------------
+
+    def _enqueue(self, item: _Pending) -> None:
+        try:
+            self._queue.put_nowait(item)
+        except queue.Full:
+            self._refuse(item, Rejection(BUSY, f"{QUEUE_SIZE} messages waiting"))
+
+    def _latch(self, rid: str) -> None:
+        with self._lock:
+            self._latched_at[rid] = time.time()
+            if rid in self._latch_scheduled:
+                return  # one latch waiting on the loop is enough, however fast junk arrives
+            self._latch_scheduled.add(rid)
+            self._schedule(self._deliver_latch, rid)
+
+    def _deliver_latch(self, rid: str) -> None:
+        with self._lock:
+            self._latch_scheduled.discard(rid)
+        self._on_estop(rid, True)
+
+    def _schedule(self, fn: Callable[..., None], *args: Any) -> None:
+        try:
+            self._loop.call_soon_threadsafe(fn, *args)
+        except RuntimeError:  # the loop is closed: the daemon is shutting down
+            log.debug("event loop closed; %s for robot %s dropped", fn.__name__, args[0])
+
+    # ---- the worker -------------------------------------------------------------------------
+
+    def _work(self) -> None:
+        while (item := self._queue.get()) is not None:
+            try:
+                self._handle(item)
+            except Exception:  # a bug must not end the inbox: refuse, and keep going
+                log.exception("robot %s: operator message failed", item.robot)
+                self._refuse(item, Rejection(INTERNAL))
+            finally:
+                self._queue.task_done()
+        self._queue.task_done()
+
+    def _handle(self, item: _Pending) -> None:
+        if self._verifiers is None:
+            self._refuse(item, Rejection(NO_KEY, "zenoh.operator_key_file is not set"))
+            return
+        result = self._verifiers[item.robot].decode(
+            item.frame, frozenset({item.kind}), self._counters.last(item.robot), time.time()
+        )
+        if isinstance(result, Rejection):
+            self._refuse(item, result)
+            return
+        goal = parse_json(result.payload) if item.kind is OperatorKind.GOAL else None
+        if isinstance(goal, Rejection):
+            self._refuse(item, goal)
+            return
+        try:  # an authentic message is used up even when refused below: it never comes back
+            self._counters.commit(item.robot, result.seq)
+        except OSError as exc:  # not recorded, not accepted: a restart could accept it again
+            self._refuse(item, Rejection(STATE_ERROR, f"{self._counters.path}: {exc.strerror}"))
+            return
+        with self._lock:  # deciding and scheduling at once: an e-stop cannot slip between
+            released = result.t > self._latched_at[item.robot]
+            if item.kind is OperatorKind.GOAL:
+                self._schedule(self._on_goal, item.robot, goal)
+            elif released:
+                self._latch_scheduled.discard(item.robot)  # a later e-stop schedules anew
+                self._schedule(self._on_estop, item.robot, False)
+        if item.kind is OperatorKind.CLEAR and not released:
+            self._refuse(item, Rejection(BEFORE_ESTOP, "signed before the latest e-stop"))
+            return
+        if self._metrics is not None:
+            self._metrics.operator_accepted.labels(item.robot, item.kind.name.lower()).inc()
+        log.info("robot %s: operator %s accepted (seq %d)", item.robot, item.kind.name, result.seq)
+
+    def _refuse(self, item: _Pending, rejection: Rejection) -> None:
+        """Count a refused goal or clear; a refused clear latches (it is not a verified one)."""
+        self._reject(item.robot, rejection)
+        if item.kind is OperatorKind.CLEAR:
+            self._latch(item.robot)
+
+    def _reject(self, rid: str, rejection: Rejection) -> None:
+        with self._lock:
+            self._rejected[rid][rejection.reason] += 1
+            first = (rid, rejection.reason) not in self._logged
+            self._logged.add((rid, rejection.reason))
+        if self._metrics is not None:
+            self._metrics.operator_rejected.labels(rid, rejection.reason).inc()
+        log.log(
+            logging.WARNING if first else logging.DEBUG,
+            "robot %s: operator message refused: %s %s%s",
+            rid,
+            rejection.reason,
+            rejection.detail,
+            " (further ones logged at debug level)" if first else "",
+        )
+
 
 class EdgeBus:
-    """Publishes robot state and delivers goal and e-stop requests to the loop."""
+    """The daemon's zenoh session: publishes robot state, subscribes to goals and e-stops."""
 
     def __init__(
         self,
@@ -34,67 +280,71 @@ class EdgeBus:
         loop: asyncio.AbstractEventLoop,
         on_goal: Callable[[str, Any], None],
         on_estop: Callable[[str, bool], None],
+        *,
+        state_dir: Path | None = None,
+        metrics: EdgeMetrics | None = None,
     ) -> None:
         import zenoh  # noqa: PLC0415  (only when the daemon opens its session)
 
+        from drivers.transports.zenoh import ZenohOptions, session_config  # noqa: PLC0415
+
+        robots = list(robots)
+        key = None
+        if config.operator_key_file is not None:
+            try:
+                key = load_key(config.operator_key_file)
+            except KeyFileError as exc:
+                raise InputError(str(exc), field="zenoh.operator_key_file") from None
+        else:
+            log.warning("zenoh.operator_key_file is not set: goals and e-stop releases refused")
+        self.inbox = OperatorInbox(
+            robots,
+            loop,
+            on_goal,
+            on_estop,
+            key=key,
+            state_path=(state_dir or default_state_dir()) / STATE_FILE,
+            metrics=metrics,
+        )
+        options = ZenohOptions(
+            mode=config.mode,
+            connect=config.connect,
+            listen=config.listen or None,
+            config=config.config,
+            multicast_scouting=config.multicast_scouting,
+        )
         try:
-            zconf = zenoh.Config.from_file(str(config.config)) if config.config else zenoh.Config()
-            zconf.insert_json5("mode", json.dumps(config.mode))
-            zconf.insert_json5("scouting/multicast/enabled", json.dumps(config.multicast_scouting))
-            if config.connect:
-                zconf.insert_json5("connect/endpoints", json.dumps(config.connect))
-            if config.listen or config.config is None:
-                listen = config.listen or ["tcp/127.0.0.1:0"]
-                zconf.insert_json5("listen/endpoints", json.dumps(listen))
-            self._session = zenoh.open(zconf)
-        except zenoh.ZError as exc:
+            self._session = zenoh.open(session_config(options))
+        except (zenoh.ZError, ConfigError) as exc:
             # no e-stop channel, no daemon: a config problem the operator must fix
+            self.inbox.close()
             raise InputError(f"cannot open the zenoh session: {exc}", field="zenoh") from None
         self._declared: list[Any] = []
         self._publishers: dict[str, Any] = {}
         for rid in robots:
             self._publishers[rid] = self._session.declare_publisher(f"nerfoot/{rid}/edge/status")
-            self._declared.append(
-                self._session.declare_subscriber(
-                    f"nerfoot/{rid}/goal", self._goal_cb(rid, loop, on_goal)
+            for suffix, cb in (
+                ("goal", self.inbox.goal_callback(rid)),
+                ("estop", self.inbox.estop_callback(rid)),
+            ):
+                self._declared.append(
+                    self._session.declare_subscriber(f"nerfoot/{rid}/{suffix}", cb)
                 )
-            )
-            self._declared.append(
-                self._session.declare_subscriber(
-                    f"nerfoot/{rid}/estop", self._estop_cb(rid, loop, on_estop)
-                )
-            )
 
-    @staticmethod
-    def _goal_cb(rid: str, loop: asyncio.AbstractEventLoop, fn: Callable[[str, Any], None]) -> Any:
-        def cb(sample: Any) -> None:
-            try:
-                goal = json.loads(sample.payload.to_bytes())
-            except ValueError:
-                log.warning("robot %s: goal is not JSON, ignored", rid)
-                return
-            loop.call_soon_threadsafe(fn, rid, goal)
-
-        return cb
-
-    @staticmethod
-    def _estop_cb(
-        rid: str, loop: asyncio.AbstractEventLoop, fn: Callable[[str, bool], None]
-    ) -> Any:
-        def cb(sample: Any) -> None:
-            text = sample.payload.to_bytes().decode("utf-8", "replace").strip().lower()
-            loop.call_soon_threadsafe(fn, rid, text != "clear")
-
-        return cb
+    @property
+    def rejected(self) -> dict[str, Counter[str]]:
+        """Refused goals and clears, per robot and reason (for /status)."""
+        return self.inbox.rejected
 
     def publish(self, rid: str, state: dict[str, Any]) -> None:
         """Put one robot's state (non-blocking)."""
         self._publishers[rid].put(json.dumps(state))
 
     def close(self) -> None:
-        """Undeclare everything and close the session."""
+        """Undeclare everything, close the session, stop the inbox."""
         for d in self._declared:
             d.undeclare()
         for p in self._publishers.values():
             p.undeclare()
         self._session.close()  # type: ignore[no-untyped-call]
+        self.inbox.close()

@@ -134,7 +134,13 @@ class EdgeDaemon:
             from edge_runtime.bus import EdgeBus  # noqa: PLC0415  (zenoh only when enabled)
 
             self.bus = EdgeBus(
-                self.config.zenoh, self.config.robots, loop, self._on_goal, self._on_estop
+                self.config.zenoh,
+                self.config.robots,
+                loop,
+                self._on_goal,
+                self._on_estop,
+                state_dir=self.config.state_dir,
+                metrics=self.metrics,
             )
         self.ready = self.segmenter is not None and self.segmenter.ready
         self.metrics.ready.set(1.0 if self.ready else 0.0)

@@ -82,5 +82,17 @@ class EdgeMetrics:
         self.handovers = Counter(
             "nerfoot_edge_handovers", "control handed between cameras", ["robot"], registry=r
         )
+        self.operator_accepted = Counter(
+            "nerfoot_edge_operator_accepted",
+            "verified operator messages delivered (goal, clear)",
+            ["robot", "kind"],
+            registry=r,
+        )
+        self.operator_rejected = Counter(
+            "nerfoot_edge_operator_rejected",
+            "operator messages refused, by reason (unsigned, replayed, stale, too large, ...)",
+            ["robot", "reason"],
+            registry=r,
+        )
         self.ready = Gauge("nerfoot_edge_ready", "1 once the model is warmed up", registry=r)
         r.register(_ReaderCollector(readers))

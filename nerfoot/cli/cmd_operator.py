@@ -1,0 +1,176 @@
+"""`nerfoot estop` and `nerfoot goal`: operator messages to a gateway over zenoh.
+
+`estop ROBOT` latches an e-stop (signed with `--key`, plain `stop` without: the gateway
+honours both); `estop ROBOT --clear --key OPERATOR_KEY` releases it; `goal ROBOT --camera C
+--waypoints X,Y ... --key OPERATOR_KEY` sends a goal. Clears and goals are signed under the
+operator key (drivers/operator.py) and refused by the gateway otherwise. The message is put
+once the gateway's subscriber is seen (up to `--wait`); exit 1 when none was seen.
+"""
+
+from __future__ import annotations
+
+import argparse
+import logging
+import math
+import time
+from pathlib import Path
+from typing import Any
+
+from nerfoot.cli.cmd_robot import load_key_arg
+from nerfoot.cli.tree import CommandTree, emit_json
+from nerfoot.errors import InputError
+
+log = logging.getLogger(__name__)
+
+EXIT_FAILURE = 1
+PLAIN_ESTOP = b"stop"
+
+
+def add_zenoh_options(parser: argparse.ArgumentParser) -> None:
+    """How to reach the gateway's zenoh session: the same options as `nerfoot robot send`."""
+    zenoh = parser.add_argument_group("zenoh")
+    zenoh.add_argument("--mode", choices=("peer", "client"), default="peer")
+    zenoh.add_argument("--connect", action="append", default=[], help="endpoint, repeatable")
+    zenoh.add_argument(
+        "--listen", action="append", default=None, help="endpoint, repeatable (default loopback)"
+    )
+    zenoh.add_argument("--zenoh-config", type=Path, help="zenoh JSON5 config (TLS, ACL)")
+    zenoh.add_argument("--multicast-scouting", action="store_true", help="discover by multicast")
+    parser.add_argument(
+        "--wait", type=float, default=2.0, help="wait up to this for the gateway's subscriber (s)"
+    )
+    parser.add_argument("--json", action="store_true", help="print what was sent as JSON")
+
+
+def register(tree: CommandTree) -> None:
+    """Add `estop` and `goal`."""
+    estop = tree.command(
+        "estop",
+        run_estop,
+        help="latch a robot's e-stop through the gateway, or release it (--clear, signed)",
+    )
+    estop.add_argument("robot", help="robot id")
+    estop.add_argument("--clear", action="store_true", help="release the e-stop (needs --key)")
+    estop.add_argument("--key", type=Path, help="operator key file (mode 600); signs the message")
+    add_zenoh_options(estop)
+
+    goal = tree.command("goal", run_goal, help="send a robot a signed goal through the gateway")
+    goal.add_argument("robot", help="robot id")
+    goal.add_argument("--camera", required=True, help="camera whose floor frame the goal is in")
+    goal.add_argument(
+        "--waypoints", nargs="+", required=True, metavar="X,Y", help="floor points in metres"
+    )
+    goal.add_argument("--yaw", type=float, help="heading at the last waypoint (radians)")
+    goal.add_argument("--key", type=Path, required=True, help="operator key file (mode 600)")
+    add_zenoh_options(goal)
+
+
+def run_estop(args: argparse.Namespace) -> int:
+    """Put an e-stop (or a signed clear) on `nerfoot/<robot>/estop`."""
+    from drivers.operator import OperatorKind, OperatorSigner  # noqa: PLC0415
+
+    if args.clear and args.key is None:
+        raise InputError("releasing an e-stop needs the operator key", field="--key")
+    if args.key is None:
+        payload, kind = PLAIN_ESTOP, "estop"
+    else:
+        signer = OperatorSigner(load_key_arg(args.key), _robot_arg(args.robot))
+        op = OperatorKind.CLEAR if args.clear else OperatorKind.ESTOP
+        payload, kind = signer.sign(op), op.name.lower()
+    return _put(args, "estop", payload, kind)
+
+
+def run_goal(args: argparse.Namespace) -> int:
+    """Put a signed goal on `nerfoot/<robot>/goal`."""
+    from drivers.errors import CommandError  # noqa: PLC0415
+    from drivers.operator import OperatorSigner  # noqa: PLC0415
+    from edge_runtime.planner.goals import Goal  # noqa: PLC0415
+
+    if args.yaw is not None and not math.isfinite(args.yaw):
+        raise InputError("must be a finite number", field="--yaw")
+    message: dict[str, Any] = {
+        "camera": args.camera,
+        "waypoints": [_point(text) for text in args.waypoints],
+    }
+    if args.yaw is not None:
+        message["yaw"] = args.yaw
+    Goal.from_json(message, source="--waypoints")  # what the gateway would refuse, refused here
+    signer = OperatorSigner(load_key_arg(args.key), _robot_arg(args.robot))
+    try:
+        frame = signer.sign_goal(message)
+    except CommandError as exc:  # over the payload cap
+        raise InputError(str(exc), field="--camera/--waypoints") from None
+    return _put(args, "goal", frame, "goal")
+
+
+def _robot_arg(robot: str) -> str:
+    from drivers.errors import ConfigError  # noqa: PLC0415
+    from drivers.transport import check_robot_id  # noqa: PLC0415
+
+    try:
+        return check_robot_id(robot)
+    except ConfigError as exc:
+        raise InputError(str(exc), field="ROBOT") from None
+
+
+def _point(text: str) -> list[float]:
+    parts = text.split(",")
+    try:
+        x, y = (float(p) for p in parts)
+    except ValueError:
+        raise InputError(f"{text!r} is not X,Y", field="--waypoints") from None
+    if not (math.isfinite(x) and math.isfinite(y)):
+        raise InputError(f"{text!r} is not finite", field="--waypoints")
+    return [x, y]
+
+
+def _put(args: argparse.Namespace, suffix: str, payload: bytes, kind: str) -> int:
+    """Open a session, wait for the gateway's subscriber, put `payload` once."""
+    import zenoh  # noqa: PLC0415
+
+    from drivers.errors import ConfigError  # noqa: PLC0415
+    from drivers.transports.zenoh import ZenohOptions, session_config  # noqa: PLC0415
+
+    key_expr = f"nerfoot/{_robot_arg(args.robot)}/{suffix}"
+    options = ZenohOptions(
+        mode=args.mode,
+        connect=args.connect,
+        listen=args.listen,
+        config=args.zenoh_config,
+        multicast_scouting=args.multicast_scouting,
+    )
+    try:
+        config = session_config(options)
+    except ConfigError as exc:
+        raise InputError(str(exc), field="--zenoh-config") from None
+    try:
+        with zenoh.open(config) as session:
+            publisher = session.declare_publisher(
+                key_expr, express=True, priority=zenoh.Priority.INTERACTIVE_HIGH
+            )
+            deadline = time.monotonic() + args.wait
+            while not _matching(publisher) and time.monotonic() < deadline:
+                time.sleep(0.01)
+            matched = _matching(publisher)
+            if not matched:
+                log.warning("no gateway subscribes to %s; putting it anyway", key_expr)
+            publisher.put(payload)
+    except zenoh.ZError as exc:
+        log.error("zenoh: %s", exc)
+        return EXIT_FAILURE
+    log.info("put %s (%d bytes) on %s", kind, len(payload), key_expr)
+    if args.json:
+        emit_json(
+            {
+                "key_expr": key_expr,
+                "kind": kind,
+                "signed": payload != PLAIN_ESTOP,
+                "bytes": len(payload),
+                "matched": matched,
+            }
+        )
+    return 0 if matched else EXIT_FAILURE
+
+
+def _matching(publisher: Any) -> bool:
+    return bool(publisher.matching_status.matching)
