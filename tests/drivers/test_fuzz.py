@@ -1,5 +1,12 @@
 """Property-based fuzzing of every decoder: random and mutated frames never raise and are
-never accepted; only the untouched frame authenticates."""
+never accepted; only the untouched frame authenticates.
+
+Wire, serial framing, CAN classic and FD and operator frames here; the bus's zenoh handlers
+and the JSON of goals in tests/edge/test_bus.py. Each target runs 10^4
+cases in CI (tests/fuzzing.py); the deep run, 10^5 each:
+
+    NERFOOT_FUZZ=deep pytest -p no:cacheprovider tests/drivers/test_fuzz.py tests/edge/test_bus.py
+"""
 
 from __future__ import annotations
 
@@ -7,7 +14,7 @@ import time
 from dataclasses import replace
 
 import pytest
-from hypothesis import given
+from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from drivers import Command, Kind, RobotState, RobotStatus, Role
@@ -15,9 +22,13 @@ from drivers.can.codec import CanCodec, CanFrame
 from drivers.codec import Authentic, Rejection
 from drivers.counter import SendCounter
 from drivers.freshness import Freshness
+from drivers.operator import (
+    MAX_FRAME as OPERATOR_MAX_FRAME,
+)
+from drivers.operator import OperatorKind, OperatorMessage, OperatorSigner, OperatorVerifier
 from drivers.serial_framing import MAX_ENCODED, Deframer, SerialCodec
 from drivers.wire import MAX_FRAME, WireCodec
-from tests.fuzzing import FUZZ
+from tests.fuzzing import FUZZ, FUZZ_EXAMPLES
 
 pytestmark = pytest.mark.gateway
 
@@ -154,7 +165,7 @@ def test_can_status_round_trip(fd: bool) -> None:
     assert isinstance(got, RobotStatus) and got.state is RobotState.MOVING and got.v == 0.5
 
 
-@FUZZ
+@settings(FUZZ, max_examples=FUZZ_EXAMPLES // 10)  # not a decoder: 30 messages per case
 @given(
     st.lists(
         st.tuples(st.integers(1, 3), st.integers(0, 50), st.floats(0, 0.5), st.integers(1, 300)),
@@ -177,3 +188,33 @@ def test_freshness_accepts_only_increasing_counters_and_rejections_change_nothin
         else:
             assert (fresh.last_seq, fresh.session, fresh._offset_s, fresh._offset_at) == before
     assert accepted == sorted(set(accepted))
+
+
+OPERATOR_KINDS = frozenset(OperatorKind)
+
+
+# random heads, some padded to around the size cap (hypothesis draws big binaries slowly)
+operator_junk = st.binary(max_size=200) | st.builds(
+    lambda head, size: head + bytes(size),
+    st.binary(max_size=64),
+    st.integers(OPERATOR_MAX_FRAME - 80, OPERATOR_MAX_FRAME + 2),
+)
+
+
+@FUZZ
+@given(operator_junk)
+def test_operator_decoder_rejects_random_bytes(data: bytes) -> None:
+    result = OperatorVerifier(KEY, ROBOT).decode(data, OPERATOR_KINDS, 0, time.time())
+    assert isinstance(result, Rejection)
+
+
+@FUZZ
+@given(mutations, st.sampled_from(list(OperatorKind)), st.binary(max_size=40))
+def test_operator_decoder_rejects_mutated_frames(
+    m: tuple[int, int, int, bytes], kind: OperatorKind, payload: bytes
+) -> None:
+    verifier = OperatorVerifier(KEY, ROBOT)
+    frame = OperatorSigner(KEY, ROBOT).sign(kind, payload)
+    ok = verifier.decode(frame, OPERATOR_KINDS, 0, time.time())
+    assert isinstance(ok, OperatorMessage) and ok.payload == payload and ok.kind is kind
+    assert isinstance(verifier.decode(mutate(frame, *m), OPERATOR_KINDS, 0, time.time()), Rejection)

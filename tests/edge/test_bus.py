@@ -3,28 +3,47 @@ messages release an e-stop or set a goal; anything else on the e-stop key latche
 
 Operators are other processes (`python -m nerfoot.cli estop/goal`, or a bare zenoh put),
 so nothing is shared with the bus but the network. Findings 1, 5, 8 and 11 of issue 25.
+The last tests fuzz the bus's zenoh handlers (through stub samples) and the JSON of goals,
+10^4 cases each in CI; the deep run is in tests/drivers/test_fuzz.py.
 """
 
 from __future__ import annotations
 
 import asyncio
+import contextlib
+import json
+import math
 import subprocess
 import sys
 import threading
 import time
 from collections.abc import Callable, Iterator
+from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import Any, cast
 
 import pytest
 import zenoh
+from hypothesis import given
+from hypothesis import strategies as st
 
 from drivers import generate_key, write_key
-from drivers.operator import MAX_SKEW_S, OperatorKind, OperatorSigner, encode_frame
-from edge_runtime.bus import BEFORE_ESTOP, NO_KEY, STATE_FILE, EdgeBus
+from drivers.codec import Rejection
+from drivers.operator import (
+    MAX_SKEW_S,
+    OperatorKind,
+    OperatorSigner,
+    encode_frame,
+    parse_json,
+)
+from edge_runtime.bus import BEFORE_ESTOP, NO_KEY, STATE_FILE, EdgeBus, OperatorInbox
 from edge_runtime.config import ZenohConfig
 from edge_runtime.metrics import EdgeMetrics
+from edge_runtime.planner.goals import MAX_WAYPOINTS, Goal
 from nerfoot.cli.cmd_bench_transport import free_port
+from nerfoot.errors import InputError
+from tests.drivers.test_fuzz import mutate, mutations
+from tests.fuzzing import FUZZ
 
 pytestmark = pytest.mark.gateway
 
@@ -298,3 +317,184 @@ def test_without_an_operator_key_goals_and_clears_are_refused(tmp_path: Path) ->
         assert r.loop.goals == []
     finally:
         r.close()
+
+
+@pytest.mark.parametrize(
+    "message",
+    [
+        {"camera": "c", "waypoints": [[1.0, 2.0]], "yaw": math.nan},
+        {"camera": "c", "waypoints": [[1.0, 2.0]], "yaw": math.inf},
+        {"camera": "c", "pose": [1.0, math.nan, 0.0]},
+        {"camera": "c", "waypoints": [[1.0, 2.0]] * (MAX_WAYPOINTS + 1)},
+        "[" * 100_000,
+    ],
+    ids=["nan_yaw", "inf_yaw", "nan_pose", "too_many_waypoints", "deep"],
+)
+def test_bad_goal_messages_are_input_errors(message: Any) -> None:
+    """Finding 8: a NaN yaw raised ValueError out of the goal handler."""
+    with pytest.raises(InputError):
+        Goal.from_json(message)
+
+
+# ---- fuzzing ----------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class StubPayload:
+    """The part of zenoh.ZBytes the bus reads."""
+
+    data: bytes
+
+    def __len__(self) -> int:
+        return len(self.data)
+
+    def to_bytes(self) -> bytes:
+        """The bytes."""
+        return self.data
+
+
+@dataclass(frozen=True)
+class StubSample:
+    """The part of zenoh.Sample the bus reads."""
+
+    payload: StubPayload
+
+
+class StubLoop:
+    """Keeps what the bus hands over until `run` (as a loop would, later, on its thread)."""
+
+    def __init__(self) -> None:
+        self.calls: list[tuple[Callable[..., None], tuple[Any, ...]]] = []
+
+    def call_soon_threadsafe(self, fn: Callable[..., None], *args: Any) -> None:
+        """Keep `fn(*args)` for `run`."""
+        self.calls.append((fn, args))
+
+    def run(self) -> None:
+        """Run what was handed over, in order."""
+        calls, self.calls = self.calls, []
+        for fn, args in calls:
+            fn(*args)
+
+
+class Handlers:
+    """An OperatorInbox with an operator key, what it delivered, and how often it refused."""
+
+    def __init__(self, tmp_path: Path) -> None:
+        self.key = generate_key()
+        self.goals: list[Any] = []
+        self.estops: list[bool] = []
+        self.loop = StubLoop()
+        self.inbox = OperatorInbox(
+            [ROBOT],
+            cast(asyncio.AbstractEventLoop, self.loop),
+            lambda rid, obj: self.goals.append(obj),
+            lambda rid, active: self.estops.append(active),
+            key=self.key,
+            state_path=tmp_path / STATE_FILE,
+        )
+        self.goal = self.inbox.goal_callback(ROBOT)
+        self.estop = self.inbox.estop_callback(ROBOT)
+        self.signer = OperatorSigner(self.key, ROBOT)
+
+    def refused(self) -> int:
+        """Refusals so far, all reasons."""
+        return sum(self.inbox.rejected[ROBOT].values())
+
+    def feed(self, cb: Callable[[Any], None], data: bytes) -> None:
+        """One stub sample through a zenoh callback; wait for the worker, then run the loop."""
+        cb(StubSample(StubPayload(data)))
+        assert self.inbox.drain()
+        self.loop.run()
+
+
+@pytest.fixture
+def handlers(tmp_path: Path) -> Iterator[Handlers]:
+    """Bus handlers without a zenoh session."""
+    h = Handlers(tmp_path)
+    yield h
+    h.inbox.close()
+
+
+def test_fuzz_goal_handler_delivers_no_unsigned_or_mutated_goal(handlers: Handlers) -> None:
+    @FUZZ
+    @given(st.binary(max_size=120), mutations, st.booleans())
+    def run(data: bytes, m: tuple[int, int, int, bytes], mutated: bool) -> None:
+        if mutated:
+            data = mutate(handlers.signer.sign_goal({"camera": "c", "pose": [0, 0, 0]}), *m)
+        before = handlers.refused()
+        handlers.feed(handlers.goal, data)
+        assert handlers.goals == [] and handlers.refused() == before + 1
+
+    run()
+
+
+def test_fuzz_estop_handler_latches_on_everything_but_a_verified_clear(
+    handlers: Handlers,
+) -> None:
+    @FUZZ
+    @given(st.binary(max_size=120), mutations, st.booleans())
+    def run(data: bytes, m: tuple[int, int, int, bytes], mutated: bool) -> None:
+        if mutated:
+            data = mutate(handlers.signer.sign(OperatorKind.CLEAR), *m)
+        handlers.estops.clear()
+        handlers.feed(handlers.estop, data)
+        assert handlers.estops == [True]
+
+    run()
+
+
+goal_documents = st.fixed_dictionaries(
+    {"camera": st.text(max_size=4)},
+    optional={
+        "waypoints": st.lists(st.tuples(st.floats(), st.floats()), max_size=4),
+        "pose": st.tuples(st.floats(), st.floats(), st.none() | st.floats()),
+        "yaw": st.none() | st.floats(),
+        "tolerance_m": st.floats(),
+        "yaw_tolerance_rad": st.floats(),
+    },
+).map(lambda m: json.dumps(m).encode())
+JSON_TOKENS = [
+    "[", "]", "{", "}", ",", ":", " ", '"a"', '"\\ud800"', "0", "-1", "2.5", "1e308", "1e999",
+    "-1e999", "NaN", "Infinity", "-Infinity", "true", "null", "9" * 30, '"camera"', '"yaw"',
+]  # fmt: skip
+
+
+def json_text() -> st.SearchStrategy[bytes]:
+    """Token soup near JSON (NaN, infinities, overflowing numbers, bad nesting), JSON
+    documents of any shape, goal-shaped ones with any numbers, or plain junk: cheap to
+    draw, so 10^4 fit in CI."""
+    soup = st.lists(st.sampled_from(JSON_TOKENS), max_size=24).map(lambda t: "".join(t).encode())
+    scalars = st.none() | st.booleans() | st.integers() | st.floats() | st.text(max_size=4)
+    documents = st.recursive(
+        scalars,
+        lambda inner: st.lists(inner, max_size=3) | st.dictionaries(st.text(max_size=3), inner),
+        max_leaves=5,
+    ).map(lambda v: json.dumps(v).encode())
+    return soup | documents | goal_documents | st.binary(max_size=32)
+
+
+def finite(value: Any) -> bool:
+    """Whether a parsed JSON value holds only finite numbers."""
+    if isinstance(value, float):
+        return math.isfinite(value)
+    if isinstance(value, list):
+        return all(finite(v) for v in value)
+    if isinstance(value, dict):
+        return all(finite(v) for v in value.values())
+    return True
+
+
+@FUZZ
+@given(json_text())
+def test_fuzz_goal_json_is_finite_and_parses_or_is_refused(payload: bytes) -> None:
+    """A goal's payload, as the bus then the planner read it: refused with a reason, or
+    finite JSON that Goal.from_json turns into a finite goal or an InputError, nothing else
+    (finding 8: a NaN yaw raised out of the handler)."""
+    obj = parse_json(payload)
+    if isinstance(obj, Rejection):
+        return
+    assert finite(obj)
+    with contextlib.suppress(InputError):
+        goal = Goal.from_json(obj)
+        assert all(math.isfinite(c) for p in goal.waypoints for c in p)
