@@ -40,6 +40,7 @@ from edge_runtime.bus import BEFORE_ESTOP, NO_KEY, STATE_FILE, EdgeBus, Operator
 from edge_runtime.config import ZenohConfig
 from edge_runtime.metrics import EdgeMetrics
 from edge_runtime.planner.goals import MAX_WAYPOINTS, Goal
+from nerfoot.cli import main
 from nerfoot.cli.cmd_bench_transport import free_port
 from nerfoot.errors import InputError
 from tests.drivers.test_fuzz import mutate, mutations
@@ -334,6 +335,33 @@ def test_bad_goal_messages_are_input_errors(message: Any) -> None:
     """Finding 8: a NaN yaw raised ValueError out of the goal handler."""
     with pytest.raises(InputError):
         Goal.from_json(message)
+
+
+@pytest.mark.parametrize(
+    "args",
+    [
+        ["goal", ROBOT, "--camera", "c", "--waypoints", "1,x", "--key", "KEY"],
+        ["goal", ROBOT, "--camera", "c", "--waypoints", "1,2,3", "--key", "KEY"],
+        ["goal", ROBOT, "--camera", "c", "--waypoints", "inf,2", "--key", "KEY"],
+        ["goal", ROBOT, "--camera", "c", "--waypoints", "1,2", "--yaw", "nan", "--key", "KEY"],
+        ["goal", ROBOT, "--camera", "c", "--waypoints", *["1,2"] * 257, "--key", "KEY"],
+        ["goal", "r/1", "--camera", "c", "--waypoints", "1,2", "--key", "KEY"],
+        ["goal", ROBOT, "--camera", "c", "--waypoints", "1,2", "--key", "missing.key"],
+        ["estop", ROBOT, "--clear"],
+        ["estop", "r 1"],
+    ],
+    ids=["not_xy", "three", "inf", "nan_yaw", "too_many", "robot", "no_key_file", "clear", "id"],
+)
+def test_operator_cli_refuses_bad_input_with_one_line(
+    args: list[str], tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+
+    key_file = tmp_path / "operator.key"
+    write_key(key_file, generate_key())
+    argv = [str(key_file) if a == "KEY" else a for a in args]
+    assert main([*argv, "--connect", "tcp/127.0.0.1:9", "--wait", "0"]) == 2
+    err = capsys.readouterr().err.strip()
+    assert err.startswith("nerfoot: error:") and "\n" not in err
 
 
 # ---- fuzzing ----------------------------------------------------------------------------
