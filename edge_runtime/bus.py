@@ -23,6 +23,7 @@ e-stop never waits behind a verification or an fsync, and nothing blocks the loo
 from __future__ import annotations
 
 import asyncio
+import contextlib
 import json
 import logging
 import queue
@@ -169,9 +170,10 @@ class OperatorInbox:
             try:
                 self._queue.put_nowait(None)
                 break
-            except queue.Full:
-                self._queue.get_nowait()
-                self._queue.task_done()
+            except queue.Full:  # make room; the worker may have made some meanwhile
+                with contextlib.suppress(queue.Empty):
+                    self._queue.get_nowait()
+                    self._queue.task_done()
         self._worker.join(timeout=2.0)
 
     # ---- zenoh threads ----------------------------------------------------------------------

@@ -472,6 +472,21 @@ def test_fuzz_estop_handler_latches_on_everything_but_a_verified_clear(
     run()
 
 
+def test_an_estop_flood_hands_the_loop_one_latch_and_a_later_clear_still_works(
+    handlers: Handlers,
+) -> None:
+    for _ in range(1000):
+        handlers.estop(StubSample(StubPayload(b"junk")))
+    assert len(handlers.loop.calls) == 1  # the loop is not flooded
+    handlers.loop.run()
+    assert handlers.estops == [True]
+    time.sleep(0.002)  # a clear signed after the e-stop
+    handlers.feed(handlers.estop, handlers.signer.sign(OperatorKind.CLEAR))
+    handlers.estop(StubSample(StubPayload(b"stop")))  # and an e-stop right after it
+    handlers.loop.run()
+    assert handlers.estops == [True, False, True]
+
+
 goal_documents = st.fixed_dictionaries(
     {"camera": st.text(max_size=4)},
     optional={
