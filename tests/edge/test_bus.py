@@ -227,9 +227,14 @@ def test_a_keyless_process_cannot_release_an_estop_or_set_a_goal(rig: Rig) -> No
     assert refused.returncode == 2 and "--key" in refused.stderr
 
 
-def test_signed_clear_and_goal_from_the_cli_are_delivered(rig: Rig) -> None:
-    rig.put("estop", b"stop")
-    wait(lambda: rig.loop.estops == [True], "the e-stop")
+def test_signed_estop_clear_and_goal_from_the_cli_are_delivered(rig: Rig) -> None:
+    done = rig.cli("estop", ROBOT, "--key", str(rig.key_file), "--json")
+    assert done.returncode == 0, done.stderr
+    assert json.loads(done.stdout) == {
+        "key_expr": f"nerfoot/{ROBOT}/estop", "kind": "estop", "signed": True,
+        "bytes": len(signed(rig, OperatorKind.ESTOP)), "matched": True,
+    }  # fmt: skip
+    wait(lambda: rig.loop.estops == [True], "the signed e-stop")
     time.sleep(0.01)  # the clear is signed after the e-stop arrived
     done = rig.cli("estop", ROBOT, "--clear", "--key", str(rig.key_file))
     assert done.returncode == 0, done.stderr
