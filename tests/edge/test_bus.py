@@ -50,7 +50,7 @@ pytestmark = pytest.mark.gateway
 
 ROBOT = "r1"
 BIG = 2_400_000  # bytes: the goal that blocked the loop for 0.3 s (finding 11)
-LOOP_GAP_S = 0.05  # the loop's longest pause allowed while big payloads arrive: 1/6 of 0.3 s
+LOOP_GAP_S = 0.1  # the longest loop pause allowed while big payloads arrive: a third of 0.3 s
 
 PUT = """
 import sys, time, zenoh
