@@ -508,17 +508,17 @@ JSON_TOKENS = [
 ]  # fmt: skip
 
 
+def _nested(inner: st.SearchStrategy[Any]) -> st.SearchStrategy[Any]:
+    return st.lists(inner, max_size=3) | st.dictionaries(st.text(max_size=3), inner)
+
+
 def json_text() -> st.SearchStrategy[bytes]:
     """Token soup near JSON (NaN, infinities, overflowing numbers, bad nesting), JSON
     documents of any shape, goal-shaped ones with any numbers, or plain junk: cheap to
     draw, so 10^4 fit in CI."""
     soup = st.lists(st.sampled_from(JSON_TOKENS), max_size=24).map(lambda t: "".join(t).encode())
     scalars = st.none() | st.booleans() | st.integers() | st.floats() | st.text(max_size=4)
-    documents = st.recursive(
-        scalars,
-        lambda inner: st.lists(inner, max_size=3) | st.dictionaries(st.text(max_size=3), inner),
-        max_leaves=5,
-    ).map(lambda v: json.dumps(v).encode())
+    documents = st.recursive(scalars, _nested, max_leaves=5).map(lambda v: json.dumps(v).encode())
     return soup | documents | goal_documents | st.binary(max_size=32)
 
 
