@@ -11,8 +11,11 @@ under the same key. `seq` comes from a `SendCounter` (wall-clock microseconds, s
 increasing), `t_us` is the sender's wall clock when it signed. A receiver accepts a message
 only when its counter exceeds the last one it accepted (kept across restarts by
 `OperatorCounters`) and both clocks are within `MAX_SKEW_S` of its own wall clock, so a
-withheld message cannot be released later. Decoding never raises on bad input: it returns
-a `Rejection` with one of the reasons of drivers.codec or below.
+withheld message cannot be released later. Several operator machines may share one key:
+their counters are all wall-clock microseconds, so they interleave as long as the machines'
+clocks agree better than the time between their messages (people are that slow). Decoding
+never raises on bad input: it returns a `Rejection` with one of the reasons of
+drivers.codec or below.
 """
 
 from __future__ import annotations
