@@ -496,6 +496,7 @@ class EdgeDaemon:
                 await ch.stop(reason, estop=reason is StopReason.ESTOP)
             elif ch.stop_reason is not None:
                 await ch.stop(ch.stop_reason)  # keep a planner stop going out: never silence
+            await ch.retry_reset(self.acks[rid].state == "estopped")
         if self.bus is not None and now >= self._next_status:
             self._next_status = now + _STATUS_PERIOD_S
             for rid in self.channels:

@@ -26,6 +26,11 @@ log = logging.getLogger(__name__)
 
 LinkFactory = Callable[[str, RobotConfig], CommandLink]
 _STOP_RESEND_S = 0.1
+RESET_RETRY_S = 5.0
+"""How long after an operator's clear a reset is re-sent while the robot's signed status
+still says e-stopped: a lost frame, or a rebooted receiver that refuses counters up to 2 s
+past its stored one (docs/protocol.md, "State file"), must not leave the robot latched
+against the operator's word; beyond it a new clear is needed."""
 
 
 class RobotChannel:
@@ -58,6 +63,8 @@ class RobotChannel:
         """set at shutdown: from then on only stops go out"""
         self.estopped = False
         """set while the robot's e-stop is latched: from then on only e-stops go out"""
+        self._reset_until = 0.0
+        self._reset_sent_t = 0.0
         self.on_motion: Callable[[float, float, float], None] | None = None
         """told (send time, v, w) of every command that went out (0, 0 for stops)"""
 
@@ -164,10 +171,23 @@ class RobotChannel:
         the supervisor and planner allow motion. Returns whether the reset went out."""
         self.estopped = False
         self.stop_reason = then
+        self._reset_until = time.monotonic() + RESET_RETRY_S
+        return await self._send_reset()
+
+    async def retry_reset(self, robot_estopped: bool) -> None:
+        """Re-send the operator's reset (at most every 100 ms) while the robot still reports
+        an e-stop, for RESET_RETRY_S after the clear; nothing otherwise."""
+        now = time.monotonic()
+        if self.estopped or not robot_estopped or now >= self._reset_until:
+            return
+        if now - self._reset_sent_t >= _STOP_RESEND_S:
+            await self._send_reset()
+
+    async def _send_reset(self) -> bool:
         sent = await self._send("send_reset", self.config.validity_ms, force=True)
         if sent:
-            self._stop_sent_t = time.monotonic()
-            self._moved(self._stop_sent_t, 0.0, 0.0)
+            self._reset_sent_t = time.monotonic()
+            self._moved(self._reset_sent_t, 0.0, 0.0)
         return sent
 
     async def close(self) -> None:
