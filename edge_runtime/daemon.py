@@ -546,6 +546,7 @@ class EdgeDaemon:
             "robot_rejected": self.acks[rid].rejected,
             "unacked_ms": self.acks[rid].unacked_s * 1e3,
             "motion_mismatch": rid in self.motion and self.motion[rid].holding(now),
+            "operator_rejected": dict(self.bus.rejected.get(rid, {})) if self.bus else {},
             "link_connected": bool(ch.link is not None and ch.link.connected),
             "handovers": self.handover[rid].handovers,
             "goal": self.planning.goal_json(rid, cam) if self.planning and cam else None,

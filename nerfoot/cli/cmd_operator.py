@@ -16,7 +16,7 @@ import time
 from pathlib import Path
 from typing import Any
 
-from nerfoot.cli.cmd_robot import load_key_arg
+from nerfoot.cli.cmd_robot import add_zenoh_group, load_key_arg
 from nerfoot.cli.tree import CommandTree, emit_json
 from nerfoot.errors import InputError
 
@@ -28,14 +28,7 @@ PLAIN_ESTOP = b"stop"
 
 def add_zenoh_options(parser: argparse.ArgumentParser) -> None:
     """How to reach the gateway's zenoh session: the same options as `nerfoot robot send`."""
-    zenoh = parser.add_argument_group("zenoh")
-    zenoh.add_argument("--mode", choices=("peer", "client"), default="peer")
-    zenoh.add_argument("--connect", action="append", default=[], help="endpoint, repeatable")
-    zenoh.add_argument(
-        "--listen", action="append", default=None, help="endpoint, repeatable (default loopback)"
-    )
-    zenoh.add_argument("--zenoh-config", type=Path, help="zenoh JSON5 config (TLS, ACL)")
-    zenoh.add_argument("--multicast-scouting", action="store_true", help="discover by multicast")
+    add_zenoh_group(parser)
     parser.add_argument(
         "--wait", type=float, default=2.0, help="wait up to this for the gateway's subscriber (s)"
     )

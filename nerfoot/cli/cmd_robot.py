@@ -29,13 +29,9 @@ log = logging.getLogger(__name__)
 EXIT_FAILURE = 1
 
 
-def add_transport_options(parser: argparse.ArgumentParser) -> None:
-    """The options that pick and configure a transport, shared by listen, send and bench."""
-    parser.add_argument("--transport", choices=("zenoh", "serial", "can"), required=True)
-    parser.add_argument("--robot", required=True, help="robot id (key expressions use it)")
-    parser.add_argument("--key", required=True, type=Path, help="the robot's key file (mode 600)")
-    parser.add_argument("--v-max", type=float, default=1.0, help="clamp |v| to this (m/s)")
-    parser.add_argument("--w-max", type=float, default=1.5, help="clamp |w| to this (rad/s)")
+def add_zenoh_group(parser: argparse.ArgumentParser) -> None:
+    """How to reach zenoh peers: mode, endpoints, a JSON5 config, scouting (every command
+    that opens a zenoh session takes the same options)."""
     zenoh = parser.add_argument_group("zenoh")
     zenoh.add_argument("--mode", choices=("peer", "client"), default="peer")
     zenoh.add_argument("--connect", action="append", default=[], help="endpoint, repeatable")
@@ -44,6 +40,16 @@ def add_transport_options(parser: argparse.ArgumentParser) -> None:
     )
     zenoh.add_argument("--zenoh-config", type=Path, help="zenoh JSON5 config (TLS, ACL)")
     zenoh.add_argument("--multicast-scouting", action="store_true", help="discover by multicast")
+
+
+def add_transport_options(parser: argparse.ArgumentParser) -> None:
+    """The options that pick and configure a transport, shared by listen, send and bench."""
+    parser.add_argument("--transport", choices=("zenoh", "serial", "can"), required=True)
+    parser.add_argument("--robot", required=True, help="robot id (key expressions use it)")
+    parser.add_argument("--key", required=True, type=Path, help="the robot's key file (mode 600)")
+    parser.add_argument("--v-max", type=float, default=1.0, help="clamp |v| to this (m/s)")
+    parser.add_argument("--w-max", type=float, default=1.5, help="clamp |w| to this (rad/s)")
+    add_zenoh_group(parser)
     ser = parser.add_argument_group("serial")
     ser.add_argument("--port", help="serial device or pyserial URL")
     ser.add_argument("--baudrate", type=int, default=115200)
