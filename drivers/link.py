@@ -63,6 +63,7 @@ class CommandLink(Closing):
         self._status_lock = threading.Lock()
         self._sent: deque[tuple[int, float]] = deque(maxlen=_SENT_KEPT)
         self._acked_index = -1  # position in _sent of the newest frame the robot acknowledged
+        self._acked_any = False
         self._send_lock = threading.Lock()
         self._closed = False
         try:
@@ -114,6 +115,12 @@ class CommandLink(Closing):
         """When (gateway monotonic s) the latest authentic status reply arrived."""
         with self._status_lock:
             return self._status_t
+
+    @property
+    def acknowledged(self) -> bool:
+        """Whether the robot's signed status has acknowledged any frame of this link yet."""
+        with self._status_lock:
+            return self._acked_any
 
     def unacked_s(self, now: float) -> float:
         """How long the robot has left this link's frames unacknowledged: `now` minus the send
@@ -191,6 +198,7 @@ class CommandLink(Closing):
             self._acked_index = max(
                 self._acked_index, bisect.bisect_right(seqs, decoded.message.last_seq) - 1
             )
+            self._acked_any = self._acked_any or self._acked_index >= 0
         self.stats.status_received += 1
 
 

@@ -10,7 +10,10 @@ long our oldest unacknowledged frame has waited. Two ways a link goes wrong, bot
   frame of ours is now a replay to it). Recovery: docs/edge.md, "Stops".
 - `link_delay`: frames unacknowledged longer than `safety.ack_timeout_ms` without the
   robot reporting rejections (no status at all, or acknowledgements late). This also
-  bounds a slowly growing delay that the robot's own clock check cannot see.
+  bounds a slowly growing delay that the robot's own clock check cannot see. A link whose
+  robot has acknowledged nothing yet is `link_delay` too: no velocity goes out before the
+  robot has shown it takes this gateway's frames (the stops meanwhile earn the first
+  acknowledgement within a status period).
 
 Pure on purpose (no I/O, the caller passes what the link knows), so it is unit-tested alone.
 """
@@ -45,10 +48,15 @@ class AckMonitor:
         """the robot's rejected count when it last acknowledged us (or in its first status)"""
 
     def update(
-        self, unacked_s: float, status: RobotStatus | None, last_sent_seq: int
+        self,
+        unacked_s: float,
+        status: RobotStatus | None,
+        last_sent_seq: int,
+        acknowledged: bool = True,
     ) -> AckVerdict:
         """Judge the link now: `unacked_s` from `CommandLink.unacked_s`, `status` the latest
-        authentic status, `last_sent_seq` the counter of the newest frame sent on the link."""
+        authentic status, `last_sent_seq` the counter of the newest frame sent on the link,
+        `acknowledged` whether the robot ever acknowledged a frame of this link."""
         rejected = None if status is None else status.rejected
         # counters are microseconds of the sender's clock: a frame still on its way back from
         # the link's thread is newer than `last_sent_seq` by far less than the timeout, so an
@@ -65,7 +73,7 @@ class AckMonitor:
         reason = None
         if ahead or (late and rising):
             reason = StopReason.ROBOT_REJECTS
-        elif late:
+        elif late or not acknowledged:
             reason = StopReason.LINK_DELAY
         state = None if status is None else status.state.name.lower()
         return AckVerdict(reason, unacked_s, rejected, state)

@@ -508,7 +508,9 @@ class EdgeDaemon:
         if link is None:
             return
         before = self.acks[rid].reason
-        verdict = self._ack_monitors[rid].update(link.unacked_s(now), link.status, ch.last_seq)
+        verdict = self._ack_monitors[rid].update(
+            link.unacked_s(now), link.status, ch.last_seq, link.acknowledged
+        )
         self.acks[rid] = verdict
         if verdict.reason is not before:
             log.warning(

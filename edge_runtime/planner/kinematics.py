@@ -73,7 +73,10 @@ def dynamic_window(
     w_hi = min(limits.w_max, w0 + limits.alpha_max * period_s)
     vs, ws = _axis(v_lo, v_hi, n_v), _axis(w_lo, w_hi, n_w)
     vv, ww = np.meshgrid(vs, ws, indexing="ij")
-    scale = max(0.0, 1.0 - period_s / float(brake_time(v0, w0, limits))) if (v0 or w0) else 0.0
+    # the stop candidate brakes along the current arc; a velocity so small that its braking
+    # time underflows to 0 (a subnormal w0) is already stopped
+    braking_s = float(brake_time(v0, w0, limits))
+    scale = max(0.0, 1.0 - period_s / braking_s) if braking_s > 0.0 else 0.0
     v1 = np.append(vv.ravel(), v0 * scale)
     w1 = np.append(ww.ravel(), w0 * scale)
     hold = np.ones_like(v1)

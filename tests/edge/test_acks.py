@@ -22,6 +22,14 @@ def test_a_link_that_sent_nothing_is_not_unacknowledged() -> None:
     assert verdict.reason is None and verdict.rejected is None and verdict.state is None
 
 
+def test_no_velocity_before_the_first_acknowledgement() -> None:
+    monitor = AckMonitor(0.5)
+    assert monitor.update(0.0, None, 0, acknowledged=False).reason is StopReason.LINK_DELAY
+    status = _status(NOW_US, 0)
+    assert monitor.update(0.05, status, NOW_US, acknowledged=False).reason is StopReason.LINK_DELAY
+    assert monitor.update(0.05, status, NOW_US, acknowledged=True).reason is None
+
+
 def test_acknowledged_frames_are_healthy() -> None:
     monitor = AckMonitor(0.5)
     verdict = monitor.update(0.1, _status(NOW_US, 3, RobotState.MOVING), NOW_US + 50_000)

@@ -221,12 +221,15 @@ def test_a_robot_that_never_acknowledges_is_link_delay(
             timeout=3.0,
             what="a link_delay stop",
         )
+        # no velocity before the robot's first acknowledgement, and the stops go unanswered
+        wait(
+            lambda: d.daemon.status()["robots"]["r1"]["unacked_ms"] > cfg.safety.ack_timeout_ms,
+            timeout=3.0,
+            what="unacknowledged stops",
+        )
         state = d.daemon.status()["robots"]["r1"]
-        assert state["unacked_ms"] > cfg.safety.ack_timeout_ms
         assert state["robot_state"] is None and state["robot_rejects"] is False
-        velocities = _sent_velocities(d)  # within the first ack_timeout_ms only
-        time.sleep(0.5)
-        assert _sent_velocities(d) == velocities
+        assert _sent_velocities(d) == 0
         assert d.daemon.channels["r1"].stop_reason.value == "link_delay"  # type: ignore[union-attr]
 
 

@@ -19,7 +19,7 @@ from shapely.geometry import MultiPolygon, box
 
 from edge_runtime.planner import DrivableFloor, Goal, Limits, Planner, PlannerParams, PlanResult
 from edge_runtime.planner.bench import CAMERA, HUSKY, HUSKY_HEIGHT_M
-from edge_runtime.planner.kinematics import integrate
+from edge_runtime.planner.kinematics import dynamic_window, integrate
 from nerfoot.geometry import Pose2D, look_at
 
 pytestmark = pytest.mark.gateway
@@ -368,3 +368,9 @@ def test_params_and_limits_from_config_shapes() -> None:
     assert Limits.of(LimitsConfig()) == Limits(0.5, 1.0, 0.7, 2.0)
     with pytest.raises(ValueError):
         Planner(FOOT, PlannerParams(footprint="box"))  # the box needs a camera and a height
+
+
+def test_a_subnormal_velocity_is_a_stopped_robot() -> None:
+    """Hypothesis found w0 = 5e-324: its braking time underflows to 0 (it divided by it)."""
+    v1, w1, hold = dynamic_window(0.0, 5e-324, LIMITS, period_s=1 / 15, n_v=4, n_w=4)
+    assert (v1[-1], w1[-1], hold[-1]) == (0.0, 0.0, 0.0)
