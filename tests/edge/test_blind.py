@@ -244,19 +244,21 @@ def test_acknowledged_stops_are_not_unacknowledged(
         DaemonThread(EdgeDaemon(loop_config(port), context={"world": world})) as d,
     ):
         wait(lambda: robot.driving(0.0), what="the robot driving")
-        here = world.poses()["r1"]  # a goal where it stands: the planner stops it
-        d.call(d.daemon._on_goal, "r1", {"camera": "cam0", "waypoints": [[here.x, here.y]]})
+        assert d.daemon.planning is not None
+        # no goal: the robot is parked for good (a goal where it stands can be re-entered
+        # when it rolls out of the tolerance while braking, and then it moves again)
+        d.call(d.daemon.planning.clear_goals, "r1")
         wait(
             lambda: (
-                d.daemon.status()["robots"]["r1"]["stopped"] == "goal_reached"
+                d.daemon.status()["robots"]["r1"]["stopped"] == "no_goal"
                 and d.daemon.status()["robots"]["r1"]["robot_state"] == "stopped"
             ),
-            what="goal_reached, and the robot saying it stopped",
+            what="no_goal, and the robot saying it stopped",
         )
         worst = 0.0
         for _ in range(40):
             state = d.daemon.status()["robots"]["r1"]
             worst = max(worst, state["unacked_ms"])
-            assert state["stopped"] == "goal_reached" and state["robot_state"] == "stopped"
+            assert state["stopped"] == "no_goal" and state["robot_state"] == "stopped"
             time.sleep(0.025)
         assert worst < d.daemon.config.safety.ack_timeout_ms / 2
