@@ -22,7 +22,7 @@ import pybullet_data
 from shapely.geometry import MultiPoint, Polygon
 
 from nerfoot.errors import InputError
-from nerfoot.geometry import Camera, Footprint, image_to_floor, look_at
+from nerfoot.geometry import Camera, Footprint, Pose2D, image_to_floor, look_at
 from nerfoot.geometry.polygon import FOOTPRINT_GAP_M, close_gaps
 from nerfoot.geometry.types import Mat4
 from nerfoot.sim.bullet import p
@@ -97,9 +97,20 @@ def load_body(client: int, urdf: Path, position: tuple[float, float, float] = (0
     return body
 
 
-def _top_camera(
+def place_body(client: int, body: int, model: RobotModel, pose: Pose2D) -> None:
+    """Stand the robot's body on the floor at `pose` (its client's frame); wheels turn with yaw."""
+    quat = p.getQuaternionFromEuler((0.0, 0.0, pose.yaw))
+    p.resetBasePositionAndOrientation(
+        body, (pose.x, pose.y, model.ground_offset_m), quat, physicsClientId=client
+    )
+    for wheel in model.wheels:
+        p.resetJointState(body, wheel.index, wheel.factor * pose.yaw, physicsClientId=client)
+
+
+def top_camera(
     center: tuple[float, float], pixel_m: float, size: int, z_sign: float
 ) -> tuple[Camera, Mat4]:
+    """A telephoto camera 1 km above (z_sign 1) or below (-1) `center`, `pixel_m` per pixel."""
     f = _DISTANCE_M / pixel_m
     camera = Camera(size, size, f, f, (size - 1) / 2.0, (size - 1) / 2.0)
     eye = (center[0], center[1], z_sign * _DISTANCE_M)
@@ -110,7 +121,7 @@ def _top_camera(
 def _silhouette(
     client: int, body: int, center: tuple[float, float], pixel_m: float, size: int, *, z_sign: float
 ) -> tuple[npt.NDArray[np.bool_], Camera, Mat4]:
-    camera, T = _top_camera(center, pixel_m, size, z_sign)
+    camera, T = top_camera(center, pixel_m, size, z_sign)
     frame = render(client, camera, T, Light(), near=_DISTANCE_M - 10.0, far=_DISTANCE_M + 10.0)
     return frame.segmentation == body, camera, T
 
@@ -129,7 +140,10 @@ def _extent(
     )
 
 
-def _outline(mask: npt.NDArray[np.bool_], camera: Camera, T: Mat4, pixel_m: float) -> Footprint:
+def silhouette_outline(
+    mask: npt.NDArray[np.bool_], camera: Camera, T: Mat4, pixel_m: float
+) -> Footprint:
+    """The footprint outlined by a top-view mask seen by `top_camera` (slots < GAP_M closed)."""
     # Close slots narrower than GAP_M (between wheels and chassis, under bumper mounts): the
     # outline a planner can use, and one that does not flip with a pixel (the Husky's
     # 17 mm slits are 4 pixels narrower than the closing disc).
@@ -155,7 +169,7 @@ def _outline(mask: npt.NDArray[np.bool_], camera: Camera, T: Mat4, pixel_m: floa
 def _depth_extreme(client: int, body: int, center: tuple[float, float], z_sign: float) -> float:
     """Highest (z_sign = 1) or lowest (-1) point of the body, from a depth render."""
     near, far = _DISTANCE_M - 10.0, _DISTANCE_M + 10.0
-    camera, T = _top_camera(center, _COARSE_PIXEL_M, _COARSE_SIZE, z_sign)
+    camera, T = top_camera(center, _COARSE_PIXEL_M, _COARSE_SIZE, z_sign)
     _, _, _, depth, seg = p.getCameraImage(
         camera.width,
         camera.height,
@@ -208,7 +222,7 @@ def _measure(name: str, urdf: Path, mtime: float) -> RobotModel:
         fine_pixel = max(_PIXEL_M, span / _MAX_PIXELS)
         fine_size = int(np.ceil(span / fine_pixel)) + 8
         mask, cam, T = _silhouette(client, body, center, fine_pixel, fine_size, z_sign=1.0)
-        footprint = _outline(mask, cam, T, fine_pixel)
+        footprint = silhouette_outline(mask, cam, T, fine_pixel)
         top = _depth_extreme(client, body, center, 1.0)
         bottom = _depth_extreme(client, body, center, -1.0)
         wheels = _wheels(client, body, -bottom)

@@ -36,7 +36,7 @@ from nerfoot.sim.bullet import p
 from nerfoot.sim.config import CameraSpec, Furniture, Surface, WorldConfig, load_world_config
 from nerfoot.sim.lens import LensWarp
 from nerfoot.sim.render import Frame, Light, render
-from nerfoot.sim.robots import RobotModel, load_body, robot_model
+from nerfoot.sim.robots import RobotModel, load_body, place_body, robot_model
 from nerfoot.sim.textures import write_texture
 
 log = logging.getLogger(__name__)
@@ -101,7 +101,7 @@ def _quad(
     return body
 
 
-def _furniture_boxes(
+def furniture_boxes(
     item: Furniture,
 ) -> list[tuple[tuple[float, float, float], tuple[float, float, float]]]:
     """(centre, half extents) of each box of a piece, in its own frame (z up from the floor)."""
@@ -213,7 +213,7 @@ class SimWorld:
             self._add_furniture(item)
 
     def _add_furniture(self, item: Furniture) -> None:
-        boxes = _furniture_boxes(item)
+        boxes = furniture_boxes(item)
         shape = p.createVisualShapeArray(
             shapeTypes=[p.GEOM_BOX] * len(boxes),
             halfExtents=[list(h) for _, h in boxes],
@@ -375,17 +375,7 @@ class SimWorld:
         robot = self._robot(name)
         if frame is not None:
             pose = _pose_of(self.T_world_floor(frame) @ pose_matrix(pose))
-        quat = p.getQuaternionFromEuler((0.0, 0.0, pose.yaw))
-        p.resetBasePositionAndOrientation(
-            robot.body,
-            (pose.x, pose.y, robot.model.ground_offset_m),
-            quat,
-            physicsClientId=self._actors,
-        )
-        for wheel in robot.model.wheels:
-            p.resetJointState(
-                robot.body, wheel.index, wheel.factor * pose.yaw, physicsClientId=self._actors
-            )
+        place_body(self._actors, robot.body, robot.model, pose)
         robot.pose = pose
 
     def T_world_robot(self, name: str) -> Mat4:
