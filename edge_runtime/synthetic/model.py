@@ -121,8 +121,12 @@ def make_synthetic_bundle(
     footprint: Footprint,
     input_size: tuple[int, int] = (160, 120),
     metrics: Mapping[str, Any] | None = None,
+    *,
+    height_m: float = 0.3,
+    robot_name: str = "synthetic",
 ) -> Bundle:
-    """Write a verified `nerfoot-bundle/1` folder around the colour-threshold model."""
+    """Write a verified `nerfoot-bundle/1` folder around the colour-threshold model, for a
+    robot `height_m` tall (the box check projects that prism)."""
     root = Path(root)
     width, height = input_size
     scratch = root.parent / f".{root.name}.models"
@@ -133,9 +137,9 @@ def make_synthetic_bundle(
     try:
         return write_bundle(
             root,
-            robot_name="synthetic",
+            robot_name=robot_name,
             footprint=footprint,
-            height_m=0.3,
+            height_m=height_m,
             cameras=cameras,
             fp32_model=fp32,
             int8_model=int8,

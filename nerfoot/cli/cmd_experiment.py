@@ -1,9 +1,11 @@
-"""`nerfoot experiment sparsity|pose-noise CAPTURE`: the paper's Table I and Table II."""
+"""`nerfoot experiment sparsity|pose-noise CAPTURE`: the paper's Table I and Table II;
+`nerfoot experiment reach --bundle DIR --robot NAME|URDF`: its Fig. 1 as a measurement."""
 
 from __future__ import annotations
 
 import argparse
 import json
+import sys
 from pathlib import Path
 from typing import Any
 
@@ -12,7 +14,7 @@ from nerfoot.errors import InputError
 
 
 def register(tree: CommandTree) -> None:
-    """Add `nerfoot experiment sparsity` and `nerfoot experiment pose-noise`."""
+    """Add `nerfoot experiment sparsity`, `pose-noise` and `reach`."""
     sp = tree.command(
         "sparsity",
         _sparsity,
@@ -50,6 +52,32 @@ def register(tree: CommandTree) -> None:
             help="nerf settings overrides for every cell, e.g. '{\"iterations\": 800}'",
         )
         parser.add_argument("--json", action="store_true", help="print the rows as JSON")
+    _register_reach(tree)
+
+
+def _register_reach(tree: CommandTree) -> None:
+    rp = tree.command(
+        "reach",
+        _reach,
+        group="experiment",
+        help="Fig. 1: the floor the footprint and the box controllers admit, judged by the "
+        "true robot in the simulated room",
+        description=(
+            "Over a grid of floor poses in a camera's view (5 cm, 16 headings), the poses each "
+            "controller's planner check admits on the bundle (footprint; box, the paper's "
+            "baseline) and with the robot's true footprint (oracle); an admitted pose where the "
+            "robot's URDF collision shapes touch a wall or furniture is unsafe. docs/reach.md."
+        ),
+    )
+    rp.add_argument("--bundle", type=Path, required=True, help="nerfoot-bundle/1 folder")
+    rp.add_argument("--robot", required=True, help="husky or a URDF file: the true robot")
+    rp.add_argument("--world", type=Path, default=None, help="world TOML (default: shipped)")
+    rp.add_argument("--seed", type=int, default=0, help="world seed (textures, later goals)")
+    rp.add_argument(
+        "--camera", default=None, help="camera (default: first of the world's in the bundle)"
+    )
+    rp.add_argument("--out", type=Path, default=None, help="folder for table.md, reach.png")
+    rp.add_argument("--json", action="store_true", help="print the summary as JSON")
 
 
 def _list(text: str, kind: type, name: str) -> list[Any]:
@@ -107,4 +135,19 @@ def _pose_noise(args: argparse.Namespace) -> int:
     )
     if args.json:
         emit_json({"rows": rows, "table": str(args.out / "table.md")})
+    return 0
+
+
+def _reach(args: argparse.Namespace) -> int:
+    from trainer.experiments.reach import reach_table, run_reach, write_reach_report  # noqa: PLC0415
+
+    result = run_reach(
+        args.bundle, args.robot, world_path=args.world, seed=args.seed, camera=args.camera
+    )
+    if args.out is not None:
+        write_reach_report(result, args.out)
+    if args.json:
+        emit_json(result.summary)
+    else:
+        sys.stdout.write(reach_table(result.summary))
     return 0

@@ -1,0 +1,104 @@
+"""`nerfoot experiment reach`, static half: admitted floor per controller, judged by contact."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import pytest
+
+from nerfoot.cli import main
+from nerfoot.formats.bundle import load_bundle, write_bundle
+from nerfoot.geometry import Footprint
+from tests.sim.tiny_room import HALF_LENGTH_M, HALF_WIDTH_M, tiny_room, write_crate
+from trainer.experiments.reach import (
+    CLOSED_LOOP_KEYS,
+    ReachSettings,
+    run_reach,
+    write_reach_report,
+    write_truth_bundle,
+)
+
+COARSE = ReachSettings(cell_m=0.1, headings=8)
+
+
+@pytest.fixture(scope="module")
+def room(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, Path, Path]:
+    """(world file, crate URDF, truth bundle) of the tiny room."""
+    folder = tmp_path_factory.mktemp("reach")
+    world, _ = tiny_room(folder)
+    crate = write_crate(folder)
+    write_truth_bundle(folder / "bundle", str(crate), world)
+    return world, crate, folder / "bundle"
+
+
+def test_footprint_admits_more_than_box_and_nothing_unsafe(room: tuple[Path, Path, Path]) -> None:
+    world, crate, bundle = room
+    result = run_reach(bundle, str(crate), world_path=world, settings=COARSE)
+    s = result.summary
+    fp, box = s["controllers"]["footprint"], s["controllers"]["box"]
+    assert fp["admissible_floor_m2"] > box["admissible_floor_m2"] > 0.0
+    assert fp["unsafe_admitted"] == 0 and box["unsafe_admitted"] == 0
+    # the truth bundle's footprint is the true one: the oracle is the footprint controller
+    assert s["oracle"]["admissible_floor_m2"] == fp["admissible_floor_m2"]
+    assert s["gain_pct"] == pytest.approx(
+        100 * (fp["admissible_floor_m2"] - box["admissible_floor_m2"]) / box["admissible_floor_m2"]
+    )
+    for key in CLOSED_LOOP_KEYS:
+        assert fp[key] is None
+    paths = write_reach_report(result, bundle.parent / "report")
+    assert "| footprint |" in paths["table"].read_text()
+    assert json.loads(paths["results"].read_text())["gain_pct"] == s["gain_pct"]
+    assert paths["picture"].stat().st_size > 0
+
+
+def test_a_footprint_smaller_than_the_robot_is_caught(
+    room: tuple[Path, Path, Path], tmp_path: Path
+) -> None:
+    world, crate, truth = room
+    # a bundle whose footprint is 10 cm short of the crate's front: it admits poses where
+    # the true crate's front is in a wall, and the contact judge counts them
+    short = Footprint.rectangle(-HALF_LENGTH_M, HALF_LENGTH_M - 0.1, -HALF_WIDTH_M, HALF_WIDTH_M)
+    spec = json.loads((truth / "bundle.json").read_text())
+    loaded = load_bundle(truth, precisions=(), verify_models=False)
+    cameras = {name: (c.camera, c.T_cam_floor) for name, c in loaded.cameras.items()}
+    bundle = write_bundle(
+        tmp_path / "short",
+        robot_name="crate",
+        footprint=short,
+        height_m=spec["robot"]["height_m"],
+        cameras=cameras,
+        fp32_model=truth / spec["model"]["fp32"],
+        int8_model=truth / spec["model"]["int8"],
+        input_spec=spec["model"]["input"],
+        outputs=spec["model"]["outputs"],
+    )
+    result = run_reach(bundle.root, str(crate), world_path=world, settings=COARSE)
+    assert result.summary["controllers"]["footprint"]["unsafe_admitted"] > 0
+    assert result.summary["oracle"]["unsafe_admitted"] == 0
+
+
+def test_cli_json_keys(room: tuple[Path, Path, Path], capsys: pytest.CaptureFixture[str]) -> None:
+    world, crate, bundle = room
+    argv = ["-q", "experiment", "reach", "--bundle", str(bundle), "--robot", str(crate)]
+    assert main([*argv, "--world", str(world), "--seed", "3", "--json"]) == 0
+    out = json.loads(capsys.readouterr().out)
+    assert {"controllers", "gain_pct", "oracle_gain_pct"} <= set(out)
+    assert out["seed"] == 3 and out["grid"]["cell_m"] == 0.05 and out["grid"]["headings"] == 16
+    for name in ("footprint", "box"):
+        keys = {"admissible_floor_m2", "unsafe_admitted", *CLOSED_LOOP_KEYS}
+        assert keys <= set(out["controllers"][name])
+        assert out["controllers"][name]["unsafe_admitted"] == 0
+
+
+def test_cli_bad_bundle_is_one_line_exit_2(
+    room: tuple[Path, Path, Path], tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    world, crate, _ = room
+    argv = ["experiment", "reach", "--bundle", str(tmp_path / "none"), "--robot", str(crate)]
+    assert main([*argv, "--world", str(world), "--json", "--out", str(tmp_path / "out")]) == 2
+    err = capsys.readouterr()
+    lines = [line for line in err.err.splitlines() if line.startswith("nerfoot: error")]
+    assert len(lines) == 1 and "bundle.json" in lines[0]
+    assert err.out == ""
+    assert not (tmp_path / "out").exists()

@@ -1,0 +1,396 @@
+"""`nerfoot experiment reach`, static half: the floor each controller's safety check admits
+(the paper's Fig. 1 as a number), judged by the true robot's collision shapes.
+
+Over a grid of floor poses in one camera's view (cell centres every `cell_m`, `headings`
+headings each, the camera's floor frame), each controller's check is the gateway
+planner's own, on the camera's `DrivableFloor` built by `edge_runtime.planning.build_floor`
+from the world's drivable mask drawn over the camera image (as a site's config gives it):
+- `footprint`: the bundle's footprint polygon inside the drivable region (exact, shapely)
+  and its boundary samples clear of forbidden floor by the planner's margin (the stop
+  candidate of a robot at rest: `SweepChecker` on the pose repeated);
+- `box`: the paper's baseline, the bundle footprint's prism (bundle height) boxed in the
+  bundle's camera image inside the drivable image mask (`BoxChecker`);
+- `oracle`: the robot's true footprint (`nerfoot.sim.contact.collision_footprint`) through
+  the footprint rule: what a perfect footprint would admit in this room.
+A pose's admitted floor is its cell's area over `headings`; `admissible_floor_m2` sums them.
+An admitted pose is `unsafe_admitted` where the true robot (URDF collision shapes, at the
+pose mapped to the world by the simulator's true floor frame) touches a wall or furniture.
+The closed-loop keys (`goals`, `goals_reached`, `collisions`, `min_clearance_m`) are null:
+that half is not built yet.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+import tempfile
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import cv2
+import matplotlib
+import numpy as np
+import numpy.typing as npt
+import shapely
+from matplotlib import pyplot as plt
+from pydantic import BaseModel, ConfigDict, Field
+from shapely.geometry import Polygon
+
+from edge_runtime.config import CameraConfig, FloorConfig, PlannerConfig
+from edge_runtime.planner import DrivableFloor
+from edge_runtime.planner.boxcheck import BoxChecker
+from edge_runtime.planner.sweepcheck import SweepChecker
+from edge_runtime.planning import build_floor, planner_params
+from nerfoot import atomic
+from nerfoot.errors import InputError
+from nerfoot.formats.bundle import Bundle, BundleCamera, load_bundle
+from nerfoot.geometry import Footprint, Pose2D, invert
+from nerfoot.geometry.types import Mat4
+from nerfoot.sim.config import WorldConfig, load_world_config
+from nerfoot.sim.contact import RoomContact, collision_footprint
+from nerfoot.sim.robots import robot_model
+from nerfoot.sim.world import SimWorld
+
+log = logging.getLogger(__name__)
+matplotlib.use("Agg")
+
+F64 = npt.NDArray[np.float64]
+CONTROLLERS = ("footprint", "box")
+"""The two controllers compared, in the order they are reported."""
+CLOSED_LOOP_KEYS = ("goals", "goals_reached", "collisions", "min_clearance_m")
+"""SPEC's closed-loop keys of each controller: null until the closed-loop half runs."""
+
+
+class ReachSettings(BaseModel):
+    """The static grid of floor poses."""
+
+    model_config = ConfigDict(extra="forbid", frozen=True)
+
+    cell_m: float = Field(default=0.05, gt=0, description="grid spacing of cell centres, metres")
+    headings: int = Field(default=16, ge=1, description="headings per cell, evenly spaced")
+
+
+@dataclass(frozen=True)
+class PoseGrid:
+    """Floor poses (camera floor frame): cell (row, col) indices and headings."""
+
+    poses: F64
+    """(N, 3) x, y, yaw."""
+    cells: npt.NDArray[np.intp]
+    """(N, 2) the (row, col) of each pose's cell in `shape`."""
+    shape: tuple[int, int]
+    origin: tuple[float, float]
+    """Floor (x, y) of cell (0, 0)'s centre."""
+    settings: ReachSettings
+
+    @property
+    def pose_area_m2(self) -> float:
+        """Floor one admitted pose stands for: its cell's area over the headings."""
+        return self.settings.cell_m**2 / self.settings.headings
+
+
+def pose_grid(region: Polygon, settings: ReachSettings) -> PoseGrid:
+    """Every cell centre (multiples of `cell_m`) inside `region`, at every heading."""
+    c = settings.cell_m
+    x0, y0, x1, y1 = region.bounds
+    i0, j0 = math.ceil(y0 / c), math.ceil(x0 / c)
+    ys = np.arange(i0, math.floor(y1 / c) + 1) * c
+    xs = np.arange(j0, math.floor(x1 / c) + 1) * c
+    gx, gy = np.meshgrid(xs, ys)
+    inside = shapely.contains_xy(region, gx, gy)
+    rows, cols = np.nonzero(inside)
+    yaw = np.arange(settings.headings) * (2.0 * math.pi / settings.headings)
+    n, h = len(rows), len(yaw)
+    poses = np.column_stack(
+        [np.repeat(gx[rows, cols], h), np.repeat(gy[rows, cols], h), np.tile(yaw, n)]
+    )
+    cells = np.repeat(np.column_stack([rows, cols]), h, axis=0)
+    return PoseGrid(poses, cells, (len(ys), len(xs)), (j0 * c, i0 * c), settings)
+
+
+def site_floor(world: SimWorld, camera: str, calib: BundleCamera, folder: Path) -> DrivableFloor:
+    """The camera's DrivableFloor as the daemon builds it from a site config whose
+    `floor.mask` is the world's drivable mask over the camera image (PNG in `folder`)."""
+    path = folder / f"floor-{camera}.png"
+    cv2.imwrite(str(path), world.drivable_mask(camera))
+    config = CameraConfig(
+        source=f"sim:{camera}",
+        kind="sim",
+        calibration=calib.name,
+        floor=FloorConfig(mask=path, mask_frame="image"),
+        robots=["robot"],
+        fps=world.config.camera(camera).fps,
+    )
+    return build_floor(config, calib)
+
+
+def _repeated(poses: F64) -> F64:
+    """Poses (N, 3) as a robot at rest's stop candidate: (N, 2, 3), the pose twice."""
+    return np.repeat(poses[:, None, :], 2, axis=1)
+
+
+def footprint_admits(
+    footprint: Footprint, floor: DrivableFloor, poses: F64, margin_m: float
+) -> npt.NDArray[np.bool_]:
+    """The planner's footprint check of a robot at rest at each pose (N, 3)."""
+    checker = SweepChecker(footprint, floor.resolution)
+    ok = checker.check(floor, _repeated(poses), np.zeros((len(poses), 1)), margin_m).safe
+    idx = np.nonzero(ok)[0]
+    c, s = np.cos(poses[idx, 2]), np.sin(poses[idx, 2])
+    px, py = footprint.points[:, 0], footprint.points[:, 1]
+    x = px[None] * c[:, None] - py[None] * s[:, None] + poses[idx, :1]
+    y = px[None] * s[:, None] + py[None] * c[:, None] + poses[idx, 1:2]
+    polygons = shapely.polygons(np.stack([x, y], axis=-1))
+    ok[idx] = shapely.contains(floor.region, polygons)
+    return ok
+
+
+def box_admits(
+    footprint: Footprint, height_m: float, calib: BundleCamera, floor: DrivableFloor, poses: F64
+) -> npt.NDArray[np.bool_]:
+    """The planner's box check (the paper's baseline) of a robot at rest at each pose."""
+    checker = BoxChecker(footprint, height_m, calib.camera, calib.T_cam_floor)
+    drivable = floor.image_mask(calib.camera, calib.T_cam_floor)
+    safe: npt.NDArray[np.bool_] = checker.check(_repeated(poses), drivable).safe
+    return safe
+
+
+def _to_world(T_world_floor: Mat4, poses: F64) -> F64:
+    x = T_world_floor[0, 0] * poses[:, 0] + T_world_floor[0, 1] * poses[:, 1] + T_world_floor[0, 3]
+    y = T_world_floor[1, 0] * poses[:, 0] + T_world_floor[1, 1] * poses[:, 1] + T_world_floor[1, 3]
+    yaw = poses[:, 2] + math.atan2(T_world_floor[1, 0], T_world_floor[0, 0])
+    return np.column_stack([x, y, yaw])
+
+
+def _camera_name(bundle: Bundle, config: WorldConfig, camera: str | None) -> str:
+    if camera is not None:
+        config.camera(camera)
+        bundle.camera(camera)
+        return camera
+    for spec in config.cameras:
+        if spec.name in bundle.cameras:
+            return spec.name
+    raise InputError(
+        f"no camera of the world ({[c.name for c in config.cameras]}) is in the bundle",
+        path=bundle.root,
+        field="cameras",
+    )
+
+
+@dataclass(frozen=True)
+class ReachResult:
+    """The static grid's verdicts: admitted and colliding, per pose."""
+
+    grid: PoseGrid
+    admitted: dict[str, npt.NDArray[np.bool_]]
+    """per controller (`footprint`, `box`, `oracle`): (N,) admitted."""
+    collides: npt.NDArray[np.bool_]
+    """(N,) the true robot touches a wall or furniture (checked where anything admits)."""
+    summary: dict[str, Any]
+
+
+def run_reach(
+    bundle_dir: Path,
+    robot: str,
+    *,
+    world_path: Path | None = None,
+    seed: int = 0,
+    camera: str | None = None,
+    settings: ReachSettings | None = None,
+) -> ReachResult:
+    """The static reach experiment: each controller's admitted floor and unsafe poses."""
+    settings = settings or ReachSettings()
+    bundle = load_bundle(bundle_dir, precisions=(), verify_models=False)
+    config = load_world_config(world_path)
+    model = robot_model(robot)
+    name = _camera_name(bundle, config, camera)
+    calib = bundle.camera(name)
+    with SimWorld(config, seed=seed) as world, tempfile.TemporaryDirectory() as tmp:
+        floor = site_floor(world, name, calib, Path(tmp))
+        T_world_floor = world.T_world_floor(name)
+        region = world.view_region(name).intersection(Polygon(config.room.corners_m))
+    T = invert(T_world_floor)
+    m = [T[0, 0], T[0, 1], T[1, 0], T[1, 1], T[0, 3], T[1, 3]]
+    grid = pose_grid(shapely.affinity.affine_transform(region, m), settings)
+    margin = planner_params(PlannerConfig(), config.camera(name).fps).margin_m
+    height = bundle.spec.robot.height_m
+    admitted = {
+        "footprint": footprint_admits(bundle.footprint, floor, grid.poses, margin),
+        "box": box_admits(bundle.footprint, height, calib, floor, grid.poses),
+        "oracle": footprint_admits(collision_footprint(model), floor, grid.poses, margin),
+    }
+    any_admitted = np.logical_or.reduce(list(admitted.values()))
+    collides = np.zeros(len(grid.poses), dtype=bool)
+    world_poses = _to_world(T_world_floor, grid.poses)
+    with RoomContact(config, model) as contact:
+        for i in np.nonzero(any_admitted)[0]:
+            collides[i] = contact.touches(Pose2D(*map(float, world_poses[i])))
+    summary = _summary(grid, admitted, collides)
+    summary.update(
+        robot=model.name,
+        robot_height_m=model.height_m,
+        bundle=str(bundle_dir),
+        bundle_height_m=height,
+        world=config.name,
+        camera=name,
+        seed=seed,
+        planner_margin_m=margin,
+    )
+    log.info(
+        "reach %s in %s/%s: gain %.1f %%, oracle %.1f %%",
+        model.name,
+        config.name,
+        name,
+        summary["gain_pct"],
+        summary["oracle_gain_pct"],
+    )
+    return ReachResult(grid, admitted, collides, summary)
+
+
+def _summary(
+    grid: PoseGrid, admitted: dict[str, npt.NDArray[np.bool_]], collides: npt.NDArray[np.bool_]
+) -> dict[str, Any]:
+    def entry(ok: npt.NDArray[np.bool_]) -> dict[str, Any]:
+        return {
+            "admissible_floor_m2": float(ok.sum()) * grid.pose_area_m2,
+            "admitted_poses": int(ok.sum()),
+            "unsafe_admitted": int((ok & collides).sum()),
+        }
+
+    controllers = {
+        k: {**entry(admitted[k]), **dict.fromkeys(CLOSED_LOOP_KEYS)} for k in CONTROLLERS
+    }
+    oracle = entry(admitted["oracle"])
+    box = controllers["box"]["admissible_floor_m2"]
+    return {
+        "controllers": controllers,
+        "oracle": oracle,
+        "gain_pct": _gain(controllers["footprint"]["admissible_floor_m2"], box),
+        "oracle_gain_pct": _gain(oracle["admissible_floor_m2"], box),
+        "grid": {
+            "cell_m": grid.settings.cell_m,
+            "headings": grid.settings.headings,
+            "cells": len(grid.poses) // grid.settings.headings,
+            "poses": len(grid.poses),
+            "area_m2": float(len(grid.poses)) * grid.pose_area_m2,
+        },
+        "closed_loop": None,
+    }
+
+
+def _gain(value: float, box: float) -> float | None:
+    return 100.0 * (value - box) / box if box > 0.0 else None
+
+
+def reach_table(summary: dict[str, Any]) -> str:
+    """The Markdown table of a reach summary: admitted floor, unsafe poses, gain over box."""
+    rows = [
+        "| controller | admissible floor (m²) | admitted poses | unsafe admitted | gain over box |",
+        "| --- | ---: | ---: | ---: | ---: |",
+    ]
+    box = summary["controllers"]["box"]["admissible_floor_m2"]
+    entries = [
+        *((k, summary["controllers"][k]) for k in CONTROLLERS),
+        ("oracle", summary["oracle"]),
+    ]
+    for name, c in entries:
+        gain = _gain(c["admissible_floor_m2"], box)
+        shown = "-" if name == "box" or gain is None else f"{gain:+.1f} %"
+        rows.append(
+            f"| {name} | {c['admissible_floor_m2']:.2f} | {c['admitted_poses']} "
+            f"| {c['unsafe_admitted']} | {shown} |"
+        )
+    s = summary
+    rows.append("")
+    rows.append(
+        f"Robot {s['robot']} ({s['robot_height_m']:.2f} m tall), world {s['world']}, camera "
+        f"{s['camera']}, seed {s['seed']}; {s['grid']['cells']} cells of "
+        f"{s['grid']['cell_m'] * 100:.0f} cm x {s['grid']['headings']} headings "
+        f"({s['grid']['area_m2']:.2f} m² in view); planner margin {s['planner_margin_m']} m."
+    )
+    return "\n".join(rows) + "\n"
+
+
+def write_truth_bundle(root: Path, robot: str, world_path: Path | None = None) -> Bundle:
+    """A bundle of the simulator's truth, for the oracle-equals-footprint case: every camera
+    of the world at its true `T_cam_floor`, the robot's true (collision) footprint and
+    height, and the colour-threshold test model as its segmenter (no trained field)."""
+    from edge_runtime.synthetic.model import make_synthetic_bundle  # noqa: PLC0415 (onnx)
+
+    model = robot_model(robot)
+    with SimWorld(load_world_config(world_path)) as world:
+        cameras = {name: (cam, world.T_cam_floor(name)) for name, (cam, _) in world.cameras.items()}
+    return make_synthetic_bundle(
+        root,
+        cameras,
+        collision_footprint(model),
+        metrics={"note": "simulator truth: true cameras and collision footprint"},
+        height_m=model.height_m,
+        robot_name=model.name,
+    )
+
+
+def _reach_map(result: ReachResult, controller: str) -> npt.NDArray[np.float64]:
+    """Fraction of headings admitted per cell (NaN outside the camera's view)."""
+    grid = result.grid
+    counts = np.zeros(grid.shape)
+    seen = np.zeros(grid.shape)
+    rows, cols = grid.cells[:, 0], grid.cells[:, 1]
+    np.add.at(counts, (rows, cols), result.admitted[controller])
+    np.add.at(seen, (rows, cols), 1.0)
+    with np.errstate(invalid="ignore"):
+        out: npt.NDArray[np.float64] = np.where(seen > 0, counts / seen, np.nan)
+    return out
+
+
+def write_reach_report(result: ReachResult, out: Path) -> dict[str, Path]:
+    """`table.md`, `results.json` and `reach.png` (the two reach maps side by side, the
+    cells with an unsafe admitted pose in red) in `out`, each written atomically."""
+    out.mkdir(parents=True, exist_ok=True)
+    paths = {
+        "table": out / "table.md",
+        "results": out / "results.json",
+        "picture": out / "reach.png",
+    }
+    atomic.write_text(paths["table"], reach_table(result.summary))
+    atomic.write_json(paths["results"], result.summary)
+    grid = result.grid
+    c = grid.settings.cell_m
+    extent = (
+        grid.origin[0] - c / 2,
+        grid.origin[0] + (grid.shape[1] - 0.5) * c,
+        grid.origin[1] - c / 2,
+        grid.origin[1] + (grid.shape[0] - 0.5) * c,
+    )
+    fig, axes = plt.subplots(1, 2, figsize=(12, 5.5), sharey=True)
+    for ax, name in zip(axes, CONTROLLERS, strict=True):
+        image = ax.imshow(
+            _reach_map(result, name),
+            origin="lower",
+            extent=extent,
+            cmap="viridis",
+            vmin=0.0,
+            vmax=1.0,
+            interpolation="nearest",
+        )
+        unsafe = result.admitted[name] & result.collides
+        if unsafe.any():
+            xy = grid.poses[unsafe, :2]
+            ax.plot(xy[:, 0], xy[:, 1], "r.", markersize=3, label="unsafe admitted")
+            ax.legend(loc="upper right")
+        entry = result.summary["controllers"][name]
+        ax.set_title(f"{name}: {entry['admissible_floor_m2']:.2f} m² admitted")
+        ax.set_xlabel(f"x (m), {result.summary['camera']} floor frame")
+        ax.set_aspect("equal")
+    axes[0].set_ylabel("y (m)")
+    fig.colorbar(image, ax=axes, shrink=0.8, label="fraction of headings admitted")
+    s = result.summary
+    fig.suptitle(
+        f"{s['robot']} in {s['world']}: footprint {s['gain_pct']:+.1f} % over box "
+        f"(oracle {s['oracle_gain_pct']:+.1f} %)"
+    )
+    with atomic.atomic_path(paths["picture"], suffix=".png") as tmp:
+        fig.savefig(tmp, dpi=110)
+    plt.close(fig)
+    return paths
