@@ -58,6 +58,7 @@ matplotlib.use("Agg")
 F64 = npt.NDArray[np.float64]
 CONTROLLERS = ("footprint", "box")
 """The two controllers compared, in the order they are reported."""
+_CHUNK = 8192  # poses per check call: bounds the checks' working arrays to tens of MB
 CLOSED_LOOP_KEYS = ("goals", "goals_reached", "collisions", "min_clearance_m")
 """SPEC's closed-loop keys of each controller: null until the closed-loop half runs."""
 
@@ -135,14 +136,18 @@ def footprint_admits(
 ) -> npt.NDArray[np.bool_]:
     """The planner's footprint check of a robot at rest at each pose (N, 3)."""
     checker = SweepChecker(footprint, floor.resolution)
-    ok = checker.check(floor, _repeated(poses), np.zeros((len(poses), 1)), margin_m).safe
-    idx = np.nonzero(ok)[0]
-    c, s = np.cos(poses[idx, 2]), np.sin(poses[idx, 2])
     px, py = footprint.points[:, 0], footprint.points[:, 1]
-    x = px[None] * c[:, None] - py[None] * s[:, None] + poses[idx, :1]
-    y = px[None] * s[:, None] + py[None] * c[:, None] + poses[idx, 1:2]
-    polygons = shapely.polygons(np.stack([x, y], axis=-1))
-    ok[idx] = shapely.contains(floor.region, polygons)
+    ok = np.zeros(len(poses), dtype=bool)
+    for start in range(0, len(poses), _CHUNK):
+        chunk = poses[start : start + _CHUNK]
+        still = np.zeros((len(chunk), 1))
+        safe = checker.check(floor, _repeated(chunk), still, margin_m).safe
+        q = chunk[safe]
+        c, s = np.cos(q[:, 2:]), np.sin(q[:, 2:])
+        x = px[None] * c - py[None] * s + q[:, :1]
+        y = px[None] * s + py[None] * c + q[:, 1:2]
+        safe[safe] = shapely.contains(floor.region, shapely.polygons(np.stack([x, y], axis=-1)))
+        ok[start : start + len(chunk)] = safe
     return ok
 
 
@@ -152,8 +157,11 @@ def box_admits(
     """The planner's box check (the paper's baseline) of a robot at rest at each pose."""
     checker = BoxChecker(footprint, height_m, calib.camera, calib.T_cam_floor)
     drivable = floor.image_mask(calib.camera, calib.T_cam_floor)
-    safe: npt.NDArray[np.bool_] = checker.check(_repeated(poses), drivable).safe
-    return safe
+    chunks = [
+        checker.check(_repeated(poses[start : start + _CHUNK]), drivable).safe
+        for start in range(0, len(poses), _CHUNK)
+    ]
+    return np.concatenate(chunks) if chunks else np.zeros(0, dtype=bool)
 
 
 def _to_world(T_world_floor: Mat4, poses: F64) -> F64:
@@ -187,6 +195,8 @@ class ReachResult:
     """per controller (`footprint`, `box`, `oracle`): (N,) admitted."""
     collides: npt.NDArray[np.bool_]
     """(N,) the true robot touches a wall or furniture (checked where anything admits)."""
+    floor: DrivableFloor
+    """The camera's drivable floor the checks ran on (bundle floor frame)."""
     summary: dict[str, Any]
 
 
@@ -198,8 +208,10 @@ def run_reach(
     seed: int = 0,
     camera: str | None = None,
     settings: ReachSettings | None = None,
+    planner: PlannerConfig | None = None,
 ) -> ReachResult:
-    """The static reach experiment: each controller's admitted floor and unsafe poses."""
+    """The static reach experiment: each controller's admitted floor and unsafe poses, with
+    the planner's margin from `planner` (a site config's section; default its defaults)."""
     settings = settings or ReachSettings()
     bundle = load_bundle(bundle_dir, precisions=(), verify_models=False)
     config = load_world_config(world_path)
@@ -213,7 +225,7 @@ def run_reach(
     T = invert(T_world_floor)
     m = [T[0, 0], T[0, 1], T[1, 0], T[1, 1], T[0, 3], T[1, 3]]
     grid = pose_grid(shapely.affinity.affine_transform(region, m), settings)
-    margin = planner_params(PlannerConfig(), config.camera(name).fps).margin_m
+    margin = planner_params(planner or PlannerConfig(), config.camera(name).fps).margin_m
     height = bundle.spec.robot.height_m
     admitted = {
         "footprint": footprint_admits(bundle.footprint, floor, grid.poses, margin),
@@ -245,7 +257,7 @@ def run_reach(
         summary["gain_pct"],
         summary["oracle_gain_pct"],
     )
-    return ReachResult(grid, admitted, collides, summary)
+    return ReachResult(grid, admitted, collides, floor, summary)
 
 
 def _summary(
@@ -346,7 +358,8 @@ def _reach_map(result: ReachResult, controller: str) -> npt.NDArray[np.float64]:
 
 def write_reach_report(result: ReachResult, out: Path) -> dict[str, Path]:
     """`table.md`, `results.json` and `reach.png` (the two reach maps side by side, the
-    cells with an unsafe admitted pose in red) in `out`, each written atomically."""
+    drivable floor outlined in white, unsafe admitted poses in red) in `out`, each written
+    atomically."""
     out.mkdir(parents=True, exist_ok=True)
     paths = {
         "table": out / "table.md",
@@ -374,6 +387,10 @@ def write_reach_report(result: ReachResult, out: Path) -> dict[str, Path]:
             vmax=1.0,
             interpolation="nearest",
         )
+        for poly in result.floor.region.geoms:
+            for ring in (poly.exterior, *poly.interiors):
+                xy = np.asarray(ring.coords)
+                ax.plot(xy[:, 0], xy[:, 1], color="white", linewidth=0.8)
         unsafe = result.admitted[name] & result.collides
         if unsafe.any():
             xy = grid.poses[unsafe, :2]
