@@ -29,6 +29,7 @@ import numpy.typing as npt
 import shapely
 from shapely.geometry import Polygon
 
+from nerfoot.errors import InputError
 from nerfoot.geometry import Footprint, Pose2D, image_to_floor
 from nerfoot.sim.bullet import p
 from nerfoot.sim.config import WorldConfig
@@ -58,10 +59,11 @@ _RAY_MARGIN_M = 0.05
 
 class RoomContact:
     """One robot's collision shapes against one room's walls and furniture (a context
-    manager; poses in the world frame)."""
+    manager; poses in the world frame). InputError for a robot without collision shapes."""
 
     def __init__(self, config: WorldConfig, robot: str | RobotModel) -> None:
         self.model = robot if isinstance(robot, RobotModel) else robot_model(robot)
+        collision_footprint(self.model)  # a robot without collision shapes would touch nothing
         self._client = int(p.connect(p.DIRECT))
         try:
             self._obstacles = [self._walls(config), *self._furniture(config)]
@@ -198,7 +200,7 @@ def _projected(urdf: Path, mtime: float, ground_offset_m: float) -> Footprint:
     finally:
         p.disconnect(client)
     if not hit.any():
-        raise ValueError(f"{urdf.name}: the robot has no collision shapes")
+        raise InputError("the robot has no collision shapes to judge contact by", path=urdf)
     return silhouette_outline(hit.reshape(size, size), camera, T, _RAY_PIXEL_M)
 
 

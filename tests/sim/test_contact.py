@@ -8,6 +8,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from nerfoot.errors import InputError
 from nerfoot.geometry import Pose2D
 from nerfoot.sim.contact import TOUCH_M, RoomContact, collision_footprint
 from tests.sim.tiny_room import HALF_LENGTH_M, HALF_WIDTH_M, tiny_room, write_crate
@@ -53,3 +54,9 @@ def test_collision_footprint_is_the_floor_projection(tmp_path: Path) -> None:
     np.testing.assert_allclose(hi, half, atol=3e-3)
     np.testing.assert_allclose(lo, -half, atol=3e-3)
     assert fp.area == pytest.approx(4 * HALF_LENGTH_M * HALF_WIDTH_M, rel=0.02)
+
+
+def test_a_robot_without_collision_shapes_is_refused(tmp_path: Path, box_urdf: Path) -> None:
+    _, config = tiny_room(tmp_path)
+    with pytest.raises(InputError, match=r"boxbot\.urdf: the robot has no collision shapes"):
+        RoomContact(config, str(box_urdf))
