@@ -76,6 +76,11 @@ def _register_reach(tree: CommandTree) -> None:
     rp.add_argument(
         "--camera", default=None, help="camera (default: first of the world's in the bundle)"
     )
+    rp.add_argument(
+        "--calibration",
+        default=None,
+        help="the bundle's camera for it (default: same name, or the bundle's only camera)",
+    )
     rp.add_argument("--out", type=Path, default=None, help="folder for table.md, reach.png")
     rp.add_argument("--json", action="store_true", help="print the summary as JSON")
 
@@ -142,7 +147,12 @@ def _reach(args: argparse.Namespace) -> int:
     from trainer.experiments.reach import reach_table, run_reach, write_reach_report  # noqa: PLC0415
 
     result = run_reach(
-        args.bundle, args.robot, world_path=args.world, seed=args.seed, camera=args.camera
+        args.bundle,
+        args.robot,
+        world_path=args.world,
+        seed=args.seed,
+        camera=args.camera,
+        calibration=args.calibration,
     )
     if args.out is not None:
         write_reach_report(result, args.out)

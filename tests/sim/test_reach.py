@@ -8,7 +8,7 @@ from pathlib import Path
 import pytest
 
 from nerfoot.cli import main
-from nerfoot.formats.bundle import load_bundle, write_bundle
+from nerfoot.formats.bundle import Bundle, load_bundle, write_bundle
 from nerfoot.geometry import Footprint
 from tests.sim.tiny_room import HALF_LENGTH_M, HALF_WIDTH_M, tiny_room, write_crate
 from trainer.experiments.reach import (
@@ -20,6 +20,25 @@ from trainer.experiments.reach import (
 )
 
 COARSE = ReachSettings(cell_m=0.1, headings=8)
+
+
+def _rebundle(
+    truth: Path, root: Path, footprint: Footprint | None = None, prefix: str = ""
+) -> Bundle:
+    """The truth bundle again, with another footprint or its cameras renamed."""
+    spec = json.loads((truth / "bundle.json").read_text())
+    loaded = load_bundle(truth, precisions=(), verify_models=False)
+    return write_bundle(
+        root,
+        robot_name="crate",
+        footprint=footprint or loaded.footprint,
+        height_m=spec["robot"]["height_m"],
+        cameras={prefix + n: (c.camera, c.T_cam_floor) for n, c in loaded.cameras.items()},
+        fp32_model=truth / spec["model"]["fp32"],
+        int8_model=truth / spec["model"]["int8"],
+        input_spec=spec["model"]["input"],
+        outputs=spec["model"]["outputs"],
+    )
 
 
 @pytest.fixture(scope="module")
@@ -59,20 +78,7 @@ def test_a_footprint_smaller_than_the_robot_is_caught(
     # a bundle whose footprint is 10 cm short of the crate's front: it admits poses where
     # the true crate's front is in a wall, and the contact judge counts them
     short = Footprint.rectangle(-HALF_LENGTH_M, HALF_LENGTH_M - 0.1, -HALF_WIDTH_M, HALF_WIDTH_M)
-    spec = json.loads((truth / "bundle.json").read_text())
-    loaded = load_bundle(truth, precisions=(), verify_models=False)
-    cameras = {name: (c.camera, c.T_cam_floor) for name, c in loaded.cameras.items()}
-    bundle = write_bundle(
-        tmp_path / "short",
-        robot_name="crate",
-        footprint=short,
-        height_m=spec["robot"]["height_m"],
-        cameras=cameras,
-        fp32_model=truth / spec["model"]["fp32"],
-        int8_model=truth / spec["model"]["int8"],
-        input_spec=spec["model"]["input"],
-        outputs=spec["model"]["outputs"],
-    )
+    bundle = _rebundle(truth, tmp_path / "short", footprint=short)
     result = run_reach(bundle.root, str(crate), world_path=world, settings=COARSE)
     assert result.summary["controllers"]["footprint"]["unsafe_admitted"] > 0
     assert result.summary["oracle"]["unsafe_admitted"] == 0
@@ -102,3 +108,15 @@ def test_cli_bad_bundle_is_one_line_exit_2(
     assert len(lines) == 1 and "bundle.json" in lines[0]
     assert err.out == ""
     assert not (tmp_path / "out").exists()
+
+
+def test_a_bundle_camera_named_after_its_capture_pairs_with_the_world_camera(
+    room: tuple[Path, Path, Path], tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    world, crate, truth = room
+    bundle = _rebundle(truth, tmp_path / "renamed", prefix="capture-")
+    result = run_reach(bundle.root, str(crate), world_path=world, settings=COARSE)
+    assert (result.summary["camera"], result.summary["calibration"]) == ("top", "capture-top")
+    argv = ["experiment", "reach", "--bundle", str(bundle.root), "--robot", str(crate)]
+    assert main([*argv, "--world", str(world), "--camera", "side"]) == 2
+    assert "no camera 'side'" in capsys.readouterr().err

@@ -171,16 +171,28 @@ def _to_world(T_world_floor: Mat4, poses: F64) -> F64:
     return np.column_stack([x, y, yaw])
 
 
-def _camera_name(bundle: Bundle, config: WorldConfig, camera: str | None) -> str:
+def camera_pair(
+    bundle: Bundle, config: WorldConfig, camera: str | None, calibration: str | None
+) -> tuple[str, str]:
+    """(world camera, bundle calibration) to run on. By default the world's first camera
+    whose name the bundle has; a trained bundle names its camera after its capture folder,
+    so a bundle with one camera pairs with `camera` (or the world's first) by itself."""
     if camera is not None:
         config.camera(camera)
-        bundle.camera(camera)
-        return camera
-    for spec in config.cameras:
-        if spec.name in bundle.cameras:
-            return spec.name
+    if calibration is not None:
+        bundle.camera(calibration)
+        return camera or config.cameras[0].name, calibration
+    if camera is not None and camera in bundle.cameras:
+        return camera, camera
+    if camera is None:
+        for spec in config.cameras:
+            if spec.name in bundle.cameras:
+                return spec.name, spec.name
+    if len(bundle.cameras) == 1:
+        return camera or config.cameras[0].name, next(iter(bundle.cameras))
     raise InputError(
-        f"no camera of the world ({[c.name for c in config.cameras]}) is in the bundle",
+        f"which of its cameras ({', '.join(sorted(bundle.cameras))}) is the world's "
+        f"{camera or config.cameras[0].name!r}? give --calibration",
         path=bundle.root,
         field="cameras",
     )
@@ -207,17 +219,19 @@ def run_reach(
     world_path: Path | None = None,
     seed: int = 0,
     camera: str | None = None,
+    calibration: str | None = None,
     settings: ReachSettings | None = None,
     planner: PlannerConfig | None = None,
 ) -> ReachResult:
-    """The static reach experiment: each controller's admitted floor and unsafe poses, with
-    the planner's margin from `planner` (a site config's section; default its defaults)."""
+    """The static reach experiment in world camera `camera`, through the bundle's camera
+    `calibration` (`camera_pair` picks both by default): each controller's admitted floor
+    and unsafe poses, the planner's margin from `planner` (a site config's section)."""
     settings = settings or ReachSettings()
     bundle = load_bundle(bundle_dir, precisions=(), verify_models=False)
     config = load_world_config(world_path)
     model = robot_model(robot)
-    name = _camera_name(bundle, config, camera)
-    calib = bundle.camera(name)
+    name, calib_name = camera_pair(bundle, config, camera, calibration)
+    calib = bundle.camera(calib_name)
     with SimWorld(config, seed=seed) as world, tempfile.TemporaryDirectory() as tmp:
         floor = site_floor(world, name, calib, Path(tmp))
         T_world_floor = world.T_world_floor(name)
@@ -246,6 +260,7 @@ def run_reach(
         bundle_height_m=height,
         world=config.name,
         camera=name,
+        calibration=calib_name,
         seed=seed,
         planner_margin_m=margin,
     )
