@@ -3,18 +3,27 @@
 from __future__ import annotations
 
 import json
+import tempfile
 from pathlib import Path
 
+import numpy as np
 import pytest
 
+from edge_runtime.config import PlannerConfig
+from edge_runtime.planner import Goal, Limits, Planner
+from edge_runtime.planning import planner_params
 from nerfoot.cli import main
 from nerfoot.formats.bundle import Bundle, load_bundle, write_bundle
-from nerfoot.geometry import Footprint
+from nerfoot.geometry import Footprint, Pose2D
+from nerfoot.sim.world import SimWorld
 from tests.sim.tiny_room import HALF_LENGTH_M, HALF_WIDTH_M, tiny_room, write_crate
 from trainer.experiments.reach import (
     CLOSED_LOOP_KEYS,
     ReachSettings,
+    box_admits,
+    footprint_admits,
     run_reach,
+    site_floor,
     write_reach_report,
     write_truth_bundle,
 )
@@ -120,3 +129,41 @@ def test_a_bundle_camera_named_after_its_capture_pairs_with_the_world_camera(
     argv = ["experiment", "reach", "--bundle", str(bundle.root), "--robot", str(crate)]
     assert main([*argv, "--world", str(world), "--camera", "side"]) == 2
     assert "no camera 'side'" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("mode", ["footprint", "box"])
+def test_the_grid_checks_are_the_planners_stop_candidate_at_rest(
+    room: tuple[Path, Path, Path], mode: str
+) -> None:
+    world, _, truth = room
+    bundle = load_bundle(truth, precisions=(), verify_models=False)
+    calib = bundle.camera("top")
+    with SimWorld.load(world) as sim, tempfile.TemporaryDirectory() as tmp:
+        floor = site_floor(sim, "top", calib, Path(tmp))
+    params = planner_params(PlannerConfig(footprint=mode), 10.0)
+    height = bundle.spec.robot.height_m
+    planner = Planner(
+        bundle.footprint,
+        params,
+        camera=calib.camera,
+        T_cam_floor=calib.T_cam_floor,
+        robot_height=height,
+    )
+    rng = np.random.default_rng(0)
+    # poses all over the room, most within a robot's length of a wall or the cabinet
+    poses = np.column_stack(
+        [rng.uniform(-1.5, 1.5, 60), rng.uniform(-1.2, 1.2, 60), rng.uniform(-np.pi, np.pi, 60)]
+    )
+    if mode == "footprint":
+        ours = footprint_admits(bundle.footprint, floor, poses, params.margin_m)
+    else:
+        ours = box_admits(bundle.footprint, height, calib, floor, poses)
+    goal = Goal.pose(5.0, 5.0)
+    limits = Limits(v_max=0.5, w_max=1.0)
+    theirs = []
+    for x, y, yaw in poses:
+        planner.reset()
+        result = planner.plan(Pose2D(x, y, yaw), (0.0, 0.0), goal, floor, limits)
+        theirs.append(bool(result.safe[result.stop_index]))
+    assert ours.tolist() == theirs
+    assert 0 < ours.sum() < len(poses)
