@@ -167,3 +167,15 @@ def test_the_grid_checks_are_the_planners_stop_candidate_at_rest(
         theirs.append(bool(result.safe[result.stop_index]))
     assert ours.tolist() == theirs
     assert 0 < ours.sum() < len(poses)
+
+
+def test_the_oracle_uses_the_true_camera(room: tuple[Path, Path, Path], tmp_path: Path) -> None:
+    world, crate, truth = room
+    exact = run_reach(truth, str(crate), world_path=world, settings=COARSE).summary
+    tilted = write_truth_bundle(tmp_path / "tilted", str(crate), world, tilt_error_deg=2.0)
+    off = run_reach(tilted.root, str(crate), world_path=world, settings=COARSE).summary
+    # the bundle's floor moves with its calibration; the oracle's does not
+    fp, fp_exact = off["controllers"]["footprint"], exact["controllers"]["footprint"]
+    assert fp["admissible_floor_m2"] != fp_exact["admissible_floor_m2"]
+    assert off["oracle"] == exact["oracle"]
+    assert off["oracle"]["unsafe_admitted"] == 0

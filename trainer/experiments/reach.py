@@ -11,7 +11,9 @@ from the world's drivable mask drawn over the camera image (as a site's config g
 - `box`: the paper's baseline, the bundle footprint's prism (bundle height) boxed in the
   bundle's camera image inside the drivable image mask (`BoxChecker`);
 - `oracle`: the robot's true footprint (`nerfoot.sim.contact.collision_footprint`) through
-  the footprint rule: what a perfect footprint would admit in this room.
+  the footprint rule, on the floor built through the true camera: what a perfect
+  footprint and calibration would admit in this room (its `unsafe_admitted` is the
+  judge's own check: 0 unless the floor or the contact model is wrong).
 A pose's admitted floor is its cell's area over `headings`; `admissible_floor_m2` sums them.
 An admitted pose is `unsafe_admitted` where the true robot (URDF collision shapes, at the
 pose mapped to the world by the simulator's true floor frame) touches a wall or furniture.
@@ -45,7 +47,14 @@ from edge_runtime.planning import build_floor, planner_params
 from nerfoot import atomic
 from nerfoot.errors import InputError
 from nerfoot.formats.bundle import Bundle, BundleCamera, load_bundle
-from nerfoot.geometry import Footprint, Pose2D, invert
+from nerfoot.geometry import (
+    Footprint,
+    Pose2D,
+    floor_homography,
+    invert,
+    make_transform,
+    rot_x,
+)
 from nerfoot.geometry.types import Mat4
 from nerfoot.sim.config import WorldConfig, load_world_config
 from nerfoot.sim.contact import RoomContact, collision_footprint
@@ -124,6 +133,13 @@ def site_floor(world: SimWorld, camera: str, calib: BundleCamera, folder: Path) 
         fps=world.config.camera(camera).fps,
     )
     return build_floor(config, calib)
+
+
+def true_calibration(world: SimWorld, camera: str) -> BundleCamera:
+    """The camera as the simulator knows it: what a perfectly calibrated bundle holds."""
+    intrinsics, _ = world.cameras[camera]
+    T = world.T_cam_floor(camera)
+    return BundleCamera(camera, intrinsics, T, floor_homography(intrinsics.K, T))
 
 
 def _repeated(poses: F64) -> F64:
@@ -234,6 +250,7 @@ def run_reach(
     calib = bundle.camera(calib_name)
     with SimWorld(config, seed=seed) as world, tempfile.TemporaryDirectory() as tmp:
         floor = site_floor(world, name, calib, Path(tmp))
+        true_floor = site_floor(world, name, true_calibration(world, name), Path(tmp))
         T_world_floor = world.T_world_floor(name)
         region = world.view_region(name).intersection(Polygon(config.room.corners_m))
     T = invert(T_world_floor)
@@ -244,7 +261,7 @@ def run_reach(
     admitted = {
         "footprint": footprint_admits(bundle.footprint, floor, grid.poses, margin),
         "box": box_admits(bundle.footprint, height, calib, floor, grid.poses),
-        "oracle": footprint_admits(collision_footprint(model), floor, grid.poses, margin),
+        "oracle": footprint_admits(collision_footprint(model), true_floor, grid.poses, margin),
     }
     any_admitted = np.logical_or.reduce(list(admitted.values()))
     collides = np.zeros(len(grid.poses), dtype=bool)
@@ -339,20 +356,43 @@ def reach_table(summary: dict[str, Any]) -> str:
     return "\n".join(rows) + "\n"
 
 
-def write_truth_bundle(root: Path, robot: str, world_path: Path | None = None) -> Bundle:
+def write_truth_bundle(
+    root: Path,
+    robot: str,
+    world_path: Path | None = None,
+    *,
+    visual_footprint: bool = False,
+    height_error_pct: float = 0.0,
+    tilt_error_deg: float = 0.0,
+) -> Bundle:
     """A bundle of the simulator's truth, for the oracle-equals-footprint case: every camera
     of the world at its true `T_cam_floor`, the robot's true (collision) footprint and
-    height, and the colour-threshold test model as its segmenter (no trained field)."""
+    height, and the colour-threshold test model as its segmenter (no trained field).
+
+    To measure what a bundle's errors cost: `visual_footprint` holds the visual silhouette
+    (what a perfect trainer learns) instead; `height_error_pct` scales each camera's height
+    over the floor and `tilt_error_deg` turns it about its x axis (a calibration error)."""
     from edge_runtime.synthetic.model import make_synthetic_bundle  # noqa: PLC0415 (onnx)
 
     model = robot_model(robot)
+    tilt = make_transform(rot_x(math.radians(tilt_error_deg)), (0.0, 0.0, 0.0))
+    cameras = {}
     with SimWorld(load_world_config(world_path)) as world:
-        cameras = {name: (cam, world.T_cam_floor(name)) for name, (cam, _) in world.cameras.items()}
+        for name, (cam, _) in world.cameras.items():
+            T_floor_cam = invert(world.T_cam_floor(name))
+            T_floor_cam[2, 3] *= 1.0 + height_error_pct / 100.0
+            cameras[name] = (cam, tilt @ invert(T_floor_cam))
+    footprint = model.footprint if visual_footprint else collision_footprint(model)
+    errors = {
+        "visual_footprint": visual_footprint,
+        "height_error_pct": height_error_pct,
+        "tilt_error_deg": tilt_error_deg,
+    }
     return make_synthetic_bundle(
         root,
         cameras,
-        collision_footprint(model),
-        metrics={"note": "simulator truth: true cameras and collision footprint"},
+        footprint,
+        metrics={"note": "simulator truth (colour-threshold model)", **errors},
         height_m=model.height_m,
         robot_name=model.name,
     )
