@@ -71,15 +71,15 @@ def _register_reach(tree: CommandTree) -> None:
     )
     rp.add_argument("--bundle", type=Path, required=True, help="nerfoot-bundle/1 folder")
     rp.add_argument("--robot", required=True, help="husky or a URDF file: the true robot")
-    rp.add_argument("--world", type=Path, default=None, help="world TOML (default: shipped)")
+    rp.add_argument("--world", type=Path, default=None, help="world TOML; none: the shipped room")
     rp.add_argument("--seed", type=int, default=0, help="world seed (textures, later goals)")
     rp.add_argument(
-        "--camera", default=None, help="camera (default: first of the world's in the bundle)"
+        "--camera", default=None, help="world camera; none: the world's first the bundle has"
     )
     rp.add_argument(
         "--calibration",
         default=None,
-        help="the bundle's camera for it (default: same name, or the bundle's only camera)",
+        help="the bundle's camera for it; none: the same name, or the bundle's only camera",
     )
     rp.add_argument("--out", type=Path, default=None, help="folder for table.md, reach.png")
     rp.add_argument("--json", action="store_true", help="print the summary as JSON")
