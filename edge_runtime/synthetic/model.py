@@ -121,8 +121,11 @@ def make_synthetic_bundle(
     footprint: Footprint,
     input_size: tuple[int, int] = (160, 120),
     metrics: Mapping[str, Any] | None = None,
+    *,
+    height_m: float = 0.3,
 ) -> Bundle:
-    """Write a verified `nerfoot-bundle/1` folder around the colour-threshold model."""
+    """Write a verified `nerfoot-bundle/1` folder around the colour-threshold model, for a
+    robot of `footprint` and `height_m`."""
     root = Path(root)
     width, height = input_size
     scratch = root.parent / f".{root.name}.models"
@@ -135,7 +138,7 @@ def make_synthetic_bundle(
             root,
             robot_name="synthetic",
             footprint=footprint,
-            height_m=0.3,
+            height_m=height_m,
             cameras=cameras,
             fp32_model=fp32,
             int8_model=int8,

@@ -28,7 +28,7 @@ import numpy as np
 import numpy.typing as npt
 from pydantic import AfterValidator, BaseModel, ConfigDict, Field, ValidationError, field_validator
 
-from nerfoot.atomic import atomic_path
+from nerfoot.atomic import atomic_path, write_text
 from nerfoot.errors import InputError
 from nerfoot.geometry import Camera, Footprint, floor_homography
 from nerfoot.geometry.types import Mat3, Mat4
@@ -429,4 +429,41 @@ def write_bundle(
         }
         (tmp / BUNDLE_JSON).write_text(json.dumps(spec, indent=2) + "\n", encoding="utf-8")
         load_bundle(tmp)
+    return load_bundle(root, verify_models=False)
+
+
+def add_camera(
+    root: str | Path,
+    name: str,
+    camera: Camera,
+    T_cam_floor: npt.ArrayLike,
+    *,
+    replace: bool = False,
+    metrics: Mapping[str, Any] | None = None,
+) -> Bundle:
+    """Add (or with `replace`, overwrite) `cameras.<name>` of a verified bundle, with
+    `metrics` kept as `metrics.calibration.<name>`; every listed file re-hashed, the new
+    bundle.json checked like `load_bundle` before it is renamed over the old one, so a
+    reader sees the old bundle or the new one. InputError, bundle untouched, on a name
+    already present (without `replace`) or a bundle that does not verify."""
+    root = Path(root)
+    meta = root / BUNDLE_JSON
+    load_bundle(root, verify_models=False)
+    raw = json.loads(meta.read_text(encoding="utf-8"))
+    if name in raw["cameras"] and not replace:
+        raise InputError(
+            "camera already in the bundle (--force replaces it)", path=meta, field=f"cameras.{name}"
+        )
+    raw["cameras"][name] = camera_entry(camera, T_cam_floor)
+    if metrics is not None:
+        raw.setdefault("metrics", {}).setdefault("calibration", {})[name] = dict(metrics)
+    raw["files"] = {f: sha256_file(root / f) for f in raw["files"]}
+    try:
+        spec = BundleSpec.model_validate(raw)
+    except ValidationError as exc:
+        err = exc.errors()[0]
+        raise InputError(err["msg"], path=meta, field=_field_name(err["loc"])) from None
+    _geometry(root, spec)
+    write_text(meta, json.dumps(raw, indent=2) + "\n")
+    log.info("bundle %s: camera %s written", root, name)
     return load_bundle(root, verify_models=False)

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from pathlib import Path
 from typing import Any, ClassVar
 
 import cv2
@@ -9,6 +10,7 @@ import numpy as np
 import numpy.typing as npt
 
 from nerfoot.errors import InputError
+from nerfoot.geometry import Camera
 from trainer.masks.stage import MASK_NAME
 from trainer.nerfstudio import write_transforms
 from trainer.pipeline.stage import Metrics, Stage, StageContext
@@ -103,7 +105,7 @@ class PosesStage(Stage):
         sil = Silhouettes(masks, capture.camera)
         frames = capture.load_frames()
         n = capture.frame_count
-        views = _views(masks, s["views"])
+        views = silhouette_views(masks, s["views"])
         model, path, figures = self._initial(ctx, frames, masks, sil, views)
         model = _fill_angles(model, n)
         model = self._anchor(ctx, model, sil, views)
@@ -286,10 +288,15 @@ class PosesStage(Stage):
 
 
 def _read_masks(ctx: StageContext) -> npt.NDArray[np.bool_]:
-    cam = ctx.capture.camera
-    out = np.zeros((ctx.capture.frame_count, cam.height, cam.width), dtype=bool)
-    for f in range(ctx.capture.frame_count):
-        path = ctx.path("masks") / MASK_NAME.format(f)
+    return read_masks(ctx.path("masks"), ctx.capture.camera, ctx.capture.frame_count)
+
+
+def read_masks(folder: Path, cam: Camera, frame_count: int) -> npt.NDArray[np.bool_]:
+    """Stage masks' `folder` as (frames, height, width) booleans; InputError for a mask
+    that is missing or of another size than the camera's image."""
+    out = np.zeros((frame_count, cam.height, cam.width), dtype=bool)
+    for f in range(frame_count):
+        path = folder / MASK_NAME.format(f)
         m = cv2.imread(str(path), cv2.IMREAD_GRAYSCALE)
         if m is None or m.shape != out.shape[1:]:
             raise InputError("mask is missing or has the wrong size", path=path)
@@ -297,7 +304,7 @@ def _read_masks(ctx: StageContext) -> npt.NDArray[np.bool_]:
     return out
 
 
-def _views(masks: npt.NDArray[np.bool_], count: int) -> list[int]:
+def silhouette_views(masks: npt.NDArray[np.bool_], count: int) -> list[int]:
     """Evenly spaced frames with a usable silhouette, for the visual-hull computations."""
     usable = [f for f in range(len(masks)) if masks[f].sum() > 50]
     if len(usable) < 4:
