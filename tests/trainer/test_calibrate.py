@@ -14,6 +14,7 @@ import pytest
 
 from edge_runtime.synthetic.model import make_synthetic_bundle
 from nerfoot.cli import main
+from nerfoot.errors import InputError
 from nerfoot.formats.bundle import load_bundle
 from nerfoot.formats.capture import load_capture, load_truth
 from nerfoot.geometry import Footprint, floor_homography
@@ -144,7 +145,7 @@ def test_bad_names_are_refused(
 def test_another_robot_is_refused(capture: Path, work: Path, tmp_path: Path) -> None:
     root = _bundle(tmp_path / "bundle", capture, scale=ROBOT_SCALE_OTHER)
     before = _snapshot(root)
-    with pytest.raises(Exception, match="another robot") as info:
+    with pytest.raises(InputError, match="another robot") as info:
         calibrate(capture, root, _options(work))
     assert str(capture) in str(info.value) and "\n" not in str(info.value)
     assert _snapshot(root) == before
@@ -161,7 +162,7 @@ def test_unposeable_capture_is_refused(capture: Path, tmp_path: Path) -> None:
     boxes.write_text("\n".join([header, *corner]) + "\n")
     root = _bundle(tmp_path / "bundle", capture)
     before = _snapshot(root)
-    with pytest.raises(Exception, match="cannot be posed") as info:
+    with pytest.raises(InputError, match="cannot be posed") as info:
         calibrate(blind, root, _options(tmp_path / "work"))
     assert str(blind) in str(info.value)
     assert _snapshot(root) == before
@@ -176,4 +177,14 @@ def test_bad_input_is_refused(
     assert "capture folder is missing" in capsys.readouterr().err
     assert main(["calibrate", str(capture), "--bundle", str(tmp_path / "none")]) == 2
     assert "bundle.json" in capsys.readouterr().err
+    assert _snapshot(root) == before
+
+
+def test_a_tampered_bundle_is_not_extended(capture: Path, work: Path, tmp_path: Path) -> None:
+    """add_camera verifies the hashes first: a swapped model file stops it, nothing written."""
+    root = _bundle(tmp_path / "bundle", capture)
+    (root / "model.int8.onnx").write_bytes(b"not the model")
+    before = _snapshot(root)
+    with pytest.raises(InputError, match="sha256 mismatch"):
+        calibrate(capture, root, _options(work, name="side"))
     assert _snapshot(root) == before
