@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import json
 import shutil
+import tempfile
 from pathlib import Path
 from typing import ClassVar
 
@@ -118,8 +119,13 @@ def test_cli_json_and_force(
     assert main([*args, "--name", "side"]) == 2
     assert "already in the bundle" in capsys.readouterr().err
     assert _snapshot(root) == before
-    assert main([*args, "--name", "side", "--force"]) == 0
+    # Without --work, masks and poses run in a temporary folder that is gone afterwards.
+    temp = set(Path(tempfile.gettempdir()).glob("nerfoot-calibrate-*"))
+    assert (
+        main(["calibrate", str(capture), "--bundle", str(root), "--name", "side", "--force"]) == 0
+    )
     assert set(load_bundle(root).cameras) == {"cam1", "side"}
+    assert set(Path(tempfile.gettempdir()).glob("nerfoot-calibrate-*")) == temp
     assert (
         main(
             ["eval", "calibration", str(root), "--camera", "side", str(capture / "truth"), "--json"]
