@@ -451,9 +451,7 @@ def add_camera(
     load_bundle(root, verify_models=False)
     raw = json.loads(meta.read_text(encoding="utf-8"))
     if name in raw["cameras"] and not replace:
-        raise InputError(
-            "camera already in the bundle (--force replaces it)", path=meta, field=f"cameras.{name}"
-        )
+        raise InputError("camera already in the bundle", path=meta, field=f"cameras.{name}")
     raw["cameras"][name] = camera_entry(camera, T_cam_floor)
     if metrics is not None:
         raw.setdefault("metrics", {}).setdefault("calibration", {})[name] = dict(metrics)
