@@ -186,9 +186,12 @@ def test_a_robot_that_rejects_every_frame_is_shown_and_stopped(
         t0 = time.monotonic()
         with DaemonThread(EdgeDaemon(loop_config(port), context={"world": world})) as d:
             state = wait(
+                # the acknowledgement ahead of ours may show before a status that counts
+                # the rejections: wait for both
                 lambda: (
-                    d.daemon.status()["robots"]["r1"]["robot_rejects"]
-                    and d.daemon.status()["robots"]["r1"]
+                    (r := d.daemon.status()["robots"]["r1"])["robot_rejects"]
+                    and r["robot_rejected"]
+                    and r
                 ),
                 timeout=3.0,
                 what="robot_rejects in /status",
