@@ -17,19 +17,23 @@ from contextlib import contextmanager
 from dataclasses import dataclass, field
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from drivers import Receiver, Setpoint, generate_key, open_link
 from drivers.link import CommandLink
+from edge_runtime.config import CameraConfig, FloorConfig
+from edge_runtime.sources.base import create_source
 from nerfoot.cli.cmd_bench_transport import free_port
 from nerfoot.errors import InputError
 from nerfoot.geometry import Pose2D
 from nerfoot.sim.contact import TOUCH_M
 from nerfoot.sim.drive import DriveConfig, DriveReport, SimSite, SiteRobot, ramp, release
+from nerfoot.sim.world import SimWorld
 from tests.edge.harness import link_options, wait
 from tests.sim.tiny_room import HALF_LENGTH_M, tiny_room, write_crate
 
-pytestmark = pytest.mark.slow  # real time: each test drives for one to three seconds
+real_time = pytest.mark.slow  # a live receiver drives for one to three seconds
 
 SKIN_M = 0.001  # pybullet's skin around the convex wall slabs (tests/sim/test_contact.py)
 SKIN_TOL_M = 1e-4  # the skin is 1 mm to within 0.1 mm (0.97 mm measured)
@@ -129,6 +133,50 @@ def test_ramp_mean_is_exact_when_the_target_is_reached_mid_step() -> None:
     assert ramp(0.5, 0.0, rate=1.0, dt=0.1) == pytest.approx((0.4, 0.45))
 
 
+def test_the_same_setpoints_give_the_same_motion_however_it_is_stepped(tmp_path: Path) -> None:
+    _, world = tiny_room(tmp_path)
+    crate = str(write_crate(tmp_path))
+    setpoints = [(0.0, 0.3, 0.5), (0.4, 0.5, -0.8), (0.9, 0.2, 1.5), (1.3, 0.0, 0.0)]
+    reports = []
+    for chunk in (1.0 / 240.0, 0.0173, 2.0):
+        with SimSite(world, {"r1": SiteRobot(crate, DRIVE, Pose2D(-0.5, -0.3, 0.0))}) as site:
+            for t, v, w in setpoints:
+                site.command("r1", t, v, w)
+            for k in range(1, math.ceil(2.0 / chunk) + 1):
+                site.step_to(min(2.0, k * chunk))
+            reports.append(site.report("r1"))
+    assert reports[0] == reports[1] == reports[2]
+    assert reports[0].v == 0.0 and reports[0].pose != Pose2D(-0.5, -0.3, 0.0)
+
+
+def test_a_sim_source_renders_the_robot_where_the_site_moved_it(tmp_path: Path) -> None:
+    _, world_config = tiny_room(tmp_path)
+    crate = str(write_crate(tmp_path))
+    start = Pose2D(-0.5, -0.3, 0.0)
+    with (
+        SimSite(world_config, {"r1": SiteRobot(crate, DRIVE, start)}) as site,
+        SimWorld(world_config, robots={"r1": crate}) as world,
+    ):
+        cfg = CameraConfig(
+            source="sim:top",
+            kind="sim",
+            calibration="top",
+            floor=FloorConfig(polygons=[[(0.0, 0.0), (1.0, 0.0), (1.0, 1.0)]]),
+            robots=["r1"],
+        )
+        source = create_source(cfg, {"sim_world": world, "poses": site.poses})
+        source.open()
+        before = source.read()
+        site.command("r1", 0.0, 0.5, 0.0)
+        site.step_to(1.0)
+        after = source.read()
+        source.close()
+        assert world.robot_pose("r1") == site.poses()["r1"] == site.report("r1").pose
+    assert before is not None and after is not None
+    assert site.report("r1").pose.x > start.x + 0.3
+    assert np.abs(before.astype(int) - after.astype(int)).max() > 100  # it moved in view
+
+
 def test_a_robot_that_starts_in_a_wall_is_refused(tmp_path: Path) -> None:
     _, world = tiny_room(tmp_path)
     crate = str(write_crate(tmp_path))
@@ -136,6 +184,7 @@ def test_a_robot_that_starts_in_a_wall_is_refused(tmp_path: Path) -> None:
         SimSite(world, {"r1": SiteRobot(crate, DRIVE, Pose2D(CONTACT_X + 0.01, -0.5, 0.0))})
 
 
+@real_time
 def test_driven_at_a_wall_it_collides_once_and_is_held(tmp_path: Path) -> None:
     speed = 0.5
     with driven(tmp_path, LANE, timeout_s=0.3) as d:
@@ -155,6 +204,7 @@ def test_driven_at_a_wall_it_collides_once_and_is_held(tmp_path: Path) -> None:
     assert report.min_clearance_m >= -speed * DRIVE.dt  # at most one step into the skin
 
 
+@real_time
 def test_stopping_5cm_short_of_the_wall_never_touches(tmp_path: Path) -> None:
     goal_x, stop_within, gain = CONTACT_X - 0.05, 0.002, 2.5
 
@@ -176,6 +226,7 @@ def test_stopping_5cm_short_of_the_wall_never_touches(tmp_path: Path) -> None:
     assert 0.05 <= report.min_clearance_m <= 0.05 + stop_within + rolled
 
 
+@real_time
 @pytest.mark.parametrize(("v", "w"), [(0.4, 0.0), (0.0, 1.2)])
 def test_acceleration_limits_and_latency_shape_a_step_command(
     tmp_path: Path, v: float, w: float
@@ -204,6 +255,7 @@ def test_acceleration_limits_and_latency_shape_a_step_command(
             assert (pose.x, pose.y) == pytest.approx((start.x, start.y), abs=1e-12)
 
 
+@real_time
 def test_the_watchdog_stop_brings_it_to_rest_within_the_braking_distance(tmp_path: Path) -> None:
     speed, start = 0.4, Pose2D(-1.1, -0.5, 0.0)
     t_quiet: list[float] = []
