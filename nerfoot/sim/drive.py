@@ -20,7 +20,8 @@ against each other.
 Time is simulated: the results depend on the setpoints' times and the `step_to` targets
 only, never on when the calls happen; the caller decides how simulated time follows the
 wall clock. A live `drivers.Receiver` stamps setpoints with its `time.monotonic()`: start
-the site at `time.monotonic()` and call `step_to(time.monotonic())`. A setpoint that
+the site at `time.monotonic()` and call `step_to(time.monotonic())`, or run the block in
+`with site.following_the_clock():`, which does that in a thread. A setpoint that
 arrives after its effective time was simulated acts at the next step (`late_setpoints`).
 
 Thread-safe for receivers' worker threads calling `apply` (through `SimSite.output`) while
@@ -35,7 +36,9 @@ import bisect
 import logging
 import math
 import threading
-from collections.abc import Mapping
+import time
+from collections.abc import Iterator, Mapping
+from contextlib import contextmanager
 from dataclasses import dataclass, field
 from types import TracebackType
 
@@ -277,6 +280,37 @@ class SimSite:
                 with self._lock:
                     self._steps += 1
                     self._poses = {n: r.drive.pose for n, r in self._robots.items()}
+
+    @contextmanager
+    def following_the_clock(self, period_s: float = 0.01) -> Iterator[SimSite]:
+        """Step the site to `time.monotonic()` every `period_s` in a thread of its own while
+        the block runs (the clock of a `drivers.Receiver` in this process), then once more
+        at the end. The motion does not depend on `period_s`; it must stay under the
+        robots' `latency_s`, or setpoints arrive late. A failure of the stepping thread is
+        raised when the block ends."""
+        if not 0.0 < period_s <= 1.0:
+            raise InputError(f"must be in (0, 1] s, got {period_s}", field="period_s")
+        done = threading.Event()
+        failed: list[BaseException] = []
+
+        def follow() -> None:
+            try:
+                while not done.wait(period_s):
+                    self.step_to(time.monotonic())
+            except BaseException as exc:  # re-raised in the caller's thread
+                log.exception("the site's stepping thread failed")
+                failed.append(exc)
+
+        thread = threading.Thread(target=follow, name="sim-site-clock", daemon=True)
+        thread.start()
+        try:
+            yield self
+        finally:
+            done.set()
+            thread.join()
+        if failed:
+            raise failed[0]
+        self.step_to(time.monotonic())
 
     def _judge(self, name: str, t: float, proposal: tuple[Pose2D, float, float]) -> None:
         """Take robot `name`'s proposed step ending at `t`, or hold it where it touches."""

@@ -149,6 +149,25 @@ def test_the_same_setpoints_give_the_same_motion_however_it_is_stepped(tmp_path:
     assert reports[0].v == 0.0 and reports[0].pose != Pose2D(-0.5, -0.3, 0.0)
 
 
+def test_following_the_clock_moves_as_a_replay_of_the_same_setpoints(tmp_path: Path) -> None:
+    _, world = tiny_room(tmp_path)
+    crate = str(write_crate(tmp_path))
+    robots = {"r1": SiteRobot(crate, DRIVE, Pose2D(-0.5, -0.3, 0.0))}
+    start = time.monotonic()
+    given = []
+    with SimSite(world, robots, start_s=start) as live, live.following_the_clock(0.013):
+        for v, w in ((0.4, 0.6), (0.2, -1.0), (0.0, 0.0)):
+            given.append((time.monotonic(), v, w))
+            live.command("r1", *given[-1])
+            time.sleep(0.1)
+    with SimSite(world, robots, start_s=start) as replay:
+        for setpoint in given:
+            replay.command("r1", *setpoint)
+        replay.step_to(live.t)
+    assert replay.report("r1") == live.report("r1")
+    assert live.report("r1").pose.x > -0.5 and live.report("r1").late_setpoints == 0
+
+
 def test_a_sim_source_renders_the_robot_where_the_site_moved_it(tmp_path: Path) -> None:
     _, world_config = tiny_room(tmp_path)
     crate = str(write_crate(tmp_path))
