@@ -254,7 +254,11 @@ class SimSite:
         return self._start_s + self._steps * self.dt
 
     def command(self, name: str, t: float, v: float, w: float) -> None:
-        """Robot `name` is given setpoint (v, w) at time `t` (any thread; returns at once)."""
+        """Robot `name` is given setpoint (v, w) at time `t` (any thread; returns at once).
+        ValueError for a value that is not finite (a receiver never sends one: it rejects
+        them), so a broken caller fails where it calls, not in the physics."""
+        if not all(map(math.isfinite, (t, v, w))):
+            raise ValueError(f"{name}: setpoint must be finite, got t={t} v={v} w={w}")
         robot = self._robot(name)
         with self._lock:
             robot.setpoints += 1

@@ -196,6 +196,66 @@ def test_a_sim_source_renders_the_robot_where_the_site_moved_it(tmp_path: Path) 
     assert np.abs(before.astype(int) - after.astype(int)).max() > 100  # it moved in view
 
 
+def test_arcs_with_v_and_w_ramping_together_converge_in_the_physics_step(tmp_path: Path) -> None:
+    """The one approximation (both velocities ramping in one step) is second order in dt."""
+    _, world = tiny_room(tmp_path)
+    crate = str(write_crate(tmp_path))
+    ends = {}
+    for hz in (100.0, 240.0, 9600.0):
+        drive = DriveConfig(physics_hz=hz, latency_s=0.0)
+        with SimSite(world, {"r1": SiteRobot(crate, drive, Pose2D(-1.0, -0.8, 0.0))}) as site:
+            site.command("r1", 0.0, 0.5, 1.5)
+            site.command("r1", 0.6, 0.3, -1.0)
+            site.step_to(1.2)
+            ends[hz] = site.report("r1").pose
+    ref = ends[9600.0]
+    error = {hz: math.hypot(ends[hz].x - ref.x, ends[hz].y - ref.y) for hz in (100.0, 240.0)}
+    assert error[240.0] < 1e-6  # 0.5 um measured
+    assert error[100.0] / error[240.0] == pytest.approx(2.4**2, rel=0.2)
+    # the yaw is exact at any step: w's ramp mean is
+    assert ends[100.0].yaw == pytest.approx(ref.yaw, abs=1e-12)
+
+
+def test_turning_into_furniture_is_a_collision_and_the_turn_is_held(tmp_path: Path) -> None:
+    _, world = tiny_room(tmp_path)
+    crate = str(write_crate(tmp_path))
+    # 3 cm below the cabinet's front face (y = 0.4): a turn in place swings its corners in
+    start = Pose2D(0.9, 0.4 - 0.15 - 0.03, 0.0)
+    with SimSite(world, {"r1": SiteRobot(crate, DRIVE, start)}) as site:
+        site.command("r1", 0.0, 0.0, 1.0)
+        site.step_to(1.5)
+        report = site.report("r1")
+    assert len(report.collisions) == 1 and report.in_contact
+    assert (report.pose.x, report.pose.y) == (start.x, start.y)
+    # held below the yaw at which a corner reaches the face: 0.03 + 0.15 = r sin(yaw + a)
+    corner, corner_angle = math.hypot(0.25, 0.15), math.atan2(0.15, 0.25)
+    touch_yaw = math.asin(0.18 / corner) - corner_angle
+    assert touch_yaw - 0.02 < report.pose.yaw < touch_yaw
+    assert report.w == 0.0
+
+
+def test_robots_on_one_site_move_independently(tmp_path: Path) -> None:
+    _, world = tiny_room(tmp_path)
+    crate = str(write_crate(tmp_path))
+    robots = {
+        "a": SiteRobot(crate, DRIVE, LANE),
+        "b": SiteRobot(crate, DRIVE, Pose2D(-0.5, -0.3, math.pi)),
+    }
+    with SimSite(world, robots) as site:
+        site.command("a", 0.0, 0.5, 0.0)
+        site.command("b", 0.0, 0.2, 0.0)
+        site.step_to(1.5)
+        a, b = site.report("a"), site.report("b")
+        poses = site.poses()
+    assert len(a.collisions) == 1 and b.collisions == ()
+    assert poses == {"a": a.pose, "b": b.pose}
+    assert b.pose.x < -0.5 and b.pose.y == pytest.approx(-0.3)
+    with pytest.raises(InputError, match="no robot 'c'"):
+        site.report("c")
+    with pytest.raises(ValueError, match="must be finite"):
+        site.command("a", 2.0, math.nan, 0.0)
+
+
 def test_a_robot_that_starts_in_a_wall_is_refused(tmp_path: Path) -> None:
     _, world = tiny_room(tmp_path)
     crate = str(write_crate(tmp_path))
