@@ -53,6 +53,7 @@ from nerfoot.geometry import Pose2D
 from nerfoot.sim.config import WorldConfig
 from nerfoot.sim.contact import TOUCH_M, RoomContact
 from nerfoot.sim.robots import RobotModel
+from nerfoot.sim.world import SimWorld
 
 log = logging.getLogger(__name__)
 
@@ -242,6 +243,16 @@ class SimSite:
             self.close()
             raise InputError("every robot of a site steps at the same physics_hz", field="drive")
         self._poses = {name: r.drive.pose for name, r in self._robots.items()}
+
+    @classmethod
+    def for_world(cls, world: SimWorld, drive: DriveConfig, start_s: float = 0.0) -> SimSite:
+        """A site of `world`'s room with each of its robots (its model, where it stands now),
+        all on `drive`: the robots `SimSource` renders are the ones this site moves."""
+        robots = {
+            name: SiteRobot(world.robot_model(name), drive, world.robot_pose(name))
+            for name in world.robot_names
+        }
+        return cls(world.config, robots, start_s)
 
     @property
     def dt(self) -> float:

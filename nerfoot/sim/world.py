@@ -344,6 +344,11 @@ class SimWorld:
         self._robots[name] = _Robot(model, body, Pose2D(0.0, 0.0, 0.0))
         return model
 
+    @property
+    def robot_names(self) -> list[str]:
+        """The robots in the room, in the order they were added."""
+        return list(self._robots)
+
     def _robot(self, name: str) -> _Robot:
         if name not in self._robots:
             raise InputError(

@@ -172,10 +172,8 @@ def test_a_sim_source_renders_the_robot_where_the_site_moved_it(tmp_path: Path) 
     _, world_config = tiny_room(tmp_path)
     crate = str(write_crate(tmp_path))
     start = Pose2D(-0.5, -0.3, 0.0)
-    with (
-        SimSite(world_config, {"r1": SiteRobot(crate, DRIVE, start)}) as site,
-        SimWorld(world_config, robots={"r1": crate}) as world,
-    ):
+    with SimWorld(world_config, robots={"r1": crate}) as world:
+        world.set_robot_pose("r1", start)
         cfg = CameraConfig(
             source="sim:top",
             kind="sim",
@@ -183,13 +181,14 @@ def test_a_sim_source_renders_the_robot_where_the_site_moved_it(tmp_path: Path) 
             floor=FloorConfig(polygons=[[(0.0, 0.0), (1.0, 0.0), (1.0, 1.0)]]),
             robots=["r1"],
         )
-        source = create_source(cfg, {"sim_world": world, "poses": site.poses})
-        source.open()
-        before = source.read()
-        site.command("r1", 0.0, 0.5, 0.0)
-        site.step_to(1.0)
-        after = source.read()
-        source.close()
+        with SimSite.for_world(world, DRIVE) as site:  # the world's robots, where they stand
+            source = create_source(cfg, {"sim_world": world, "poses": site.poses})
+            source.open()
+            before = source.read()
+            site.command("r1", 0.0, 0.5, 0.0)
+            site.step_to(1.0)
+            after = source.read()
+            source.close()
         assert world.robot_pose("r1") == site.poses()["r1"] == site.report("r1").pose
     assert before is not None and after is not None
     assert site.report("r1").pose.x > start.x + 0.3
