@@ -12,10 +12,10 @@ place lands where the analytic ramp does; v and w ramping together is second ord
 each step's new pose is checked with `RoomContact` (the robot's URDF collision shapes
 against walls and furniture). A pose in contact is a `collision`, counted once per contact
 episode (an episode ends once the robot is clear by more than one step's motion:
-`release`). The robot is then **held** at its last clear pose with its wheels stopped (they
-slip against the obstacle), so it never passes through. `min_clearance_m` is the smallest
-clearance of every checked pose (<= `TOUCH_M` once in contact). Robots are not checked
-against each other.
+`contact_release_m`). The robot is then **held** at its last clear pose with its wheels
+stopped (they slip against the obstacle), so it never passes through. `min_clearance_m` is
+the smallest clearance of every checked pose (<= `TOUCH_M` once in contact). Robots are not
+checked against each other.
 
 Time is simulated: the results depend on the setpoints' times and the `step_to` targets
 only, never on when the calls happen; the caller decides how simulated time follows the
@@ -111,7 +111,7 @@ def ramp(x0: float, target: float, rate: float, dt: float) -> tuple[float, float
     return x1, 0.5 * (x0 + x1)
 
 
-def release(config: DriveConfig) -> float:
+def contact_release_m(config: DriveConfig) -> float:
     """Clearance (m) that ends a contact episode: a held robot is at most one step's motion
     (`v_max * dt`) beyond `TOUCH_M`, and creeps back at the wall while pushed, so an episode
     ends only once the robot is clear by twice that (it moved away), never by the creep."""
@@ -225,9 +225,9 @@ class SimSite:
         try:
             for name, spec in robots.items():
                 contact = RoomContact(config, spec.robot)
-                self._robots[name] = _Robot(
-                    DriveModel(spec.drive, spec.start), contact, release_m=release(spec.drive)
-                )
+                drive = DriveModel(spec.drive, spec.start)
+                release_m = contact_release_m(spec.drive)
+                self._robots[name] = _Robot(drive, contact, release_m=release_m)
                 clearance = contact.clearance(spec.start, CLEARANCE_RANGE_M)
                 if clearance <= TOUCH_M:
                     raise InputError(
@@ -410,5 +410,6 @@ __all__ = [
     "DriveReport",
     "SimSite",
     "SiteRobot",
+    "contact_release_m",
     "ramp",
 ]

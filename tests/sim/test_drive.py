@@ -28,7 +28,7 @@ from nerfoot.cli.cmd_bench_transport import free_port
 from nerfoot.errors import InputError
 from nerfoot.geometry import Pose2D
 from nerfoot.sim.contact import TOUCH_M
-from nerfoot.sim.drive import DriveConfig, DriveReport, SimSite, SiteRobot, ramp, release
+from nerfoot.sim.drive import DriveConfig, DriveReport, SimSite, SiteRobot, contact_release_m, ramp
 from nerfoot.sim.world import SimWorld
 from tests.edge.harness import link_options, wait
 from tests.sim.tiny_room import HALF_LENGTH_M, tiny_room, write_crate
@@ -278,7 +278,7 @@ def test_driven_at_a_wall_it_collides_once_and_is_held(tmp_path: Path) -> None:
     assert hit.pose.x >= CONTACT_X - TOUCH_M - SKIN_TOL_M
     # held at its last clear pose, the wheels stopped: never through the wall
     assert report.pose.x < CONTACT_X - TOUCH_M + SKIN_TOL_M
-    assert report.pose.x > CONTACT_X - release(DRIVE)
+    assert report.pose.x > CONTACT_X - contact_release_m(DRIVE)
     assert report.min_clearance_m >= -speed * DRIVE.dt  # at most one step into the skin
 
 
