@@ -12,8 +12,9 @@ baseline), so the two can be compared. docs/planner.md describes the check and i
 from edge_runtime.planner.floor import DrivableFloor
 from edge_runtime.planner.goals import Goal, GoalFollower
 from edge_runtime.planner.kinematics import Sweep
-from edge_runtime.planner.params import Limits, PlannerParams, VelocityLimits
+from edge_runtime.planner.params import Limits, PlannerParams
 from edge_runtime.planner.planner import Planner, PlanResult
+from nerfoot.geometry.motion import VelocityLimits
 
 __all__ = [
     "DrivableFloor",

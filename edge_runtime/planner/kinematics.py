@@ -20,6 +20,7 @@ import numpy.typing as npt
 
 from edge_runtime.planner.params import Limits
 from nerfoot.geometry import Pose2D
+from nerfoot.geometry.motion import integrate
 
 F64 = npt.NDArray[np.float64]
 
@@ -151,23 +152,3 @@ def sweep(
         axis=1,
     )
     return Sweep(poses=integrate(pose, v, w, dt), v=v, w=w, dt=dt, ramp=sub.ramp)
-
-
-def integrate(pose: Pose2D, v: F64, w: F64, dt: F64) -> F64:
-    """Poses (N, K+1, 3) after piecewise-constant (v, w) over durations dt (N, K): exact arcs."""
-    n, k = v.shape
-    dyaw = w * dt
-    yaw = np.empty((n, k + 1))
-    yaw[:, 0] = pose.yaw
-    np.cumsum(dyaw, axis=1, out=yaw[:, 1:])
-    yaw[:, 1:] += pose.yaw
-    mid = yaw[:, :-1] + 0.5 * dyaw
-    chord = v * dt * np.sinc(dyaw / (2.0 * np.pi))  # exact chord length of the arc
-    out = np.empty((n, k + 1, 3))
-    out[:, 0, 0], out[:, 0, 1] = pose.x, pose.y
-    np.cumsum(chord * np.cos(mid), axis=1, out=out[:, 1:, 0])
-    np.cumsum(chord * np.sin(mid), axis=1, out=out[:, 1:, 1])
-    out[:, 1:, 0] += pose.x
-    out[:, 1:, 1] += pose.y
-    out[:, :, 2] = yaw
-    return out

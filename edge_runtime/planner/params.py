@@ -3,22 +3,11 @@
 from __future__ import annotations
 
 from dataclasses import dataclass, fields
-from typing import Any, Literal, Protocol
+from typing import Any, Literal
+
+from nerfoot.geometry.motion import VelocityLimits
 
 FootprintMode = Literal["footprint", "box"]
-
-
-class VelocityLimits(Protocol):
-    """What the planner reads from a robot's limits (the edge config's `LimitsConfig` fits)."""
-
-    @property
-    def v_max(self) -> float: ...
-    @property
-    def w_max(self) -> float: ...
-    @property
-    def a_max(self) -> float: ...
-    @property
-    def alpha_max(self) -> float: ...
 
 
 @dataclass(frozen=True)

@@ -24,9 +24,10 @@ from edge_runtime.planner.kinematics import (
     dynamic_window,
     sweep,
 )
-from edge_runtime.planner.params import FootprintMode, Limits, PlannerParams, VelocityLimits
+from edge_runtime.planner.params import FootprintMode, Limits, PlannerParams
 from edge_runtime.planner.sweepcheck import SweepChecker
 from nerfoot.geometry import Camera, Footprint, Pose2D
+from nerfoot.geometry.motion import VelocityLimits
 from nerfoot.geometry.types import Mat4
 
 log = logging.getLogger(__name__)

@@ -22,13 +22,13 @@ import logging
 import math
 from functools import lru_cache
 from pathlib import Path
-from types import TracebackType
 
 import numpy as np
 import numpy.typing as npt
 import shapely
 from shapely.geometry import Polygon
 
+from drivers.closing import Closing
 from nerfoot.errors import InputError
 from nerfoot.geometry import Footprint, Pose2D, image_to_floor
 from nerfoot.sim.bullet import p
@@ -57,7 +57,7 @@ _RAY_BATCH = 8_192  # under pybullet's most rays per rayTestBatch call (16383)
 _RAY_MARGIN_M = 0.05
 
 
-class RoomContact:
+class RoomContact(Closing):
     """One robot's collision shapes against one room's walls and furniture (a context
     manager; poses in the world frame). InputError for a robot without collision shapes."""
 
@@ -152,17 +152,6 @@ class RoomContact:
         if self._client >= 0:
             p.disconnect(self._client)
         self._client = -1
-
-    def __enter__(self) -> RoomContact:
-        return self
-
-    def __exit__(
-        self,
-        exc_type: type[BaseException] | None,
-        exc: BaseException | None,
-        tb: TracebackType | None,
-    ) -> None:
-        self.close()
 
 
 def collision_footprint(robot: str | RobotModel) -> Footprint:

@@ -4,8 +4,8 @@ differential-drive model, judged at every physics step by their true geometry.
 `DriveModel` is one robot's drive: a setpoint (v, w) takes effect `latency_s` after its time,
 at the first physics step at or after that; the wheels then ramp towards it at the
 acceleration limits, the velocity held within the velocity limits. Each physics step moves
-the robot along an exact arc (`edge_runtime.planner.kinematics.integrate`) at the step's
-mean velocities. The rate-limited ramp's mean is exact, so a straight ramp or a turn in
+the robot along an exact arc (`nerfoot.geometry.motion.integrate`, the planner's too) at
+the step's mean velocities. The rate-limited ramp's mean is exact, so a straight ramp or a turn in
 place lands where the analytic ramp does; v and w ramping together is second order in dt.
 
 `SimSite` steps every robot of a room on one fixed grid of simulated time (`step_to(t)`):
@@ -40,16 +40,15 @@ import time
 from collections.abc import Iterator, Mapping
 from contextlib import contextmanager
 from dataclasses import dataclass, field
-from types import TracebackType
 
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field
 
 from drivers import ActuatorOutput, Setpoint
-from edge_runtime.planner.kinematics import integrate
-from edge_runtime.planner.params import VelocityLimits
+from drivers.closing import Closing
 from nerfoot.errors import InputError
 from nerfoot.geometry import Pose2D
+from nerfoot.geometry.motion import VelocityLimits, integrate
 from nerfoot.sim.config import WorldConfig
 from nerfoot.sim.contact import TOUCH_M, RoomContact
 from nerfoot.sim.robots import RobotModel
@@ -209,7 +208,7 @@ class SiteRobot:
     start: Pose2D
 
 
-class SimSite:
+class SimSite(Closing):
     """Robots in one room, moved by setpoints and judged by their true geometry (a context
     manager). `start_s` is the simulated time the site starts at (setpoint times are on the
     same clock). InputError for a robot that starts in contact."""
@@ -376,17 +375,6 @@ class SimSite:
         """Release every robot's contact client (idempotent)."""
         for robot in self._robots.values():
             robot.contact.close()
-
-    def __enter__(self) -> SimSite:
-        return self
-
-    def __exit__(
-        self,
-        exc_type: type[BaseException] | None,
-        exc: BaseException | None,
-        tb: TracebackType | None,
-    ) -> None:
-        self.close()
 
 
 class _SiteOutput(ActuatorOutput):
