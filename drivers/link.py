@@ -122,6 +122,12 @@ class CommandLink(Closing):
         with self._status_lock:
             return self._acked_any
 
+    @property
+    def last_sent_seq(self) -> int:
+        """The counter of the newest frame sent on this link (0: none yet)."""
+        with self._status_lock:
+            return self._sent[-1][0] if self._sent else 0
+
     def unacked_s(self, now: float) -> float:
         """How long the robot has left this link's frames unacknowledged: `now` minus the send
         time of the oldest frame newer than the last one its status acknowledged (0 when it

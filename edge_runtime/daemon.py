@@ -509,7 +509,7 @@ class EdgeDaemon:
             return
         before = self.acks[rid].reason
         verdict = self._ack_monitors[rid].update(
-            link.unacked_s(now), link.status, ch.last_seq, link.acknowledged
+            link.unacked_s(now), link.status, link.last_sent_seq, link.acknowledged
         )
         self.acks[rid] = verdict
         if verdict.reason is not before:

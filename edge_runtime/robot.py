@@ -57,8 +57,6 @@ class RobotChannel:
         self._retry_t = 0.0
         self._backoff = 0.5
         self.last_send_t = 0.0
-        self.last_seq = 0
-        """freshness counter of the newest frame sent on the current link (0: none yet)"""
         self.halted = False
         """set at shutdown: from then on only stops go out"""
         self.estopped = False
@@ -75,7 +73,6 @@ class RobotChannel:
 
     def _open(self) -> None:
         self.link = self._factory(self.rid, self.config)
-        self.last_seq = 0
 
     async def _in_thread(self, fn: Callable[[], Any]) -> Any:
         return await asyncio.get_running_loop().run_in_executor(self._pool, fn)
@@ -109,7 +106,7 @@ class RobotChannel:
             log.error("robot %s: %s refused while e-stopped", self.rid, fn_name)
             return False
         try:
-            sent = await self._call(getattr(link, fn_name), *args)
+            await self._call(getattr(link, fn_name), *args)
         except (DriverError, OSError) as exc:
             if self.transport_ok:
                 log.error("robot %s: send failed: %s", self.rid, exc)
@@ -117,7 +114,6 @@ class RobotChannel:
             return False
         self.transport_ok = True
         self.last_send_t = time.monotonic()
-        self.last_seq = int(getattr(sent, "seq", self.last_seq))
         self.metrics.commands.labels(self.rid, fn_name.removeprefix("send_")).inc()
         return True
 
