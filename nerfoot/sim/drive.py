@@ -237,10 +237,11 @@ class SimSite(Closing):
         except BaseException:
             self.close()
             raise
-        self._dt = {name: r.drive.config.dt for name, r in self._robots.items()}
-        if len(set(self._dt.values())) > 1:
+        steps = {r.drive.config.dt for r in self._robots.values()}
+        if len(steps) > 1:
             self.close()
             raise InputError("every robot of a site steps at the same physics_hz", field="drive")
+        self._dt = steps.pop() if steps else 1.0 / DriveConfig().physics_hz
         self._poses = {name: r.drive.pose for name, r in self._robots.items()}
 
     @classmethod
@@ -256,7 +257,7 @@ class SimSite(Closing):
     @property
     def dt(self) -> float:
         """The physics step, seconds."""
-        return next(iter(self._dt.values()), 1.0 / DriveConfig().physics_hz)
+        return self._dt
 
     @property
     def t(self) -> float:
