@@ -109,15 +109,28 @@ def kill(proc: Listener) -> None:
     proc.proc.wait(10)
 
 
+def send_until(
+    send: Callable[[], object], done: Callable[[], bool], timeout: float, what: str
+) -> None:
+    """Send (every 50 ms) until `done` holds: the robot's process may not be listening yet."""
+
+    def step() -> bool:
+        send()
+        time.sleep(0.05)
+        return done()
+
+    wait_for(step, timeout, what)
+
+
 def until_listening(gw: Gateway, proc: Listener) -> None:
     """Send junk until the robot rejects it: it is subscribed."""
 
-    def rejected() -> bool:
-        gw.junk()
-        time.sleep(0.05)
-        return "bad_tag" in proc.rejections()
-
-    wait_for(rejected, 30, "the restarted robot to listen")
+    send_until(
+        gw.junk,
+        lambda: "bad_tag" in proc.rejections(),
+        30,
+        "the restarted robot to listen",
+    )
 
 
 def test_recorded_frames_are_not_replayed_after_a_kill(
@@ -127,12 +140,7 @@ def test_recorded_frames_are_not_replayed_after_a_kill(
     with gateway(load_key(key_file)) as gw:
         first = robot(listener, key_file, state, gw.port)
 
-        def driving() -> bool:
-            gw.send(v=0.1)
-            time.sleep(0.05)
-            return bool(commands(first))
-
-        wait_for(driving, 30, "the robot to drive")
+        send_until(lambda: gw.send(v=0.1), lambda: bool(commands(first)), 30, "the robot to drive")
         for _ in range(30):
             gw.send(v=0.2)
             time.sleep(0.02)
@@ -146,12 +154,12 @@ def test_recorded_frames_are_not_replayed_after_a_kill(
         wait_for(lambda: second.rejections().count("replay") == len(recorded), 10, "replays")
         assert commands(second) == []
 
-        def accepted() -> bool:
-            gw.send(v=0.3)  # a live gateway is past the restored floor within 2 s
-            time.sleep(0.05)
-            return bool(commands(second))
-
-        wait_for(accepted, 10, "a live command after the restart")
+        send_until(
+            lambda: gw.send(v=0.3),
+            lambda: bool(commands(second)),
+            10,
+            "a live command after the restart",
+        )  # a live gateway is past the restored floor within 2 s
 
 
 def test_an_estopped_robot_is_still_estopped_after_a_kill(
@@ -161,26 +169,27 @@ def test_an_estopped_robot_is_still_estopped_after_a_kill(
     with gateway(load_key(key_file)) as gw:
         first = robot(listener, key_file, state, gw.port)
 
-        def estopped() -> bool:
-            gw.send(Kind.ESTOP)
-            time.sleep(0.05)
-            return any(s["reason"] == "estop" for s in first.setpoints())
-
-        wait_for(estopped, 30, "the e-stop")
+        send_until(
+            lambda: gw.send(Kind.ESTOP),
+            lambda: any(s["reason"] == "estop" for s in first.setpoints()),
+            30,
+            "the e-stop",
+        )
         kill(first)
         before = {s.session for s in gw.statuses}
         second = robot(listener, key_file, state, gw.port)
         until_listening(gw, second)
 
-        def ignored() -> bool:
-            gw.send(v=0.4)
-            time.sleep(0.05)
-            news = [s for s in gw.statuses if s.session not in before]
-            return bool(news) and news[-1].last_seq == gw.last_seq
+        def news() -> list[RobotStatus]:
+            return [s for s in gw.statuses if s.session not in before]
 
-        wait_for(ignored, 10, "the restarted robot to accept (and ignore) commands")
-        news = [s for s in gw.statuses if s.session not in before]
-        assert {s.state.name for s in news} == {"ESTOPPED"}
+        send_until(
+            lambda: gw.send(v=0.4),
+            lambda: bool(news()) and news()[-1].last_seq == gw.last_seq,
+            10,
+            "the restarted robot to accept (and ignore) commands",
+        )
+        assert {s.state.name for s in news()} == {"ESTOPPED"}
         assert commands(second) == []
         gw.send(Kind.STOP)  # a stop does not release it either
         gw.send(Kind.RESET)
