@@ -15,11 +15,7 @@ from nerfoot.formats.capture import load_truth
 from nerfoot.geometry import Pose2D, ccr, invert
 from nerfoot.geometry.polygon import footprint_mask
 from nerfoot.geometry.types import Mat4
-
-
-def _height(T_cam_floor: Mat4) -> float:
-    """The camera centre's height over the floor."""
-    return float(invert(T_cam_floor)[2, 3])
+from trainer.nerf.plane import camera_height_tilt
 
 
 def _pose_on_floor(T_floor_robot: Mat4) -> Pose2D:
@@ -49,12 +45,12 @@ def evaluate_calibration(bundle_dir: Path, name: str, truth_dir: Path) -> dict[s
         drawn = footprint_mask(bundle.footprint, pose, cam.camera, T_est)
         true = footprint_mask(truth.footprint, pose, cam.camera, T_true)
         ccrs.append(ccr(drawn, true))
-    h_true = _height(T_true)
+    h_est, h_true = camera_height_tilt(T_est)[0], camera_height_tilt(T_true)[0]
     return {
         "camera": name,
-        "camera_height_m": round(_height(T_est), 4),
+        "camera_height_m": round(h_est, 4),
         "true_camera_height_m": round(h_true, 4),
-        "camera_height_error_pct": round(100 * abs(_height(T_est) - h_true) / h_true, 3),
+        "camera_height_error_pct": round(100 * abs(h_est - h_true) / h_true, 3),
         "tilt_error_deg": round(float(np.degrees(np.arccos(normal))), 4),
         "footprint_ccr_mean": round(float(np.mean(ccrs)), 4),
         "footprint_ccr_min": round(float(np.min(ccrs)), 4),
