@@ -134,8 +134,10 @@ class MotionCheck:
             ),
         )
         self._keep_s = window_s + latency_s + max(m.stop_time_s for m in self._motions)
-        self._cmd_t: deque[float] = deque()
-        self._cmd: deque[tuple[float, float]] = deque()
+        # plain lists, searched with bisect on every observation: a deque would be copied
+        # to a list for each search; the head is cut once per command instead
+        self._cmd_t: list[float] = []
+        self._cmd: list[tuple[float, float]] = []
         self._obs: deque[tuple[float, Pose2D]] = deque()
         self.fired_t: float | None = None
         """when the check last found a mismatch"""
@@ -148,9 +150,10 @@ class MotionCheck:
         """The speeds (m/s, rad/s) sent at time `t` (0, 0 for any stop)."""
         self._cmd_t.append(t)
         self._cmd.append((v, w))
-        while len(self._cmd_t) > 1 and self._cmd_t[1] < t - self._keep_s:
-            self._cmd_t.popleft()
-            self._cmd.popleft()
+        # keep the last command older than the horizon: it was in force at its start
+        cut = bisect.bisect_left(self._cmd_t, t - self._keep_s) - 1
+        if cut > 0:
+            del self._cmd_t[:cut], self._cmd[:cut]
 
     def observe(self, t: float, pose: Pose2D) -> None:
         """An accepted footprint pose seen in a frame read at time `t`."""
@@ -163,10 +166,9 @@ class MotionCheck:
     def _speeds(self, t0: float, t1: float, index: int) -> list[float]:
         """Commanded speeds in force at some time in [t0, t1]; before the first command the
         robot was sent nothing, so it stood still (0)."""
-        times = list(self._cmd_t)
-        start = bisect.bisect_right(times, t0) - 1
-        end = bisect.bisect_right(times, t1)
-        speeds = [c[index] for c in list(self._cmd)[max(start, 0) : end]]
+        start = bisect.bisect_right(self._cmd_t, t0) - 1
+        end = bisect.bisect_right(self._cmd_t, t1)
+        speeds = [c[index] for c in self._cmd[max(start, 0) : end]]
         return [0.0, *speeds] if start < 0 else speeds
 
     def mismatch(self, now: float) -> bool:
