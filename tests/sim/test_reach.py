@@ -21,6 +21,7 @@ from trainer.experiments.reach import (
     CLOSED_LOOP_KEYS,
     ReachSettings,
     box_admits,
+    floor_mask,
     footprint_admits,
     run_reach,
     site_floor,
@@ -139,7 +140,7 @@ def test_the_grid_checks_are_the_planners_stop_candidate_at_rest(
     bundle = load_bundle(truth, precisions=(), verify_models=False)
     calib = bundle.camera("top")
     with SimWorld.load(world) as sim, tempfile.TemporaryDirectory() as tmp:
-        floor = site_floor(sim, "top", calib, Path(tmp))
+        floor = site_floor(sim, "top", calib, floor_mask(sim, "top", Path(tmp)))
     params = planner_params(PlannerConfig(footprint=mode), 10.0)
     height = bundle.spec.robot.height_m
     planner = Planner(

@@ -119,16 +119,22 @@ def pose_grid(region: Polygon, settings: ReachSettings) -> PoseGrid:
     return PoseGrid(poses, cells, (len(ys), len(xs)), (j0 * c, i0 * c), settings)
 
 
-def site_floor(world: SimWorld, camera: str, calib: BundleCamera, folder: Path) -> DrivableFloor:
-    """The camera's DrivableFloor as the daemon builds it from a site config whose
-    `floor.mask` is the world's drivable mask over the camera image (PNG in `folder`)."""
+def floor_mask(world: SimWorld, camera: str, folder: Path) -> Path:
+    """The world's drivable mask over the camera image, written as a PNG in `folder` (once
+    per camera: every calibration's floor is built from the same image)."""
     path = folder / f"floor-{camera}.png"
     cv2.imwrite(str(path), world.drivable_mask(camera))
+    return path
+
+
+def site_floor(world: SimWorld, camera: str, calib: BundleCamera, mask: Path) -> DrivableFloor:
+    """The camera's DrivableFloor as the daemon builds it from a site config whose
+    `floor.mask` is `mask` (the PNG `floor_mask` writes) in the image frame."""
     config = CameraConfig(
         source=f"sim:{camera}",
         kind="sim",
         calibration=calib.name,
-        floor=FloorConfig(mask=path, mask_frame="image"),
+        floor=FloorConfig(mask=mask, mask_frame="image"),
         robots=["robot"],
         fps=world.config.camera(camera).fps,
     )
@@ -249,8 +255,9 @@ def run_reach(
     name, calib_name = camera_pair(bundle, config, camera, calibration)
     calib = bundle.camera(calib_name)
     with SimWorld(config, seed=seed) as world, tempfile.TemporaryDirectory() as tmp:
-        floor = site_floor(world, name, calib, Path(tmp))
-        true_floor = site_floor(world, name, true_calibration(world, name), Path(tmp))
+        mask = floor_mask(world, name, Path(tmp))
+        floor = site_floor(world, name, calib, mask)
+        true_floor = site_floor(world, name, true_calibration(world, name), mask)
         T_world_floor = world.T_world_floor(name)
         region = world.view_region(name).intersection(Polygon(config.room.corners_m))
     T = invert(T_world_floor)
