@@ -42,7 +42,8 @@ as it spins), a pixel whose chromaticity is this far from the first pass's floor
 The later passes inpaint never-seen pixels from the ring around them, and take the median
 of the few frames that saw the others, both darkened by the robot's shadow in most
 frames; a dark grey wheel did not differ enough from that: on cam2 seeds 5, 8 and 9 the
-near wheel was lost in a third of the frames, mask IoU 0.85-0.91 (docs/poses.md, Session
+near wheel was lost in a third of the frames, mask IoU 0.85-0.91
+(docs/lab/2026-12-24-poses-sessions.md, Session
 12). Chromaticity holds in shadow; the first pass's floor is inpainted from beyond the
 grown boxes, where neither the robot nor a missed part of it is. The pixels are added
 before the edges are re-decided, so a rim of blended colour at the silhouette's edge is

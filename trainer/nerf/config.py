@@ -113,7 +113,7 @@ PROFILES: dict[str, dict[str, Any]] = {
     # grids step 2-3x faster, so the default marks gave them a third of the steps: the demo
     # capture's footprint came out at IoU 0.91-0.92 in three runs. These marks (3 % and 10 %
     # of the budget, about the steps the default gives a 1120-step run) gave 0.949 on two
-    # seeds (docs/nerf.md, Session 6).
+    # seeds (docs/lab/2026-12-24-nerf-sessions.md, Session 6).
     "quick": {"iterations": 3000, "max_seconds": 300.0, "upsample_at": (0.03, 0.1)},
     "full": {
         "density_res": 160,

@@ -12,7 +12,8 @@ Where the scene's lines hold the tilt in both directions, the field trains with 
 untrusted ring outside a far robot's masks (`NerfSettings.mask_band_px`): the ring is
 there for the tilt, and let the field grow into the dark contact shadow under the
 wheels, its contact a grid row (1.9 cm) low on three far captures and the axis 1.9-3.2
-cm near (docs/poses.md, Session 11). Stage nerf keeps its ring: it holds the far robot's
+cm near (docs/lab/2026-12-24-poses-sessions.md, Session 11). Stage nerf keeps its ring: it holds
+the far robot's
 bumpers in the footprint.
 
 The field's floor contact (`trainer.nerf.floor`), the median of its readings over the
