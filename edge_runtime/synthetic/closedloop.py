@@ -8,12 +8,10 @@ drive laps of a loop of waypoints (a new lap when one ends), so commands never s
 
 from __future__ import annotations
 
-import asyncio
 import math
 import resource
 import tempfile
 import threading
-import time
 from collections import Counter
 from collections.abc import Iterator
 from contextlib import ExitStack, contextmanager
@@ -27,6 +25,7 @@ from shapely.geometry import Polygon
 from drivers import Receiver, Setpoint, generate_key, write_key
 from edge_runtime.config import EdgeConfig
 from edge_runtime.daemon import EdgeDaemon
+from edge_runtime.daemon_thread import DaemonThread
 from edge_runtime.synthetic.model import make_synthetic_bundle
 from edge_runtime.synthetic.scene import SyntheticScene, default_camera
 from edge_runtime.synthetic.world import SyntheticWorld
@@ -230,66 +229,6 @@ class ClosedLoop:
             "cpu_s": usage.ru_utime + usage.ru_stime,
             "rss_mb": usage.ru_maxrss / 1024.0,
         }
-
-
-class DaemonThread:
-    """Runs an EdgeDaemon (optionally with its HTTP server) on an event loop in a thread;
-    a context manager that waits until the daemon is ready (or refused its bundle)."""
-
-    def __init__(self, daemon: EdgeDaemon, http: bool = False) -> None:
-        self.daemon = daemon
-        self.http = http
-        self.loop = asyncio.new_event_loop()
-        self.error: BaseException | None = None
-        self._thread = threading.Thread(target=self._main, name="edge-daemon", daemon=True)
-
-    def _main(self) -> None:
-        from edge_runtime.web import start_http  # noqa: PLC0415  (aiohttp only with http)
-
-        async def body() -> None:
-            runner = await start_http(self.daemon) if self.http else None
-            try:
-                await self.daemon.run()
-            finally:
-                if runner is not None:
-                    await runner.cleanup()
-
-        asyncio.set_event_loop(self.loop)
-        try:
-            self.loop.run_until_complete(body())
-        except BaseException as exc:  # handed to the caller's thread in stop()
-            self.error = exc
-        finally:
-            self.loop.close()
-
-    def start(self, timeout: float = 30.0) -> None:
-        """Start the thread; return once the daemon is ready or has refused its bundle."""
-        self._thread.start()
-        end = time.monotonic() + timeout
-        d = self.daemon
-        while not (d.ready or d.bundle_error or self.error or not self._thread.is_alive()):
-            if time.monotonic() > end:
-                raise TimeoutError("edge daemon did not start")
-            time.sleep(0.01)
-
-    def call(self, fn: Any, *args: Any) -> None:
-        """Run `fn(*args)` on the daemon's loop (thread-safe)."""
-        self.loop.call_soon_threadsafe(fn, *args)
-
-    def stop(self) -> None:
-        """Stop the daemon (robots are sent stop first) and join; re-raise its error."""
-        if self._thread.is_alive():
-            self.loop.call_soon_threadsafe(self.daemon.stop)
-            self._thread.join(15)
-        if self.error is not None:
-            raise self.error
-
-    def __enter__(self) -> DaemonThread:
-        self.start()
-        return self
-
-    def __exit__(self, *exc: object) -> None:
-        self.stop()
 
 
 def stops_by_reason(daemon: EdgeDaemon) -> dict[str, dict[str, float]]:

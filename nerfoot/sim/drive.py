@@ -277,6 +277,20 @@ class SimSite(Closing):
                 robot.late_setpoints += 1
             robot.drive.command(t, v, w)
 
+    def place(self, name: str, pose: Pose2D) -> None:
+        """Put robot `name` at `pose` (world frame) at rest, as a person carries a robot to a
+        start: the setpoints on their way are dropped and its smallest clearance starts
+        afresh there (its collisions are kept). InputError where the pose is in contact."""
+        robot = self._robot(name)
+        clearance = robot.contact.clearance(pose, CLEARANCE_RANGE_M)
+        if clearance <= TOUCH_M:
+            raise InputError(f"robot {name!r} cannot be placed in contact at {pose}", field="pose")
+        with self._stepping, self._lock:  # never between a step's proposal and its commit
+            robot.drive = DriveModel(robot.drive.config, pose)
+            robot.min_clearance_m = clearance
+            robot.in_contact = False
+            self._poses[name] = pose
+
     def output(self, name: str) -> ActuatorOutput:
         """A `drivers.Receiver` output that drives robot `name` (setpoint times = site time)."""
         return _SiteOutput(self, name)

@@ -23,11 +23,11 @@ from prometheus_client import generate_latest
 from drivers import load_key, open_link
 from edge_runtime.config import EdgeConfig
 from edge_runtime.daemon import EdgeDaemon
+from edge_runtime.daemon_thread import DaemonThread
 from edge_runtime.perception.segmenter import Segmenter
 from edge_runtime.pipeline import CameraPipeline, Perception
 from edge_runtime.sources.base import Frame, Image
 from edge_runtime.sources.synthetic import SyntheticSource
-from edge_runtime.synthetic.closedloop import DaemonThread
 from edge_runtime.synthetic.world import SyntheticWorld
 from nerfoot.cli.cmd_bench_transport import free_port
 from nerfoot.geometry import Pose2D

@@ -82,7 +82,7 @@ def test_live_view_in_headless_chromium(
     scene: SyntheticScene, make_config: Callable[..., dict[str, Any]]
 ) -> None:
     from edge_runtime.daemon import EdgeDaemon
-    from edge_runtime.synthetic.closedloop import DaemonThread
+    from edge_runtime.daemon_thread import DaemonThread
     from edge_runtime.synthetic.world import SyntheticWorld
     from tests.edge.harness import config
 

@@ -20,8 +20,8 @@ import pytest
 from drivers.state import default_state_dir
 from edge_runtime.config import EdgeConfig
 from edge_runtime.daemon import EdgeDaemon
+from edge_runtime.daemon_thread import DaemonThread
 from edge_runtime.estop import EstopLatches, estop_path
-from edge_runtime.synthetic.closedloop import DaemonThread
 from edge_runtime.synthetic.world import SyntheticWorld
 from nerfoot.cli.cmd_bench_transport import free_port
 from tests.edge.harness import Robot, receiver, wait

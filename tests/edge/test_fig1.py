@@ -17,7 +17,7 @@ import pytest
 from shapely.geometry import Polygon
 
 from edge_runtime.daemon import EdgeDaemon
-from edge_runtime.synthetic.closedloop import DaemonThread
+from edge_runtime.daemon_thread import DaemonThread
 from edge_runtime.synthetic.scene import SyntheticScene
 from edge_runtime.synthetic.world import SyntheticWorld
 from nerfoot.cli.cmd_bench_transport import free_port

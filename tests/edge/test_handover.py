@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 
 from edge_runtime.daemon import EdgeDaemon
-from edge_runtime.synthetic.closedloop import DaemonThread
+from edge_runtime.daemon_thread import DaemonThread
 from edge_runtime.synthetic.model import make_synthetic_bundle
 from edge_runtime.synthetic.scene import SyntheticScene, default_camera
 from edge_runtime.synthetic.world import SyntheticWorld

@@ -20,7 +20,7 @@ from typing import Any
 import pytest
 
 from edge_runtime.daemon import EdgeDaemon
-from edge_runtime.synthetic.closedloop import DaemonThread
+from edge_runtime.daemon_thread import DaemonThread
 from edge_runtime.synthetic.scene import SyntheticScene
 from edge_runtime.synthetic.world import SyntheticWorld
 from nerfoot.cli.cmd_bench_transport import free_port

@@ -27,7 +27,7 @@ import zenoh
 from drivers import generate_key, write_key
 from edge_runtime.config import EdgeConfig
 from edge_runtime.daemon import EdgeDaemon
-from edge_runtime.synthetic.closedloop import DaemonThread
+from edge_runtime.daemon_thread import DaemonThread
 from edge_runtime.synthetic.world import SyntheticWorld
 from nerfoot.cli.cmd_bench_transport import free_port
 from tests.drivers.conftest import Listener

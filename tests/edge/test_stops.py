@@ -17,7 +17,7 @@ import pytest
 
 from edge_runtime.config import SafetyConfig
 from edge_runtime.daemon import EdgeDaemon
-from edge_runtime.synthetic.closedloop import DaemonThread
+from edge_runtime.daemon_thread import DaemonThread
 from edge_runtime.synthetic.world import SyntheticWorld
 from nerfoot.cli.cmd_bench_transport import free_port
 from nerfoot.formats.bundle import Bundle
