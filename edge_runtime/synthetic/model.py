@@ -11,6 +11,7 @@ Needs the `onnx` package (dev extra), imported lazily.
 from __future__ import annotations
 
 from collections.abc import Mapping
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -26,23 +27,40 @@ MARKER_RGB = (230, 230, 30)
 """Colour of the front marker (the part of the footprint ahead of x = front_x)."""
 FLOOR_RGB = (128, 128, 128)
 """Colour of the drivable floor."""
-_GAIN = 20.0
+
+
+@dataclass(frozen=True)
+class ColourThreshold:
+    """How sharply a pixel counts as robot: logit = gain * (r - b - offset), colours in
+    [0, 1]. The synthetic scene's grey floor (r = b) is far from any threshold; the
+    simulated room's wood (r - b up to about 0.35) needs `SIM_ROOM`, or its thousands of
+    faintly weighted pixels pull the centroids the heading output is made of."""
+
+    gain: float = 20.0
+    offset: float = 0.4
+
+
+SIM_ROOM = ColourThreshold(gain=60.0, offset=0.55)
+"""For robots painted red and yellow in the simulated room (wood floors, pale walls)."""
 _OPSET = 13
 
 
-def build_model(width: int, height: int, quantize_input: bool) -> bytes:
+def build_model(
+    width: int, height: int, quantize_input: bool, threshold: ColourThreshold | None = None
+) -> bytes:
     """The serialised ONNX model: input `image` [1, 3, H, W] RGB in [0, 1]; outputs
     `footprint_logits` [1, 1, H/2, W/2] and `heading` [1, 2]. With `quantize_input` the
     input passes through uint8 QuantizeLinear/DequantizeLinear (the int8 file)."""
     import onnx  # noqa: PLC0415  (dev extra, only for synthetic bundles)
     from onnx import TensorProto, helper, numpy_helper  # noqa: PLC0415
 
+    threshold = threshold or ColourThreshold()
     uu, vv = np.meshgrid(np.arange(width, dtype=np.float32), np.arange(height, dtype=np.float32))
     inits = [
         numpy_helper.from_array(uu[None, None], "grid_u"),
         numpy_helper.from_array(vv[None, None], "grid_v"),
-        numpy_helper.from_array(np.array(_GAIN, np.float32), "gain"),
-        numpy_helper.from_array(np.array(0.4, np.float32), "offset"),
+        numpy_helper.from_array(np.array(threshold.gain, np.float32), "gain"),
+        numpy_helper.from_array(np.array(threshold.offset, np.float32), "offset"),
         numpy_helper.from_array(np.array(1e-3, np.float32), "eps"),
         numpy_helper.from_array(np.array(-1.0, np.float32), "minus_one"),
         numpy_helper.from_array(np.array([1, 1], np.int64), "shape11"),
@@ -124,16 +142,17 @@ def make_synthetic_bundle(
     *,
     height_m: float = 0.3,
     robot_name: str = "synthetic",
+    threshold: ColourThreshold | None = None,
 ) -> Bundle:
     """Write a verified `nerfoot-bundle/1` folder around the colour-threshold model, for a
-    robot `height_m` tall (the box check projects that prism)."""
+    robot `height_m` tall (the box check projects that prism), thresholded by `threshold`."""
     root = Path(root)
     width, height = input_size
     scratch = root.parent / f".{root.name}.models"
     scratch.mkdir(parents=True, exist_ok=True)
     fp32, int8 = scratch / "model.onnx", scratch / "model.int8.onnx"
-    fp32.write_bytes(build_model(width, height, quantize_input=False))
-    int8.write_bytes(build_model(width, height, quantize_input=True))
+    fp32.write_bytes(build_model(width, height, False, threshold))
+    int8.write_bytes(build_model(width, height, True, threshold))
     try:
         return write_bundle(
             root,

@@ -374,12 +374,13 @@ def write_truth_bundle(
 ) -> Bundle:
     """A bundle of the simulator's truth, for the oracle-equals-footprint case: every camera
     of the world at its true `T_cam_floor`, the robot's true (collision) footprint and
-    height, and the colour-threshold test model as its segmenter (no trained field).
+    height, and the colour-threshold test model as its segmenter (no trained field; it finds
+    robots painted red with a yellow front, `nerfoot.site.standin`).
 
     To measure what a bundle's errors cost: `visual_footprint` holds the visual silhouette
     (what a perfect trainer learns) instead; `height_error_pct` scales each camera's height
     over the floor and `tilt_error_deg` turns it about its x axis (a calibration error)."""
-    from edge_runtime.synthetic.model import make_synthetic_bundle  # noqa: PLC0415 (onnx)
+    from edge_runtime.synthetic.model import SIM_ROOM, make_synthetic_bundle  # noqa: PLC0415
 
     model = robot_model(robot)
     tilt = make_transform(rot_x(math.radians(tilt_error_deg)), (0.0, 0.0, 0.0))
@@ -402,6 +403,7 @@ def write_truth_bundle(
         metrics={"note": "simulator truth (colour-threshold model)", **errors},
         height_m=model.height_m,
         robot_name=model.name,
+        threshold=SIM_ROOM,
     )
 
 

@@ -1,0 +1,41 @@
+"""A stand-in robot and bundle for fast closed-loop tests at the simulated site.
+
+No trained bundle exists in a test, and training one takes many minutes, so the tests that
+drive through the gateway use a robot the colour-threshold model finds: a thin slab
+painted red with a yellow front (the heading output points from the red to the yellow),
+and a bundle of the simulator's truth around that model (`write_truth_bundle`: the world's
+true cameras, the slab's true footprint). Everything after the model (fit, tracker,
+planner, zenoh, receiver, physics) is the path a trained bundle takes.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from nerfoot.formats.bundle import Bundle
+
+SLAB_URDF = """<?xml version="1.0"?>
+<robot name="slab">
+  <link name="base">
+    <visual><origin xyz="-0.1 0 0.012"/><geometry><box size="0.3 0.36 0.02"/></geometry>
+      <material name="red"><color rgba="0.9 0.12 0.12 1"/></material></visual>
+    <collision><origin xyz="-0.1 0 0.012"/><geometry><box size="0.3 0.36 0.02"/></geometry>
+    </collision>
+    <visual><origin xyz="0.15 0 0.012"/><geometry><box size="0.2 0.36 0.02"/></geometry>
+      <material name="yellow"><color rgba="0.95 0.95 0.1 1"/></material></visual>
+    <collision><origin xyz="0.15 0 0.012"/><geometry><box size="0.2 0.36 0.02"/></geometry>
+    </collision>
+  </link>
+</robot>
+"""
+"""0.5 x 0.36 m, 2.2 cm tall: its silhouette is its footprint from any camera."""
+
+
+def write_standin(folder: Path, world: Path | None = None) -> tuple[Path, Bundle]:
+    """The slab's URDF and its truth bundle in `folder`: (URDF path, bundle)."""
+    from trainer.experiments.reach import write_truth_bundle  # noqa: PLC0415
+
+    folder.mkdir(parents=True, exist_ok=True)
+    urdf = folder / "slab.urdf"
+    urdf.write_text(SLAB_URDF)
+    return urdf, write_truth_bundle(folder / "bundle", str(urdf), world)
