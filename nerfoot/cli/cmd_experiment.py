@@ -66,7 +66,9 @@ def _register_reach(tree: CommandTree) -> None:
             "Over a grid of floor poses in a camera's view (5 cm, 16 headings), the poses each "
             "controller's planner check admits on the bundle (footprint; box, the paper's "
             "baseline) and with the robot's true footprint (oracle); an admitted pose where the "
-            "robot's URDF collision shapes touch a wall or furniture is unsafe. docs/reach.md."
+            "robot's URDF collision shapes touch a wall or furniture is unsafe. Then, closed "
+            "loop, each controller drives the robot to --goals goals near walls and furniture "
+            "(and one 5 cm from a wall) through the full daemon path. docs/reach.md."
         ),
     )
     rp.add_argument("--bundle", type=Path, required=True, help="nerfoot-bundle/1 folder")
@@ -81,6 +83,13 @@ def _register_reach(tree: CommandTree) -> None:
         default=None,
         help="the bundle's camera for it; none: the same name, or the bundle's only camera",
     )
+    rp.add_argument(
+        "--goals", type=int, default=20, help="closed-loop goals near obstacles (0: static only)"
+    )
+    rp.add_argument(
+        "--margin", type=float, default=None, help="planner margin, m; none: the config default"
+    )
+    rp.add_argument("--timeout", type=float, default=60.0, help="seconds each drive may take")
     rp.add_argument("--out", type=Path, default=None, help="folder for table.md, reach.png")
     rp.add_argument("--json", action="store_true", help="print the summary as JSON")
 
@@ -144,8 +153,11 @@ def _pose_noise(args: argparse.Namespace) -> int:
 
 
 def _reach(args: argparse.Namespace) -> int:
+    from edge_runtime.config import PlannerConfig  # noqa: PLC0415
     from trainer.experiments.reach import reach_table, run_reach, write_reach_report  # noqa: PLC0415
+    from trainer.experiments.reach_loop import LoopSettings  # noqa: PLC0415
 
+    planner = PlannerConfig() if args.margin is None else PlannerConfig(margin_m=args.margin)
     result = run_reach(
         args.bundle,
         args.robot,
@@ -153,6 +165,8 @@ def _reach(args: argparse.Namespace) -> int:
         seed=args.seed,
         camera=args.camera,
         calibration=args.calibration,
+        planner=planner,
+        loop=LoopSettings(goals=args.goals, timeout_s=args.timeout) if args.goals > 0 else None,
     )
     if args.out is not None:
         write_reach_report(result, args.out)

@@ -143,6 +143,14 @@ class RoomContact(Closing):
                 best = min(best, float(point[8]))
         return best
 
+    def wall_clearance(self, pose: Pose2D, within_m: float = 1.0) -> float:
+        """Like `clearance`, to the walls alone (furniture ignored)."""
+        place_body(self._client, self._body, self.model, pose)
+        points = p.getClosestPoints(
+            self._body, self._obstacles[0], within_m, physicsClientId=self._client
+        )
+        return min((float(point[8]) for point in points), default=math.inf)
+
     def touches(self, pose: Pose2D) -> bool:
         """Whether the robot at `pose` touches a wall or furniture (within `TOUCH_M`)."""
         return self.clearance(pose, TOUCH_M) <= TOUCH_M

@@ -40,12 +40,17 @@ class SitePlan:
     """camera -> {"source": ..., "kind": ...} to read it elsewhere (an HTTP stream)."""
     fps: float | None = None
     """Frame rate cap of every camera (None: the world camera's own rate)."""
+    calibrations: Mapping[str, str] = field(default_factory=dict)
+    """world camera -> the bundle's name for it (default: the same name)."""
 
 
-def camera_names(bundle: Bundle, world: SimWorld) -> list[str]:
-    """The world's cameras the bundle is calibrated for (same names), in world order.
-    InputError when there is none: the daemon would watch nothing."""
-    names = [name for name in world.cameras if name in bundle.cameras]
+def camera_names(
+    bundle: Bundle, world: SimWorld, calibrations: Mapping[str, str] | None = None
+) -> list[str]:
+    """The world's cameras the bundle is calibrated for (under the same name, or the one
+    `calibrations` gives), in world order. InputError when there is none: the daemon would
+    watch nothing."""
+    names = [n for n in world.cameras if (calibrations or {}).get(n, n) in bundle.cameras]
     if not names:
         raise InputError(
             f"the bundle's cameras ({', '.join(sorted(bundle.cameras))}) are none of the "
@@ -72,7 +77,7 @@ def site_config(
     its link (where the gateway reaches it). `extra`: further top-level sections."""
     folder.mkdir(parents=True, exist_ok=True)
     watched = {cam for cams in plan.robots.values() for cam in cams}
-    known = set(camera_names(bundle, world))
+    known = set(camera_names(bundle, world, plan.calibrations))
     if watched - known:
         raise InputError(
             f"cameras {sorted(watched - known)} are not both in the world and the bundle",
@@ -87,7 +92,7 @@ def site_config(
         source = dict(plan.sources.get(cam, {"source": f"sim:{cam}", "kind": "sim"}))
         cameras[cam] = {
             **source,
-            "calibration": cam,
+            "calibration": plan.calibrations.get(cam, cam),
             "floor": {"mask": str(mask), "mask_frame": "image"},
             "robots": [rid for rid, cams in plan.robots.items() if cam in cams],
             "fps": plan.fps or world.config.camera(cam).fps,

@@ -18,7 +18,7 @@ import logging
 import math
 import tempfile
 import time
-from collections.abc import Iterator
+from collections.abc import Iterator, Mapping
 from contextlib import ExitStack, contextmanager
 from dataclasses import dataclass
 from pathlib import Path
@@ -104,8 +104,9 @@ class RouteResult:
         }
 
 
-def _to_frame(T: Any, pose: Pose2D) -> Pose2D:
-    """`pose` mapped by the planar part of the 4x4 rigid transform `T`."""
+def floor_to_world(T: Any, pose: Pose2D) -> Pose2D:
+    """`pose` mapped by the planar part of the 4x4 rigid transform `T` (a camera's
+    `T_world_floor` takes its floor poses to the world; its inverse back)."""
     c, s = float(T[0, 0]), float(T[1, 0])
     return Pose2D(
         c * pose.x - s * pose.y + float(T[0, 3]),
@@ -129,12 +130,19 @@ class SiteLoop:
         drive: DriveConfig | None = None,
         margin_m: float | None = None,
         http_port: int | None = None,
+        calibrations: Mapping[str, str] | None = None,
     ) -> None:
         """`robot`: 'husky' or a URDF path; `cameras`: the world cameras the daemon reads
-        (each must be calibrated in the bundle under the same name)."""
+        (each calibrated in the bundle under the same name, or the one `calibrations`
+        gives)."""
         self.bundle = load_bundle(bundle)
         self.robot = robot
-        self.plan = SitePlan({ROBOT: cameras}, controller=controller, margin_m=margin_m)
+        self.plan = SitePlan(
+            {ROBOT: cameras},
+            controller=controller,
+            margin_m=margin_m,
+            calibrations=dict(calibrations or {}),
+        )
         self.world_path = world
         self.seed = seed
         self.drive_config = drive
@@ -163,13 +171,13 @@ class SiteLoop:
 
     def to_world(self, camera: str, pose: Pose2D) -> Pose2D:
         """A floor pose of `camera` in the world frame."""
-        return _to_frame(self.world.T_world_floor(camera), pose)
+        return floor_to_world(self.world.T_world_floor(camera), pose)
 
     def to_floor(self, camera: str, pose: Pose2D) -> Pose2D:
         """A world pose in `camera`'s floor frame."""
         import numpy as np  # noqa: PLC0415
 
-        return _to_frame(np.linalg.inv(self.world.T_world_floor(camera)), pose)
+        return floor_to_world(np.linalg.inv(self.world.T_world_floor(camera)), pose)
 
     @contextmanager
     def running(self, start: Pose2D) -> Iterator[SiteLoop]:

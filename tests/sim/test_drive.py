@@ -365,3 +365,21 @@ def _time_to(distance: float, speed: float, rate: float) -> float:
     if distance <= 0.5 * speed * t_ramp:
         return math.sqrt(2.0 * distance / rate)
     return t_ramp + (distance - 0.5 * speed * t_ramp) / speed
+
+
+def test_a_placed_robot_stands_at_rest_with_its_setpoints_dropped(tmp_path: Path) -> None:
+    _, world = tiny_room(tmp_path)
+    crate = str(write_crate(tmp_path))
+    with SimSite(world, {"r1": SiteRobot(crate, DRIVE, LANE)}) as site:
+        site.command("r1", 0.0, 0.5, 0.0)
+        site.step_to(0.2)
+        moved = site.report("r1").pose
+        there = Pose2D(0.0, -0.5, 1.0)
+        site.place("r1", there)
+        site.step_to(1.0)
+        report = site.report("r1")
+        with pytest.raises(InputError, match="in contact"):
+            site.place("r1", Pose2D(CONTACT_X + 0.01, -0.5, 0.0))
+    assert moved.x > LANE.x
+    assert report.pose == there and report.v == report.w == 0.0  # the old setpoint is gone
+    assert report.min_clearance_m > 0.1  # measured afresh from where it was put

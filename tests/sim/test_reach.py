@@ -96,7 +96,17 @@ def test_a_footprint_smaller_than_the_robot_is_caught(
 
 def test_cli_json_keys(room: tuple[Path, Path, Path], capsys: pytest.CaptureFixture[str]) -> None:
     world, crate, bundle = room
-    argv = ["-q", "experiment", "reach", "--bundle", str(bundle), "--robot", str(crate)]
+    argv = [
+        "-q",
+        "experiment",
+        "reach",
+        "--bundle",
+        str(bundle),
+        "--robot",
+        str(crate),
+        "--goals",
+        "0",
+    ]
     assert main([*argv, "--world", str(world), "--seed", "3", "--json"]) == 0
     out = json.loads(capsys.readouterr().out)
     assert {"controllers", "gain_pct", "oracle_gain_pct"} <= set(out)

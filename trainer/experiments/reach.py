@@ -17,8 +17,9 @@ from the world's drivable mask drawn over the camera image (as a site's config g
 A pose's admitted floor is its cell's area over `headings`; `admissible_floor_m2` sums them.
 An admitted pose is `unsafe_admitted` where the true robot (URDF collision shapes, at the
 pose mapped to the world by the simulator's true floor frame) touches a wall or furniture.
-The closed-loop keys (`goals`, `goals_reached`, `collisions`, `min_clearance_m`) are null:
-that half is not built yet.
+With `loop` settings, the closed-loop half (`trainer.experiments.reach_loop`) drives both
+controllers to goals near walls through the full daemon path and fills each controller's
+`goals`, `goals_reached`, `collisions` and `min_clearance_m`; without, they are null.
 """
 
 from __future__ import annotations
@@ -60,6 +61,8 @@ from nerfoot.sim.config import WorldConfig, load_world_config
 from nerfoot.sim.contact import RoomContact, collision_footprint
 from nerfoot.sim.robots import robot_model
 from nerfoot.sim.world import SimWorld
+from nerfoot.site.loop import RouteResult
+from trainer.experiments.reach_loop import ClosedLoopResult, LoopSettings, run_closed_loop
 
 log = logging.getLogger(__name__)
 matplotlib.use("Agg")
@@ -69,7 +72,7 @@ CONTROLLERS = ("footprint", "box")
 """The two controllers compared, in the order they are reported."""
 _CHUNK = 8192  # poses per check call: bounds the checks' working arrays to tens of MB
 CLOSED_LOOP_KEYS = ("goals", "goals_reached", "collisions", "min_clearance_m")
-"""SPEC's closed-loop keys of each controller: null until the closed-loop half runs."""
+"""SPEC's closed-loop keys of each controller: null unless the closed-loop half ran."""
 
 
 class ReachSettings(BaseModel):
@@ -232,6 +235,8 @@ class ReachResult:
     floor: DrivableFloor
     """The camera's drivable floor the checks ran on (bundle floor frame)."""
     summary: dict[str, Any]
+    loop: ClosedLoopResult | None = None
+    """The closed-loop drives, where they ran."""
 
 
 def run_reach(
@@ -244,10 +249,12 @@ def run_reach(
     calibration: str | None = None,
     settings: ReachSettings | None = None,
     planner: PlannerConfig | None = None,
+    loop: LoopSettings | None = None,
 ) -> ReachResult:
-    """The static reach experiment in world camera `camera`, through the bundle's camera
+    """The reach experiment in world camera `camera`, through the bundle's camera
     `calibration` (`camera_pair` picks both by default): each controller's admitted floor
-    and unsafe poses, the planner's margin from `planner` (a site config's section)."""
+    and unsafe poses, the planner's margin from `planner` (a site config's section), and
+    with `loop` the closed-loop drives on the same margin."""
     settings = settings or ReachSettings()
     bundle = load_bundle(bundle_dir, precisions=(), verify_models=False)
     config = load_world_config(world_path)
@@ -296,7 +303,24 @@ def run_reach(
         summary["gain_pct"],
         summary["oracle_gain_pct"],
     )
-    return ReachResult(grid, admitted, collides, floor, summary)
+    closed = None
+    if loop is not None:
+        closed = run_closed_loop(
+            bundle_dir,
+            robot,
+            camera=name,
+            calibration=calib_name,
+            controllers=CONTROLLERS,
+            world_path=world_path,
+            seed=seed,
+            margin_m=margin,
+            settings=loop,
+        )
+        for c in CONTROLLERS:
+            drove = closed.summary["controllers"][c]
+            summary["controllers"][c].update({k: drove[k] for k in CLOSED_LOOP_KEYS})
+        summary["closed_loop"] = closed.summary
+    return ReachResult(grid, admitted, collides, floor, summary, closed)
 
 
 def _summary(
@@ -353,6 +377,26 @@ def reach_table(summary: dict[str, Any]) -> str:
             f"| {c['unsafe_admitted']} | {shown} |"
         )
     s = summary
+    if s.get("closed_loop"):
+        rows += [
+            "",
+            "| controller | goals reached | collisions | min clearance (m) |",
+            "| --- | ---: | ---: | ---: |",
+        ]
+        for name in CONTROLLERS:
+            c = s["controllers"][name]
+            clear = "-" if c["min_clearance_m"] is None else f"{c['min_clearance_m']:.3f}"
+            rows.append(
+                f"| {name} | {c['goals_reached']}/{c['goals']} | {c['collisions']} | {clear} |"
+            )
+        wall = s["closed_loop"]["wall_5cm"]
+        if wall is not None:
+            rows.append("")
+            rows.append(
+                "Goal 5 cm from a wall: "
+                + ", ".join(f"{n} {wall[n]['outcome']}" for n in CONTROLLERS)
+                + "."
+            )
     rows.append("")
     rows.append(
         f"Robot {s['robot']} ({s['robot_height_m']:.2f} m tall), world {s['world']}, camera "
@@ -420,6 +464,21 @@ def _reach_map(result: ReachResult, controller: str) -> npt.NDArray[np.float64]:
     return out
 
 
+def _draw_drives(ax: Any, drives: tuple[RouteResult, ...]) -> None:
+    """Each drive's true trajectory (white), its goal: a green dot where reached, a red
+    cross where not; a robot that touched anything gets a red ring at its goal."""
+    for d in drives:
+        if d.trajectory:
+            xy = np.asarray(d.trajectory)[:, :2]
+            ax.plot(xy[:, 0], xy[:, 1], color="white", linewidth=0.9, alpha=0.9)
+        g = d.route.goal
+        ax.plot(
+            g.x, g.y, "o" if d.reached else "x", color="lime" if d.reached else "red", markersize=5
+        )
+        if d.collisions:
+            ax.plot(g.x, g.y, "o", markersize=11, markerfacecolor="none", color="red")
+
+
 def write_reach_report(result: ReachResult, out: Path) -> dict[str, Path]:
     """`table.md`, `results.json` and `reach.png` (the two reach maps side by side, the
     drivable floor outlined in white, unsafe admitted poses in red) in `out`, each written
@@ -461,7 +520,11 @@ def write_reach_report(result: ReachResult, out: Path) -> dict[str, Path]:
             ax.plot(xy[:, 0], xy[:, 1], "r.", markersize=3, label="unsafe admitted")
             ax.legend(loc="upper right")
         entry = result.summary["controllers"][name]
-        ax.set_title(f"{name}: {entry['admissible_floor_m2']:.2f} m² admitted")
+        title = f"{name}: {entry['admissible_floor_m2']:.2f} m² admitted"
+        if result.loop is not None:
+            _draw_drives(ax, result.loop.drives[name])
+            title += f", {entry['goals_reached']}/{entry['goals']} goals reached"
+        ax.set_title(title)
         ax.set_xlabel(f"x (m), {result.summary['camera']} floor frame")
         ax.set_aspect("equal")
     axes[0].set_ylabel("y (m)")

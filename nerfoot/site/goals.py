@@ -1,0 +1,137 @@
+"""Routes to goals near walls and furniture, drawn with a seed, for the closed loop.
+
+A goal is a floor pose (camera floor frame) where the true robot (its URDF collision
+shapes) stands within `near_m` of a wall or a piece of furniture, and no closer than
+`min_m`, with its true footprint on the camera's drivable floor: a pose a perfect
+footprint can reach, where the image box of a tall robot overlaps the obstacle. Its route
+starts `back_off_m` behind it, facing it, on clear floor; every pose on the straight way
+in is clear too, so the drive tests the controller's safety check near the obstacle, not
+path finding. Candidates are the 5 cm x 16 headings grid of `experiment reach`, visited
+in the seed's order; goals are kept `spacing_m` apart.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Iterator, Sequence
+from dataclasses import dataclass
+
+import numpy as np
+import shapely
+from shapely.geometry import Polygon
+from shapely.geometry.base import BaseGeometry
+
+from nerfoot.geometry import Footprint, Pose2D
+from nerfoot.sim.contact import RoomContact, collision_footprint
+from nerfoot.sim.robots import RobotModel, robot_model
+from nerfoot.sim.world import SimWorld
+from nerfoot.site.loop import Route, floor_to_world
+
+NEAR_M = 0.15
+"""Issue 31's near-wall goals: within 15 cm of a wall or furniture."""
+CELL_M = 0.05
+HEADINGS = 16
+_PATH_STEP_M = 0.05
+
+
+@dataclass(frozen=True)
+class GoalRules:
+    """Which poses make goals, and how their routes start."""
+
+    near_m: float = NEAR_M
+    min_m: float = 0.03
+    """closest a goal may be: the planner's margin (2 cm) plus its boundary sampling, so a
+    perfect footprint is admitted there"""
+    walls_only: bool = False
+    """the obstacle within `near_m` must be a wall (the paper's Fig. 1 case)"""
+    back_off_m: Sequence[float] = (0.9, 0.7, 0.5)
+    """start distances behind the goal, tried in order"""
+    start_clear_m: float = 0.10
+    """the start's own clearance: carried there, the robot must not start at the wall"""
+    spacing_m: float = 0.25
+
+
+def _grid(region: BaseGeometry, rng: np.random.Generator) -> Iterator[Pose2D]:
+    """The reach grid's poses inside `region`, in a seeded order."""
+    x0, y0, x1, y1 = region.bounds
+    xs = np.arange(math.ceil(x0 / CELL_M), math.floor(x1 / CELL_M) + 1) * CELL_M
+    ys = np.arange(math.ceil(y0 / CELL_M), math.floor(y1 / CELL_M) + 1) * CELL_M
+    gx, gy = np.meshgrid(xs, ys)
+    inside = shapely.contains_xy(region, gx.ravel(), gy.ravel())
+    cells = np.column_stack([gx.ravel()[inside], gy.ravel()[inside]])
+    poses = [(x, y, k * 2.0 * math.pi / HEADINGS) for x, y in cells for k in range(HEADINGS)]
+    for i in rng.permutation(len(poses)):
+        yield Pose2D(*map(float, poses[i]))
+
+
+class RoutePlanner:
+    """Draws near-obstacle routes in one camera's view of a world, for one robot."""
+
+    def __init__(self, world: SimWorld, camera: str, robot: str | RobotModel) -> None:
+        self.world = world
+        self.camera = camera
+        self.model = robot if isinstance(robot, RobotModel) else robot_model(robot)
+        self.footprint: Footprint = collision_footprint(self.model)
+        self.region = shapely.union_all(world.drivable_floor(camera))
+        self._T = world.T_world_floor(camera)
+
+    def _on_floor(self, pose: Pose2D) -> bool:
+        return bool(self.region.contains(Polygon(self.footprint.at(pose))))
+
+    def _clearance(self, contact: RoomContact, pose: Pose2D, walls: bool) -> float:
+        world_pose = floor_to_world(self._T, pose)
+        return contact.wall_clearance(world_pose) if walls else contact.clearance(world_pose)
+
+    def _start(self, contact: RoomContact, goal: Pose2D, rules: GoalRules) -> Pose2D | None:
+        c, s = math.cos(goal.yaw), math.sin(goal.yaw)
+        for back in rules.back_off_m:
+            start = Pose2D(goal.x - back * c, goal.y - back * s, goal.yaw)
+            way = [
+                Pose2D(goal.x - d * c, goal.y - d * s, goal.yaw)
+                for d in np.arange(0.0, back + 1e-9, _PATH_STEP_M)
+            ]
+            if (
+                all(self._on_floor(q) for q in way)
+                and self._clearance(contact, start, False) >= rules.start_clear_m
+                and all(self._clearance(contact, q, False) >= rules.min_m for q in way)
+            ):
+                return start
+        return None
+
+    def routes(self, count: int, seed: int, rules: GoalRules | None = None) -> list[Route]:
+        """Up to `count` routes (fewer only where the view holds no more)."""
+        rules = rules or GoalRules()
+        rng = np.random.default_rng(seed)
+        out: list[Route] = []
+        with RoomContact(self.world.config, self.model) as contact:
+            for goal in _grid(self.region, rng):
+                if len(out) >= count:
+                    break
+                if any(
+                    math.hypot(goal.x - r.goal.x, goal.y - r.goal.y) < rules.spacing_m for r in out
+                ):
+                    continue
+                if not self._on_floor(goal):
+                    continue
+                near = self._clearance(contact, goal, rules.walls_only)
+                if not rules.min_m <= near <= rules.near_m:
+                    continue
+                if self._clearance(contact, goal, False) < rules.min_m:
+                    continue
+                start = self._start(contact, goal, rules)
+                if start is not None:
+                    out.append(Route(self.camera, start, goal))
+        return out
+
+
+def near_wall_routes(
+    world: SimWorld,
+    camera: str,
+    robot: str | RobotModel,
+    count: int,
+    seed: int,
+    *,
+    rules: GoalRules | None = None,
+) -> list[Route]:
+    """`count` seeded routes to goals near walls and furniture in `camera`'s view."""
+    return RoutePlanner(world, camera, robot).routes(count, seed, rules)

@@ -1,0 +1,151 @@
+"""`nerfoot experiment reach`, closed-loop half: both controllers drive the robot to the
+same goals near walls and furniture through the full daemon path, judged by the true robot.
+
+The goals (`nerfoot.site.goals`, drawn with the seed in the camera's view) are one goal
+about 5 cm from a wall (the paper's Fig. 1; 4.5 to 5.5 cm, the robot's collision shapes to
+the wall) and `goals` more within 15 cm of a wall or furniture. Each controller gets a
+fresh site (`nerfoot.site.loop.SiteLoop`: sim camera, the bundle's int8 model in
+onnxruntime, fit, tracker, planner, zenoh on 127.0.0.1, receiver, physics) and drives
+every route in turn: carried to the start, the goal sent, judged when the daemon reports it
+reached (and the truth agrees), when it makes no progress for `stuck_s`, or after
+`timeout_s`. `collisions` counts contact episodes of the URDF collision shapes with walls
+and furniture at any physics step; `min_clearance_m` is the smallest clearance of any step.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+from collections.abc import Mapping
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from nerfoot.sim.config import load_world_config
+from nerfoot.sim.world import SimWorld
+from nerfoot.site.goals import GoalRules, near_wall_routes
+from nerfoot.site.loop import Route, RouteResult, SiteLoop
+
+log = logging.getLogger(__name__)
+
+WALL_GOAL = GoalRules(near_m=0.055, min_m=0.045, walls_only=True)
+"""The Fig. 1 goal: the robot 5 cm (+-5 mm) from a wall."""
+
+
+@dataclass(frozen=True)
+class LoopSettings:
+    """How many goals, and how long each drive may take."""
+
+    goals: int = 20
+    timeout_s: float = 60.0
+    stuck_s: float = 10.0
+
+
+@dataclass(frozen=True)
+class ClosedLoopResult:
+    """Every controller's drives, and their summary."""
+
+    routes: tuple[Route, ...]
+    drives: Mapping[str, tuple[RouteResult, ...]]
+    summary: dict[str, Any]
+
+
+def draw_routes(
+    world_path: Path | None, seed: int, camera: str, robot: str, goals: int
+) -> tuple[Route, ...]:
+    """The Fig. 1 route first, then `goals` near-obstacle routes, in `camera`'s view."""
+    with SimWorld(load_world_config(world_path), seed=seed) as world:
+        wall = near_wall_routes(world, camera, robot, 1, seed, rules=WALL_GOAL)
+        rest = near_wall_routes(world, camera, robot, goals, seed)
+    return (*wall, *rest)
+
+
+def _controller_summary(drives: tuple[RouteResult, ...]) -> dict[str, Any]:
+    clearances = [d.min_clearance_m for d in drives if math.isfinite(d.min_clearance_m)]
+    return {
+        "goals": len(drives),
+        "goals_reached": sum(d.reached for d in drives),
+        "collisions": sum(d.collisions for d in drives),
+        "min_clearance_m": min(clearances) if clearances else None,
+        "outcomes": {o: sum(d.outcome == o for d in drives) for o in {d.outcome for d in drives}},
+        "drives": [d.to_json() for d in drives],
+    }
+
+
+def run_closed_loop(
+    bundle_dir: Path,
+    robot: str,
+    *,
+    camera: str,
+    calibration: str,
+    controllers: tuple[str, ...],
+    world_path: Path | None = None,
+    seed: int = 0,
+    margin_m: float | None = None,
+    settings: LoopSettings | None = None,
+) -> ClosedLoopResult:
+    """Drive the same routes with each controller on the bundle, in world camera `camera`
+    (the bundle's `calibration`)."""
+    settings = settings or LoopSettings()
+    routes = draw_routes(world_path, seed, camera, robot, settings.goals)
+    drives: dict[str, tuple[RouteResult, ...]] = {}
+    for controller in controllers:
+        loop = SiteLoop(
+            bundle_dir,
+            robot,
+            cameras=(camera,),
+            controller=controller,
+            world=world_path,
+            seed=seed,
+            margin_m=margin_m,
+            calibrations={camera: calibration},
+        )
+        done: list[RouteResult] = []
+        if not routes:
+            drives[controller] = ()
+            continue
+        with loop.running(routes[0].start):
+            for i, route in enumerate(routes):
+                result = loop.drive(route, timeout_s=settings.timeout_s, stuck_s=settings.stuck_s)
+                log.info(
+                    "%s goal %d/%d: %s in %.1f s, clearance %.3f m, %d collisions",
+                    controller,
+                    i + 1,
+                    len(routes),
+                    result.outcome,
+                    result.seconds,
+                    result.min_clearance_m,
+                    result.collisions,
+                )
+                done.append(result)
+        drives[controller] = tuple(done)
+    summary = {
+        "goals": len(routes),
+        "near_m": GoalRules().near_m,
+        "controllers": {c: _controller_summary(d) for c, d in drives.items()},
+        "wall_5cm": _wall_goal(routes, drives),
+        "timeout_s": settings.timeout_s,
+        "stuck_s": settings.stuck_s,
+    }
+    return ClosedLoopResult(routes, drives, summary)
+
+
+def _wall_goal(
+    routes: tuple[Route, ...], drives: Mapping[str, tuple[RouteResult, ...]]
+) -> dict[str, Any] | None:
+    """The Fig. 1 drive of each controller (the first route), or None if the view has no
+    wall the robot can stand 5 cm from."""
+    if not routes:
+        return None
+    g = routes[0].goal
+    return {
+        "goal": [g.x, g.y, g.yaw],
+        **{
+            c: {
+                "outcome": d[0].outcome,
+                "collisions": d[0].collisions,
+                "min_clearance_m": d[0].min_clearance_m,
+            }
+            for c, d in drives.items()
+        },
+    }
