@@ -1,9 +1,13 @@
-"""`nerfoot demo --out DIR`: the whole offline pipeline, end to end, in one command.
+"""`nerfoot demo --out DIR`: the whole product, end to end, in one command.
 
-A simulated calibration capture, a simulated evaluation set (another seed) and a contact
-sheet picture of both with their ground truth drawn in; then `nerfoot train --profile
-quick` on the capture and `nerfoot eval segmenter` of the bundle on the set, and where the
-training report is.
+A simulated calibration capture in the room's first camera, a simulated evaluation set
+(another seed) and a contact sheet picture of both with their ground truth drawn in; then
+`nerfoot train --profile quick` on the capture and `nerfoot eval segmenter` of the bundle
+on the set; a capture of the robot spinning in the second camera's view, added to the
+bundle by `nerfoot calibrate`; then `nerfoot experiment reach` in each camera (the floor
+each controller admits) and, in the first, the trained robot driven by the gateway to goals
+near walls with both controllers (its live view served while it drives). The reach maps go
+into the training report.
 """
 
 from __future__ import annotations
@@ -33,6 +37,12 @@ def register(tree: CommandTree) -> None:
     parser.add_argument(
         "--no-train", action="store_true", help="only the simulated data (skip train and eval)"
     )
+    parser.add_argument(
+        "--goals", type=int, default=2, help="near-wall goals each controller drives to"
+    )
+    parser.add_argument(
+        "--http", type=int, default=8080, metavar="PORT", help="live view port while driving"
+    )
     parser.add_argument("--json", action="store_true", help="print a JSON summary on stdout")
 
 
@@ -57,6 +67,8 @@ def _demo(args: argparse.Namespace) -> int:
     }
     if not args.no_train:
         made.update(_train_and_evaluate(out))
+        made.update(_second_camera(out, args.robot, args.seed))
+        made.update(_drive(out, args.robot, args.seed, args.goals, args.http))
     if args.json:
         emit_json(made)
         return 0
@@ -81,6 +93,21 @@ def _demo(args: argparse.Namespace) -> int:
                 f"failures {r['failures']}/{seg['n']}, {r['ms_median']:.2f} ms median"
             )
         print(f"  bounding-box baseline: CCR {seg['box_baseline']['ccr_mean']:.3f}")
+        cal = made["calibrate"]
+        print(f"  {SECOND}/  second camera's capture, calibrated into the bundle as {cal['name']}")
+        for cam, reach in made["reach"].items():
+            c = reach["controllers"]
+            line = (
+                f"  reach/{cam}/  footprint {c['footprint']['admissible_floor_m2']:.2f} m² vs box "
+                f"{c['box']['admissible_floor_m2']:.2f} m²: gain {reach['gain_pct']:+.1f} % "
+                f"(oracle {reach['oracle_gain_pct']:+.1f} %)"
+            )
+            if c["footprint"]["goals"] is not None:
+                line += "; goals reached " + ", ".join(
+                    f"{n} {c[n]['goals_reached']}/{c[n]['goals']} ({c[n]['collisions']} collisions)"
+                    for n in ("footprint", "box")
+                )
+            print(line)
     return 0
 
 
@@ -103,3 +130,59 @@ def _train_and_evaluate(out: Path) -> dict[str, Any]:
         "report": str(out / "work" / "bundle" / "report" / "index.html"),
         "eval_segmenter": result,
     }
+
+
+FIRST, SECOND = "cam1", "cam2"
+"""The shipped room's cameras: training in the first, calibration in the second."""
+
+
+def _second_camera(out: Path, robot: str, seed: int) -> dict[str, Any]:
+    """A capture of the robot spinning in the second camera's view, and `nerfoot calibrate`
+    of it into the bundle."""
+    from nerfoot.sim.capture import generate_capture  # noqa: PLC0415
+    from trainer.calibrate import CalibrateOptions, calibrate  # noqa: PLC0415
+
+    generate_capture(out / SECOND, robot=robot, camera=SECOND, seed=seed + 2)
+    result = calibrate(out / SECOND, out / "work" / "bundle", CalibrateOptions(force=True))
+    return {"calibrate": result.to_json()}
+
+
+def _drive(out: Path, robot: str, seed: int, goals: int, http: int) -> dict[str, Any]:
+    """`experiment reach` in both cameras, the closed loop in the first (the live view's
+    address printed as each controller starts), maps into the training report."""
+    from nerfoot.atomic import write_json  # noqa: PLC0415
+    from trainer.experiments.reach import (  # noqa: PLC0415
+        add_to_training_report,
+        run_reach,
+        write_reach_report,
+    )
+    from trainer.experiments.reach_loop import LoopSettings  # noqa: PLC0415
+
+    bundle = out / "work" / "bundle"
+    calibrations = {FIRST: "capture", SECOND: SECOND}
+    reach: dict[str, Any] = {}
+    for cam in (SECOND, FIRST):
+        loop = None
+        if cam == FIRST:
+            loop = LoopSettings(goals=goals, timeout_s=30.0, stuck_s=8.0, http_port=http)
+        result = run_reach(
+            bundle,
+            robot,
+            seed=seed,
+            camera=cam,
+            calibration=calibrations[cam],
+            loop=loop,
+            on_static=lambda s: print(
+                f"reach in {s['camera']}: footprint {s['gain_pct']:+.1f} % floor over box "
+                f"(oracle {s['oracle_gain_pct']:+.1f} %)",
+                flush=True,
+            ),
+            on_live=lambda controller, url: print(
+                f"driving with the {controller} controller: live view {url}", flush=True
+            ),
+        )
+        paths = write_reach_report(result, out / "reach" / cam)
+        add_to_training_report(result, paths["picture"], bundle)
+        reach[cam] = result.summary
+    write_json(out / "reach.json", reach)
+    return {"reach": reach}

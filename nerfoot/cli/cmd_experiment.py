@@ -91,6 +91,11 @@ def _register_reach(tree: CommandTree) -> None:
     )
     rp.add_argument("--timeout", type=float, default=60.0, help="seconds each drive may take")
     rp.add_argument("--out", type=Path, default=None, help="folder for table.md, reach.png")
+    rp.add_argument(
+        "--report",
+        action="store_true",
+        help="also put the table and maps into the bundle's training report (needs --out)",
+    )
     rp.add_argument("--json", action="store_true", help="print the summary as JSON")
 
 
@@ -154,9 +159,16 @@ def _pose_noise(args: argparse.Namespace) -> int:
 
 def _reach(args: argparse.Namespace) -> int:
     from edge_runtime.config import PlannerConfig  # noqa: PLC0415
-    from trainer.experiments.reach import reach_table, run_reach, write_reach_report  # noqa: PLC0415
+    from trainer.experiments.reach import (  # noqa: PLC0415
+        add_to_training_report,
+        reach_table,
+        run_reach,
+        write_reach_report,
+    )
     from trainer.experiments.reach_loop import LoopSettings  # noqa: PLC0415
 
+    if args.report and args.out is None:
+        raise InputError("--report needs --out (the folder the maps are written to)", field="--out")
     planner = PlannerConfig() if args.margin is None else PlannerConfig(margin_m=args.margin)
     result = run_reach(
         args.bundle,
@@ -169,7 +181,9 @@ def _reach(args: argparse.Namespace) -> int:
         loop=LoopSettings(goals=args.goals, timeout_s=args.timeout) if args.goals > 0 else None,
     )
     if args.out is not None:
-        write_reach_report(result, args.out)
+        paths = write_reach_report(result, args.out)
+        if args.report:
+            add_to_training_report(result, paths["picture"], args.bundle)
     if args.json:
         emit_json(result.summary)
     else:

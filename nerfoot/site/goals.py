@@ -6,14 +6,16 @@ shapes) stands within `near_m` of a wall or a piece of furniture, and no closer 
 footprint can reach, where the image box of a tall robot overlaps the obstacle. Its route
 starts `back_off_m` behind it, facing it, on clear floor; every pose on the straight way
 in is clear too, so the drive tests the controller's safety check near the obstacle, not
-path finding. Candidates are the 5 cm x 16 headings grid of `experiment reach`, visited
-in the seed's order; goals are kept `spacing_m` apart.
+path finding. A caller may also require the start to pass its own check (`start_ok`: where
+every controller compared admits the robot at rest, so each can set off). Candidates are
+the 5 cm x 16 headings grid of `experiment reach`, visited in the seed's order; goals are
+kept `spacing_m` apart.
 """
 
 from __future__ import annotations
 
 import math
-from collections.abc import Iterator, Sequence
+from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -44,7 +46,7 @@ class GoalRules:
     perfect footprint is admitted there"""
     walls_only: bool = False
     """the obstacle within `near_m` must be a wall (the paper's Fig. 1 case)"""
-    back_off_m: Sequence[float] = (0.9, 0.7, 0.5)
+    back_off_m: Sequence[float] = (1.2, 0.9, 0.7, 0.5)
     """start distances behind the goal, tried in order"""
     start_clear_m: float = 0.10
     """the start's own clearance: carried there, the robot must not start at the wall"""
@@ -82,7 +84,13 @@ class RoutePlanner:
         world_pose = floor_to_world(self._T, pose)
         return contact.wall_clearance(world_pose) if walls else contact.clearance(world_pose)
 
-    def _start(self, contact: RoomContact, goal: Pose2D, rules: GoalRules) -> Pose2D | None:
+    def _start(
+        self,
+        contact: RoomContact,
+        goal: Pose2D,
+        rules: GoalRules,
+        start_ok: Callable[[Pose2D], bool] | None,
+    ) -> Pose2D | None:
         c, s = math.cos(goal.yaw), math.sin(goal.yaw)
         for back in rules.back_off_m:
             start = Pose2D(goal.x - back * c, goal.y - back * s, goal.yaw)
@@ -94,11 +102,18 @@ class RoutePlanner:
                 all(self._on_floor(q) for q in way)
                 and self._clearance(contact, start, False) >= rules.start_clear_m
                 and all(self._clearance(contact, q, False) >= rules.min_m for q in way)
+                and (start_ok is None or start_ok(start))
             ):
                 return start
         return None
 
-    def routes(self, count: int, seed: int, rules: GoalRules | None = None) -> list[Route]:
+    def routes(
+        self,
+        count: int,
+        seed: int,
+        rules: GoalRules | None = None,
+        start_ok: Callable[[Pose2D], bool] | None = None,
+    ) -> list[Route]:
         """Up to `count` routes (fewer only where the view holds no more)."""
         rules = rules or GoalRules()
         rng = np.random.default_rng(seed)
@@ -118,7 +133,7 @@ class RoutePlanner:
                     continue
                 if self._clearance(contact, goal, False) < rules.min_m:
                     continue
-                start = self._start(contact, goal, rules)
+                start = self._start(contact, goal, rules, start_ok)
                 if start is not None:
                     out.append(Route(self.camera, start, goal))
         return out
@@ -132,6 +147,7 @@ def near_wall_routes(
     seed: int,
     *,
     rules: GoalRules | None = None,
+    start_ok: Callable[[Pose2D], bool] | None = None,
 ) -> list[Route]:
     """`count` seeded routes to goals near walls and furniture in `camera`'s view."""
-    return RoutePlanner(world, camera, robot).routes(count, seed, rules)
+    return RoutePlanner(world, camera, robot).routes(count, seed, rules, start_ok)

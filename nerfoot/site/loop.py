@@ -158,6 +158,13 @@ class SiteLoop:
         return self._thread.daemon
 
     @property
+    def live_url(self) -> str | None:
+        """The daemon's live view while running with an HTTP port, else None."""
+        if self.http_port is None or self._thread is None:
+            return None
+        return f"http://127.0.0.1:{self.http_port}/"
+
+    @property
     def world(self) -> SimWorld:
         """The running world."""
         assert self._world is not None, "use inside running()"

@@ -17,6 +17,8 @@ import numpy.typing as npt
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt
 
+from nerfoot import atomic
+
 Overlay = tuple[npt.NDArray[np.uint8], npt.NDArray[np.bool_], npt.NDArray[np.bool_]]
 """(RGB image, truth mask, predicted mask)"""
 
@@ -148,3 +150,19 @@ def write_report(
         + "</body></html>\n"
     )
     (folder / "index.html").write_text(page, encoding="utf-8")
+
+
+def add_section(folder: Path, key: str, title: str, body: str, files: Mapping[str, Path]) -> None:
+    """Put a section into an existing report: `body` (HTML) under `title`, with `files`
+    (name in the report -> source) copied beside index.html. A section of the same `key`
+    is replaced, so a re-run updates it; index.html is rewritten atomically."""
+    index = folder / "index.html"
+    page = index.read_text(encoding="utf-8")
+    begin, end = f"<!-- section:{key} -->", f"<!-- /section:{key} -->"
+    if begin in page and end in page:
+        page = page[: page.index(begin)] + page[page.index(end) + len(end) :]
+    for name, source in files.items():
+        shutil.copyfile(source, folder / name)
+    section = f"{begin}<h2>{html.escape(title)}</h2>{body}{end}"
+    page = page.replace("</body>", section + "</body>", 1)
+    atomic.write_text(index, page)

@@ -24,9 +24,11 @@ controllers to goals near walls through the full daemon path and fills each cont
 
 from __future__ import annotations
 
+import html
 import logging
 import math
 import tempfile
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -250,11 +252,15 @@ def run_reach(
     settings: ReachSettings | None = None,
     planner: PlannerConfig | None = None,
     loop: LoopSettings | None = None,
+    on_static: Callable[[dict[str, Any]], None] | None = None,
+    on_live: Callable[[str, str], None] | None = None,
 ) -> ReachResult:
     """The reach experiment in world camera `camera`, through the bundle's camera
     `calibration` (`camera_pair` picks both by default): each controller's admitted floor
     and unsafe poses, the planner's margin from `planner` (a site config's section), and
-    with `loop` the closed-loop drives on the same margin."""
+    with `loop` the closed-loop drives on the same margin. `on_static(summary)` is called
+    once the static half is done, `on_live` as each controller starts driving
+    (`run_closed_loop`)."""
     settings = settings or ReachSettings()
     bundle = load_bundle(bundle_dir, precisions=(), verify_models=False)
     config = load_world_config(world_path)
@@ -303,6 +309,8 @@ def run_reach(
         summary["gain_pct"],
         summary["oracle_gain_pct"],
     )
+    if on_static is not None:
+        on_static(summary)
     closed = None
     if loop is not None:
         closed = run_closed_loop(
@@ -315,12 +323,24 @@ def run_reach(
             seed=seed,
             margin_m=margin,
             settings=loop,
+            on_live=on_live,
+            start_ok=lambda pose: _admitted_by_both(bundle, calib, floor, pose, margin),
         )
         for c in CONTROLLERS:
             drove = closed.summary["controllers"][c]
             summary["controllers"][c].update({k: drove[k] for k in CLOSED_LOOP_KEYS})
         summary["closed_loop"] = closed.summary
     return ReachResult(grid, admitted, collides, floor, summary, closed)
+
+
+def _admitted_by_both(
+    bundle: Bundle, calib: BundleCamera, floor: DrivableFloor, pose: Pose2D, margin: float
+) -> bool:
+    """Whether both controllers admit the bundle's robot at rest at `pose` (floor frame)."""
+    q = np.array([[pose.x, pose.y, pose.yaw]])
+    fp = footprint_admits(bundle.footprint, floor, q, margin)
+    box = box_admits(bundle.footprint, bundle.spec.robot.height_m, calib, floor, q)
+    return bool(fp[0] and box[0])
 
 
 def _summary(
@@ -538,3 +558,43 @@ def write_reach_report(result: ReachResult, out: Path) -> dict[str, Path]:
         fig.savefig(tmp, dpi=110)
     plt.close(fig)
     return paths
+
+
+def _html_rows(summary: dict[str, Any]) -> str:
+    """The reach summary as an HTML table (controllers and oracle by row)."""
+    head = ["", "admissible floor (m²)", "unsafe admitted", "goals reached", "collisions"]
+    rows = ["<tr>" + "".join(f"<th>{html.escape(h)}</th>" for h in head) + "</tr>"]
+    for name in (*CONTROLLERS, "oracle"):
+        c = summary["oracle"] if name == "oracle" else summary["controllers"][name]
+        goals = "-" if c.get("goals") is None else f"{c['goals_reached']}/{c['goals']}"
+        collisions = "-" if c.get("collisions") is None else str(c["collisions"])
+        cells = [
+            name,
+            f"{c['admissible_floor_m2']:.2f}",
+            str(c["unsafe_admitted"]),
+            goals,
+            collisions,
+        ]
+        rows.append("<tr>" + "".join(f"<td>{html.escape(v)}</td>" for v in cells) + "</tr>")
+    return "<table>" + "".join(rows) + "</table>"
+
+
+def add_to_training_report(result: ReachResult, picture: Path, bundle_dir: Path) -> Path | None:
+    """Put the reach table and maps into the bundle's training report (`report/`), one
+    section per camera (a re-run replaces it); None where the bundle has no report."""
+    from trainer.bundle.report import add_section  # noqa: PLC0415
+
+    report = bundle_dir / "report"
+    if not (report / "index.html").is_file():
+        return None
+    s = result.summary
+    name = f"reach-{s['camera']}.png"
+    gains = (
+        f"<p>Footprint over box: {s['gain_pct']:+.1f} % admissible floor (oracle "
+        f"{s['oracle_gain_pct']:+.1f} %); robot {html.escape(s['robot'])}, world "
+        f"{html.escape(s['world'])}, planner margin {s['planner_margin_m']} m.</p>"
+    )
+    body = gains + _html_rows(s) + f"<img src='{name}' alt='reach maps'>"
+    title = f"Reach in {s['camera']}: footprint and box controllers (experiment reach)"
+    add_section(report, f"reach-{s['camera']}", title, body, {name: picture})
+    return report / "index.html"

@@ -16,11 +16,12 @@ from __future__ import annotations
 
 import logging
 import math
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+from nerfoot.geometry import Pose2D
 from nerfoot.sim.config import load_world_config
 from nerfoot.sim.world import SimWorld
 from nerfoot.site.goals import GoalRules, near_wall_routes
@@ -39,6 +40,8 @@ class LoopSettings:
     goals: int = 20
     timeout_s: float = 60.0
     stuck_s: float = 10.0
+    http_port: int | None = None
+    """serve the daemon's live view, /status and /metrics on 127.0.0.1 while driving"""
 
 
 @dataclass(frozen=True)
@@ -51,12 +54,19 @@ class ClosedLoopResult:
 
 
 def draw_routes(
-    world_path: Path | None, seed: int, camera: str, robot: str, goals: int
+    world_path: Path | None,
+    seed: int,
+    camera: str,
+    robot: str,
+    goals: int,
+    *,
+    start_ok: Callable[[Pose2D], bool] | None = None,
 ) -> tuple[Route, ...]:
-    """The Fig. 1 route first, then `goals` near-obstacle routes, in `camera`'s view."""
+    """The Fig. 1 route first, then `goals` near-obstacle routes, in `camera`'s view, each
+    starting where `start_ok` holds."""
     with SimWorld(load_world_config(world_path), seed=seed) as world:
-        wall = near_wall_routes(world, camera, robot, 1, seed, rules=WALL_GOAL)
-        rest = near_wall_routes(world, camera, robot, goals, seed)
+        wall = near_wall_routes(world, camera, robot, 1, seed, rules=WALL_GOAL, start_ok=start_ok)
+        rest = near_wall_routes(world, camera, robot, goals, seed, start_ok=start_ok)
     return (*wall, *rest)
 
 
@@ -83,11 +93,15 @@ def run_closed_loop(
     seed: int = 0,
     margin_m: float | None = None,
     settings: LoopSettings | None = None,
+    on_live: Callable[[str, str], None] | None = None,
+    start_ok: Callable[[Pose2D], bool] | None = None,
 ) -> ClosedLoopResult:
     """Drive the same routes with each controller on the bundle, in world camera `camera`
-    (the bundle's `calibration`)."""
+    (the bundle's `calibration`). `on_live(controller, url)` is called as each controller
+    starts driving, with its live view's address when `settings.http_port` is set. Routes
+    start where `start_ok` holds (every controller admits the robot there at rest)."""
     settings = settings or LoopSettings()
-    routes = draw_routes(world_path, seed, camera, robot, settings.goals)
+    routes = draw_routes(world_path, seed, camera, robot, settings.goals, start_ok=start_ok)
     drives: dict[str, tuple[RouteResult, ...]] = {}
     for controller in controllers:
         loop = SiteLoop(
@@ -99,12 +113,15 @@ def run_closed_loop(
             seed=seed,
             margin_m=margin_m,
             calibrations={camera: calibration},
+            http_port=settings.http_port,
         )
         done: list[RouteResult] = []
         if not routes:
             drives[controller] = ()
             continue
         with loop.running(routes[0].start):
+            if on_live is not None:
+                on_live(controller, loop.live_url or "")
             for i, route in enumerate(routes):
                 result = loop.drive(route, timeout_s=settings.timeout_s, stuck_s=settings.stuck_s)
                 log.info(
