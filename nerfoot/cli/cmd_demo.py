@@ -154,6 +154,7 @@ def _drive(out: Path, robot: str, seed: int, goals: int, http: int) -> dict[str,
     from trainer.experiments.reach import (  # noqa: PLC0415
         add_to_training_report,
         run_reach,
+        urdf_planner,
         write_reach_report,
     )
     from trainer.experiments.reach_loop import LoopSettings  # noqa: PLC0415
@@ -171,6 +172,7 @@ def _drive(out: Path, robot: str, seed: int, goals: int, http: int) -> dict[str,
             seed=seed,
             camera=cam,
             calibration=calibrations[cam],
+            planner=urdf_planner(robot),
             loop=loop,
             on_static=lambda s: print(
                 f"reach in {s['camera']}: footprint {s['gain_pct']:+.1f} % floor over box "

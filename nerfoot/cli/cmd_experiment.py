@@ -87,7 +87,10 @@ def _register_reach(tree: CommandTree) -> None:
         "--goals", type=int, default=20, help="closed-loop goals near obstacles (0: static only)"
     )
     rp.add_argument(
-        "--margin", type=float, default=None, help="planner margin, m; none: the config default"
+        "--margin",
+        default=None,
+        help="planner margin, m, or 'urdf': the config's plus how far the URDF's collision "
+        "shapes reach past the robot's visible outline; none: the config default",
     )
     rp.add_argument("--timeout", type=float, default=60.0, help="seconds each drive may take")
     rp.add_argument("--out", type=Path, default=None, help="folder for table.md, reach.png")
@@ -97,6 +100,25 @@ def _register_reach(tree: CommandTree) -> None:
         help="also put the table and maps into the bundle's training report (needs --out)",
     )
     rp.add_argument("--json", action="store_true", help="print the summary as JSON")
+
+
+def _planner(margin: str | None, robot: str) -> Any:
+    """The planner section `--margin` asks for (a number, 'urdf' or the default)."""
+    from pydantic import ValidationError  # noqa: PLC0415
+
+    from edge_runtime.config import PlannerConfig  # noqa: PLC0415
+
+    if margin is None:
+        return PlannerConfig()
+    if margin == "urdf":
+        from trainer.experiments.reach import urdf_planner  # noqa: PLC0415
+
+        return urdf_planner(robot)
+    value = _list(margin, float, "--margin")[0]
+    try:
+        return PlannerConfig(margin_m=value)
+    except ValidationError as exc:
+        raise InputError.from_validation(exc, path="--margin") from None
 
 
 def _list(text: str, kind: type, name: str) -> list[Any]:
@@ -158,7 +180,6 @@ def _pose_noise(args: argparse.Namespace) -> int:
 
 
 def _reach(args: argparse.Namespace) -> int:
-    from edge_runtime.config import PlannerConfig  # noqa: PLC0415
     from trainer.experiments.reach import (  # noqa: PLC0415
         add_to_training_report,
         reach_table,
@@ -169,7 +190,7 @@ def _reach(args: argparse.Namespace) -> int:
 
     if args.report and args.out is None:
         raise InputError("--report needs --out (the folder the maps are written to)", field="--out")
-    planner = PlannerConfig() if args.margin is None else PlannerConfig(margin_m=args.margin)
+    planner = _planner(args.margin, args.robot)
     result = run_reach(
         args.bundle,
         args.robot,

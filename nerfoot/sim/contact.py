@@ -162,6 +162,18 @@ class RoomContact(Closing):
         self._client = -1
 
 
+def collision_overhang_m(robot: str | RobotModel) -> float:
+    """How far (metres) the URDF's collision shapes reach past the robot's visible outline
+    (its visual footprint), 0 where they lie within it: what a footprint learned from images
+    cannot know, and a planner judged by the collision shapes must keep as extra margin.
+    The Husky's collision box reaches 5 cm past its bumpers' rounded corners."""
+    model = robot if isinstance(robot, RobotModel) else robot_model(robot)
+    visual = model.footprint.shapely()
+    outline = shapely.segmentize(collision_footprint(model).shapely().exterior, 0.005)
+    points = shapely.points(np.asarray(outline.coords))
+    return float(np.max(shapely.distance(visual, points)))
+
+
 def collision_footprint(robot: str | RobotModel) -> Footprint:
     """The floor projection of the robot's URDF collision shapes, outlined (SPEC robot
     frame, slots narrower than `nerfoot.sim.robots.GAP_M` closed); measured once per URDF."""

@@ -40,6 +40,10 @@ log = logging.getLogger(__name__)
 ROBOT = "robot"
 """The robot's id at the simulated site."""
 _POLL_S = 0.05
+TRUTH_SLACK_M = 0.03
+"""How far the truth may be beyond the goal's tolerance for a reported arrival to count:
+the daemon judges from its estimate, which is off by a centimetre or two."""
+TRUTH_SLACK_RAD = 0.05
 _PROGRESS_M = 0.02
 """Less than this gain in `_remaining` is no progress (perception jitter moves a stopped
 robot's estimate by millimetres, not centimetres)."""
@@ -57,7 +61,9 @@ class Route:
     camera: str
     start: Pose2D
     goal: Pose2D
-    tolerance_m: float = 0.05
+    tolerance_m: float = 0.03
+    """how close the daemon's estimate must come (3 cm: a goal 5 cm from a wall is met
+    within 8 cm of it, not 10)"""
     yaw_tolerance_rad: float = 0.15
 
     def message(self) -> dict[str, Any]:
@@ -304,10 +310,12 @@ class SiteLoop:
     def _within(route: Route, truth: Pose2D) -> bool:
         """The true pose within the goal's tolerances (plus what perception may be off by:
         the goal is judged by the daemon's estimate, the truth checks it)."""
-        slack = 0.05
         distance = math.hypot(truth.x - route.goal.x, truth.y - route.goal.y)
         turn = abs(_wrap(truth.yaw - route.goal.yaw))
-        return distance <= route.tolerance_m + slack and turn <= route.yaw_tolerance_rad + slack
+        return (
+            distance <= route.tolerance_m + TRUTH_SLACK_M
+            and turn <= route.yaw_tolerance_rad + TRUTH_SLACK_RAD
+        )
 
     def _result(
         self,

@@ -54,13 +54,15 @@ from nerfoot.geometry import (
     Footprint,
     Pose2D,
     floor_homography,
+    floor_to_image,
+    image_to_floor,
     invert,
     make_transform,
     rot_x,
 )
 from nerfoot.geometry.types import Mat4
 from nerfoot.sim.config import WorldConfig, load_world_config
-from nerfoot.sim.contact import RoomContact, collision_footprint
+from nerfoot.sim.contact import RoomContact, collision_footprint, collision_overhang_m
 from nerfoot.sim.robots import robot_model
 from nerfoot.sim.world import SimWorld
 from nerfoot.site.loop import RouteResult
@@ -233,7 +235,11 @@ class ReachResult:
     admitted: dict[str, npt.NDArray[np.bool_]]
     """per controller (`footprint`, `box`, `oracle`): (N,) admitted."""
     collides: npt.NDArray[np.bool_]
-    """(N,) the true robot touches a wall or furniture (checked where anything admits)."""
+    """(N,) the true robot touches a wall or furniture at the pose the bundle's grid pose
+    means (`through_the_image`; checked where a controller admits)."""
+    oracle_collides: npt.NDArray[np.bool_]
+    """(N,) the same at the grid pose in the true floor frame (checked where the oracle
+    admits)."""
     floor: DrivableFloor
     """The camera's drivable floor the checks ran on (bundle floor frame)."""
     summary: dict[str, Any]
@@ -270,7 +276,8 @@ def run_reach(
     with SimWorld(config, seed=seed) as world, tempfile.TemporaryDirectory() as tmp:
         mask = floor_mask(world, name, Path(tmp))
         floor = site_floor(world, name, calib, mask)
-        true_floor = site_floor(world, name, true_calibration(world, name), mask)
+        true_calib = true_calibration(world, name)
+        true_floor = site_floor(world, name, true_calib, mask)
         T_world_floor = world.T_world_floor(name)
         region = world.view_region(name).intersection(Polygon(config.room.corners_m))
     T = invert(T_world_floor)
@@ -283,13 +290,14 @@ def run_reach(
         "box": box_admits(bundle.footprint, height, calib, floor, grid.poses),
         "oracle": footprint_admits(collision_footprint(model), true_floor, grid.poses, margin),
     }
-    any_admitted = np.logical_or.reduce(list(admitted.values()))
-    collides = np.zeros(len(grid.poses), dtype=bool)
-    world_poses = _to_world(T_world_floor, grid.poses)
+    seen = through_the_image(grid.poses, calib, true_calib)
+    bundle_admitted = admitted["footprint"] | admitted["box"]
     with RoomContact(config, model) as contact:
-        for i in np.nonzero(any_admitted)[0]:
-            collides[i] = contact.touches(Pose2D(*map(float, world_poses[i])))
-    summary = _summary(grid, admitted, collides)
+        collides = _touching(contact, _to_world(T_world_floor, seen), bundle_admitted)
+        oracle_collides = _touching(
+            contact, _to_world(T_world_floor, grid.poses), admitted["oracle"]
+        )
+    summary = _summary(grid, admitted, collides, oracle_collides)
     summary.update(
         robot=model.name,
         robot_height_m=model.height_m,
@@ -330,7 +338,14 @@ def run_reach(
             drove = closed.summary["controllers"][c]
             summary["controllers"][c].update({k: drove[k] for k in CLOSED_LOOP_KEYS})
         summary["closed_loop"] = closed.summary
-    return ReachResult(grid, admitted, collides, floor, summary, closed)
+    return ReachResult(grid, admitted, collides, oracle_collides, floor, summary, closed)
+
+
+def urdf_planner(robot: str) -> PlannerConfig:
+    """The gateway's planner section with the margin a site judged by this robot's URDF
+    collision shapes needs: the default margin plus how far those shapes reach past the
+    robot's visible outline (`collision_overhang_m`), which no camera sees."""
+    return PlannerConfig(margin_m=PlannerConfig().margin_m + collision_overhang_m(robot))
 
 
 def _admitted_by_both(
@@ -343,20 +358,51 @@ def _admitted_by_both(
     return bool(fp[0] and box[0])
 
 
+def _touching(
+    contact: RoomContact, world_poses: F64, where: npt.NDArray[np.bool_]
+) -> npt.NDArray[np.bool_]:
+    """(N,) whether the true robot touches anything at each world pose (checked `where`)."""
+    out = np.zeros(len(world_poses), dtype=bool)
+    for i in np.nonzero(where)[0]:
+        out[i] = contact.touches(Pose2D(*map(float, world_poses[i])))
+    return out
+
+
+def through_the_image(poses: F64, calib: BundleCamera, true: BundleCamera) -> F64:
+    """Floor poses (N, 3) of the bundle's floor frame as the physical poses they mean, in
+    the true floor frame: the pixels the bundle's calibration puts each pose's centre and a
+    point ahead of it at, met with the true floor through the true camera. A rigid error of
+    the bundle's floor frame (where its origin and x axis were put) cancels, as it does in
+    the daemon, which sees the floor and the robot through the same calibration; what stays
+    is the calibration's distortion of the floor (tilt, height)."""
+    ahead = poses[:, :2] + 0.1 * np.column_stack([np.cos(poses[:, 2]), np.sin(poses[:, 2])])
+    p0, p1 = (
+        image_to_floor(
+            true.camera, true.T_cam_floor, floor_to_image(calib.camera, calib.T_cam_floor, q)
+        )
+        for q in (poses[:, :2], ahead)
+    )
+    yaw = np.arctan2(p1[:, 1] - p0[:, 1], p1[:, 0] - p0[:, 0])
+    return np.column_stack([p0, yaw])
+
+
 def _summary(
-    grid: PoseGrid, admitted: dict[str, npt.NDArray[np.bool_]], collides: npt.NDArray[np.bool_]
+    grid: PoseGrid,
+    admitted: dict[str, npt.NDArray[np.bool_]],
+    collides: npt.NDArray[np.bool_],
+    oracle_collides: npt.NDArray[np.bool_],
 ) -> dict[str, Any]:
-    def entry(ok: npt.NDArray[np.bool_]) -> dict[str, Any]:
+    def entry(ok: npt.NDArray[np.bool_], touching: npt.NDArray[np.bool_]) -> dict[str, Any]:
         return {
             "admissible_floor_m2": float(ok.sum()) * grid.pose_area_m2,
             "admitted_poses": int(ok.sum()),
-            "unsafe_admitted": int((ok & collides).sum()),
+            "unsafe_admitted": int((ok & touching).sum()),
         }
 
     controllers = {
-        k: {**entry(admitted[k]), **dict.fromkeys(CLOSED_LOOP_KEYS)} for k in CONTROLLERS
+        k: {**entry(admitted[k], collides), **dict.fromkeys(CLOSED_LOOP_KEYS)} for k in CONTROLLERS
     }
-    oracle = entry(admitted["oracle"])
+    oracle = entry(admitted["oracle"], oracle_collides)
     box = controllers["box"]["admissible_floor_m2"]
     return {
         "controllers": controllers,
