@@ -14,7 +14,9 @@ from edge_runtime.planner import Goal, Limits, Planner
 from edge_runtime.planning import planner_params
 from nerfoot.cli import main
 from nerfoot.formats.bundle import Bundle, load_bundle, write_bundle
-from nerfoot.geometry import Footprint, Pose2D
+from nerfoot.geometry import Footprint, Pose2D, make_transform, rot_z
+from nerfoot.geometry.types import Mat4
+from nerfoot.sim.contact import collision_overhang_m
 from nerfoot.sim.world import SimWorld
 from tests.sim.tiny_room import HALF_LENGTH_M, HALF_WIDTH_M, tiny_room, write_crate
 from trainer.experiments.reach import (
@@ -33,9 +35,15 @@ COARSE = ReachSettings(cell_m=0.1, headings=8)
 
 
 def _rebundle(
-    truth: Path, root: Path, footprint: Footprint | None = None, prefix: str = ""
+    truth: Path,
+    root: Path,
+    footprint: Footprint | None = None,
+    prefix: str = "",
+    floor_offset: Mat4 | None = None,
 ) -> Bundle:
-    """The truth bundle again, with another footprint or its cameras renamed."""
+    """The truth bundle again, with another footprint, its cameras renamed, or its floor
+    frame moved by `floor_offset` (a bundle point p is the true floor's floor_offset @ p)."""
+    offset = np.eye(4) if floor_offset is None else floor_offset
     spec = json.loads((truth / "bundle.json").read_text())
     loaded = load_bundle(truth, precisions=(), verify_models=False)
     return write_bundle(
@@ -43,7 +51,7 @@ def _rebundle(
         robot_name="crate",
         footprint=footprint or loaded.footprint,
         height_m=spec["robot"]["height_m"],
-        cameras={prefix + n: (c.camera, c.T_cam_floor) for n, c in loaded.cameras.items()},
+        cameras={prefix + n: (c.camera, c.T_cam_floor @ offset) for n, c in loaded.cameras.items()},
         fp32_model=truth / spec["model"]["fp32"],
         int8_model=truth / spec["model"]["int8"],
         input_spec=spec["model"]["input"],
@@ -190,3 +198,46 @@ def test_the_oracle_uses_the_true_camera(room: tuple[Path, Path, Path], tmp_path
     assert fp["admissible_floor_m2"] != fp_exact["admissible_floor_m2"]
     assert off["oracle"] == exact["oracle"]
     assert off["oracle"]["unsafe_admitted"] == 0
+
+
+def test_a_rigid_offset_of_the_bundle_floor_frame_is_no_collision(
+    room: tuple[Path, Path, Path], tmp_path: Path
+) -> None:
+    world, crate, truth = room
+    exact = run_reach(truth, str(crate), world_path=world, settings=COARSE).summary
+    offset = make_transform(rot_z(np.radians(2.0)), (0.12, -0.08, 0.0))
+    moved = _rebundle(truth, tmp_path / "moved", floor_offset=offset)
+    off = run_reach(moved.root, str(crate), world_path=world, settings=COARSE).summary
+    # the daemon sees floor and robot through the same calibration: nothing moved for it
+    for name in ("footprint", "box"):
+        assert off["controllers"][name]["unsafe_admitted"] == 0
+        area, area_exact = (s["controllers"][name]["admissible_floor_m2"] for s in (off, exact))
+        assert area == pytest.approx(area_exact, rel=0.1)  # the 10 cm grid, shifted
+
+
+def test_the_collision_overhang_is_what_the_collision_shapes_add_to_the_visible_robot(
+    tmp_path: Path,
+) -> None:
+    crate = write_crate(tmp_path)
+    wider = tmp_path / "wider.urdf"
+    wider.write_text(
+        crate.read_text()
+        .replace(
+            '<collision>\n      <origin xyz="0 0 0.2"/>\n      <geometry><box size="0.5 0.3 0.4"/>',
+            '<collision>\n      <origin xyz="0 0 0.2"/>\n      <geometry><box size="0.6 0.3 0.4"/>',
+        )
+        .replace('name="crate"', 'name="wider"')
+    )
+    assert collision_overhang_m(str(crate)) < 0.004  # the outlines' 2 mm rays
+    assert collision_overhang_m(str(wider)) == pytest.approx(0.05, abs=0.004)
+
+
+def test_cli_margin_urdf_adds_the_overhang(
+    room: tuple[Path, Path, Path], capsys: pytest.CaptureFixture[str]
+) -> None:
+    world, crate, bundle = room
+    argv = ["-q", "experiment", "reach", "--bundle", str(bundle), "--robot", str(crate)]
+    assert main([*argv, "--world", str(world), "--goals", "0", "--margin", "urdf", "--json"]) == 0
+    out = json.loads(capsys.readouterr().out)
+    default = PlannerConfig().margin_m
+    assert default < out["planner_margin_m"] < default + 0.004

@@ -15,8 +15,10 @@ from the world's drivable mask drawn over the camera image (as a site's config g
   footprint and calibration would admit in this room (its `unsafe_admitted` is the
   judge's own check: 0 unless the floor or the contact model is wrong).
 A pose's admitted floor is its cell's area over `headings`; `admissible_floor_m2` sums them.
-An admitted pose is `unsafe_admitted` where the true robot (URDF collision shapes, at the
-pose mapped to the world by the simulator's true floor frame) touches a wall or furniture.
+An admitted pose is `unsafe_admitted` where the true robot (URDF collision shapes) touches
+a wall or furniture at the pose it means: a bundle's grid pose goes through the image (its
+calibration to pixels, the true camera back to the floor: `through_the_image`), the
+oracle's is in the true floor frame; both then go to the world by the true floor frame.
 With `loop` settings, the closed-loop half (`trainer.experiments.reach_loop`) drives both
 controllers to goals near walls through the full daemon path and fills each controller's
 `goals`, `goals_reached`, `collisions` and `min_clearance_m`; without, they are null.
