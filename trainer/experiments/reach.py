@@ -15,10 +15,11 @@ from the world's drivable mask drawn over the camera image (as a site's config g
   footprint and calibration would admit in this room (its `unsafe_admitted` is the
   judge's own check: 0 unless the floor or the contact model is wrong).
 A pose's admitted floor is its cell's area over `headings`; `admissible_floor_m2` sums them.
-An admitted pose is `unsafe_admitted` where the true robot (URDF collision shapes) touches
-a wall or furniture at the pose it means: a bundle's grid pose goes through the image (its
-calibration to pixels, the true camera back to the floor: `through_the_image`), the
-oracle's is in the true floor frame; both then go to the world by the true floor frame.
+The grid is in the true floor frame (the floor the robot stands on); the bundle's
+controllers check each pose as the daemon sees the robot standing there: through the image
+into the bundle's floor frame (`through_the_image`). An admitted pose is `unsafe_admitted`
+where the true robot (URDF collision shapes, at the grid pose mapped to the world by the
+simulator's true floor frame) touches a wall or furniture.
 With `loop` settings, the closed-loop half (`trainer.experiments.reach_loop`) drives both
 controllers to goals near walls through the full daemon path and fills each controller's
 `goals`, `goals_reached`, `collisions` and `min_clearance_m`; without, they are null.
@@ -237,11 +238,8 @@ class ReachResult:
     admitted: dict[str, npt.NDArray[np.bool_]]
     """per controller (`footprint`, `box`, `oracle`): (N,) admitted."""
     collides: npt.NDArray[np.bool_]
-    """(N,) the true robot touches a wall or furniture at the pose the bundle's grid pose
-    means (`through_the_image`; checked where a controller admits)."""
-    oracle_collides: npt.NDArray[np.bool_]
-    """(N,) the same at the grid pose in the true floor frame (checked where the oracle
-    admits)."""
+    """(N,) the true robot touches a wall or furniture at the grid pose (checked where
+    anything admits)."""
     floor: DrivableFloor
     """The camera's drivable floor the checks ran on (bundle floor frame)."""
     summary: dict[str, Any]
@@ -287,19 +285,19 @@ def run_reach(
     grid = pose_grid(shapely.affinity.affine_transform(region, m), settings)
     margin = planner_params(planner or PlannerConfig(), config.camera(name).fps).margin_m
     height = bundle.spec.robot.height_m
+    seen = through_the_image(grid.poses, true_calib, calib)  # the poses as the bundle sees them
     admitted = {
-        "footprint": footprint_admits(bundle.footprint, floor, grid.poses, margin),
-        "box": box_admits(bundle.footprint, height, calib, floor, grid.poses),
+        "footprint": footprint_admits(bundle.footprint, floor, seen, margin),
+        "box": box_admits(bundle.footprint, height, calib, floor, seen),
         "oracle": footprint_admits(collision_footprint(model), true_floor, grid.poses, margin),
     }
-    seen = through_the_image(grid.poses, calib, true_calib)
-    bundle_admitted = admitted["footprint"] | admitted["box"]
     with RoomContact(config, model) as contact:
-        collides = _touching(contact, _to_world(T_world_floor, seen), bundle_admitted)
-        oracle_collides = _touching(
-            contact, _to_world(T_world_floor, grid.poses), admitted["oracle"]
+        collides = _touching(
+            contact,
+            _to_world(T_world_floor, grid.poses),
+            np.logical_or.reduce(list(admitted.values())),
         )
-    summary = _summary(grid, admitted, collides, oracle_collides)
+    summary = _summary(grid, admitted, collides)
     summary.update(
         robot=model.name,
         robot_height_m=model.height_m,
@@ -340,7 +338,7 @@ def run_reach(
             drove = closed.summary["controllers"][c]
             summary["controllers"][c].update({k: drove[k] for k in CLOSED_LOOP_KEYS})
         summary["closed_loop"] = closed.summary
-    return ReachResult(grid, admitted, collides, oracle_collides, floor, summary, closed)
+    return ReachResult(grid, admitted, collides, floor, summary, closed)
 
 
 def urdf_planner(robot: str) -> PlannerConfig:
@@ -370,17 +368,18 @@ def _touching(
     return out
 
 
-def through_the_image(poses: F64, calib: BundleCamera, true: BundleCamera) -> F64:
-    """Floor poses (N, 3) of the bundle's floor frame as the physical poses they mean, in
-    the true floor frame: the pixels the bundle's calibration puts each pose's centre and a
-    point ahead of it at, met with the true floor through the true camera. A rigid error of
-    the bundle's floor frame (where its origin and x axis were put) cancels, as it does in
-    the daemon, which sees the floor and the robot through the same calibration; what stays
-    is the calibration's distortion of the floor (tilt, height)."""
+def through_the_image(poses: F64, source: BundleCamera, target: BundleCamera) -> F64:
+    """Floor poses (N, 3) of `source`'s floor frame as `target` sees them: each pose's
+    centre and a point 10 cm ahead of it to pixels through `source`, back to the floor
+    through `target`. With the true camera as source and a bundle's as target, these are
+    the poses the daemon fits to a robot standing at the true ones: a rigid error of the
+    bundle's floor frame (where its origin and x axis were put) is no error, as in the
+    daemon, which sees the floor and the robot through the same calibration; what stays is
+    the calibration's distortion of the floor (tilt, height)."""
     ahead = poses[:, :2] + 0.1 * np.column_stack([np.cos(poses[:, 2]), np.sin(poses[:, 2])])
     p0, p1 = (
         image_to_floor(
-            true.camera, true.T_cam_floor, floor_to_image(calib.camera, calib.T_cam_floor, q)
+            target.camera, target.T_cam_floor, floor_to_image(source.camera, source.T_cam_floor, q)
         )
         for q in (poses[:, :2], ahead)
     )
@@ -389,22 +388,19 @@ def through_the_image(poses: F64, calib: BundleCamera, true: BundleCamera) -> F6
 
 
 def _summary(
-    grid: PoseGrid,
-    admitted: dict[str, npt.NDArray[np.bool_]],
-    collides: npt.NDArray[np.bool_],
-    oracle_collides: npt.NDArray[np.bool_],
+    grid: PoseGrid, admitted: dict[str, npt.NDArray[np.bool_]], collides: npt.NDArray[np.bool_]
 ) -> dict[str, Any]:
-    def entry(ok: npt.NDArray[np.bool_], touching: npt.NDArray[np.bool_]) -> dict[str, Any]:
+    def entry(ok: npt.NDArray[np.bool_]) -> dict[str, Any]:
         return {
             "admissible_floor_m2": float(ok.sum()) * grid.pose_area_m2,
             "admitted_poses": int(ok.sum()),
-            "unsafe_admitted": int((ok & touching).sum()),
+            "unsafe_admitted": int((ok & collides).sum()),
         }
 
     controllers = {
-        k: {**entry(admitted[k], collides), **dict.fromkeys(CLOSED_LOOP_KEYS)} for k in CONTROLLERS
+        k: {**entry(admitted[k]), **dict.fromkeys(CLOSED_LOOP_KEYS)} for k in CONTROLLERS
     }
-    oracle = entry(admitted["oracle"], oracle_collides)
+    oracle = entry(admitted["oracle"])
     box = controllers["box"]["admissible_floor_m2"]
     return {
         "controllers": controllers,
