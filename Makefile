@@ -43,10 +43,11 @@ chromium:
 	@command -v chromium >/dev/null || (apt-get update -qq && apt-get install -y -qq chromium) \
 		|| echo "chromium not installed: the live-view browser test will be skipped"
 
-# Drivers and edge tests again, where torch is not installed at all.
+# Drivers and edge tests again, where torch is not installed at all (fuzz targets at 10^3
+# cases: the main environment fuzzed them at 10^4 already; tests/fuzzing.py).
 gateway-test: $(GATEWAY_VENV)/.installed
 	$(GBIN)/python -c "import importlib.util, sys; sys.exit(importlib.util.find_spec('torch') is not None)"
-	$(GBIN)/pytest -m gateway $(PYTEST_ARGS)
+	NERFOOT_FUZZ=smoke $(GBIN)/pytest -m gateway $(PYTEST_ARGS)
 
 test: lint typecheck pytest gateway-test
 
