@@ -16,7 +16,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable, Iterator, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 import shapely
@@ -42,8 +42,8 @@ class GoalRules:
 
     near_m: float = NEAR_M
     min_m: float = 0.03
-    """closest a goal may be: the planner's margin (2 cm) plus its boundary sampling, so a
-    perfect footprint is admitted there"""
+    """closest a goal may be: the planner's margin (2 cm by default) plus its boundary
+    sampling (`for_margin`), so a perfect footprint is admitted there"""
     walls_only: bool = False
     """the obstacle within `near_m` must be a wall (the paper's Fig. 1 case)"""
     back_off_m: Sequence[float] = (1.2, 0.9, 0.7, 0.5)
@@ -51,6 +51,15 @@ class GoalRules:
     start_clear_m: float = 0.10
     """the start's own clearance: carried there, the robot must not start at the wall"""
     spacing_m: float = 0.25
+
+    def for_margin(self, margin_m: float) -> GoalRules:
+        """These rules with `min_m` where a perfect footprint is admitted under the planner's
+        `margin_m` (1 cm beyond it: its boundary samples need half their spacing more)."""
+        return replace(self, min_m=margin_m + SAMPLING_M)
+
+
+SAMPLING_M = 0.01
+"""What the planner's boundary sampling adds to its margin near an obstacle, rounded up."""
 
 
 def _grid(region: BaseGeometry, rng: np.random.Generator) -> Iterator[Pose2D]:

@@ -30,7 +30,8 @@ from nerfoot.site.loop import Route, RouteResult, SiteLoop
 log = logging.getLogger(__name__)
 
 WALL_GOAL = GoalRules(near_m=0.055, min_m=0.045, walls_only=True)
-"""The Fig. 1 goal: the robot 5 cm (+-5 mm) from a wall."""
+"""The Fig. 1 goal: the robot 5 cm (+-5 mm) from a wall (none where the planner's margin
+keeps every robot farther)."""
 
 
 @dataclass(frozen=True)
@@ -60,14 +61,21 @@ def draw_routes(
     robot: str,
     goals: int,
     *,
+    margin_m: float,
     start_ok: Callable[[Pose2D], bool] | None = None,
-) -> tuple[Route, ...]:
-    """The Fig. 1 route first, then `goals` near-obstacle routes, in `camera`'s view, each
-    starting where `start_ok` holds."""
+) -> tuple[Route | None, tuple[Route, ...]]:
+    """The Fig. 1 route (None where the view has no such wall, or the planner's `margin_m`
+    keeps every robot farther) and `goals` near-obstacle routes no closer than `margin_m`
+    admits, in `camera`'s view, each starting where `start_ok` holds."""
+    rules = GoalRules().for_margin(margin_m)
     with SimWorld(load_world_config(world_path), seed=seed) as world:
-        wall = near_wall_routes(world, camera, robot, 1, seed, rules=WALL_GOAL, start_ok=start_ok)
-        rest = near_wall_routes(world, camera, robot, goals, seed, start_ok=start_ok)
-    return (*wall, *rest)
+        wall = []
+        if rules.min_m <= WALL_GOAL.min_m:
+            wall = near_wall_routes(
+                world, camera, robot, 1, seed, rules=WALL_GOAL, start_ok=start_ok
+            )
+        rest = near_wall_routes(world, camera, robot, goals, seed, rules=rules, start_ok=start_ok)
+    return (wall[0] if wall else None), tuple(rest)
 
 
 def _controller_summary(drives: tuple[RouteResult, ...]) -> dict[str, Any]:
@@ -91,7 +99,7 @@ def run_closed_loop(
     controllers: tuple[str, ...],
     world_path: Path | None = None,
     seed: int = 0,
-    margin_m: float | None = None,
+    margin_m: float,
     settings: LoopSettings | None = None,
     on_live: Callable[[str, str], None] | None = None,
     start_ok: Callable[[Pose2D], bool] | None = None,
@@ -101,7 +109,10 @@ def run_closed_loop(
     starts driving, with its live view's address when `settings.http_port` is set. Routes
     start where `start_ok` holds (every controller admits the robot there at rest)."""
     settings = settings or LoopSettings()
-    routes = draw_routes(world_path, seed, camera, robot, settings.goals, start_ok=start_ok)
+    wall, rest = draw_routes(
+        world_path, seed, camera, robot, settings.goals, margin_m=margin_m, start_ok=start_ok
+    )
+    routes = ((wall,) if wall else ()) + rest
     drives: dict[str, tuple[RouteResult, ...]] = {}
     for controller in controllers:
         loop = SiteLoop(
@@ -139,22 +150,18 @@ def run_closed_loop(
     summary = {
         "goals": len(routes),
         "near_m": GoalRules().near_m,
+        "min_m": GoalRules().for_margin(margin_m).min_m,
         "controllers": {c: _controller_summary(d) for c, d in drives.items()},
-        "wall_5cm": _wall_goal(routes, drives),
+        "wall_5cm": None if wall is None else _wall_goal(wall, drives),
         "timeout_s": settings.timeout_s,
         "stuck_s": settings.stuck_s,
     }
     return ClosedLoopResult(routes, drives, summary)
 
 
-def _wall_goal(
-    routes: tuple[Route, ...], drives: Mapping[str, tuple[RouteResult, ...]]
-) -> dict[str, Any] | None:
-    """The Fig. 1 drive of each controller (the first route), or None if the view has no
-    wall the robot can stand 5 cm from."""
-    if not routes:
-        return None
-    g = routes[0].goal
+def _wall_goal(wall: Route, drives: Mapping[str, tuple[RouteResult, ...]]) -> dict[str, Any]:
+    """Each controller's Fig. 1 drive (the first of its drives)."""
+    g = wall.goal
     return {
         "goal": [g.x, g.y, g.yaw],
         **{
