@@ -61,9 +61,9 @@ class Route:
     camera: str
     start: Pose2D
     goal: Pose2D
-    tolerance_m: float = 0.03
-    """how close the daemon's estimate must come (3 cm: a goal 5 cm from a wall is met
-    within 8 cm of it, not 10)"""
+    tolerance_m: float = 0.05
+    """how close the daemon's estimate must come: 5 cm, a twentieth of a Husky (at 3 cm the
+    trained Husky bundle's estimate jitters around the goal and 5 of 21 drives stalled)"""
     yaw_tolerance_rad: float = 0.15
 
     def message(self) -> dict[str, Any]:
