@@ -113,6 +113,7 @@ def _demo(args: argparse.Namespace) -> int:
 
 def _train_and_evaluate(out: Path) -> dict[str, Any]:
     """`nerfoot train --profile quick` on the capture, then `eval segmenter` on the set."""
+    from edge_runtime.config import PlannerConfig  # noqa: PLC0415
     from nerfoot.atomic import write_json  # noqa: PLC0415
     from nerfoot.formats.bundle import load_bundle  # noqa: PLC0415
     from nerfoot.formats.evalset import load_evalset  # noqa: PLC0415
@@ -150,11 +151,12 @@ def _second_camera(out: Path, robot: str, seed: int) -> dict[str, Any]:
 def _drive(out: Path, robot: str, seed: int, goals: int, http: int) -> dict[str, Any]:
     """`experiment reach` in both cameras, the closed loop in the first (the live view's
     address printed as each controller starts), maps into the training report."""
+    from edge_runtime.config import PlannerConfig  # noqa: PLC0415
     from nerfoot.atomic import write_json  # noqa: PLC0415
     from trainer.experiments.reach import (  # noqa: PLC0415
         add_to_training_report,
+        MEASURED_MARGIN_M,
         run_reach,
-        urdf_planner,
         write_reach_report,
     )
     from trainer.experiments.reach_loop import LoopSettings  # noqa: PLC0415
@@ -172,7 +174,7 @@ def _drive(out: Path, robot: str, seed: int, goals: int, http: int) -> dict[str,
             seed=seed,
             camera=cam,
             calibration=calibrations[cam],
-            planner=urdf_planner(robot),
+            planner=PlannerConfig(margin_m=MEASURED_MARGIN_M),
             loop=loop,
             on_static=lambda s: print(
                 f"reach in {s['camera']}: footprint {s['gain_pct']:+.1f} % floor over box "

@@ -341,6 +341,13 @@ def run_reach(
     return ReachResult(grid, admitted, collides, floor, summary, closed)
 
 
+MEASURED_MARGIN_M = 0.04
+"""The planner margin of the measured reach runs and of `make demo`: the smallest at which
+the trained Husky bundle admitted no colliding pose in cam1 (0.02 m: 15 of 71 000 poses,
+0.03 m: 1), chosen on the Husky and kept for every other robot and camera
+(docs/reach.md). The gateway config's default stays 2 cm."""
+
+
 def urdf_planner(robot: str) -> PlannerConfig:
     """The gateway's planner section with the margin a site judged by this robot's URDF
     collision shapes needs: the default margin plus how far those shapes reach past the
