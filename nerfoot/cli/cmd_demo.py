@@ -113,7 +113,6 @@ def _demo(args: argparse.Namespace) -> int:
 
 def _train_and_evaluate(out: Path) -> dict[str, Any]:
     """`nerfoot train --profile quick` on the capture, then `eval segmenter` on the set."""
-    from edge_runtime.config import PlannerConfig  # noqa: PLC0415
     from nerfoot.atomic import write_json  # noqa: PLC0415
     from nerfoot.formats.bundle import load_bundle  # noqa: PLC0415
     from nerfoot.formats.evalset import load_evalset  # noqa: PLC0415
@@ -154,8 +153,8 @@ def _drive(out: Path, robot: str, seed: int, goals: int, http: int) -> dict[str,
     from edge_runtime.config import PlannerConfig  # noqa: PLC0415
     from nerfoot.atomic import write_json  # noqa: PLC0415
     from trainer.experiments.reach import (  # noqa: PLC0415
-        add_to_training_report,
         MEASURED_MARGIN_M,
+        add_to_training_report,
         run_reach,
         write_reach_report,
     )
