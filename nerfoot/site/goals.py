@@ -46,8 +46,9 @@ class GoalRules:
     sampling (`for_margin`), so a perfect footprint is admitted there"""
     walls_only: bool = False
     """the obstacle within `near_m` must be a wall (the paper's Fig. 1 case)"""
-    back_off_m: Sequence[float] = (1.2, 0.9, 0.7, 0.5)
-    """start distances behind the goal, tried in order"""
+    back_off_m: Sequence[float] = (2.4, 2.0, 1.6, 1.2, 0.9, 0.7, 0.5)
+    """start distances behind the goal, tried in order (far first: a tall robot's image box
+    overlaps walls from far away, and its start must be where the box controller admits it)"""
     start_clear_m: float = 0.10
     """the start's own clearance: carried there, the robot must not start at the wall"""
     spacing_m: float = 0.25
