@@ -343,8 +343,9 @@ def run_reach(
 
 MEASURED_MARGIN_M = 0.04
 """The planner margin of the measured reach runs and of `make demo`: the smallest at which
-the trained Husky bundle admitted no colliding pose in cam1 (0.02 m: 15 of 71 000 poses,
-0.03 m: 1), chosen on the Husky and kept for every other robot and camera
+the Husky's exact visual footprint (what a perfect trainer learns) admits no pose where its
+URDF collision box touches anything in cam1, and so does its trained bundle (0.02 m: 15
+of 71 000 poses, 0.03 m: 1). Chosen on the Husky, kept for every other robot and camera
 (docs/reach.md). The gateway config's default stays 2 cm."""
 
 
