@@ -30,8 +30,7 @@ from nerfoot.site.loop import Route, RouteResult, SiteLoop
 log = logging.getLogger(__name__)
 
 WALL_GOAL = GoalRules(near_m=0.055, min_m=0.045, walls_only=True)
-"""The Fig. 1 goal: the robot 5 cm (+-5 mm) from a wall (none where the planner's margin
-keeps every robot farther)."""
+"""The Fig. 1 goal: the robot's collision shapes 5 cm (+-5 mm) from a wall."""
 
 
 @dataclass(frozen=True)
@@ -64,16 +63,13 @@ def draw_routes(
     margin_m: float,
     start_ok: Callable[[Pose2D], bool] | None = None,
 ) -> tuple[Route | None, tuple[Route, ...]]:
-    """The Fig. 1 route (None where the view has no such wall, or the planner's `margin_m`
-    keeps every robot farther) and `goals` near-obstacle routes no closer than `margin_m`
-    admits, in `camera`'s view, each starting where `start_ok` holds."""
+    """The Fig. 1 route (None where the view has no such wall) and `goals` near-obstacle
+    routes no closer than `margin_m` admits a perfect footprint, in `camera`'s view, each
+    starting where `start_ok` holds. The Fig. 1 goal is drawn whatever the margin: its 5 cm
+    are the collision shapes', and the planner keeps its margin from the footprint."""
     rules = GoalRules().for_margin(margin_m)
     with SimWorld(load_world_config(world_path), seed=seed) as world:
-        wall = []
-        if rules.min_m <= WALL_GOAL.min_m:
-            wall = near_wall_routes(
-                world, camera, robot, 1, seed, rules=WALL_GOAL, start_ok=start_ok
-            )
+        wall = near_wall_routes(world, camera, robot, 1, seed, rules=WALL_GOAL, start_ok=start_ok)
         rest = near_wall_routes(world, camera, robot, goals, seed, rules=rules, start_ok=start_ok)
     return (wall[0] if wall else None), tuple(rest)
 
