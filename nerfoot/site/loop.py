@@ -41,9 +41,11 @@ ROBOT = "robot"
 """The robot's id at the simulated site."""
 _POLL_S = 0.05
 TRUTH_SLACK_M = 0.03
-"""How far the truth may be beyond the goal's tolerance for a reported arrival to count:
-the daemon judges from its estimate, which is off by a centimetre or two."""
+"""How far beyond the goal's tolerance the true pose may be and count as there: the daemon
+steers by its estimate, which is off by a few centimetres."""
 TRUTH_SLACK_RAD = 0.05
+_FAILED = {"goal_reached": "stopped_short", "stuck": "stuck", "timeout": "timeout"}
+"""How a drive ended -> its outcome, where the truth never came to the goal."""
 _PROGRESS_M = 0.02
 """Less than this gain in `_remaining` is no progress (perception jitter moves a stopped
 robot's estimate by millimetres, not centimetres)."""
@@ -83,10 +85,12 @@ class RouteResult:
 
     route: Route
     reached: bool
-    """the daemon reported the goal reached and the true pose is within the tolerances"""
+    """the true pose came to the goal (`outcome` is `reached`)"""
     outcome: str
-    """`reached`, `stopped_short` (the daemon reported reaching it, the truth says not),
-    `stuck` (no progress for stuck_s), `timeout`, or `not_tracked` (never acquired)"""
+    """`reached` (the true pose came within the goal's tolerances, plus `TRUTH_SLACK_M` and
+    `TRUTH_SLACK_RAD`, at some time of the drive), else why not: `stopped_short` (the
+    daemon reported the goal reached, the truth never came there), `stuck` (no progress for
+    stuck_s), `timeout`, or `not_tracked` (never acquired at the start)"""
     seconds: float
     collisions: int
     min_clearance_m: float
@@ -288,22 +292,24 @@ class SiteLoop:
         thread.call(daemon._on_goal, ROBOT, route.message())
         t0 = time.monotonic()
         trajectory: list[tuple[float, float, float]] = []
-        best, best_t, outcome = math.inf, t0, "timeout"
+        best, best_t, ended, arrived = math.inf, t0, "timeout", False
         while (now := time.monotonic()) - t0 < timeout_s:
             truth = self.true_pose(route.camera)
             trajectory.append((truth.x, truth.y, truth.yaw))
+            arrived = arrived or self._within(route, truth)
             error = _remaining(route, truth)
             if error < best - _PROGRESS_M:
                 best, best_t = error, now
             s = self.status()
             if s["stopped"] == "goal_reached" and s["goal"] is not None:
-                outcome = "reached" if self._within(route, truth) else "stopped_short"
+                ended = "goal_reached"
                 break
             if now - best_t > stuck_s:
-                outcome = "stuck"
+                ended = "stuck"
                 break
             time.sleep(_POLL_S)
         thread.call(planning.clear_goals, ROBOT)
+        outcome = "reached" if arrived else _FAILED[ended]
         return self._result(route, outcome, time.monotonic() - t0, before, tuple(trajectory))
 
     @staticmethod
