@@ -1,0 +1,421 @@
+"""One soak stack: the zenoh router, the world and the gateway as processes, the robot
+patrolling, faults injected one at a time and judged at the robot (docs/soak.md).
+
+`SoakStack(options).running()` starts everything and keeps the robot patrolling its routes
+with operator-signed goals (sent again when the robot stands with no fault held: a
+restarted gateway has forgotten its goal). `inject(kind)` waits until the robot drives,
+injects one fault, and returns its `FaultRecord`; `report()` is the soak's JSON.
+"""
+
+from __future__ import annotations
+
+import logging
+import os
+import random
+import signal
+import subprocess
+import sys
+import tempfile
+import threading
+import time
+from collections.abc import Iterator
+from contextlib import ExitStack, contextmanager
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from pydantic import BaseModel, ConfigDict, Field
+
+from drivers import generate_key, load_key, write_key
+from drivers.operator import OperatorSigner
+from edge_runtime.config import load_config
+from nerfoot.atomic import write_text
+from nerfoot.cli.cmd_bench_transport import free_port
+from nerfoot.site.loop import ROBOT
+from nerfoot.site.soak import scrape
+from nerfoot.site.soak.faults import CAMERA_KINDS, FaultRecord, FaultTally, bounds_s, max_gap_s
+from nerfoot.site.soak.processes import (
+    Gateway,
+    Router,
+    World,
+    faketime_library,
+    restart_sec,
+    rss_kib,
+    tracebacks,
+)
+from nerfoot.site.soak.world import WorldSpec
+
+log = logging.getLogger(__name__)
+
+_POLL_S = 0.02
+_SCRAPE_S = 1.0
+"""How often /metrics and the RSS are read (a killed gateway loses at most this much)."""
+_DRIVING_S = 0.5
+"""A fault is injected only after the robot drove this long without a stop."""
+_HOLD_AFTER_STOP_S = 0.5
+"""A fault is held this much longer once the robot stopped (it must stay stopped)."""
+_CPU_BURST_S = 3.0
+"""How long a CPU burst lasts (longer than any bound it is judged by)."""
+_CLOCK_STEP_S = (-120.0, 120.0)
+"""The range a clock step is drawn from: minutes either way, as an NTP jump after a
+gateway booted without its RTC."""
+_STILL_S = 2.0
+"""The robot standing this long with no fault held: the goal is sent again."""
+_START_S = 30.0
+"""A gateway's start: python, the bundle's verification, the model's warm-up, the
+cameras opened (measured about 8 s on 2 shared cores; 30 s leaves room for a loaded box)."""
+
+
+class SoakOptions(BaseModel):
+    """What one soak runs on."""
+
+    model_config = ConfigDict(extra="forbid")
+
+    bundle: Path = Field(description="the bundle folder")
+    robot: str = Field(description="'husky' or a URDF path")
+    world: Path | None = Field(default=None, description="world TOML (None: default room)")
+    cameras: list[str] = Field(default=["cam1"], min_length=1, description="cameras watched")
+    seed: int = Field(default=0, description="seed of the world and the fault schedule")
+    http_port: int = Field(default=0, description="the gateway's http port (0: a free one)")
+    inset_m: float = Field(default=0.45, gt=0, description="patrol ends inside the floor's edge")
+    leg_m: float = Field(default=2.0, gt=0, description="longest patrol leg, m")
+
+
+@dataclass
+class _Truth:
+    """The applied setpoints, as the world process reports them."""
+
+    lock: threading.Lock = field(default_factory=threading.Lock)
+    setpoints: list[tuple[float, float, float, str]] = field(default_factory=list)
+
+    def add(self, sp: list[Any]) -> None:
+        with self.lock:
+            self.setpoints.append((float(sp[0]), float(sp[1]), float(sp[2]), str(sp[3])))
+
+    def after(self, t: float) -> list[tuple[float, float, float, str]]:
+        with self.lock:
+            return [s for s in self.setpoints if s[0] > t]
+
+    def last(self) -> tuple[float, float, float, str] | None:
+        with self.lock:
+            return self.setpoints[-1] if self.setpoints else None
+
+
+def _moving(sp: tuple[float, float, float, str]) -> bool:
+    return sp[1] != 0.0 or sp[2] != 0.0
+
+
+class SoakStack:
+    """The processes of one soak and the robot's patrol."""
+
+    def __init__(self, options: SoakOptions) -> None:
+        self.options = options
+        self.rng = random.Random(options.seed)
+        self.truth = _Truth()
+        self.faults_held = 0
+        self.harness_failures = 0
+        self.restart_s = restart_sec()
+        self.rss: dict[str, list[tuple[float, int]]] = {"world": []}
+        self.gateway_rss: list[list[tuple[float, int]]] = []
+        self._buckets: list[dict[float, float]] = []
+        self._stop = threading.Event()
+        self._folder: Path | None = None
+
+    # -- running
+
+    @contextmanager
+    def running(self) -> Iterator[SoakStack]:
+        """Everything up, the robot patrolling; all of it stopped on exit."""
+        with tempfile.TemporaryDirectory(prefix="nerfoot-soak-") as tmp, ExitStack() as stack:
+            folder = self._folder = Path(tmp)
+            self.port = self.options.http_port or free_port()
+            self.router = Router(f"tcp/127.0.0.1:{free_port()}", folder / "router.log")
+            self.router.start()
+            stack.callback(self.router.stop)
+            operator_key = folder / "operator.key"
+            write_key(operator_key, generate_key())
+            self.signer = OperatorSigner(load_key(operator_key), ROBOT)
+            spec = WorldSpec(
+                bundle=self.options.bundle,
+                robot=self.options.robot,
+                world=self.options.world,
+                seed=self.options.seed,
+                cameras=self.options.cameras,
+                router=self.router.endpoint,
+                folder=folder,
+                http_port=self.port,
+                operator_key=operator_key,
+                inset_m=self.options.inset_m,
+                leg_m=self.options.leg_m,
+            )
+            spec_path = folder / "world.json"
+            write_text(spec_path, spec.model_dump_json())
+            self.world = World(spec_path, folder / "world.log", self.truth.add)
+            stack.callback(self.world.stop)
+            ready = self.world.ready["ready"]
+            self.routes: list[dict[str, Any]] = ready["routes"]
+            config_path = Path(ready["config"])
+            self.config = load_config(config_path)
+            self.bounds = bounds_s(self.config, ROBOT, self.options.cameras[0])
+            self.resume_bound_s = self.restart_s + _START_S
+            self.tally = FaultTally(self.bounds, self.resume_bound_s)
+            self.clock_file = folder / "faketime"
+            write_text(self.clock_file, "+0\n")
+            self.gateway = Gateway(
+                config_path,
+                folder / "gateway.log",
+                self.restart_s,
+                self.clock_file if faketime_library() else None,
+            )
+            self.gateway.start()
+            stack.callback(self.gateway.stop)
+            self._stop.clear()
+            stack.callback(self._stop.set)
+            for target in (self._patrol, self._scrape):
+                thread = threading.Thread(target=self._guarded, args=(target,), daemon=True)
+                thread.start()
+                stack.callback(thread.join, 5.0)
+            self.wait_driving(timeout_s=120.0 + _START_S)
+            self.t0 = time.monotonic()
+            yield self
+
+    def _guarded(self, target: Any) -> None:
+        try:
+            target()
+        except Exception:
+            self.harness_failures += 1
+            log.exception("soak harness thread failed")
+
+    def wait_driving(self, timeout_s: float, after: float | None = None) -> float:
+        """Wait for a non-zero setpoint after `after` (default now); its time. TimeoutError
+        if none came."""
+        since = time.monotonic() if after is None else after
+        end = time.monotonic() + timeout_s
+        while time.monotonic() < end:
+            moving = [s for s in self.truth.after(since) if _moving(s)]
+            if moving:
+                return moving[0][0]
+            time.sleep(_POLL_S)
+        raise TimeoutError(f"the robot did not drive within {timeout_s} s")
+
+    # -- the patrol
+
+    def _send_goal(self, leg: int) -> None:
+        """The leg's goal, operator-signed, put on the router as `nerfoot goal` does."""
+        import zenoh  # noqa: PLC0415
+
+        from drivers.transports.zenoh import ZenohOptions, session_config  # noqa: PLC0415
+
+        options = ZenohOptions.model_validate({"mode": "client", "connect": [self.router.endpoint]})
+        try:
+            with zenoh.open(session_config(options)) as session:
+                publisher: Any = session.declare_publisher(f"nerfoot/{ROBOT}/goal", express=True)
+                end = time.monotonic() + 2.0
+                while not publisher.matching_status.matching and time.monotonic() < end:
+                    time.sleep(0.01)
+                publisher.put(self.signer.sign_goal(self.routes[leg % len(self.routes)]))
+        except zenoh.ZError as exc:  # the router is down (a link cut): sent again later
+            log.info("goal not sent: %s", exc)
+
+    def _patrol(self) -> None:
+        """Drive the legs in turn; carry the robot back to the first leg's start when a
+        leg ends far from where the next one starts; send a goal again when it stands."""
+        leg, sent = 0, 0.0
+        self.world.ask(op="place", route=0)
+        while not self._stop.is_set():
+            now = time.monotonic()
+            status = scrape.robot_status(self.port, ROBOT)
+            last = self.truth.last()
+            still = last is None or not _moving(last)
+            still_for = now - (last[0] if last else 0.0)
+            if status is not None and status.get("stopped") == "goal_reached":
+                leg += 1
+                log.info("patrol: leg %d", leg)
+                self._send_goal(leg)
+                sent = now
+            elif (
+                status is not None
+                and still
+                and still_for > _STILL_S
+                and not self.faults_held
+                and now - sent > _STILL_S
+            ):
+                self._send_goal(leg)
+                sent = now
+            self._stop.wait(0.2)
+
+    # -- scraping
+
+    def _scrape(self) -> None:
+        """Every `_SCRAPE_S`: the gateway's frame_to_command histogram (the last scrape of
+        each incarnation kept) and the RSS of the world and of each gateway incarnation."""
+        seen_starts = 0
+        while not self._stop.wait(_SCRAPE_S):
+            now = time.monotonic()
+            world_rss = rss_kib(self.world.proc.pid)
+            if world_rss is not None:
+                self.rss["world"].append((now, world_rss))
+            starts = len(self.gateway.starts)
+            while seen_starts < starts:
+                self.gateway_rss.append([])
+                self._buckets.append({})
+                seen_starts += 1
+            pid = self.gateway.pid
+            gateway_rss = rss_kib(pid) if pid is not None else None
+            if gateway_rss is not None and starts:
+                self.gateway_rss[-1].append((now - self.gateway.starts[-1], gateway_rss))
+            body = scrape.get(self.port, "/metrics")
+            if body is not None and starts:
+                buckets = scrape.stage_buckets(body, scrape.FRAME_TO_COMMAND)
+                if buckets:
+                    self._buckets[-1] = buckets
+
+    # -- faults
+
+    def inject(self, kind: str) -> FaultRecord:
+        """Wait for the robot to drive, inject one fault of `kind`, hold it until the robot
+        stopped (or the bound passed), end it, and wait for driving to resume."""
+        self._wait_steady_driving()
+        bound = self.bounds[kind]
+        self.faults_held += 1
+        t = time.monotonic()
+        record = FaultRecord(kind, t)
+        try:
+            end_fault = self._begin(kind)
+            hold = _CPU_BURST_S if kind == "cpu_burst" else bound + _HOLD_AFTER_STOP_S
+            deadline = t + hold
+            while time.monotonic() < deadline:
+                stops = [s for s in self.truth.after(t) if not _moving(s)]
+                if stops and record.stop_s is None:
+                    record.stop_s = stops[0][0] - t
+                    deadline = min(deadline, time.monotonic() + _HOLD_AFTER_STOP_S)
+                time.sleep(_POLL_S)
+            stops = [s for s in self.truth.after(t) if not _moving(s)]
+            if stops and record.stop_s is None:
+                record.stop_s = stops[0][0] - t
+            during = self.truth.after(t)
+            record.watchdog = any(s[3] == "watchdog" for s in during)
+            end_fault()
+            record.max_gap_s = max_gap_s(during, time.monotonic())
+        finally:
+            self.faults_held -= 1
+        record.t_end = time.monotonic()
+        try:
+            record.resume_s = (
+                self.wait_driving(self.resume_bound_s, after=record.t_end) - record.t_end
+            )
+        except TimeoutError:
+            log.warning("no driving within %.0f s after a %s fault", self.resume_bound_s, kind)
+        self.tally.records.append(record)
+        log.info("fault %s: stop %s s, resume %s s", kind, record.stop_s, record.resume_s)
+        return record
+
+    def _wait_steady_driving(self) -> None:
+        """Until the robot has driven `_DRIVING_S` without a zero setpoint."""
+        end = time.monotonic() + self.resume_bound_s + 60.0
+        while time.monotonic() < end:
+            recent = self.truth.after(time.monotonic() - _DRIVING_S)
+            if len(recent) >= 2 and all(_moving(s) for s in recent):
+                return
+            time.sleep(_POLL_S)
+        raise TimeoutError("the robot did not drive steadily")
+
+    def _begin(self, kind: str) -> Any:
+        """Start a fault of `kind`; the callable that ends it."""
+        camera = self.options.cameras[0]
+        if kind in CAMERA_KINDS:
+            self.world.ask(op="fault", kind=kind, camera=camera, on=True)
+            return lambda: self.world.ask(op="fault", kind=kind, camera=camera, on=False)
+        if kind == "link_cut":
+            self.router.kill()
+            return self.router.start
+        if kind == "gateway_kill":
+            self.gateway.kill()
+            return lambda: None  # its supervisor starts it again after RestartSec
+        if kind == "receiver_restart":
+            self.world.ask(op="restart")
+            return lambda: None
+        if kind == "cpu_burst":
+            return self._cpu_burst()
+        if kind == "clock_step":
+            step = self.rng.uniform(*_CLOCK_STEP_S)
+            write_text(self.clock_file, f"{step:+.3f}\n")
+            return lambda: write_text(self.clock_file, "+0\n")
+        raise ValueError(f"no fault kind {kind!r}")
+
+    def _cpu_burst(self) -> Any:
+        """One busy process per core; the callable that ends them."""
+        busy = [
+            subprocess.Popen([sys.executable, "-c", "while True: pass"])
+            for _ in range(os.cpu_count() or 1)
+        ]
+
+        def end() -> None:
+            for proc in busy:
+                proc.send_signal(signal.SIGKILL)
+                proc.wait(10)
+
+        return end
+
+    # -- the report
+
+    def report(self) -> dict[str, Any]:
+        """The soak's JSON (docs/soak.md, "JSON")."""
+        truth = self.world.ask(op="truth")
+        seconds = time.monotonic() - self.t0
+        assert self._folder is not None
+        logs = ("router.log", "world.log", "gateway.log")
+        unhandled = sum(tracebacks(self._folder / name) for name in logs) + self.harness_failures
+        buckets: dict[float, float] = {}
+        for b in self._buckets:
+            buckets = scrape.add_buckets(buckets, b)
+        p50, p99 = scrape.quantile(buckets, 0.5), scrape.quantile(buckets, 0.99)
+        faults = self.tally.to_json()
+        growth = self.rss_growth_pct(warmup_s=min(60.0, seconds / 5))
+        ok = (
+            truth["collisions"] == 0
+            and self.tally.all_answered()
+            and (growth is None or growth <= 5.0)
+            and unhandled == 0
+        )
+        return {
+            "ok": ok,
+            "seconds": round(seconds, 1),
+            "faults_injected": len(self.tally.records),
+            "faults": faults,
+            "collisions": truth["collisions"],
+            "min_clearance_m": truth["min_clearance_m"],
+            "max_off_floor_m2": truth["max_off_floor_m2"],
+            "watchdog_stops": truth["watchdog_stops"],
+            "rss_growth_pct": growth,
+            "unhandled_exceptions": unhandled,
+            "frame_to_command_ms": {
+                "p50": None if p50 is None else round(p50 * 1e3, 1),
+                "p99": None if p99 is None else round(p99 * 1e3, 1),
+            },
+            "gateway_starts": len(self.gateway.starts),
+            "faketime": faketime_library() is not None,
+        }
+
+    def rss_growth_pct(self, warmup_s: float) -> float | None:
+        """The larger RSS growth, percent, of the world (its last sample against its first
+        after `warmup_s`) and of the gateway, like with like: each incarnation's RSS at the
+        same age (`warmup_s` after its start) compared with the first incarnation's, and
+        the longest incarnation's last sample against its own at that age. None with too
+        few samples."""
+        growths = []
+        t_warm = self.t0 + warmup_s
+        world = [kib for t, kib in self.rss["world"] if t >= t_warm]
+        if len(world) >= 2:
+            growths.append(100.0 * (world[-1] - world[0]) / world[0])
+        at_age = [
+            next((kib for age, kib in inc if age >= warmup_s), None) for inc in self.gateway_rss
+        ]
+        aged = [kib for kib in at_age if kib is not None]
+        if len(aged) >= 2:
+            growths.append(100.0 * (max(aged[1:]) - aged[0]) / aged[0])
+        longest = max(self.gateway_rss, key=len, default=[])
+        late = [kib for age, kib in longest if age >= warmup_s]
+        if len(late) >= 2:
+            growths.append(100.0 * (late[-1] - late[0]) / late[0])
+        return round(max(growths), 2) if growths else None

@@ -1,0 +1,282 @@
+"""The simulated room as a process of its own: `python -m nerfoot.site.soak.world SPEC`.
+
+It loads the world with one robot, writes the gateway's config (`site_config`, every camera
+an MJPEG stream of this process), and runs a `SimSite` that follows the clock, the robot's
+`drivers.Receiver` as a zenoh client of the site's router (its state file in the spec's
+state dir, so a restart keeps its counter), and the camera streams. Commands come as JSON
+lines on stdin (`WorldCommand`); what happens goes out as JSON lines on stdout: every
+applied setpoint `{"sp": [t, v, w, reason]}` (monotonic seconds, one clock on one host),
+and the replies `{"reply": ...}`.
+"""
+
+from __future__ import annotations
+
+import json
+import logging
+import sys
+import threading
+import time
+from pathlib import Path
+from typing import Any, Literal
+
+import numpy as np
+from pydantic import BaseModel, ConfigDict, Field
+
+from drivers import Receiver, Setpoint, load_key
+from edge_runtime.config import EdgeConfig
+from edge_runtime.sources.noise import DEFAULT_SIGMA, ReadNoise
+from nerfoot.formats.bundle import load_bundle
+from nerfoot.geometry import Pose2D
+from nerfoot.sim.drive import DriveConfig, SimSite, SiteRobot
+from nerfoot.sim.world import SimWorld
+from nerfoot.site.config import SitePlan, site_config
+from nerfoot.site.loop import ROBOT, Route
+from nerfoot.site.soak.mjpeg import MjpegServer, Picture
+from nerfoot.site.soak.routes import patrol_routes
+from nerfoot.site.soak.tomlfile import write_toml
+
+log = logging.getLogger(__name__)
+
+CAMERA_FAULTS = ("frozen", "disconnected", "black", "garbage", "occluded")
+"""Faults this process makes in a camera's pictures."""
+_AWAY = Pose2D(1e3, 1e3, 0.0)
+"""Where the robot is put to render the empty room (far outside every view)."""
+_TRUTH_PERIOD_S = 0.1
+"""How often the true footprint is checked against the floor."""
+
+
+class WorldSpec(BaseModel):
+    """What the world process runs (a JSON file the harness writes)."""
+
+    model_config = ConfigDict(extra="forbid")
+
+    bundle: Path = Field(description="the bundle folder the gateway runs")
+    robot: str = Field(description="'husky' or a URDF path")
+    world: Path | None = Field(default=None, description="world TOML (None: the default room)")
+    seed: int = Field(default=0, description="seed of the world and the sensor noise")
+    cameras: list[str] = Field(min_length=1, description="world cameras the gateway watches")
+    router: str = Field(description="the zenoh router's endpoint, tcp/127.0.0.1:PORT")
+    folder: Path = Field(description="where keys, masks, the config and state files go")
+    http_port: int = Field(description="the gateway's /status and /metrics port")
+    operator_key: Path = Field(description="the operator key file the gateway verifies")
+    inset_m: float = Field(gt=0, description="patrol ends this far inside the floor's edge")
+    leg_m: float = Field(gt=0, description="longest patrol leg, m")
+
+
+class WorldCommand(BaseModel):
+    """One stdin line: `fault` on/off on `camera`, `place` the robot at a route's start,
+    `restart` the receiver, or `truth` (the judge's report)."""
+
+    model_config = ConfigDict(extra="forbid")
+
+    op: Literal["fault", "place", "restart", "truth"] = Field(description="what to do")
+    kind: str | None = Field(default=None, description="the camera fault (CAMERA_FAULTS)")
+    camera: str | None = Field(default=None, description="the camera of a fault")
+    on: bool = Field(default=True, description="start (True) or end (False) the fault")
+    route: int = Field(default=0, description="the route whose start `place` carries it to")
+
+
+class WorldProcess:
+    """The world, its judge, the receiver and the camera streams of one `WorldSpec`."""
+
+    def __init__(self, spec: WorldSpec) -> None:
+        self.spec = spec
+        self.world = SimWorld.load(spec.world, robots={ROBOT: spec.robot}, seed=spec.seed)
+        self.faults: dict[str, set[str]] = {kind: set() for kind in CAMERA_FAULTS}
+        self._noise = ReadNoise(DEFAULT_SIGMA, spec.seed)
+        self._render_lock = threading.Lock()
+        self._last: dict[str, Picture] = {}
+        self._empty = {cam: self._render_empty(cam) for cam in spec.cameras}
+        self._out_lock = threading.Lock()
+        self._garbage = np.random.default_rng(spec.seed)
+        fps = {cam: self.world.config.camera(cam).fps for cam in spec.cameras}
+        self.streams = MjpegServer(fps, self._picture).start()
+        plan = SitePlan(
+            {ROBOT: tuple(spec.cameras)},
+            sources={c: {"source": self.streams.url(c), "kind": "opencv"} for c in spec.cameras},
+        )
+        link = {"mode": "client", "connect": [spec.router]}
+        extra = {
+            "zenoh": {
+                "enabled": True,
+                "mode": "client",
+                "connect": [spec.router],
+                "operator_key_file": str(spec.operator_key),
+            },
+            "state_dir": str(spec.folder / "gateway-state"),
+        }
+        raw = site_config(
+            self.world,
+            load_bundle(spec.bundle),
+            plan,
+            spec.folder,
+            {ROBOT: link},
+            http_port=spec.http_port,
+            extra=extra,
+        )
+        self.config_path = spec.folder / "edge.toml"
+        write_toml(self.config_path, raw)
+        self.config = EdgeConfig.model_validate(raw)
+        self.robot_config = self.config.robots[ROBOT]
+        self.routes: list[Route] = patrol_routes(
+            self.world, spec.cameras[0], spec.inset_m, spec.leg_m
+        )
+        start = self._to_world(self.routes[0].camera, self.routes[0].start)
+        self.world.set_robot_pose(ROBOT, start)
+        drive = DriveConfig.of(self.robot_config.limits)
+        self.site = SimSite(
+            self.world.config,
+            {ROBOT: SiteRobot(self.world.robot_model(ROBOT), drive, start)},
+            start_s=time.monotonic(),
+        )
+        self._follow = self.site.following_the_clock()
+        self._follow.__enter__()
+        self.receiver = self._receiver()
+        self.max_off_floor_m2 = 0.0
+        self.watchdog_stops = 0
+        self._stop = threading.Event()
+        self._judge = threading.Thread(target=self._judge_floor, daemon=True)
+        self._judge.start()
+
+    def _to_world(self, camera: str, pose: Pose2D) -> Pose2D:
+        T = self.world.T_world_floor(camera)
+        c, s = float(T[0, 0]), float(T[1, 0])
+        return Pose2D(
+            c * pose.x - s * pose.y + float(T[0, 3]),
+            s * pose.x + c * pose.y + float(T[1, 3]),
+            pose.yaw + float(np.arctan2(s, c)),
+        )
+
+    def _receiver(self) -> Receiver:
+        """The robot's receiver on the router, its state in the spec's folder."""
+        site_output = self.site.output(ROBOT)
+
+        def apply(sp: Setpoint) -> None:
+            site_output.apply(sp)
+            if sp.reason == "watchdog":
+                self.watchdog_stops += 1
+            self.emit({"sp": [sp.t, sp.v, sp.w, sp.reason]})
+
+        return Receiver(
+            "zenoh",
+            ROBOT,
+            load_key(self.robot_config.key_file),
+            options={"mode": "client", "connect": [self.spec.router]},
+            timeout_s=self.robot_config.watchdog_ms / 1e3,
+            output=apply,
+            state_path=self.spec.folder / "receiver-state.json",
+        ).start()
+
+    def _render_empty(self, camera: str) -> Picture:
+        """The room without the robot (what an occluded robot's pixels are replaced by)."""
+        pose = self.world.robot_pose(ROBOT)
+        self.world.set_robot_pose(ROBOT, _AWAY)
+        empty = np.asarray(self.world.render(camera), dtype=np.uint8)
+        self.world.set_robot_pose(ROBOT, pose)
+        return empty
+
+    def _picture(self, camera: str) -> Picture:
+        """The camera's next picture, with its fault applied (the streams' frame source)."""
+        if camera in self.faults["frozen"] and camera in self._last:
+            return self._last[camera]
+        if camera in self.faults["black"]:
+            picture = np.zeros_like(self._empty[camera])
+        elif camera in self.faults["garbage"]:
+            picture = self._garbage.integers(0, 256, self._empty[camera].shape, dtype=np.uint8)
+        elif camera in self.faults["occluded"]:
+            picture = self._empty[camera]
+        else:
+            with self._render_lock:
+                self.world.set_robot_pose(ROBOT, self.site.poses()[ROBOT])
+                picture = np.asarray(self.world.render(camera), dtype=np.uint8)
+        picture = self._noise.apply(picture)
+        self._last[camera] = picture
+        return picture
+
+    def _judge_floor(self) -> None:
+        """Keep the largest area of the true footprint outside the room's free floor."""
+        free = self.world.free_space()
+        footprint = self.world.robot_footprint(ROBOT)
+        from shapely.geometry import Polygon  # noqa: PLC0415
+
+        while not self._stop.wait(_TRUTH_PERIOD_S):
+            shape = Polygon(footprint.at(self.site.poses()[ROBOT]))
+            self.max_off_floor_m2 = max(self.max_off_floor_m2, shape.difference(free).area)
+
+    def emit(self, message: dict[str, Any]) -> None:
+        """One JSON line on stdout (thread-safe)."""
+        line = json.dumps(message)
+        with self._out_lock:
+            sys.stdout.write(line + "\n")
+            sys.stdout.flush()
+
+    def handle(self, command: WorldCommand) -> dict[str, Any]:
+        """Do what `command` says; its reply."""
+        if command.op == "fault":
+            if command.kind not in self.faults or command.camera not in self.spec.cameras:
+                raise ValueError(f"no fault {command.kind!r} on camera {command.camera!r}")
+            held = self.faults[command.kind]
+            (held.add if command.on else held.discard)(command.camera)
+            if command.kind == "disconnected":
+                (
+                    self.streams.disconnected.add
+                    if command.on
+                    else self.streams.disconnected.discard
+                )(command.camera)
+            return {"fault": command.kind, "on": command.on}
+        if command.op == "place":
+            route = self.routes[command.route % len(self.routes)]
+            self.site.place(ROBOT, self._to_world(route.camera, route.start))
+            return {"placed": command.route}
+        if command.op == "restart":
+            self.receiver.close()
+            self.receiver = self._receiver()
+            return {"restarted": time.monotonic()}
+        report = self.site.report(ROBOT)
+        return {
+            "collisions": len(report.collisions),
+            "min_clearance_m": report.min_clearance_m,
+            "max_off_floor_m2": self.max_off_floor_m2,
+            "watchdog_stops": self.watchdog_stops,
+        }
+
+    def close(self) -> None:
+        """Stop everything."""
+        self._stop.set()
+        self.receiver.close()
+        self.streams.close()
+        self._follow.__exit__(None, None, None)
+        self.site.close()
+        self.world.close()
+
+
+def main(argv: list[str]) -> int:
+    """Run the world of the spec file `argv[0]` until stdin closes."""
+    logging.basicConfig(level=logging.WARNING, stream=sys.stderr)
+    spec = WorldSpec.model_validate_json(Path(argv[0]).read_text())
+    world = WorldProcess(spec)
+    try:
+        world.emit(
+            {
+                "ready": {
+                    "config": str(world.config_path),
+                    "routes": [r.message() for r in world.routes],
+                    "pid": 0,
+                }
+            }
+        )
+        for line in sys.stdin:
+            if not line.strip():
+                continue
+            try:
+                reply = world.handle(WorldCommand.model_validate_json(line))
+            except (ValueError, KeyError) as exc:
+                reply = {"error": str(exc)}
+            world.emit({"reply": reply})
+    finally:
+        world.close()
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main(sys.argv[1:]))
