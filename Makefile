@@ -7,7 +7,7 @@ GBIN := $(GATEWAY_VENV)/bin
 DEMO_DIR ?= demo-out
 PYTEST_ARGS ?=
 
-.PHONY: setup demo test lint typecheck pytest gateway-test clean chromium
+.PHONY: setup demo test lint typecheck pytest gateway-test clean chromium faketime
 
 # The full developer environment: gateway, trainer, simulator and dev tools.
 setup: $(VENV)/.installed
@@ -35,13 +35,20 @@ lint: setup
 typecheck: setup
 	$(BIN)/mypy
 
-pytest: setup chromium
+pytest: setup chromium faketime
 	$(BIN)/pytest $(PYTEST_ARGS)
 
 # Headless Chromium for the edge live-view test (Debian package; the test skips without it).
 chromium:
 	@command -v chromium >/dev/null || (apt-get update -qq && apt-get install -y -qq chromium) \
 		|| echo "chromium not installed: the live-view browser test will be skipped"
+
+# libfaketime for the soak's clock-step fault (Debian package; the soak and its test run
+# without it, the step skipped).
+faketime:
+	@ls /usr/lib/*/faketime/libfaketime.so.1 >/dev/null 2>&1 \
+		|| (apt-get update -qq && apt-get install -y -qq faketime) \
+		|| echo "faketime not installed: the soak's clock-step fault will be skipped"
 
 # Drivers and edge tests again, where torch is not installed at all.
 gateway-test: $(GATEWAY_VENV)/.installed

@@ -1,4 +1,10 @@
-"""`nerfoot soak`: closed loop on simulated streams for a while, with optional faults."""
+"""`nerfoot soak`: closed loop on simulated streams for a while, with optional faults.
+
+With `--bundle`, the soak a user runs: the bundle's gateway as a process of its own, the
+simulated room and the robot's receiver in another, a zenoh router between them, faults of
+every kind on a seeded schedule (docs/soak.md). Without it, the synthetic colour world in
+one process (fast tests, `nerfoot bench edge`).
+"""
 
 from __future__ import annotations
 
@@ -6,8 +12,10 @@ import argparse
 import logging
 import random
 import time
+from pathlib import Path
 
 from nerfoot.cli.tree import CommandTree, emit_json
+from nerfoot.errors import InputError
 
 log = logging.getLogger(__name__)
 
@@ -16,6 +24,8 @@ _FAULT_S = 0.6
 
 
 def _soak(args: argparse.Namespace) -> int:
+    if args.bundle is not None:
+        return _soak_bundle(args)
     from edge_runtime.synthetic.closedloop import ClosedLoop  # noqa: PLC0415
 
     rng = random.Random(args.seed)
@@ -57,6 +67,31 @@ def _soak(args: argparse.Namespace) -> int:
     return 0 if ok else 1
 
 
+def _soak_bundle(args: argparse.Namespace) -> int:
+    """The soak on a real bundle (nerfoot.site.soak); exit 0 only when `ok`."""
+    from nerfoot.formats.bundle import load_bundle  # noqa: PLC0415
+    from nerfoot.site.soak.harness import SoakOptions  # noqa: PLC0415
+    from nerfoot.site.soak.schedule import soak  # noqa: PLC0415
+
+    if args.robot is None:
+        raise InputError("a soak on a bundle needs the robot (husky or a URDF)", field="--robot")
+    load_bundle(args.bundle)  # a bad bundle refused here, before any process starts
+    options = SoakOptions(
+        bundle=args.bundle,
+        robot=args.robot,
+        world=args.world,
+        cameras=args.camera or ["cam1"],
+        seed=args.seed,
+        http_port=args.http or 0,
+    )
+    report = soak(options, args.seconds, args.faults)
+    if args.json:
+        emit_json(report)
+    else:
+        print(f"soak {'ok' if report['ok'] else 'FAILED'}: {report}")
+    return 0 if report["ok"] else 1
+
+
 def register(tree: CommandTree) -> None:
     """Add `nerfoot soak`."""
     p = tree.command(
@@ -69,7 +104,11 @@ def register(tree: CommandTree) -> None:
     p.add_argument("--fps", type=float, default=15.0, help="frame rate of each stream")
     p.add_argument("--seconds", type=float, default=60.0, help="how long to run")
     p.add_argument(
-        "--faults", action="store_true", help="every 3 s: a stall, a lost or a faint robot"
+        "--faults",
+        action="store_true",
+        help="every 3 s: a stall, a lost or a faint robot; with --bundle every 5 s one of "
+        "ten kinds (frozen, disconnected, black, garbage, occluded, link cut, gateway kill, "
+        "receiver restart, CPU burst, clock step)",
     )
     p.add_argument("--footprint", choices=["footprint", "box"], default="footprint")
     p.add_argument("--seed", type=int, default=0, help="seed of which robot gets each fault")
@@ -81,3 +120,18 @@ def register(tree: CommandTree) -> None:
         help="serve the live view, /status and /metrics on 127.0.0.1:PORT while soaking",
     )
     p.add_argument("--json", action="store_true", help="one JSON object on stdout")
+    p.add_argument(
+        "--bundle",
+        type=Path,
+        default=None,
+        help="soak this bundle's gateway as a process in the simulated room (docs/soak.md)",
+    )
+    p.add_argument("--robot", default=None, help="with --bundle: husky or a URDF path")
+    p.add_argument("--world", type=Path, default=None, help="with --bundle: world TOML")
+    p.add_argument(
+        "--camera",
+        action="append",
+        default=None,
+        metavar="NAME",
+        help="with --bundle: a world camera the gateway watches (repeatable; default cam1)",
+    )

@@ -134,7 +134,8 @@ class World:
         self._reader.start()
         self.ready = self._replies.get(timeout=120)
         if "ready" not in self.ready:
-            raise RuntimeError(f"the world process did not start (see {log_path})")
+            tail = log_path.read_text(errors="replace").strip().splitlines()[-1:]
+            raise RuntimeError(f"the world process did not start: {' '.join(tail)}")
 
     def _read(self) -> None:
         out: IO[str] | None = self.proc.stdout
