@@ -77,7 +77,12 @@ class SoakOptions(BaseModel):
     cameras: list[str] = Field(default=["cam1"], min_length=1, description="cameras watched")
     seed: int = Field(default=0, description="seed of the world and the fault schedule")
     http_port: int = Field(default=0, description="the gateway's http port (0: a free one)")
-    inset_m: float = Field(default=0.45, gt=0, description="patrol ends inside the floor's edge")
+    gap_m: float = Field(
+        default=0.15,
+        gt=0,
+        description="clearance of the robot's circumscribed circle from walls and furniture "
+        "at the patrol's ends (the issue's near-wall goals are within 15 cm)",
+    )
     leg_m: float = Field(default=2.0, gt=0, description="longest patrol leg, m")
 
 
@@ -145,7 +150,7 @@ class SoakStack:
                 folder=folder,
                 http_port=self.port,
                 operator_key=operator_key,
-                inset_m=self.options.inset_m,
+                gap_m=self.options.gap_m,
                 leg_m=self.options.leg_m,
             )
             spec_path = folder / "world.json"
@@ -170,11 +175,11 @@ class SoakStack:
             self.gateway.start()
             stack.callback(self.gateway.stop)
             self._stop.clear()
-            stack.callback(self._stop.set)
             for target in (self._patrol, self._scrape):
                 thread = threading.Thread(target=self._guarded, args=(target,), daemon=True)
                 thread.start()
                 stack.callback(thread.join, 5.0)
+            stack.callback(self._stop.set)  # first on exit: the threads end, then are joined
             self.wait_driving(timeout_s=120.0 + _START_S)
             self.t0 = time.monotonic()
             yield self
@@ -218,8 +223,8 @@ class SoakStack:
             log.info("goal not sent: %s", exc)
 
     def _patrol(self) -> None:
-        """Drive the legs in turn; carry the robot back to the first leg's start when a
-        leg ends far from where the next one starts; send a goal again when it stands."""
+        """Drive the legs in turn (the first from its start, where the robot is carried);
+        when the robot stands `_STILL_S` with no fault held, send the other leg's goal."""
         leg, sent = 0, 0.0
         self.world.ask(op="place", route=0)
         while not self._stop.is_set():
@@ -240,6 +245,7 @@ class SoakStack:
                 and not self.faults_held
                 and now - sent > _STILL_S
             ):
+                leg += 1  # the other end: also what a goal the gateway cannot reach needs
                 self._send_goal(leg)
                 sent = now
             self._stop.wait(0.2)

@@ -42,6 +42,11 @@ def soak(
             if not faults or now < due:
                 time.sleep(min(0.1, max(0.0, end - now)))
                 continue
-            stack.inject(next(kinds))
+            kind = next(kinds)
+            try:
+                stack.inject(kind)
+            except TimeoutError as exc:  # the robot never drove: the soak fails on it
+                stack.harness_failures += 1
+                log.error("%s fault not injected: %s", kind, exc)
             due += period_s
         return stack.report()

@@ -30,7 +30,7 @@ from nerfoot.geometry import Pose2D
 from nerfoot.sim.drive import DriveConfig, SimSite, SiteRobot
 from nerfoot.sim.world import SimWorld
 from nerfoot.site.config import SitePlan, site_config
-from nerfoot.site.loop import ROBOT, Route
+from nerfoot.site.loop import ROBOT, Route, _to_frame
 from nerfoot.site.soak.mjpeg import MjpegServer, Picture
 from nerfoot.site.soak.routes import patrol_routes
 from nerfoot.site.soak.tomlfile import write_toml
@@ -59,7 +59,7 @@ class WorldSpec(BaseModel):
     folder: Path = Field(description="where keys, masks, the config and state files go")
     http_port: int = Field(description="the gateway's /status and /metrics port")
     operator_key: Path = Field(description="the operator key file the gateway verifies")
-    inset_m: float = Field(gt=0, description="patrol ends this far inside the floor's edge")
+    gap_m: float = Field(gt=0, description="patrol ends' clearance from walls and furniture")
     leg_m: float = Field(gt=0, description="longest patrol leg, m")
 
 
@@ -119,7 +119,7 @@ class WorldProcess:
         self.config = EdgeConfig.model_validate(raw)
         self.robot_config = self.config.robots[ROBOT]
         self.routes: list[Route] = patrol_routes(
-            self.world, spec.cameras[0], spec.inset_m, spec.leg_m
+            self.world, spec.cameras[0], ROBOT, spec.gap_m, spec.leg_m
         )
         start = self._to_world(self.routes[0].camera, self.routes[0].start)
         self.world.set_robot_pose(ROBOT, start)
@@ -139,13 +139,7 @@ class WorldProcess:
         self._judge.start()
 
     def _to_world(self, camera: str, pose: Pose2D) -> Pose2D:
-        T = self.world.T_world_floor(camera)
-        c, s = float(T[0, 0]), float(T[1, 0])
-        return Pose2D(
-            c * pose.x - s * pose.y + float(T[0, 3]),
-            s * pose.x + c * pose.y + float(T[1, 3]),
-            pose.yaw + float(np.arctan2(s, c)),
-        )
+        return _to_frame(self.world.T_world_floor(camera), pose)
 
     def _receiver(self) -> Receiver:
         """The robot's receiver on the router, its state in the spec's folder."""
@@ -261,7 +255,6 @@ def main(argv: list[str]) -> int:
                 "ready": {
                     "config": str(world.config_path),
                     "routes": [r.message() for r in world.routes],
-                    "pid": 0,
                 }
             }
         )
