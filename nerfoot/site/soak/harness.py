@@ -61,6 +61,12 @@ _CLOCK_STEP_S = (-120.0, 120.0)
 gateway booted without its RTC."""
 _STILL_S = 2.0
 """The robot standing this long with no fault held: the goal is sent again."""
+_LEG_SLACK = 4.0
+"""A leg gets this many times its length at full speed (turns, slowing near the goal,
+faults on the way) before the other end's goal is sent."""
+_GOAL_TAKEN_S = 1.0
+"""A goal just sent is the gateway's within this (the zenoh hop, the next frame): until
+then its status still says the previous goal was reached."""
 _START_S = 30.0
 """A gateway's start: python, the bundle's verification, the model's warm-up, the
 cameras opened (measured about 8 s on 2 shared cores; 30 s leaves room for a loaded box)."""
@@ -78,10 +84,11 @@ class SoakOptions(BaseModel):
     seed: int = Field(default=0, description="seed of the world and the fault schedule")
     http_port: int = Field(default=0, description="the gateway's http port (0: a free one)")
     gap_m: float = Field(
-        default=0.15,
+        default=0.25,
         gt=0,
         description="clearance of the robot's circumscribed circle from walls and furniture "
-        "at the patrol's ends (the issue's near-wall goals are within 15 cm)",
+        "at the patrol's ends: a fault may leave the robot driving blind up to its watchdog "
+        "(0.5 s at 0.5 m/s), and 15 cm saw contact (docs/lab/2026-12-24-soak.md)",
     )
     leg_m: float = Field(default=2.0, gt=0, description="longest patrol leg, m")
 
@@ -162,6 +169,8 @@ class SoakStack:
             config_path = Path(ready["config"])
             self.config = load_config(config_path)
             self.bounds = bounds_s(self.config, ROBOT, self.options.cameras[0])
+            limits = self.config.robots[ROBOT].limits
+            self._leg_timeout_s = _LEG_SLACK * self.options.leg_m / limits.v_max
             self.resume_bound_s = self.restart_s + _START_S
             self.tally = FaultTally(self.bounds, self.resume_bound_s)
             self.clock_file = folder / "faketime"
@@ -233,9 +242,17 @@ class SoakStack:
             last = self.truth.last()
             still = last is None or not _moving(last)
             still_for = now - (last[0] if last else 0.0)
-            if status is not None and status.get("stopped") == "goal_reached":
+            if (
+                status is not None
+                and status.get("stopped") == "goal_reached"
+                and now - sent > _GOAL_TAKEN_S
+            ):
                 leg += 1
                 log.info("patrol: leg %d", leg)
+                self._send_goal(leg)
+                sent = now
+            elif status is not None and now - sent > self._leg_timeout_s:
+                leg += 1  # a leg that never ends (dithering at its goal): the other end
                 self._send_goal(leg)
                 sent = now
             elif (

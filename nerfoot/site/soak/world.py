@@ -6,7 +6,9 @@ an MJPEG stream of this process), and runs a `SimSite` that follows the clock, t
 state dir, so a restart keeps its counter), and the camera streams. Commands come as JSON
 lines on stdin (`WorldCommand`); what happens goes out as JSON lines on stdout: every
 applied setpoint `{"sp": [t, v, w, reason]}` (monotonic seconds, one clock on one host),
-and the replies `{"reply": ...}`.
+and the replies `{"reply": ...}`. The patrol's goals carry no heading (the gateway's
+default tolerance): turning to a heading in place next to a wall is the closed-loop
+experiment's work, a patrol only needs the robot to drive.
 """
 
 from __future__ import annotations
@@ -254,7 +256,10 @@ def main(argv: list[str]) -> int:
             {
                 "ready": {
                     "config": str(world.config_path),
-                    "routes": [r.message() for r in world.routes],
+                    "routes": [
+                        {"camera": r.camera, "waypoints": [[r.goal.x, r.goal.y]]}
+                        for r in world.routes
+                    ],
                 }
             }
         )
