@@ -83,6 +83,7 @@ def _soak_bundle(args: argparse.Namespace) -> int:
         cameras=args.camera or ["cam1"],
         seed=args.seed,
         http_port=args.http or 0,
+        logs=args.logs,
     )
     report = soak(options, args.seconds, args.faults)
     if args.json:
@@ -134,4 +135,11 @@ def register(tree: CommandTree) -> None:
         default=None,
         metavar="NAME",
         help="with --bundle: a world camera the gateway watches (repeatable; default cam1)",
+    )
+    p.add_argument(
+        "--logs",
+        type=Path,
+        default=None,
+        metavar="DIR",
+        help="with --bundle: copy the router's, world's and gateway's logs into DIR",
     )

@@ -12,6 +12,7 @@ from __future__ import annotations
 import logging
 import os
 import random
+import shutil
 import signal
 import subprocess
 import sys
@@ -91,6 +92,9 @@ class SoakOptions(BaseModel):
         "(0.5 s at 0.5 m/s), and 15 cm saw contact (docs/lab/2026-12-24-soak.md)",
     )
     leg_m: float = Field(default=2.0, gt=0, description="longest patrol leg, m")
+    logs: Path | None = Field(
+        default=None, description="folder the processes' logs are copied into at the end"
+    )
 
 
 @dataclass
@@ -140,6 +144,7 @@ class SoakStack:
         """Everything up, the robot patrolling; all of it stopped on exit."""
         with tempfile.TemporaryDirectory(prefix="nerfoot-soak-") as tmp, ExitStack() as stack:
             folder = self._folder = Path(tmp)
+            stack.callback(self._keep_logs, folder)  # last on exit: every process ended
             self.port = self.options.http_port or free_port()
             self.router = Router(f"tcp/127.0.0.1:{free_port()}", folder / "router.log")
             self.router.start()
@@ -192,6 +197,14 @@ class SoakStack:
             self.wait_driving(timeout_s=120.0 + _START_S)
             self.t0 = time.monotonic()
             yield self
+
+    def _keep_logs(self, folder: Path) -> None:
+        """Copy the processes' logs into `options.logs` (where given)."""
+        if self.options.logs is None:
+            return
+        self.options.logs.mkdir(parents=True, exist_ok=True)
+        for path in folder.glob("*.log"):
+            shutil.copyfile(path, self.options.logs / path.name)
 
     def _guarded(self, target: Any) -> None:
         try:
