@@ -62,6 +62,10 @@ _CLOCK_STEP_S = (-120.0, 120.0)
 gateway booted without its RTC."""
 _STILL_S = 2.0
 """The robot standing this long with no fault held: the goal is sent again."""
+_GATEWAY_AGE_S = 20.0
+"""The age at which gateway incarnations are compared: one drives about 10 s after its
+start, so at 20 s its model and streams have made their first allocations; a gateway
+killed every minute or so rarely lives to a longer warm-up."""
 _LEG_SLACK = 4.0
 """A leg gets this many times its length at full speed (turns, slowing near the goal,
 faults on the way) before the other end's goal is sent."""
@@ -407,7 +411,8 @@ class SoakStack:
             buckets = scrape.add_buckets(buckets, b)
         p50, p99 = scrape.quantile(buckets, 0.5), scrape.quantile(buckets, 0.99)
         faults = self.tally.to_json()
-        growth = self.rss_growth_pct(warmup_s=min(60.0, seconds / 5))
+        growths = self.rss_growths_pct(warmup_s=min(60.0, seconds / 5))
+        growth = max(growths.values()) if growths else None
         ok = (
             truth["collisions"] == 0
             and self.tally.all_answered()
@@ -424,6 +429,7 @@ class SoakStack:
             "max_off_floor_m2": truth["max_off_floor_m2"],
             "watchdog_stops": truth["watchdog_stops"],
             "rss_growth_pct": growth,
+            "rss_growths_pct": growths,
             "unhandled_exceptions": unhandled,
             "frame_to_command_ms": {
                 "p50": None if p50 is None else round(p50 * 1e3, 1),
@@ -433,25 +439,28 @@ class SoakStack:
             "faketime": faketime_library() is not None,
         }
 
-    def rss_growth_pct(self, warmup_s: float) -> float | None:
-        """The larger RSS growth, percent, of the world (its last sample against its first
-        after `warmup_s`) and of the gateway, like with like: each incarnation's RSS at the
-        same age (`warmup_s` after its start) compared with the first incarnation's, and
-        the longest incarnation's last sample against its own at that age. None with too
-        few samples."""
-        growths = []
-        t_warm = self.t0 + warmup_s
-        world = [kib for t, kib in self.rss["world"] if t >= t_warm]
+    def rss_growths_pct(self, warmup_s: float) -> dict[str, float]:
+        """RSS growth, percent, like with like: `world` (its last sample against its first
+        after `warmup_s`), `gateway_same_age` (the largest RSS of later gateway
+        incarnations at the same age, `warmup_s` or `_GATEWAY_AGE_S` after their start,
+        against the first one's at that age) and `gateway_longest` (the longest
+        incarnation's last sample against its own at that age). Only those with two
+        samples or more."""
+        growths: dict[str, float] = {}
+        world = [kib for t, kib in self.rss["world"] if t >= self.t0 + warmup_s]
         if len(world) >= 2:
-            growths.append(100.0 * (world[-1] - world[0]) / world[0])
-        at_age = [
-            next((kib for age, kib in inc if age >= warmup_s), None) for inc in self.gateway_rss
-        ]
+            growths["world"] = _pct(world[-1], world[0])
+        age_s = min(warmup_s, _GATEWAY_AGE_S)
+        at_age = [next((kib for a, kib in inc if a >= age_s), None) for inc in self.gateway_rss]
         aged = [kib for kib in at_age if kib is not None]
         if len(aged) >= 2:
-            growths.append(100.0 * (max(aged[1:]) - aged[0]) / aged[0])
+            growths["gateway_same_age"] = _pct(max(aged[1:]), aged[0])
         longest = max(self.gateway_rss, key=len, default=[])
-        late = [kib for age, kib in longest if age >= warmup_s]
+        late = [kib for age, kib in longest if age >= age_s]
         if len(late) >= 2:
-            growths.append(100.0 * (late[-1] - late[0]) / late[0])
-        return round(max(growths), 2) if growths else None
+            growths["gateway_longest"] = _pct(late[-1], late[0])
+        return growths
+
+
+def _pct(now: int, then: int) -> float:
+    return round(100.0 * (now - then) / then, 2)

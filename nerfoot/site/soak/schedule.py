@@ -12,6 +12,8 @@ import random
 import time
 from typing import Any
 
+from nerfoot.site.loop import ROBOT
+from nerfoot.site.soak import scrape
 from nerfoot.site.soak.faults import KINDS
 from nerfoot.site.soak.harness import SoakOptions, SoakStack
 
@@ -47,6 +49,12 @@ def soak(
                 stack.inject(kind)
             except TimeoutError as exc:  # the robot never drove: the soak fails on it
                 stack.harness_failures += 1
-                log.error("%s fault not injected: %s", kind, exc)
+                log.error(
+                    "%s fault not injected: %s; the gateway says %s, the last setpoint %s",
+                    kind,
+                    exc,
+                    scrape.robot_status(stack.port, ROBOT),
+                    stack.truth.last(),
+                )
             due += period_s
         return stack.report()
