@@ -75,7 +75,7 @@ def test_the_report_has_the_soak_keys(stack: SoakStack) -> None:
     assert set(report["faults"]) == set(KINDS)
     for tally in report["faults"].values():
         assert {"injected", "answered", "max_stop_ms"} <= set(tally)
-    assert set(report["frame_to_command_ms"]) == {"p50", "p99"}
+    assert {"p50", "p99"} <= set(report["frame_to_command_ms"])
     assert report["frame_to_command_ms"]["p50"] is not None
     assert report["collisions"] == 0
     assert report["unhandled_exceptions"] == 0

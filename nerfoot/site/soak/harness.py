@@ -410,6 +410,7 @@ class SoakStack:
         for b in self._buckets:
             buckets = scrape.add_buckets(buckets, b)
         p50, p99 = scrape.quantile(buckets, 0.5), scrape.quantile(buckets, 0.99)
+        over = scrape.over_top_pct(buckets)
         faults = self.tally.to_json()
         growths = self.rss_growths_pct(warmup_s=min(60.0, seconds / 5))
         growth = max(growths.values()) if growths else None
@@ -434,6 +435,7 @@ class SoakStack:
             "frame_to_command_ms": {
                 "p50": None if p50 is None else round(p50 * 1e3, 1),
                 "p99": None if p99 is None else round(p99 * 1e3, 1),
+                "over_top_bucket_pct": None if over is None else round(over, 2),
             },
             "gateway_starts": len(self.gateway.starts),
             "faketime": faketime_library() is not None,

@@ -50,9 +50,20 @@ def add_buckets(a: Mapping[float, float], b: Mapping[float, float]) -> dict[floa
     return {le: a.get(le, 0.0) + b.get(le, 0.0) for le in set(a) | set(b)}
 
 
+def over_top_pct(buckets: Mapping[float, float]) -> float | None:
+    """Percent of the observations above the largest finite bucket bound (where `quantile`
+    can only answer that bound)."""
+    finite = [le for le in buckets if not math.isinf(le)]
+    total = buckets.get(math.inf, 0.0)
+    if not finite or total <= 0:
+        return None
+    return 100.0 * (total - buckets[max(finite)]) / total
+
+
 def quantile(buckets: Mapping[float, float], q: float) -> float | None:
     """The q-quantile of cumulative buckets, linear within a bucket (as Prometheus's
-    `histogram_quantile`); None with no observations."""
+    `histogram_quantile`); the largest finite bound where it lies above it (see
+    `over_top_pct`); None with no observations."""
     bounds = sorted(buckets)
     if not bounds or buckets[bounds[-1]] <= 0:
         return None
