@@ -69,6 +69,10 @@ killed every minute or so rarely lives to a longer warm-up."""
 _LEG_SLACK = 4.0
 """A leg gets this many times its length at full speed (turns, slowing near the goal,
 faults on the way) before the other end's goal is sent."""
+_CARRY_S = 20.0
+"""A robot standing this long with no fault held, through goals to either end, is wedged
+(the planner finds no safe path from where it is): it is carried to the patrol's start.
+Longer than a gateway's restart (about 10 s), which also leaves it standing."""
 _GOAL_TAKEN_S = 1.0
 """A goal just sent is the gateway's within this (the zenoh hop, the next frame): until
 then its status still says the previous goal was reached."""
@@ -134,6 +138,8 @@ class SoakStack:
         self.truth = _Truth()
         self.faults_held = 0
         self.harness_failures = 0
+        self.carries = 0
+        """times the wedged robot was carried back to the patrol's start"""
         self.restart_s = restart_sec()
         self.rss: dict[str, list[tuple[float, int]]] = {"world": []}
         self.gateway_rss: list[list[tuple[float, int]]] = []
@@ -251,7 +257,7 @@ class SoakStack:
     def _patrol(self) -> None:
         """Drive the legs in turn (the first from its start, where the robot is carried);
         when the robot stands `_STILL_S` with no fault held, send the other leg's goal."""
-        leg, sent = 0, 0.0
+        leg, sent, carried = 0, 0.0, 0.0
         self.world.ask(op="place", route=0)
         while not self._stop.is_set():
             now = time.monotonic()
@@ -268,6 +274,21 @@ class SoakStack:
                 log.info("patrol: leg %d", leg)
                 self._send_goal(leg)
                 sent = now
+            elif (
+                still and still_for > _CARRY_S and not self.faults_held and now - carried > _CARRY_S
+            ):
+                # wedged where the planner finds no safe path (next to a wall): carried to
+                # the patrol's start, as a person would, and counted
+                self.carries += 1
+                log.warning(
+                    "patrol: robot standing %.0f s (%s): carried to the start",
+                    still_for,
+                    status and status.get("stopped"),
+                )
+                self.world.ask(op="place", route=0)
+                leg = 0
+                self._send_goal(leg)
+                sent = carried = now
             elif status is not None and now - sent > self._leg_timeout_s:
                 leg += 1  # a leg that never ends (dithering at its goal): the other end
                 self._send_goal(leg)
@@ -438,6 +459,7 @@ class SoakStack:
                 "over_top_bucket_pct": None if over is None else round(over, 2),
             },
             "gateway_starts": len(self.gateway.starts),
+            "carries": self.carries,
             "faketime": faketime_library() is not None,
         }
 
