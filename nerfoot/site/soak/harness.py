@@ -383,10 +383,13 @@ class SoakStack:
 
     def _begin(self, kind: str) -> Any:
         """Start a fault of `kind`; the callable that ends it."""
-        camera = self.options.cameras[0]
-        if kind in CAMERA_KINDS:
-            self.world.ask(op="fault", kind=kind, camera=camera, on=True)
-            return lambda: self.world.ask(op="fault", kind=kind, camera=camera, on=False)
+        if kind in CAMERA_KINDS:  # on every watched camera: another would take the robot over
+            cameras = self.options.cameras
+            for camera in cameras:
+                self.world.ask(op="fault", kind=kind, camera=camera, on=True)
+            return lambda: [
+                self.world.ask(op="fault", kind=kind, camera=camera, on=False) for camera in cameras
+            ]
         if kind == "link_cut":
             self.router.kill()
             return self.router.start
