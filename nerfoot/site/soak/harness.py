@@ -124,6 +124,11 @@ class _Truth:
         with self.lock:
             return self.setpoints[-1] if self.setpoints else None
 
+    def last_moving_t(self) -> float:
+        """When the robot last got a non-zero setpoint (0 if never)."""
+        with self.lock:
+            return next((s[0] for s in reversed(self.setpoints) if _moving(s)), 0.0)
+
 
 def _moving(sp: tuple[float, float, float, str]) -> bool:
     return sp[1] != 0.0 or sp[2] != 0.0
@@ -264,7 +269,7 @@ class SoakStack:
             status = scrape.robot_status(self.port, ROBOT)
             last = self.truth.last()
             still = last is None or not _moving(last)
-            still_for = now - (last[0] if last else 0.0)
+            still_for = now - self.truth.last_moving_t()
             if (
                 status is not None
                 and status.get("stopped") == "goal_reached"
