@@ -262,7 +262,7 @@ class SoakStack:
     def _patrol(self) -> None:
         """Drive the legs in turn (the first from its start, where the robot is carried);
         when the robot stands `_STILL_S` with no fault held, send the other leg's goal."""
-        leg, sent, carried = 0, 0.0, 0.0
+        leg, sent, carried = 0, 0.0, time.monotonic()  # carried to the start first
         self.world.ask(op="place", route=0)
         while not self._stop.is_set():
             now = time.monotonic()
