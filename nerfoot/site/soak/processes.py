@@ -66,6 +66,13 @@ def _python(module: str, *args: str) -> list[str]:
     return [sys.executable, "-m", module, *args]
 
 
+_WORLD_ENV = {"MALLOC_ARENA_MAX": "2"}
+"""The world renders a picture per frame in whichever stream thread asks, and every gateway
+restart opens a new stream connection, so a new thread: glibc gives threads malloc arenas
+of their own (up to 8 per core), and each new one holds freed pictures. Two arenas bound
+that, at no measurable cost here (the world's RSS grew 17.8 % in 30 min without it)."""
+
+
 def _env(extra: dict[str, str] | None = None) -> dict[str, str]:
     env = dict(os.environ, PYTHONUNBUFFERED="1")
     env.update(extra or {})
@@ -128,7 +135,7 @@ class World:
                 stdout=subprocess.PIPE,
                 stderr=err,
                 text=True,
-                env=_env(),
+                env=_env(_WORLD_ENV),
             )
         self._reader = threading.Thread(target=self._read, name="soak-world-out", daemon=True)
         self._reader.start()
