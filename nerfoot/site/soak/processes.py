@@ -70,7 +70,7 @@ _WORLD_ENV = {"MALLOC_ARENA_MAX": "2"}
 """The world renders a picture per frame in whichever stream thread asks, and every gateway
 restart opens a new stream connection, so a new thread: glibc gives threads malloc arenas
 of their own (up to 8 per core), and each new one holds freed pictures. Two arenas bound
-that, at no measurable cost here (the world's RSS grew 17.8 % in 30 min without it)."""
+that (the world's RSS grew 17.8 % in a 30 min soak with glibc's default)."""
 
 
 def _env(extra: dict[str, str] | None = None) -> dict[str, str]:
