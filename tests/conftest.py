@@ -11,7 +11,7 @@ import importlib.util
 
 import pytest
 
-_NEEDS = {"trainer/*": "torch", "sim/*": "pybullet"}
+_NEEDS = {"trainer/*": "torch", "sim/*": "pybullet", "site/*": "pybullet"}
 
 collect_ignore_glob = [
     pattern for pattern, module in _NEEDS.items() if importlib.util.find_spec(module) is None
