@@ -68,13 +68,14 @@ def _wrap(a: float) -> float:
 
 def _travel(a: Pose2D, b: Pose2D) -> float:
     """Signed travel from `a` to `b` along their mean heading."""
-    mean_yaw = a.yaw + 0.5 * _wrap(b.yaw - a.yaw)
+    mean_yaw = a.yaw + 0.5 * _turn(a, b)
     return (b.x - a.x) * math.cos(mean_yaw) + (b.y - a.y) * math.sin(mean_yaw)
 
 
 def _turn(a: Pose2D, b: Pose2D) -> float:
-    """Signed turn from `a` to `b` (under half a turn)."""
-    return _wrap(b.yaw - a.yaw)
+    """Signed turn from `a` to `b` (under half a turn). Each heading is wrapped first: two
+    finite headings near the float limit differ by infinity, which has no sine."""
+    return _wrap(_wrap(b.yaw) - _wrap(a.yaw))
 
 
 @dataclass(frozen=True)

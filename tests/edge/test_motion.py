@@ -155,3 +155,13 @@ def test_never_raises_whatever_it_is_fed(events: list[Event]) -> None:
         else:
             check.observe(t, Pose2D(a, b, c))
         assert check.mismatch(t) in (True, False)
+
+
+def test_headings_near_the_float_limit_do_not_raise() -> None:
+    # finite, so observed, but their difference overflows to infinity (no sine): found by
+    # the fuzz test above in the gateway environment's rerun
+    check = _check()
+    for i, yaw in enumerate((1.7e308, -1.7e308, 1.7e308, -1.7e308)):
+        check.command(i / FPS, 0.5, 0.0)
+        check.observe(i / FPS, Pose2D(0.0, 0.0, yaw))
+        assert check.mismatch(i / FPS) in (True, False)
