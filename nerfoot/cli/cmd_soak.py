@@ -84,6 +84,7 @@ def _soak_bundle(args: argparse.Namespace) -> int:
         seed=args.seed,
         http_port=args.http or 0,
         logs=args.logs,
+        margin_m=args.margin,
     )
     report = soak(options, args.seconds, args.faults)
     if args.json:
@@ -142,4 +143,12 @@ def register(tree: CommandTree) -> None:
         default=None,
         metavar="DIR",
         help="with --bundle: copy the router's, world's and gateway's logs into DIR",
+    )
+    p.add_argument(
+        "--margin",
+        type=float,
+        default=None,
+        metavar="M",
+        help="with --bundle: the gateway planner's margin, m (default: the config's 0.02; "
+        "issue 31's measurement used 0.04, docs/reach.md)",
     )

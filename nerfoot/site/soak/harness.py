@@ -100,6 +100,9 @@ class SoakOptions(BaseModel):
         "(0.5 s at 0.5 m/s), and 15 cm saw contact (docs/lab/2026-12-24-soak.md)",
     )
     leg_m: float = Field(default=2.0, gt=0, description="longest patrol leg, m")
+    margin_m: float | None = Field(
+        default=None, ge=0, description="the gateway planner's margin, m (None: its default)"
+    )
     logs: Path | None = Field(
         default=None, description="folder the processes' logs are copied into at the end"
     )
@@ -179,6 +182,7 @@ class SoakStack:
                 operator_key=operator_key,
                 gap_m=self.options.gap_m,
                 leg_m=self.options.leg_m,
+                margin_m=self.options.margin_m,
             )
             spec_path = folder / "world.json"
             write_text(spec_path, spec.model_dump_json())

@@ -63,6 +63,9 @@ class WorldSpec(BaseModel):
     operator_key: Path = Field(description="the operator key file the gateway verifies")
     gap_m: float = Field(gt=0, description="patrol ends' clearance from walls and furniture")
     leg_m: float = Field(gt=0, description="longest patrol leg, m")
+    margin_m: float | None = Field(
+        default=None, ge=0, description="the gateway planner's margin, m (None: its default)"
+    )
 
 
 class WorldCommand(BaseModel):
@@ -96,6 +99,7 @@ class WorldProcess:
         plan = SitePlan(
             {ROBOT: tuple(spec.cameras)},
             sources={c: {"source": self.streams.url(c), "kind": "opencv"} for c in spec.cameras},
+            margin_m=spec.margin_m,
         )
         link = {"mode": "client", "connect": [spec.router]}
         extra = {
@@ -249,6 +253,7 @@ class WorldProcess:
 def main(argv: list[str]) -> int:
     """Run the world of the spec file `argv[0]` until stdin closes."""
     logging.basicConfig(level=logging.WARNING, stream=sys.stderr)
+    logging.getLogger("nerfoot.sim.drive").setLevel(logging.INFO)  # each collision's time, pose
     spec = WorldSpec.model_validate_json(Path(argv[0]).read_text())
     world = WorldProcess(spec)
     try:
