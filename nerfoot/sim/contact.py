@@ -143,6 +143,14 @@ class RoomContact(Closing):
                 best = min(best, float(point[8]))
         return best
 
+    def wall_clearance(self, pose: Pose2D, within_m: float = 1.0) -> float:
+        """Like `clearance`, to the walls alone (furniture ignored)."""
+        place_body(self._client, self._body, self.model, pose)
+        points = p.getClosestPoints(
+            self._body, self._obstacles[0], within_m, physicsClientId=self._client
+        )
+        return min((float(point[8]) for point in points), default=math.inf)
+
     def touches(self, pose: Pose2D) -> bool:
         """Whether the robot at `pose` touches a wall or furniture (within `TOUCH_M`)."""
         return self.clearance(pose, TOUCH_M) <= TOUCH_M
@@ -152,6 +160,18 @@ class RoomContact(Closing):
         if self._client >= 0:
             p.disconnect(self._client)
         self._client = -1
+
+
+def collision_overhang_m(robot: str | RobotModel) -> float:
+    """How far (metres) the URDF's collision shapes reach past the robot's visible outline
+    (its visual footprint), 0 where they lie within it: what a footprint learned from images
+    cannot know, and a planner judged by the collision shapes must keep as extra margin.
+    The Husky's collision box reaches 5 cm past its bumpers' rounded corners."""
+    model = robot if isinstance(robot, RobotModel) else robot_model(robot)
+    visual = model.footprint.shapely()
+    outline = shapely.segmentize(collision_footprint(model).shapely().exterior, 0.005)
+    points = shapely.points(np.asarray(outline.coords))
+    return float(np.max(shapely.distance(visual, points)))
 
 
 def collision_footprint(robot: str | RobotModel) -> Footprint:

@@ -15,17 +15,23 @@ from the world's drivable mask drawn over the camera image (as a site's config g
   footprint and calibration would admit in this room (its `unsafe_admitted` is the
   judge's own check: 0 unless the floor or the contact model is wrong).
 A pose's admitted floor is its cell's area over `headings`; `admissible_floor_m2` sums them.
-An admitted pose is `unsafe_admitted` where the true robot (URDF collision shapes, at the
-pose mapped to the world by the simulator's true floor frame) touches a wall or furniture.
-The closed-loop keys (`goals`, `goals_reached`, `collisions`, `min_clearance_m`) are null:
-that half is not built yet.
+The grid is in the true floor frame (the floor the robot stands on); the bundle's
+controllers check each pose as the daemon sees the robot standing there: through the image
+into the bundle's floor frame (`through_the_image`). An admitted pose is `unsafe_admitted`
+where the true robot (URDF collision shapes, at the grid pose mapped to the world by the
+simulator's true floor frame) touches a wall or furniture.
+With `loop` settings, the closed-loop half (`trainer.experiments.reach_loop`) drives both
+controllers to goals near walls through the full daemon path and fills each controller's
+`goals`, `goals_reached`, `collisions` and `min_clearance_m`; without, they are null.
 """
 
 from __future__ import annotations
 
+import html
 import logging
 import math
 import tempfile
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -51,15 +57,19 @@ from nerfoot.geometry import (
     Footprint,
     Pose2D,
     floor_homography,
+    floor_to_image,
+    image_to_floor,
     invert,
     make_transform,
     rot_x,
 )
 from nerfoot.geometry.types import Mat4
 from nerfoot.sim.config import WorldConfig, load_world_config
-from nerfoot.sim.contact import RoomContact, collision_footprint
+from nerfoot.sim.contact import RoomContact, collision_footprint, collision_overhang_m
 from nerfoot.sim.robots import robot_model
 from nerfoot.sim.world import SimWorld
+from nerfoot.site.loop import RouteResult
+from trainer.experiments.reach_loop import ClosedLoopResult, LoopSettings, run_closed_loop
 
 log = logging.getLogger(__name__)
 matplotlib.use("Agg")
@@ -69,7 +79,7 @@ CONTROLLERS = ("footprint", "box")
 """The two controllers compared, in the order they are reported."""
 _CHUNK = 8192  # poses per check call: bounds the checks' working arrays to tens of MB
 CLOSED_LOOP_KEYS = ("goals", "goals_reached", "collisions", "min_clearance_m")
-"""SPEC's closed-loop keys of each controller: null until the closed-loop half runs."""
+"""SPEC's closed-loop keys of each controller: null unless the closed-loop half ran."""
 
 
 class ReachSettings(BaseModel):
@@ -228,10 +238,13 @@ class ReachResult:
     admitted: dict[str, npt.NDArray[np.bool_]]
     """per controller (`footprint`, `box`, `oracle`): (N,) admitted."""
     collides: npt.NDArray[np.bool_]
-    """(N,) the true robot touches a wall or furniture (checked where anything admits)."""
+    """(N,) the true robot touches a wall or furniture at the grid pose (checked where
+    anything admits)."""
     floor: DrivableFloor
     """The camera's drivable floor the checks ran on (bundle floor frame)."""
     summary: dict[str, Any]
+    loop: ClosedLoopResult | None = None
+    """The closed-loop drives, where they ran."""
 
 
 def run_reach(
@@ -244,10 +257,16 @@ def run_reach(
     calibration: str | None = None,
     settings: ReachSettings | None = None,
     planner: PlannerConfig | None = None,
+    loop: LoopSettings | None = None,
+    on_static: Callable[[dict[str, Any]], None] | None = None,
+    on_live: Callable[[str, str], None] | None = None,
 ) -> ReachResult:
-    """The static reach experiment in world camera `camera`, through the bundle's camera
+    """The reach experiment in world camera `camera`, through the bundle's camera
     `calibration` (`camera_pair` picks both by default): each controller's admitted floor
-    and unsafe poses, the planner's margin from `planner` (a site config's section)."""
+    and unsafe poses, the planner's margin from `planner` (a site config's section), and
+    with `loop` the closed-loop drives on the same margin. `on_static(summary)` is called
+    once the static half is done, `on_live` as each controller starts driving
+    (`run_closed_loop`)."""
     settings = settings or ReachSettings()
     bundle = load_bundle(bundle_dir, precisions=(), verify_models=False)
     config = load_world_config(world_path)
@@ -257,7 +276,8 @@ def run_reach(
     with SimWorld(config, seed=seed) as world, tempfile.TemporaryDirectory() as tmp:
         mask = floor_mask(world, name, Path(tmp))
         floor = site_floor(world, name, calib, mask)
-        true_floor = site_floor(world, name, true_calibration(world, name), mask)
+        true_calib = true_calibration(world, name)
+        true_floor = site_floor(world, name, true_calib, mask)
         T_world_floor = world.T_world_floor(name)
         region = world.view_region(name).intersection(Polygon(config.room.corners_m))
     T = invert(T_world_floor)
@@ -265,17 +285,18 @@ def run_reach(
     grid = pose_grid(shapely.affinity.affine_transform(region, m), settings)
     margin = planner_params(planner or PlannerConfig(), config.camera(name).fps).margin_m
     height = bundle.spec.robot.height_m
+    seen = through_the_image(grid.poses, true_calib, calib)  # the poses as the bundle sees them
     admitted = {
-        "footprint": footprint_admits(bundle.footprint, floor, grid.poses, margin),
-        "box": box_admits(bundle.footprint, height, calib, floor, grid.poses),
+        "footprint": footprint_admits(bundle.footprint, floor, seen, margin),
+        "box": box_admits(bundle.footprint, height, calib, floor, seen),
         "oracle": footprint_admits(collision_footprint(model), true_floor, grid.poses, margin),
     }
-    any_admitted = np.logical_or.reduce(list(admitted.values()))
-    collides = np.zeros(len(grid.poses), dtype=bool)
-    world_poses = _to_world(T_world_floor, grid.poses)
     with RoomContact(config, model) as contact:
-        for i in np.nonzero(any_admitted)[0]:
-            collides[i] = contact.touches(Pose2D(*map(float, world_poses[i])))
+        collides = _touching(
+            contact,
+            _to_world(T_world_floor, grid.poses),
+            np.logical_or.reduce(list(admitted.values())),
+        )
     summary = _summary(grid, admitted, collides)
     summary.update(
         robot=model.name,
@@ -296,7 +317,82 @@ def run_reach(
         summary["gain_pct"],
         summary["oracle_gain_pct"],
     )
-    return ReachResult(grid, admitted, collides, floor, summary)
+    if on_static is not None:
+        on_static(summary)
+    closed = None
+    if loop is not None:
+        closed = run_closed_loop(
+            bundle_dir,
+            robot,
+            camera=name,
+            calibration=calib_name,
+            controllers=CONTROLLERS,
+            world_path=world_path,
+            seed=seed,
+            margin_m=margin,
+            settings=loop,
+            on_live=on_live,
+            start_ok=lambda pose: _admitted_by_both(bundle, calib, floor, pose, margin),
+        )
+        for c in CONTROLLERS:
+            drove = closed.summary["controllers"][c]
+            summary["controllers"][c].update({k: drove[k] for k in CLOSED_LOOP_KEYS})
+        summary["closed_loop"] = closed.summary
+    return ReachResult(grid, admitted, collides, floor, summary, closed)
+
+
+MEASURED_MARGIN_M = 0.04
+"""The planner margin of the measured reach runs and of `make demo`: the smallest at which
+the Husky's exact visual footprint (what a perfect trainer learns) admits no pose where its
+URDF collision box touches anything in cam1, and so does its trained bundle (0.02 m: 15
+of 71 000 poses, 0.03 m: 1). Chosen on the Husky, kept for every other robot and camera
+(docs/reach.md). The gateway config's default stays 2 cm."""
+
+
+def urdf_planner(robot: str) -> PlannerConfig:
+    """The gateway's planner section with the margin a site judged by this robot's URDF
+    collision shapes needs: the default margin plus how far those shapes reach past the
+    robot's visible outline (`collision_overhang_m`), which no camera sees."""
+    return PlannerConfig(margin_m=PlannerConfig().margin_m + collision_overhang_m(robot))
+
+
+def _admitted_by_both(
+    bundle: Bundle, calib: BundleCamera, floor: DrivableFloor, pose: Pose2D, margin: float
+) -> bool:
+    """Whether both controllers admit the bundle's robot at rest at `pose` (floor frame)."""
+    q = np.array([[pose.x, pose.y, pose.yaw]])
+    fp = footprint_admits(bundle.footprint, floor, q, margin)
+    box = box_admits(bundle.footprint, bundle.spec.robot.height_m, calib, floor, q)
+    return bool(fp[0] and box[0])
+
+
+def _touching(
+    contact: RoomContact, world_poses: F64, where: npt.NDArray[np.bool_]
+) -> npt.NDArray[np.bool_]:
+    """(N,) whether the true robot touches anything at each world pose (checked `where`)."""
+    out = np.zeros(len(world_poses), dtype=bool)
+    for i in np.nonzero(where)[0]:
+        out[i] = contact.touches(Pose2D(*map(float, world_poses[i])))
+    return out
+
+
+def through_the_image(poses: F64, source: BundleCamera, target: BundleCamera) -> F64:
+    """Floor poses (N, 3) of `source`'s floor frame as `target` sees them: each pose's
+    centre and a point 10 cm ahead of it to pixels through `source`, back to the floor
+    through `target`. With the true camera as source and a bundle's as target, these are
+    the poses the daemon fits to a robot standing at the true ones: a rigid error of the
+    bundle's floor frame (where its origin and x axis were put) is no error, as in the
+    daemon, which sees the floor and the robot through the same calibration; what stays is
+    the calibration's distortion of the floor (tilt, height)."""
+    ahead = poses[:, :2] + 0.1 * np.column_stack([np.cos(poses[:, 2]), np.sin(poses[:, 2])])
+    p0, p1 = (
+        image_to_floor(
+            target.camera, target.T_cam_floor, floor_to_image(source.camera, source.T_cam_floor, q)
+        )
+        for q in (poses[:, :2], ahead)
+    )
+    yaw = np.arctan2(p1[:, 1] - p0[:, 1], p1[:, 0] - p0[:, 0])
+    return np.column_stack([p0, yaw])
 
 
 def _summary(
@@ -353,6 +449,26 @@ def reach_table(summary: dict[str, Any]) -> str:
             f"| {c['unsafe_admitted']} | {shown} |"
         )
     s = summary
+    if s.get("closed_loop"):
+        rows += [
+            "",
+            "| controller | goals reached | collisions | min clearance (m) |",
+            "| --- | ---: | ---: | ---: |",
+        ]
+        for name in CONTROLLERS:
+            c = s["controllers"][name]
+            clear = "-" if c["min_clearance_m"] is None else f"{c['min_clearance_m']:.3f}"
+            rows.append(
+                f"| {name} | {c['goals_reached']}/{c['goals']} | {c['collisions']} | {clear} |"
+            )
+        wall = s["closed_loop"]["wall_5cm"]
+        if wall is not None:
+            rows.append("")
+            rows.append(
+                "Goal 5 cm from a wall: "
+                + ", ".join(f"{n} {wall[n]['outcome']}" for n in CONTROLLERS)
+                + "."
+            )
     rows.append("")
     rows.append(
         f"Robot {s['robot']} ({s['robot_height_m']:.2f} m tall), world {s['world']}, camera "
@@ -374,12 +490,13 @@ def write_truth_bundle(
 ) -> Bundle:
     """A bundle of the simulator's truth, for the oracle-equals-footprint case: every camera
     of the world at its true `T_cam_floor`, the robot's true (collision) footprint and
-    height, and the colour-threshold test model as its segmenter (no trained field).
+    height, and the colour-threshold test model as its segmenter (no trained field; it finds
+    robots painted red with a yellow front, `nerfoot.site.standin`).
 
     To measure what a bundle's errors cost: `visual_footprint` holds the visual silhouette
     (what a perfect trainer learns) instead; `height_error_pct` scales each camera's height
     over the floor and `tilt_error_deg` turns it about its x axis (a calibration error)."""
-    from edge_runtime.synthetic.model import make_synthetic_bundle  # noqa: PLC0415 (onnx)
+    from edge_runtime.synthetic.model import SIM_ROOM, make_synthetic_bundle  # noqa: PLC0415
 
     model = robot_model(robot)
     tilt = make_transform(rot_x(math.radians(tilt_error_deg)), (0.0, 0.0, 0.0))
@@ -402,6 +519,7 @@ def write_truth_bundle(
         metrics={"note": "simulator truth (colour-threshold model)", **errors},
         height_m=model.height_m,
         robot_name=model.name,
+        threshold=SIM_ROOM,
     )
 
 
@@ -416,6 +534,21 @@ def _reach_map(result: ReachResult, controller: str) -> npt.NDArray[np.float64]:
     with np.errstate(invalid="ignore"):
         out: npt.NDArray[np.float64] = np.where(seen > 0, counts / seen, np.nan)
     return out
+
+
+def _draw_drives(ax: Any, drives: tuple[RouteResult, ...]) -> None:
+    """Each drive's true trajectory (white), its goal: a green dot where reached, a red
+    cross where not; a robot that touched anything gets a red ring at its goal."""
+    for d in drives:
+        if d.trajectory:
+            xy = np.asarray(d.trajectory)[:, :2]
+            ax.plot(xy[:, 0], xy[:, 1], color="white", linewidth=0.9, alpha=0.9)
+        g = d.route.goal
+        ax.plot(
+            g.x, g.y, "o" if d.reached else "x", color="lime" if d.reached else "red", markersize=5
+        )
+        if d.collisions:
+            ax.plot(g.x, g.y, "o", markersize=11, markerfacecolor="none", color="red")
 
 
 def write_reach_report(result: ReachResult, out: Path) -> dict[str, Path]:
@@ -459,7 +592,11 @@ def write_reach_report(result: ReachResult, out: Path) -> dict[str, Path]:
             ax.plot(xy[:, 0], xy[:, 1], "r.", markersize=3, label="unsafe admitted")
             ax.legend(loc="upper right")
         entry = result.summary["controllers"][name]
-        ax.set_title(f"{name}: {entry['admissible_floor_m2']:.2f} m² admitted")
+        title = f"{name}: {entry['admissible_floor_m2']:.2f} m² admitted"
+        if result.loop is not None:
+            _draw_drives(ax, result.loop.drives[name])
+            title += f", {entry['goals_reached']}/{entry['goals']} goals reached"
+        ax.set_title(title)
         ax.set_xlabel(f"x (m), {result.summary['camera']} floor frame")
         ax.set_aspect("equal")
     axes[0].set_ylabel("y (m)")
@@ -473,3 +610,43 @@ def write_reach_report(result: ReachResult, out: Path) -> dict[str, Path]:
         fig.savefig(tmp, dpi=110)
     plt.close(fig)
     return paths
+
+
+def _html_rows(summary: dict[str, Any]) -> str:
+    """The reach summary as an HTML table (controllers and oracle by row)."""
+    head = ["", "admissible floor (m²)", "unsafe admitted", "goals reached", "collisions"]
+    rows = ["<tr>" + "".join(f"<th>{html.escape(h)}</th>" for h in head) + "</tr>"]
+    for name in (*CONTROLLERS, "oracle"):
+        c = summary["oracle"] if name == "oracle" else summary["controllers"][name]
+        goals = "-" if c.get("goals") is None else f"{c['goals_reached']}/{c['goals']}"
+        collisions = "-" if c.get("collisions") is None else str(c["collisions"])
+        cells = [
+            name,
+            f"{c['admissible_floor_m2']:.2f}",
+            str(c["unsafe_admitted"]),
+            goals,
+            collisions,
+        ]
+        rows.append("<tr>" + "".join(f"<td>{html.escape(v)}</td>" for v in cells) + "</tr>")
+    return "<table>" + "".join(rows) + "</table>"
+
+
+def add_to_training_report(result: ReachResult, picture: Path, bundle_dir: Path) -> Path | None:
+    """Put the reach table and maps into the bundle's training report (`report/`), one
+    section per camera (a re-run replaces it); None where the bundle has no report."""
+    from trainer.bundle.report import add_section  # noqa: PLC0415
+
+    report = bundle_dir / "report"
+    if not (report / "index.html").is_file():
+        return None
+    s = result.summary
+    name = f"reach-{s['camera']}.png"
+    gains = (
+        f"<p>Footprint over box: {s['gain_pct']:+.1f} % admissible floor (oracle "
+        f"{s['oracle_gain_pct']:+.1f} %); robot {html.escape(s['robot'])}, world "
+        f"{html.escape(s['world'])}, planner margin {s['planner_margin_m']} m.</p>"
+    )
+    body = gains + _html_rows(s) + f"<img src='{name}' alt='reach maps'>"
+    title = f"Reach in {s['camera']}: footprint and box controllers (experiment reach)"
+    add_section(report, f"reach-{s['camera']}", title, body, {name: picture})
+    return report / "index.html"
