@@ -76,6 +76,12 @@ def pose_matrix(pose: Pose2D) -> Mat4:
     return make_transform(rot_z(pose.yaw), (pose.x, pose.y, 0.0))
 
 
+def transform_pose(T: Mat4, pose: Pose2D) -> Pose2D:
+    """`pose` carried by the rigid transform `T`: a camera's `T_world_floor` takes its floor
+    poses to the world, its inverse brings world poses into that floor frame."""
+    return _pose_of(T @ pose_matrix(pose))
+
+
 def _quad(
     client: int,
     corners: npt.NDArray[np.float64],
@@ -373,13 +379,13 @@ class SimWorld:
         pose = self._robot(name).pose
         if frame is None:
             return pose
-        return _pose_of(invert(self.T_world_floor(frame)) @ pose_matrix(pose))
+        return transform_pose(invert(self.T_world_floor(frame)), pose)
 
     def set_robot_pose(self, name: str, pose: Pose2D, frame: str | None = None) -> None:
         """Move the robot (world frame, or camera `frame`'s floor frame); wheels turn with yaw."""
         robot = self._robot(name)
         if frame is not None:
-            pose = _pose_of(self.T_world_floor(frame) @ pose_matrix(pose))
+            pose = transform_pose(self.T_world_floor(frame), pose)
         place_body(self._actors, robot.body, robot.model, pose)
         robot.pose = pose
 

@@ -26,8 +26,8 @@ from shapely.geometry.base import BaseGeometry
 from nerfoot.geometry import Footprint, Pose2D
 from nerfoot.sim.contact import RoomContact, collision_footprint
 from nerfoot.sim.robots import RobotModel, robot_model
-from nerfoot.sim.world import SimWorld
-from nerfoot.site.loop import Route, floor_to_world
+from nerfoot.sim.world import SimWorld, transform_pose
+from nerfoot.site.loop import Route
 
 NEAR_M = 0.15
 """Issue 31's near-wall goals: within 15 cm of a wall or furniture."""
@@ -91,7 +91,7 @@ class RoutePlanner:
         return bool(self.region.contains(Polygon(self.footprint.at(pose))))
 
     def _clearance(self, contact: RoomContact, pose: Pose2D, walls: bool) -> float:
-        world_pose = floor_to_world(self._T, pose)
+        world_pose = transform_pose(self._T, pose)
         return contact.wall_clearance(world_pose) if walls else contact.clearance(world_pose)
 
     def _start(

@@ -30,9 +30,9 @@ from edge_runtime.daemon import EdgeDaemon
 from edge_runtime.daemon_thread import DaemonThread
 from nerfoot.cli.cmd_bench_transport import free_port
 from nerfoot.formats.bundle import load_bundle
-from nerfoot.geometry import Pose2D
+from nerfoot.geometry import Pose2D, invert
 from nerfoot.sim.drive import DriveConfig, SimSite, SiteRobot
-from nerfoot.sim.world import SimWorld
+from nerfoot.sim.world import SimWorld, transform_pose
 from nerfoot.site.config import SitePlan, site_config
 
 log = logging.getLogger(__name__)
@@ -114,17 +114,6 @@ class RouteResult:
         }
 
 
-def floor_to_world(T: Any, pose: Pose2D) -> Pose2D:
-    """`pose` mapped by the planar part of the 4x4 rigid transform `T` (a camera's
-    `T_world_floor` takes its floor poses to the world; its inverse back)."""
-    c, s = float(T[0, 0]), float(T[1, 0])
-    return Pose2D(
-        c * pose.x - s * pose.y + float(T[0, 3]),
-        s * pose.x + c * pose.y + float(T[1, 3]),
-        pose.yaw + math.atan2(s, c),
-    )
-
-
 class SiteLoop:
     """One robot at the simulated site, driven by the gateway on `bundle`."""
 
@@ -188,13 +177,11 @@ class SiteLoop:
 
     def to_world(self, camera: str, pose: Pose2D) -> Pose2D:
         """A floor pose of `camera` in the world frame."""
-        return floor_to_world(self.world.T_world_floor(camera), pose)
+        return transform_pose(self.world.T_world_floor(camera), pose)
 
     def to_floor(self, camera: str, pose: Pose2D) -> Pose2D:
         """A world pose in `camera`'s floor frame."""
-        import numpy as np  # noqa: PLC0415
-
-        return floor_to_world(np.linalg.inv(self.world.T_world_floor(camera)), pose)
+        return transform_pose(invert(self.world.T_world_floor(camera)), pose)
 
     @contextmanager
     def running(self, start: Pose2D) -> Iterator[SiteLoop]:

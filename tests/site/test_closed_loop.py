@@ -12,9 +12,8 @@ import pytest
 from shapely.geometry import Polygon
 
 from nerfoot.sim.contact import RoomContact, collision_footprint
-from nerfoot.sim.world import SimWorld
+from nerfoot.sim.world import SimWorld, transform_pose
 from nerfoot.site.goals import NEAR_M, GoalRules, near_wall_routes
-from nerfoot.site.loop import floor_to_world
 from nerfoot.site.standin import write_standin
 from trainer.experiments.reach import ReachSettings, run_reach, write_reach_report
 from trainer.experiments.reach_loop import WALL_GOAL, LoopSettings
@@ -40,14 +39,14 @@ def test_routes_end_near_an_obstacle_on_clear_floor(standin: tuple[Path, Path]) 
         region = Polygon().union(*world.drivable_floor("cam2"))
         footprint = collision_footprint(str(urdf))
         for route in routes:
-            near = contact.clearance(floor_to_world(T, route.goal))
+            near = contact.clearance(transform_pose(T, route.goal))
             assert rules.min_m <= near <= NEAR_M
-            assert contact.clearance(floor_to_world(T, route.start)) >= rules.start_clear_m
+            assert contact.clearance(transform_pose(T, route.start)) >= rules.start_clear_m
             assert region.contains(Polygon(footprint.at(route.goal)))
             back = math.hypot(route.goal.x - route.start.x, route.goal.y - route.start.y)
             assert min(abs(back - b) for b in rules.back_off_m) < 1e-9
             assert route.start.yaw == route.goal.yaw
-        wall = contact.wall_clearance(floor_to_world(T, walls[0].goal))
+        wall = contact.wall_clearance(transform_pose(T, walls[0].goal))
     assert len(routes) == 6 and routes == again  # the seed decides
     assert WALL_GOAL.min_m <= wall <= WALL_GOAL.near_m
 

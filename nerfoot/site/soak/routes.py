@@ -18,9 +18,9 @@ import math
 import numpy as np
 from shapely.geometry import LineString, Point, Polygon
 
-from nerfoot.geometry import Pose2D
-from nerfoot.sim.world import SimWorld
-from nerfoot.site.loop import Route, floor_to_world
+from nerfoot.geometry import Pose2D, invert
+from nerfoot.sim.world import SimWorld, transform_pose
+from nerfoot.site.loop import Route
 
 _STEP_M = 0.05
 """How finely the region's edge is sampled for patrol ends."""
@@ -55,14 +55,14 @@ def patrol_routes(
         a, b = max(pairs, key=lambda ab: ab[0].distance(ab[1]))
     else:
         a, b = _long_axis(region, leg_m)
-    T = np.linalg.inv(world.T_world_floor(camera))
+    T = invert(world.T_world_floor(camera))
     yaw = math.atan2(b.y - a.y, b.x - a.x)
-    there = floor_to_world(T, Pose2D(b.x, b.y, yaw))
-    back = floor_to_world(T, Pose2D(a.x, a.y, yaw + math.pi))
-    start = floor_to_world(T, Pose2D(a.x, a.y, yaw))
+    there = transform_pose(T, Pose2D(b.x, b.y, yaw))
+    back = transform_pose(T, Pose2D(a.x, a.y, yaw + math.pi))
+    start = transform_pose(T, Pose2D(a.x, a.y, yaw))
     return [
         Route(camera, start, there),
-        Route(camera, floor_to_world(T, Pose2D(b.x, b.y, yaw + math.pi)), back),
+        Route(camera, transform_pose(T, Pose2D(b.x, b.y, yaw + math.pi)), back),
     ]
 
 

@@ -30,9 +30,9 @@ from edge_runtime.sources.noise import DEFAULT_SIGMA, ReadNoise
 from nerfoot.formats.bundle import load_bundle
 from nerfoot.geometry import Pose2D
 from nerfoot.sim.drive import DriveConfig, SimSite, SiteRobot
-from nerfoot.sim.world import SimWorld
+from nerfoot.sim.world import SimWorld, transform_pose
 from nerfoot.site.config import SitePlan, site_config
-from nerfoot.site.loop import ROBOT, Route, floor_to_world
+from nerfoot.site.loop import ROBOT, Route
 from nerfoot.site.soak.mjpeg import MjpegServer, Picture
 from nerfoot.site.soak.routes import patrol_routes
 from nerfoot.site.soak.tomlfile import write_toml
@@ -145,7 +145,7 @@ class WorldProcess:
         self._judge.start()
 
     def _to_world(self, camera: str, pose: Pose2D) -> Pose2D:
-        return floor_to_world(self.world.T_world_floor(camera), pose)
+        return transform_pose(self.world.T_world_floor(camera), pose)
 
     def _receiver(self) -> Receiver:
         """The robot's receiver on the router, its state in the spec's folder."""
