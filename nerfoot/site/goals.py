@@ -15,11 +15,11 @@ kept `spacing_m` apart.
 from __future__ import annotations
 
 import math
-from collections.abc import Callable, Iterator, Sequence
-from dataclasses import dataclass, replace
+from collections.abc import Callable, Iterator
 
 import numpy as np
 import shapely
+from pydantic import BaseModel, ConfigDict, Field
 from shapely.geometry import Polygon
 from shapely.geometry.base import BaseGeometry
 
@@ -36,27 +36,41 @@ HEADINGS = 16
 _PATH_STEP_M = 0.05
 
 
-@dataclass(frozen=True)
-class GoalRules:
+class GoalRules(BaseModel):
     """Which poses make goals, and how their routes start."""
 
-    near_m: float = NEAR_M
-    min_m: float = 0.03
-    """closest a goal may be: the planner's margin (2 cm by default) plus its boundary
-    sampling (`for_margin`), so a perfect footprint is admitted there"""
-    walls_only: bool = False
-    """the obstacle within `near_m` must be a wall (the paper's Fig. 1 case)"""
-    back_off_m: Sequence[float] = (2.4, 2.0, 1.6, 1.2, 0.9, 0.7, 0.5)
-    """start distances behind the goal, tried in order (far first: a tall robot's image box
-    overlaps walls from far away, and its start must be where the box controller admits it)"""
-    start_clear_m: float = 0.10
-    """the start's own clearance: carried there, the robot must not start at the wall"""
-    spacing_m: float = 0.25
+    model_config = ConfigDict(extra="forbid", frozen=True)
+
+    near_m: float = Field(default=NEAR_M, gt=0, description="farthest a goal's obstacle, m")
+    min_m: float = Field(
+        default=0.03,
+        ge=0,
+        description="closest a goal may be, m: the planner's margin (2 cm by default) plus its "
+        "boundary sampling (`for_margin`), so a perfect footprint is admitted there",
+    )
+    walls_only: bool = Field(
+        default=False,
+        description="the obstacle within `near_m` must be a wall (the paper's Fig. 1 case)",
+    )
+    back_off_m: tuple[float, ...] = Field(
+        default=(2.4, 2.0, 1.6, 1.2, 0.9, 0.7, 0.5),
+        min_length=1,
+        description="start distances behind the goal, m, tried in order (far first: a tall "
+        "robot's image box overlaps walls from far away, and its start must be where the "
+        "box controller admits it)",
+    )
+    start_clear_m: float = Field(
+        default=0.10,
+        ge=0,
+        description="the start's own clearance, m: carried there, the robot must not start "
+        "at the wall",
+    )
+    spacing_m: float = Field(default=0.25, ge=0, description="least distance between goals, m")
 
     def for_margin(self, margin_m: float) -> GoalRules:
         """These rules with `min_m` where a perfect footprint is admitted under the planner's
         `margin_m` (1 cm beyond it: its boundary samples need half their spacing more)."""
-        return replace(self, min_m=margin_m + SAMPLING_M)
+        return self.model_copy(update={"min_m": margin_m + SAMPLING_M})
 
 
 SAMPLING_M = 0.01

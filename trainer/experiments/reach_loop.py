@@ -21,6 +21,8 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+from pydantic import BaseModel, ConfigDict, Field
+
 from nerfoot.geometry import Pose2D
 from nerfoot.sim.config import load_world_config
 from nerfoot.sim.world import SimWorld
@@ -33,15 +35,20 @@ WALL_GOAL = GoalRules(near_m=0.055, min_m=0.045, walls_only=True)
 """The Fig. 1 goal: the robot's collision shapes 5 cm (+-5 mm) from a wall."""
 
 
-@dataclass(frozen=True)
-class LoopSettings:
+class LoopSettings(BaseModel):
     """How many goals, and how long each drive may take."""
 
-    goals: int = 20
-    timeout_s: float = 60.0
-    stuck_s: float = 10.0
-    http_port: int | None = None
-    """serve the daemon's live view, /status and /metrics on 127.0.0.1 while driving"""
+    model_config = ConfigDict(extra="forbid", frozen=True)
+
+    goals: int = Field(default=20, ge=0, description="near-obstacle goals besides Fig. 1's")
+    timeout_s: float = Field(default=60.0, gt=0, description="longest drive, s")
+    stuck_s: float = Field(default=10.0, gt=0, description="no progress this long = stuck, s")
+    http_port: int | None = Field(
+        default=None,
+        ge=0,
+        le=65535,
+        description="serve the daemon's live view, /status and /metrics on 127.0.0.1 while driving",
+    )
 
 
 @dataclass(frozen=True)
