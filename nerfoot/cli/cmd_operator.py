@@ -138,8 +138,13 @@ def _put(args: argparse.Namespace, suffix: str, payload: bytes, kind: str) -> in
         raise InputError(str(exc), field="--zenoh-config") from None
     try:
         with zenoh.open(config) as session:
+            # BLOCK: one put, then the session closes; under DROP a congested queue
+            # would lose the operator's e-stop or goal without a word.
             publisher = session.declare_publisher(
-                key_expr, express=True, priority=zenoh.Priority.INTERACTIVE_HIGH
+                key_expr,
+                express=True,
+                priority=zenoh.Priority.INTERACTIVE_HIGH,
+                congestion_control=zenoh.CongestionControl.BLOCK,
             )
             deadline = time.monotonic() + args.wait
             while not _matching(publisher) and time.monotonic() < deadline:

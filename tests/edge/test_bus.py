@@ -183,7 +183,11 @@ class Rig:
             conf.insert_json5("scouting/multicast/enabled", "false")
             conf.insert_json5("connect/endpoints", f'["{self.endpoint}"]')
             self._session = zenoh.open(conf)
-        pub = self._session.declare_publisher(f"nerfoot/{ROBOT}/{suffix}")
+        # BLOCK: a 2.4 MB put fragments, and under DROP a busy 2-core machine loses
+        # fragments; the bus's refusal is what is under test, not zenoh's delivery.
+        pub = self._session.declare_publisher(
+            f"nerfoot/{ROBOT}/{suffix}", congestion_control=zenoh.CongestionControl.BLOCK
+        )
         wait(lambda: pub.matching_status.matching, "the bus's subscriber")
         pub.put(payload)
         pub.undeclare()
