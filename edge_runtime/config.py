@@ -188,6 +188,13 @@ class SafetyConfig(_Section):
         "status period (100 ms) plus the round trip",
     )
     gate_m: float = Field(default=0.5, gt=0, description="tracker gate on position jumps")
+    confirm_frames: int = Field(
+        default=3,
+        ge=1,
+        description="a new track drives the robot only after this many agreeing frames in a "
+        "row (tentative_track until then); a stale_frame stop makes the track tentative "
+        "again, so every camera reconnect is confirmed afresh",
+    )
     motion_window_ms: float = Field(
         default=1500.0,
         gt=0,

@@ -27,7 +27,7 @@ from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any
 
 from edge_runtime.acks import AckMonitor, AckVerdict
-from edge_runtime.config import EdgeConfig, RobotConfig
+from edge_runtime.config import EdgeConfig, RobotConfig, SafetyConfig
 from edge_runtime.estop import EstopLatches, estop_path
 from edge_runtime.metrics import EdgeMetrics
 from edge_runtime.motion import MotionCheck
@@ -80,6 +80,11 @@ class CameraView:
     seen_confidence: float | None
     """confidence of what was seen, accepted or not: a doubtful mask stops the robot at
     once even when the tracker rejects it (it would otherwise coast until track loss)"""
+
+
+def _tracker(safety: SafetyConfig) -> Tracker:
+    """A robot's tracker in one camera: gated, and confirmed over `confirm_frames`."""
+    return Tracker(safety.gate_m, safety.track_loss_s, confirm_hits=safety.confirm_frames)
 
 
 def _notifier(loop: asyncio.AbstractEventLoop, event: asyncio.Event) -> Callable[[], None]:
@@ -207,7 +212,7 @@ class EdgeDaemon:
                 calibration=calib,
                 fitter=PoseFitter(name, calib.camera, calib.T_cam_floor, self.bundle.footprint),
                 floor=self.planning.floor(cam, calib),
-                trackers={rid: Tracker(safety.gate_m, safety.track_loss_s) for rid in cam.robots},
+                trackers={rid: _tracker(safety) for rid in cam.robots},
                 pool=ThreadPoolExecutor(1, thread_name_prefix=f"infer-{name}"),
             )
             self.pipelines[name] = pipe
@@ -417,7 +422,8 @@ class EdgeDaemon:
         """Everything the safety supervisor needs about robot `rid` now."""
         cam = self.handover[rid].camera
         view = self.views[rid].get(cam) if cam else None
-        track = self.pipelines[cam].trackers[rid].track if cam in self.pipelines else None
+        tracker = self.pipelines[cam].trackers[rid] if cam in self.pipelines else None
+        track = tracker.track if tracker else None
         ack = self.acks[rid].reason
         check = self.motion.get(rid)
         return Facts(
@@ -429,6 +435,7 @@ class EdgeDaemon:
             frame_t=view.frame_t if view else None,
             inference_s=view.inference_s if view else None,
             track_t=track.t if track else None,
+            track_tentative=tracker is not None and track is not None and not tracker.confirmed(),
             confidence=min(
                 _finite_or_zero(track.confidence) if track else 0.0,
                 view.seen_confidence if view and view.seen_confidence is not None else 1.0,
@@ -492,6 +499,8 @@ class EdgeDaemon:
             await ch.ensure_link(now)
             self._check_acks(rid, time.monotonic())
             reason = self.supervisor.check(self.facts(rid, now))
+            if reason is StopReason.STALE_FRAME:
+                self._suspend_track(rid)
             if reason is not None:
                 await ch.stop(reason, estop=reason is StopReason.ESTOP)
             elif ch.stop_reason is not None:
@@ -501,6 +510,13 @@ class EdgeDaemon:
             self._next_status = now + _STATUS_PERIOD_S
             for rid in self.channels:
                 self.bus.publish(rid, self.robot_status(rid, now))
+
+    def _suspend_track(self, rid: str) -> None:
+        """The controlling camera went stale and the robot is being stopped: its track must
+        be confirmed afresh by new frames before it drives the robot again."""
+        cam = self.handover[rid].camera
+        if cam in self.pipelines:
+            self.pipelines[cam].trackers[rid].suspend()
 
     def _check_acks(self, rid: str, now: float) -> None:
         ch = self.channels[rid]

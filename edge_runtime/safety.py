@@ -31,6 +31,8 @@ class StopReason(StrEnum):
     STALE_FRAME = "stale_frame"
     INFERENCE_OVERRUN = "inference_overrun"
     LOST_TRACK = "lost_track"
+    TENTATIVE_TRACK = "tentative_track"
+    """a new track (first sight, or after a camera gap) not yet confirmed by agreeing frames"""
     LOW_CONFIDENCE = "low_confidence"
     MOTION_MISMATCH = "motion_mismatch"
     """the footprint's motion contradicts what the robot was commanded"""
@@ -56,6 +58,8 @@ class Facts:
     track_t: float | None
     """time of the track's last accepted measurement"""
     confidence: float
+    track_tentative: bool = False
+    """the track is new and not yet confirmed (`Tracker.confirmed`)"""
     robot_rejects: bool = False
     """the robot's signed status shows it refusing this gateway's frames"""
     link_delay: bool = False
@@ -92,6 +96,7 @@ class SafetySupervisor:
                 StopReason.INFERENCE_OVERRUN,
             ),
             (_older_than(f.now, f.track_t, c.track_loss_s), StopReason.LOST_TRACK),
+            (f.track_tentative, StopReason.TENTATIVE_TRACK),
             (not f.confidence >= c.min_confidence, StopReason.LOW_CONFIDENCE),  # NaN: stop
             (f.motion_mismatch, StopReason.MOTION_MISMATCH),
         )

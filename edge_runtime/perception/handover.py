@@ -2,7 +2,8 @@
 
 Each camera tracks the robot in its own floor frame; one camera at a time controls it.
 The controlling camera keeps control while its track is alive, unless another camera's
-view is clearly better (hysteresis, so control does not flap between equal views).
+view is clearly better (hysteresis, so control does not flap between equal views). Only a
+confirmed track takes control: a tentative one may be on a wrong pose.
 """
 
 from __future__ import annotations
@@ -28,7 +29,9 @@ class Handover:
         self, trackers: Mapping[str, Tracker], scores: Mapping[str, float], now: float
     ) -> str | None:
         """The controlling camera now: the current one if alive and not clearly beaten."""
-        alive = {c: scores.get(c, 0.0) for c, tr in trackers.items() if tr.alive(now)}
+        alive = {
+            c: scores.get(c, 0.0) for c, tr in trackers.items() if tr.alive(now) and tr.confirmed()
+        }
         if not alive:
             return self.camera if self.camera in trackers else None
         best = max(alive, key=lambda c: alive[c])

@@ -1,10 +1,20 @@
-"""Per-robot, per-camera constant-velocity tracker with gating and loss after a timeout.
+"""Per-robot, per-camera constant-velocity tracker with gating, confirmation and loss.
 
 An alpha-beta filter on (x, y, yaw): cheap, predictable, and enough at camera rates; a
 measurement farther from the prediction than the gate is rejected (a wrong component or
 a wrong half-turn must not teleport the robot), and a track unseen for `loss_s` is lost.
 A measurement with a non-finite pose, time or confidence is rejected too: NaN fails every
 gate comparison, so it would otherwise pass and keep a track alive forever.
+
+A track starts *tentative* and is *confirmed* after `confirm_hits` measurements in a row
+that agree with each other (SORT's `min_hits`); only a confirmed track may drive the
+robot. While tentative it gives no heading hint, so each fit takes the segmenter's own
+heading and a half-turn flip cannot confirm itself, and a measurement outside its gate
+starts the track afresh from that measurement (the first one may have been the wrong
+one). `suspend` makes a track tentative again with its velocity forgotten: the daemon
+calls it when the camera went stale and the robot was stopped, since extrapolating the old
+velocity across the gap would place the robot where it never drove (issue 31's soak
+contact after a camera reconnect).
 """
 
 from __future__ import annotations
@@ -46,9 +56,10 @@ class Track:
 class Tracker:
     """Tracks one robot in one camera's floor frame."""
 
-    def __init__(self, gate_m: float, loss_s: float) -> None:
+    def __init__(self, gate_m: float, loss_s: float, *, confirm_hits: int) -> None:
         self.gate_m = gate_m
         self.loss_s = loss_s
+        self.confirm_hits = confirm_hits
         self.track: Track | None = None
 
     def update(self, pose: Pose2D, t: float, confidence: float) -> bool:
@@ -66,6 +77,9 @@ class Tracker:
         rx, ry = pose.x - pred.x, pose.y - pred.y
         ryaw = _wrap(pose.yaw - pred.yaw)
         if math.hypot(rx, ry) > self.gate_m or abs(ryaw) > _YAW_GATE:
+            if not self.confirmed():
+                self.track = Track(pose, 0.0, 0.0, 0.0, t, confidence)
+                return True
             tr.rejected += 1
             return False
         tr.pose = Pose2D(
@@ -79,10 +93,23 @@ class Tracker:
         tr.hits += 1
         return True
 
+    def suspend(self) -> None:
+        """Back to tentative, standing still where last seen: the robot was stopped while
+        the camera showed nothing new, so neither its velocity nor its pose is vouched for."""
+        if self.track is not None:
+            self.track.vx = self.track.vy = self.track.w = 0.0
+            self.track.hits = 0
+
+    def confirmed(self) -> bool:
+        """Whether the track has enough agreeing measurements to drive the robot on."""
+        return self.track is not None and self.track.hits >= self.confirm_hits
+
     def alive(self, now: float) -> bool:
         """Whether the track exists and was updated within the loss timeout."""
         return self.track is not None and now - self.track.t <= self.loss_s
 
     def predicted_yaw(self, t: float) -> float | None:
-        """The predicted yaw at `t` for a live track (a hint for the pose fit)."""
-        return self.track.predict(t).yaw if self.alive(t) and self.track else None
+        """The predicted yaw at `t` for a live, confirmed track (a hint for the pose fit)."""
+        if self.track is None or not (self.alive(t) and self.confirmed()):
+            return None
+        return self.track.predict(t).yaw

@@ -59,8 +59,12 @@ def test_roi_matches_a_full_resize(bundle: Bundle, scene: SyntheticScene) -> Non
     np.testing.assert_allclose(out.roi(100, 50, 300, 200), full[50:200, 100:300], atol=tol)
 
 
+def _tracker(confirm_hits: int = 1) -> Tracker:
+    return Tracker(0.3, 0.5, confirm_hits=confirm_hits)
+
+
 def test_tracker_gates_and_loses() -> None:
-    tr = Tracker(gate_m=0.3, loss_s=0.5)
+    tr = _tracker()
     for i in range(5):
         assert tr.update(Pose2D(0.1 * i, 0.0, 0.0), t=0.1 * i, confidence=0.9)
     assert tr.track is not None and tr.track.vx == pytest.approx(1.0, abs=0.3)
@@ -82,7 +86,7 @@ def test_tracker_gates_and_loses() -> None:
 def test_tracker_refuses_non_finite_measurements(bad: dict[str, object]) -> None:
     """NaN fails every gate comparison: without the check it would pass and keep the track
     alive for ever (issue 25, finding 8)."""
-    tr = Tracker(gate_m=0.3, loss_s=0.5)
+    tr = _tracker()
     assert not tr.update(**{"pose": Pose2D(0.5, 0.0, 0.0), "t": 0.0, "confidence": 0.9, **bad})  # type: ignore[arg-type]
     assert tr.track is None  # a first measurement that is not finite starts no track
     assert tr.update(Pose2D(0.5, 0.0, 0.0), t=0.1, confidence=0.9)
@@ -96,8 +100,35 @@ def test_tracker_refuses_non_finite_measurements(bad: dict[str, object]) -> None
     assert not tr.alive(1.9)  # the track times out: lost_track follows
 
 
+def test_a_new_track_confirms_on_agreeing_frames_without_a_heading_hint() -> None:
+    tr = _tracker(confirm_hits=3)
+    assert tr.update(Pose2D(1.0, 0.0, 0.0), t=0.0, confidence=0.9)
+    assert not tr.confirmed() and tr.predicted_yaw(0.05) is None  # the fit takes its own
+    assert tr.update(Pose2D(1.0, 0.0, math.pi), t=0.1, confidence=0.9)  # a half-turn flip
+    assert tr.track is not None and tr.track.hits == 1  # started afresh from the flip
+    assert tr.track.pose.yaw == pytest.approx(math.pi)
+    for i in (2, 3):
+        assert tr.update(Pose2D(1.0, 0.0, math.pi), t=0.1 * i, confidence=0.9)
+    assert tr.confirmed() and tr.predicted_yaw(0.35) == pytest.approx(math.pi)
+    assert not tr.update(Pose2D(1.0, 0.0, 0.0), t=0.4, confidence=0.9)  # confirmed: gated
+
+
+def test_a_suspended_track_stands_still_and_confirms_afresh() -> None:
+    """Issue 31's soak: the camera dropped while the robot drove at 0.5 m/s; the gateway
+    stopped it, but the old velocity would have carried the track on past the robot."""
+    tr = _tracker(confirm_hits=3)
+    for i in range(6):
+        assert tr.update(Pose2D(0.05 * i, 0.0, 0.0), t=0.1 * i, confidence=0.9)
+    assert tr.confirmed() and tr.track is not None and tr.track.vx > 0.3
+    tr.suspend()
+    assert not tr.confirmed() and tr.predicted_yaw(0.6) is None
+    for i in range(3):
+        assert tr.update(Pose2D(0.27, 0.0, 0.0), t=0.9 + 0.1 * i, confidence=0.9)
+    assert tr.confirmed() and tr.track.pose.x == pytest.approx(0.27, abs=0.005)
+
+
 def test_handover_with_hysteresis() -> None:
-    a, b = Tracker(0.5, 0.5), Tracker(0.5, 0.5)
+    a, b = _tracker(), _tracker()
     a.update(Pose2D(0, 0, 0), 0.0, 0.9)
     b.update(Pose2D(0, 0, 0), 0.0, 0.9)
     h = Handover("r1")

@@ -60,6 +60,29 @@ def test_stale_frame(running: tuple[DaemonThread, Robot], world: SyntheticWorld)
     assert d.daemon.channels["r1"].stop_reason is not None
 
 
+def test_a_camera_back_from_a_stall_confirms_the_track_before_driving(
+    running: tuple[DaemonThread, Robot], world: SyntheticWorld
+) -> None:
+    """Issue 31's soak contact: after a camera came back, the gateway drove at once on a
+    track extrapolated across the gap. Now the stall suspends the track and the robot waits
+    for `confirm_frames` agreeing frames."""
+    d, robot = running
+    t0 = time.monotonic()
+    world.frozen.set()
+    _stopped_within(robot, t0)
+    tracker = d.daemon.pipelines["cam0"].trackers["r1"]
+    wait(lambda: not tracker.confirmed(), what="the track suspended")
+    assert tracker.track is not None and tracker.track.vx == tracker.track.vy == 0.0
+    registry = d.daemon.metrics.registry
+    tentative = {"robot": "r1", "reason": "tentative_track"}
+    before = registry.get_sample_value("nerfoot_edge_stops_total", tentative) or 0.0
+    world.frozen.clear()
+    t1 = time.monotonic()
+    wait(lambda: robot.driving(t1), what="driving again")
+    assert tracker.confirmed()
+    assert (registry.get_sample_value("nerfoot_edge_stops_total", tentative) or 0.0) > before
+
+
 def test_failing_frames_stop_then_recover(
     running: tuple[DaemonThread, Robot], world: SyntheticWorld
 ) -> None:
