@@ -7,7 +7,7 @@ GBIN := $(GATEWAY_VENV)/bin
 DEMO_DIR ?= demo-out
 PYTEST_ARGS ?=
 
-.PHONY: setup demo test lint typecheck pytest gateway-test clean chromium faketime
+.PHONY: setup demo test lint typecheck pytest gateway-test clean chromium faketime systemd-tools
 
 # The full developer environment: gateway, trainer, simulator and dev tools.
 setup: $(VENV)/.installed
@@ -35,13 +35,18 @@ lint: setup
 typecheck: setup
 	$(BIN)/mypy
 
-pytest: setup chromium faketime
+pytest: setup chromium faketime systemd-tools
 	$(BIN)/pytest $(PYTEST_ARGS)
 
 # Headless Chromium for the edge live-view test (Debian package; the test skips without it).
 chromium:
 	@command -v chromium >/dev/null || (apt-get update -qq && apt-get install -y -qq chromium) \
 		|| echo "chromium not installed: the live-view browser test will be skipped"
+
+# systemd-analyze for the unit checks (tests/deploy; Debian package systemd, skipped without).
+systemd-tools:
+	@command -v systemd-analyze >/dev/null || (apt-get update -qq && apt-get install -y -qq systemd) \
+		|| echo "systemd not installed: the unit checks will be skipped"
 
 # libfaketime for the soak's clock-step fault (Debian package; the soak and its test run
 # without it, the step skipped).

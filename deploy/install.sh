@@ -29,7 +29,7 @@ install -d -m 755 -o nerfoot -g nerfoot /var/lib/nerfoot
 "$python" -m venv "$prefix/venv"
 "$prefix/venv/bin/pip" install --quiet --upgrade pip
 "$prefix/venv/bin/pip" install --quiet "$repo"
-install -m 644 "$repo/docs/edge.md" "$prefix/share/docs/edge.md"
+install -m 644 "$repo/docs/edge.md" "$repo/docs/drivers.md" "$prefix/share/docs/"
 
 if [[ ! -f /etc/nerfoot/edge.toml ]]; then
     install -m 640 -o root -g nerfoot "$config_example" /etc/nerfoot/edge.toml
@@ -45,6 +45,8 @@ if [[ ! -f /etc/nerfoot/keys/http.token ]]; then
     "$prefix/venv/bin/nerfoot" keygen --out /etc/nerfoot/keys/http.token
 fi
 install -m 644 "$here/nerfoot-edge.service" /etc/systemd/system/nerfoot-edge.service
+# the robot-side receiver, for a robot computer that runs it (nerfoot-robot@<robot>)
+install -m 644 "$here/nerfoot-robot@.service" /etc/systemd/system/nerfoot-robot@.service
 systemctl daemon-reload
 
 cat <<MSG

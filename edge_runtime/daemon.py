@@ -143,6 +143,8 @@ class EdgeDaemon:
         self._tasks: list[asyncio.Task[None]] = []
         self._started_t = time.monotonic()
         self._next_status = 0.0
+        self._ticked_t: float | None = None
+        """when the supervisor last began a tick (None before the first)"""
         self._pending: set[asyncio.Task[Any]] = set()
 
     def _readers(self) -> dict[str, CameraReader]:
@@ -355,12 +357,16 @@ class EdgeDaemon:
         hints = {rid: tr.predicted_yaw(frame.t) for rid, tr in pipe.trackers.items()}
         t0 = time.monotonic()
         self._observe("queue", t0 - frame.t)
-        perception = await asyncio.get_running_loop().run_in_executor(
-            pipe.pool, pipe.perceive, self.segmenter, frame, hints
-        )
-        self._observe("inference", perception.segmentation.seconds)
-        self._observe("fit", perception.done_t - t0 - perception.segmentation.seconds)
-        await self._on_perception(pipe, perception)
+        pipe.busy_since = t0
+        try:
+            perception = await asyncio.get_running_loop().run_in_executor(
+                pipe.pool, pipe.perceive, self.segmenter, frame, hints
+            )
+            self._observe("inference", perception.segmentation.seconds)
+            self._observe("fit", perception.done_t - t0 - perception.segmentation.seconds)
+            await self._on_perception(pipe, perception)
+        finally:
+            pipe.busy_since = None
 
     def _observe(self, stage: str, seconds: float) -> None:
         self.metrics.stage.labels(stage).observe(seconds)
@@ -492,6 +498,7 @@ class EdgeDaemon:
             await asyncio.sleep(tick)
 
     async def _tick(self, now: float) -> None:
+        self._ticked_t = now
         for pipe in self.pipelines.values():
             pipe.reader.check_stall(now)
             self.metrics.fps.labels(pipe.name).set(pipe.fps(now))
@@ -537,6 +544,44 @@ class EdgeDaemon:
                 verdict.rejected,
                 verdict.state,
             )
+
+    # ---- the service manager's view (edge_runtime.service) --------------------------------
+
+    def not_ready(self) -> str | None:
+        """Why the daemon is not ready to drive yet (None once the bundle is verified, the
+        model warmed up and every camera opened)."""
+        if self.bundle_error is not None:
+            return f"bundle refused: {self.bundle_error}"
+        if not self.ready:
+            return "loading the bundle"
+        closed = [name for name, pipe in self.pipelines.items() if not pipe.reader.connected]
+        return f"waiting for camera {', '.join(closed)} to open" if closed else None
+
+    def hung(self, now: float, limit_s: float) -> list[str]:
+        """The workers that made no progress within `limit_s`: the supervisor's tick, each
+        camera's reader thread, each camera's frame in processing."""
+        out = []
+        if self._ticked_t is not None and now - self._ticked_t > limit_s:
+            out.append("supervisor")
+        for name, pipe in self.pipelines.items():
+            if not pipe.reader.progressing(now, limit_s):
+                out.append(f"camera {name} reader")
+            if pipe.busy_since is not None and now - pipe.busy_since > limit_s:
+                out.append(f"camera {name} processing")
+        return out
+
+    def summary(self, now: float) -> str:
+        """One line for systemd's STATUS=: cameras with their frame rates, robots with
+        their stop reasons."""
+        cameras = ", ".join(
+            f"{name} {pipe.fps(now):.1f} fps" if pipe.reader.connected else f"{name} not open"
+            for name, pipe in self.pipelines.items()
+        )
+        robots = ", ".join(
+            f"{rid} stopped ({ch.stop_reason.value})" if ch.stop_reason else f"{rid} driving"
+            for rid, ch in self.channels.items()
+        )
+        return f"cameras: {cameras or 'none'}; robots: {robots}"
 
     # ---- status ---------------------------------------------------------------------------
 

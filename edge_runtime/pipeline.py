@@ -46,6 +46,8 @@ class CameraPipeline:
     latest: Perception | None = None
     plans: dict[str, PlanResult | None] = field(default_factory=dict)
     """robot id -> the planner's latest result from this camera (for the live view)"""
+    busy_since: float | None = None
+    """when the frame now being processed (inference, fit, plan, send) was taken"""
     _fps_t: list[float] = field(default_factory=list)
 
     def perceive(

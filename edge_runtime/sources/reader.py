@@ -80,6 +80,25 @@ class CameraReader:
         self._last_stream_ms: float | None = None
         self.connected = False
         self.finished = False
+        self._beat_t = time.monotonic()
+        """when the thread last went round its loop (or began a deliberate wait)"""
+        self._resting_until = 0.0
+        """the end of a deliberate wait (reconnect backoff, pacing): not a hang"""
+
+    def progressing(self, now: float, limit_s: float) -> bool:
+        """Whether the thread is making progress: it went round its loop within `limit_s`,
+        is in a deliberate wait, has not started, or ended at the end of its stream. A
+        thread that died of an error, or is stuck inside a source call, is not (the
+        systemd watchdog's test, `edge_runtime.service`)."""
+        if not self._thread.is_alive():
+            return self.finished or self._thread.ident is None or self._stop.is_set()
+        return now - self._beat_t <= limit_s or now <= self._resting_until
+
+    def _rest(self, seconds: float) -> None:
+        """A deliberate wait of `seconds` (ended early by `stop`)."""
+        now = time.monotonic()
+        self._beat_t, self._resting_until = now, now + seconds
+        self._stop.wait(seconds)
 
     def start(self) -> None:
         """Start reading."""
@@ -143,6 +162,7 @@ class CameraReader:
     def _open(self) -> bool:
         backoff = self.config.backoff_min_s
         while not self._stop.is_set():
+            self._beat_t = time.monotonic()
             try:
                 self.source.open()
                 self._last_stream_ms = None  # a reopened stream restarts its timestamps
@@ -152,7 +172,7 @@ class CameraReader:
             except (SourceError, OSError) as exc:
                 self.counters.errors += 1
                 log.warning("camera %s: %s; retry in %.1f s", self.name, exc, backoff)
-                self._stop.wait(backoff)
+                self._rest(backoff)
                 backoff = min(backoff * 2.0, self.config.backoff_max_s)
         return False
 
@@ -163,6 +183,7 @@ class CameraReader:
             return
         next_t = time.monotonic()
         while not self._stop.is_set():
+            self._beat_t = time.monotonic()
             if self._reopen.is_set():
                 self.connected = False
                 self.counters.reconnects += 1
@@ -193,7 +214,7 @@ class CameraReader:
                 seq += 1
             next_t = max(next_t + period, now - period)
             if self.source.paced:
-                self._stop.wait(max(0.0, next_t - time.monotonic()))
+                self._rest(max(0.0, next_t - time.monotonic()))
 
     def _count_repeat(self) -> None:
         self.counters.repeats += 1
