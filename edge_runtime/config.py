@@ -12,13 +12,16 @@ daemon whose every send (stops included) raises at run time.
 
 from __future__ import annotations
 
+import os
+import re
 import tomllib
 from pathlib import Path
-from typing import Any, Literal
+from typing import Annotated, Any, Literal
 
 import numpy as np
 from pydantic import (
     BaseModel,
+    BeforeValidator,
     ConfigDict,
     Field,
     ValidationError,
@@ -40,6 +43,30 @@ VALIDITY_MS_MAX = Limits().validity_ms_max
 WIRE_SPEED_MAX = float(np.finfo(np.float32).max)
 """the wire frame (zenoh, serial) carries v and w as float32"""
 _PROBLEMS = "cross_checks"
+CREDENTIAL = "credential:"
+"""prefix of a key file that is a systemd credential, by name: `credential:husky1.key`"""
+_CREDENTIAL_NAME = re.compile(r"[A-Za-z0-9_.@-]+")
+
+
+def _credential_path(value: Any) -> Any:
+    """`credential:NAME` as the file NAME in `$CREDENTIALS_DIRECTORY` (what systemd's
+    LoadCredential= provides), so a unit can be renamed or templated without editing the
+    config; anything else unchanged."""
+    if not (isinstance(value, str) and value.startswith(CREDENTIAL)):
+        return value
+    name = value.removeprefix(CREDENTIAL)
+    if not _CREDENTIAL_NAME.fullmatch(name) or name in (".", ".."):
+        raise ValueError(f"{value!r}: a credential name is letters, digits and _ . @ -")
+    folder = os.environ.get("CREDENTIALS_DIRECTORY")
+    if not folder:
+        raise ValueError(
+            f"{value!r} needs $CREDENTIALS_DIRECTORY (set by systemd's LoadCredential=)"
+        )
+    return Path(folder) / name
+
+
+KeyFile = Annotated[Path, BeforeValidator(_credential_path)]
+"""a key file path, or `credential:NAME` for a systemd credential"""
 
 
 class _Section(BaseModel):
@@ -131,7 +158,10 @@ class RobotConfig(_Section):
 
     transport: Literal["zenoh", "serial", "can"] = Field(description="drive-by-wire transport")
     options: dict[str, Any] = Field(default_factory=dict, description="transport options")
-    key_file: Path = Field(description="per-robot secret key file (mode 600)")
+    key_file: KeyFile = Field(
+        description="per-robot secret key file (mode 600), or credential:NAME for a systemd "
+        "credential in $CREDENTIALS_DIRECTORY"
+    )
     limits: LimitsConfig = Field(description="velocity and acceleration limits")
     watchdog_ms: int = Field(
         default=500,
@@ -221,10 +251,11 @@ class ZenohConfig(_Section):
     config: Path | None = Field(
         default=None, description="zenoh JSON5 config file (TLS, access control), applied first"
     )
-    operator_key_file: Path | None = Field(
+    operator_key_file: KeyFile | None = Field(
         default=None,
-        description="operator key file (mode 600, `nerfoot keygen --operator`): goals and "
-        "e-stop releases on zenoh must be signed with it; without one both are refused",
+        description="operator key file (mode 600, `nerfoot keygen --operator`) or "
+        "credential:NAME: goals and e-stop releases on zenoh must be signed with it; "
+        "without one both are refused",
     )
 
 
@@ -234,9 +265,10 @@ class HttpConfig(_Section):
     host: str = Field(default="127.0.0.1", description="bind address")
     port: int = Field(default=8080, ge=0, le=65535, description="port (0 = any free port)")
     live_fps: float = Field(default=5.0, gt=0, description="live view frame rate")
-    token_file: Path | None = Field(
+    token_file: KeyFile | None = Field(
         default=None,
-        description="bearer token file (mode 600, 64 hex digits: `nerfoot keygen --out FILE`); "
+        description="bearer token file (mode 600, 64 hex digits: `nerfoot keygen --out FILE`) "
+        "or credential:NAME; "
         "when set, every page needs `Authorization: Bearer <token>`, the `nerfoot_token` "
         "cookie or `?token=` once (which sets the cookie)",
     )

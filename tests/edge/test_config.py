@@ -29,6 +29,31 @@ def test_valid_config_loads(tmp_path: Path, make_config: Callable[..., dict[str,
     assert config.planner.footprint == "footprint"
 
 
+def test_key_files_as_systemd_credentials(
+    tmp_path: Path, make_config: Callable[..., dict[str, Any]], monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """`credential:NAME` is NAME in `$CREDENTIALS_DIRECTORY`: the unit may be renamed."""
+    cfg = make_config("video.avi")
+    key = Path(cfg["robots"]["r1"]["key_file"])
+    creds = tmp_path / "creds"
+    creds.mkdir()
+    (creds / "r1.key").write_bytes(key.read_bytes())
+    (creds / "r1.key").chmod(0o600)
+    cfg["robots"]["r1"]["key_file"] = "credential:r1.key"
+    path = write_toml(tmp_path / "edge.toml", cfg)
+    monkeypatch.delenv("CREDENTIALS_DIRECTORY", raising=False)
+    _, errors = config_errors(path)
+    assert errors == [
+        "robots.r1.key_file: Value error, 'credential:r1.key' needs $CREDENTIALS_DIRECTORY "
+        "(set by systemd's LoadCredential=)"
+    ]
+    monkeypatch.setenv("CREDENTIALS_DIRECTORY", str(creds))
+    assert load_config(path).robots["r1"].key_file == creds / "r1.key"
+    cfg["robots"]["r1"]["key_file"] = "credential:../r1.key"
+    _, errors = config_errors(write_toml(tmp_path / "edge.toml", cfg))
+    assert errors and errors[0].startswith("robots.r1.key_file: Value error, 'credential:../")
+
+
 def test_every_error_with_key_path(
     tmp_path: Path, make_config: Callable[..., dict[str, Any]]
 ) -> None:
@@ -90,7 +115,8 @@ def test_check_config_cli(tmp_path: Path, make_config: Callable[..., dict[str, A
 
 
 @pytest.mark.parametrize("name", sorted(p.name for p in (ROOT / "deploy").glob("*.toml")))
-def test_example_configs_validate(name: str) -> None:
+def test_example_configs_validate(name: str, monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.setenv("CREDENTIALS_DIRECTORY", "/run/credentials/nerfoot-edge.service")
     path = ROOT / "deploy" / name
     config, errors = config_errors(path)
     absent = ("no such file", "no bundle.json")  # the bundle and keys of a real install
