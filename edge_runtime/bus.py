@@ -269,6 +269,7 @@ class OperatorInbox:
             rejection.reason,
             rejection.detail,
             " (further ones logged at debug level)" if first else "",
+            extra={"robot": rid, "reason": rejection.reason},
         )
 
 

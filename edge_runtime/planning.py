@@ -113,7 +113,13 @@ class Planning:
         if goal.camera not in cameras:
             return f"unknown camera {goal.camera!r}"
         self.set_goal(rid, goal.camera, goal)
-        log.info("robot %s: new goal in %s: %s", rid, goal.camera, goal.waypoints)
+        log.info(
+            "robot %s: new goal in %s: %s",
+            rid,
+            goal.camera,
+            goal.waypoints,
+            extra={"robot": rid, "camera": goal.camera},
+        )
         return None
 
     def goal_json(self, rid: str, camera: str) -> dict[str, Any] | None:

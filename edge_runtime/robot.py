@@ -40,6 +40,8 @@ class RobotChannel:
         self, rid: str, config: RobotConfig, factory: LinkFactory, metrics: EdgeMetrics
     ) -> None:
         self.rid = rid
+        self._fields = {"robot": rid}
+        """the structured log fields of this robot's events (nerfoot.logs)"""
         self.config = config
         self.limiter = Limiter(config.limits)
         self.metrics = metrics
@@ -92,24 +94,24 @@ class RobotChannel:
         except (DriverError, OSError) as exc:
             self._retry_t = now + self._backoff
             self._backoff = min(self._backoff * 2.0, 10.0)
-            log.warning("robot %s: cannot open link: %s", self.rid, exc)
+            log.warning("robot %s: cannot open link: %s", self.rid, exc, extra=self._fields)
             return
         self.transport_ok = True
         self._backoff = 0.5
-        log.info("robot %s: link open (%s)", self.rid, self.config.transport)
+        log.info("robot %s: link open (%s)", self.rid, self.config.transport, extra=self._fields)
 
     async def _send(self, fn_name: str, *args: Any, force: bool = False) -> bool:
         link = self.link
         if link is None or not (self.transport_ok or force):
             return False
         if self.estopped and fn_name != "send_estop":
-            log.error("robot %s: %s refused while e-stopped", self.rid, fn_name)
+            log.error("robot %s: %s refused while e-stopped", self.rid, fn_name, extra=self._fields)
             return False
         try:
             await self._call(getattr(link, fn_name), *args)
         except (DriverError, OSError) as exc:
             if self.transport_ok:
-                log.error("robot %s: send failed: %s", self.rid, exc)
+                log.error("robot %s: send failed: %s", self.rid, exc, extra=self._fields)
             self.transport_ok = False
             return False
         self.transport_ok = True
@@ -126,7 +128,12 @@ class RobotChannel:
         if not await self._send("send_velocity", cv, cw, self.config.validity_ms):
             return None
         if self.stop_reason is not None:
-            log.info("robot %s: driving again (was stopped: %s)", self.rid, self.stop_reason)
+            log.info(
+                "robot %s: driving again (was stopped: %s)",
+                self.rid,
+                self.stop_reason,
+                extra={"robot": self.rid, "reason": self.stop_reason.value},
+            )
         self.stop_reason = None
         self.last, self._last_t = (cv, cw), now
         self._moved(now, cv, cw)
@@ -145,7 +152,12 @@ class RobotChannel:
         now = time.monotonic()
         new = reason != self.stop_reason
         if new:
-            log.warning("robot %s: STOP (%s)", self.rid, reason.value)
+            log.warning(
+                "robot %s: STOP (%s)",
+                self.rid,
+                reason.value,
+                extra={"robot": self.rid, "reason": reason.value},
+            )
             self.metrics.stops.labels(self.rid, reason.value).inc()
             self.stop_reason = reason
         elif now - self._stop_sent_t < _STOP_RESEND_S:

@@ -39,7 +39,13 @@ class Handover:
         if cur in alive and alive[best] <= self.hysteresis * alive[cur]:
             return cur
         if cur != best:
-            log.info("robot %s: control handed over %s -> %s", self.robot, cur, best)
+            log.info(
+                "robot %s: control handed over %s -> %s",
+                self.robot,
+                cur,
+                best,
+                extra={"robot": self.robot, "camera": best},
+            )
             if cur is not None:
                 self.handovers += 1
             self.camera = best

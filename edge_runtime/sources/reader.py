@@ -64,6 +64,8 @@ class CameraReader:
         self, name: str, source: CameraSource, notify: Callable[[], None] | None = None
     ) -> None:
         self.name = name
+        self._fields = {"camera": name}
+        """the structured log fields of this camera's events (nerfoot.logs)"""
         self.source = source
         self.config = source.config
         self.counters = ReaderCounters()
@@ -130,7 +132,12 @@ class CameraReader:
         stalled = not self.finished and now - self._last_frame_t > self.config.stall_s
         if stalled and not self._stalled:
             self.counters.stalls += 1
-            log.warning("camera %s stalled (no frame for %.1f s)", self.name, self.config.stall_s)
+            log.warning(
+                "camera %s stalled (no frame for %.1f s)",
+                self.name,
+                self.config.stall_s,
+                extra=self._fields,
+            )
             self._reopen.set()
         self._stalled = stalled
         return stalled
@@ -171,7 +178,9 @@ class CameraReader:
                 return True
             except (SourceError, OSError) as exc:
                 self.counters.errors += 1
-                log.warning("camera %s: %s; retry in %.1f s", self.name, exc, backoff)
+                log.warning(
+                    "camera %s: %s; retry in %.1f s", self.name, exc, backoff, extra=self._fields
+                )
                 self._rest(backoff)
                 backoff = min(backoff * 2.0, self.config.backoff_max_s)
         return False
@@ -193,7 +202,7 @@ class CameraReader:
                 image = self.source.read()
             except SourceError as exc:
                 self.counters.errors += 1
-                log.warning("camera %s: %s", self.name, exc)
+                log.warning("camera %s: %s", self.name, exc, extra=self._fields)
                 self._reopen.set()
                 continue
             now = time.monotonic()
@@ -201,7 +210,7 @@ class CameraReader:
                 if not self.config.loop:
                     self.finished = True
                     self.connected = False
-                    log.info("camera %s: end of stream", self.name)
+                    log.info("camera %s: end of stream", self.name, extra=self._fields)
                     return
                 self._reopen.set()
                 continue
@@ -220,4 +229,9 @@ class CameraReader:
         self.counters.repeats += 1
         n = self.counters.repeats
         if n & (n - 1) == 0:  # logged at 1, 2, 4, 8...: a frozen camera must not flood the log
-            log.warning("camera %s: picture repeated (%d so far), not a new frame", self.name, n)
+            log.warning(
+                "camera %s: picture repeated (%d so far), not a new frame",
+                self.name,
+                n,
+                extra=self._fields,
+            )

@@ -18,6 +18,7 @@ from collections.abc import Sequence
 from nerfoot import __version__
 from nerfoot.cli.tree import CommandTree
 from nerfoot.errors import InputError
+from nerfoot.logs import LOG_FORMATS, LogFormat, formatter
 
 log = logging.getLogger(__name__)
 
@@ -38,6 +39,13 @@ def build_parser() -> argparse.ArgumentParser:
         "-v", "--verbose", action="count", default=0, help="-vv for debug logs on stderr"
     )
     parser.add_argument("-q", "--quiet", action="store_true", help="only warnings and errors")
+    parser.add_argument(
+        "--log-format",
+        choices=LOG_FORMATS,
+        default="auto",
+        help="stderr logs: text, journal (one line an event with its syslog priority), json "
+        "(with robot, camera and reason fields); auto: journal under systemd, else text",
+    )
     tree = CommandTree(parser)
     package = importlib.import_module(__name__)
     for info in sorted(pkgutil.iter_modules(package.__path__), key=lambda m: m.name):
@@ -46,22 +54,19 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
-def configure_logging(verbose: int, quiet: bool) -> None:
+def configure_logging(verbose: int, quiet: bool, log_format: LogFormat = "auto") -> None:
     """Configure the root logger once, on stderr; stdout is kept for command output."""
     level = logging.WARNING if quiet else (logging.DEBUG if verbose >= 2 else logging.INFO)
-    logging.basicConfig(
-        level=level,
-        stream=sys.stderr,
-        format="%(asctime)s %(levelname).1s %(name)s: %(message)s",
-        datefmt="%H:%M:%S",
-    )
+    handler = logging.StreamHandler(sys.stderr)
+    handler.setFormatter(formatter(log_format))
+    logging.basicConfig(level=level, handlers=[handler])
 
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Parse the command line, run the chosen handler and map its outcome to an exit status."""
     parser = build_parser()
     args = parser.parse_args(argv)
-    configure_logging(args.verbose, args.quiet)
+    configure_logging(args.verbose, args.quiet, args.log_format)
     handler = getattr(args, "handler", None)
     if handler is None:
         parser.print_help(sys.stderr)

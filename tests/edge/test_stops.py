@@ -61,7 +61,7 @@ def test_stale_frame(running: tuple[DaemonThread, Robot], world: SyntheticWorld)
 
 
 def test_a_camera_back_from_a_stall_confirms_the_track_before_driving(
-    running: tuple[DaemonThread, Robot], world: SyntheticWorld
+    running: tuple[DaemonThread, Robot], world: SyntheticWorld, caplog: pytest.LogCaptureFixture
 ) -> None:
     """Issue 31's soak contact: after a camera came back, the gateway drove at once on a
     track extrapolated across the gap. Now the stall suspends the track and the robot waits
@@ -81,6 +81,8 @@ def test_a_camera_back_from_a_stall_confirms_the_track_before_driving(
     wait(lambda: robot.driving(t1), what="driving again")
     assert tracker.confirmed()
     assert (registry.get_sample_value("nerfoot_edge_stops_total", tentative) or 0.0) > before
+    fields = [(getattr(r, "robot", None), getattr(r, "reason", None)) for r in caplog.records]
+    assert ("r1", "tentative_track") in fields  # the structured fields of the JSON logs
 
 
 def test_failing_frames_stop_then_recover(
