@@ -80,6 +80,12 @@ class BundleConfig(_Section):
     path: Path = Field(description="nerfoot-bundle/1 folder")
     precision: Literal["int8", "fp32"] = Field(default="int8", description="model file to run")
     threads: int = Field(default=2, ge=1, le=64, description="onnxruntime intra-op threads")
+    public_key: Path | None = Field(
+        default=None,
+        description="trusted Ed25519 public key (`nerfoot bundle keygen` writes KEY.pub): when "
+        "set, a bundle without bundle.sig by this key, or changed since it was signed, is "
+        "refused (bundle_invalid, robots kept stopped)",
+    )
 
 
 class FloorConfig(_Section):
@@ -410,7 +416,7 @@ def config_errors(path: Path) -> tuple[EdgeConfig | None, list[str]]:
     if not (base / config.bundle.path / "bundle.json").is_file():
         errors.append(f"bundle.path: no bundle.json in {base / config.bundle.path}")
     else:
-        errors += _bundle_errors(config, base / config.bundle.path)
+        errors += _bundle_errors(config, base / config.bundle.path, base)
     errors += _file_errors(resolve(config, base))
     errors += _planner_errors(config)
     return config, [" ".join(e.split()) for e in errors]  # one line each (zenoh's span several)
@@ -491,13 +497,19 @@ def _zenoh_errors(options: dict[str, Any]) -> list[str]:
     return []
 
 
-def _bundle_errors(config: EdgeConfig, root: Path) -> list[str]:
-    """The bundle's own problems (format, hashes; models are not opened here) and
-    calibrations the cameras name that it does not hold."""
+def _bundle_errors(config: EdgeConfig, root: Path, base: Path) -> list[str]:
+    """The bundle's own problems (format, hashes, its signature where a public key is set;
+    models are not opened here) and calibrations the cameras name that it does not hold."""
     from nerfoot.formats.bundle import load_bundle  # noqa: PLC0415  (hashes the model files)
 
+    public_key = config.bundle.public_key
     try:
-        bundle = load_bundle(root, precisions=(config.bundle.precision,), verify_models=False)
+        bundle = load_bundle(
+            root,
+            precisions=(config.bundle.precision,),
+            verify_models=False,
+            public_key=None if public_key is None else base / public_key,
+        )
     except InputError as exc:
         return [f"bundle.path: {exc}"]
     known = ", ".join(sorted(bundle.cameras))
@@ -512,6 +524,8 @@ def resolve(config: EdgeConfig, base: Path) -> EdgeConfig:
     """The config with its relative paths made relative to `base` (the file's folder)."""
     data = config.model_dump()
     data["bundle"]["path"] = base / config.bundle.path
+    if config.bundle.public_key is not None:
+        data["bundle"]["public_key"] = base / config.bundle.public_key
     for rid, robot in config.robots.items():
         data["robots"][rid]["key_file"] = base / robot.key_file
         if robot.transport == "zenoh" and robot.options.get("config") is not None:

@@ -187,7 +187,7 @@ class EdgeDaemon:
 
     def _load_model(self) -> None:
         cfg = self.config.bundle
-        bundle = load_bundle(cfg.path, precisions=(cfg.precision,))
+        bundle = load_bundle(cfg.path, precisions=(cfg.precision,), public_key=cfg.public_key)
         for name, cam in self.config.cameras.items():
             if cam.calibration not in bundle.cameras:
                 raise InputError(
@@ -641,6 +641,9 @@ class EdgeDaemon:
                 "precision": self.config.bundle.precision,
                 "ok": self.bundle is not None,
                 "error": self.bundle_error,
+                "robot": self.bundle.spec.robot.name if self.bundle else None,
+                "sha256": self.bundle.sha256 if self.bundle else None,
+                "signed_by": self.bundle.signed_by if self.bundle else None,
             },
             "cameras": cameras,
             "robots": {rid: self.robot_status(rid, now) for rid in self.channels},

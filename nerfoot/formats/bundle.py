@@ -30,6 +30,7 @@ from pydantic import AfterValidator, BaseModel, ConfigDict, Field, ValidationErr
 
 from nerfoot.atomic import atomic_path, write_text
 from nerfoot.errors import InputError
+from nerfoot.formats.signature import verify_signature
 from nerfoot.geometry import Camera, Footprint, floor_homography
 from nerfoot.geometry.types import Mat3, Mat4
 
@@ -182,6 +183,10 @@ class Bundle:
     cameras: Mapping[str, BundleCamera]
     models: Mapping[Precision, bytes]
     """the ONNX bytes of each precision loaded, exactly as hashed"""
+    sha256: str = ""
+    """sha256 of bundle.json as loaded: the bundle's identity (it holds every file's hash)"""
+    signed_by: str | None = None
+    """the public key (hex) whose signature was verified, when one was required"""
 
     def model_path(self, precision: Precision = "int8") -> Path:
         """The ONNX file of `precision` ("fp32" or "int8"), for tools that take a path; the
@@ -215,9 +220,11 @@ def _field_name(loc: Sequence[int | str]) -> str:
     return ".".join(str(p) for p in loc)
 
 
-def _parse(path: Path) -> BundleSpec:
+def _parse(path: Path) -> tuple[BundleSpec, bytes]:
+    """The spec in bundle.json and the bytes it was parsed from (what a signature covers)."""
     try:
-        raw = json.loads(path.read_text(encoding="utf-8"))
+        data = path.read_bytes()
+        raw = json.loads(data.decode("utf-8"))
     except FileNotFoundError:
         raise InputError("not a bundle: file missing", path=path) from None
     except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
@@ -229,7 +236,7 @@ def _parse(path: Path) -> BundleSpec:
             f"is {raw.get('format')!r}, expected {FORMAT!r}", path=path, field="format"
         )
     try:
-        return BundleSpec.model_validate(raw)
+        return BundleSpec.model_validate(raw), data
     except ValidationError as exc:
         err = exc.errors()[0]
         raise InputError(err["msg"], path=path, field=_field_name(err["loc"])) from None
@@ -351,22 +358,36 @@ def _verify_model(model: bytes, path: Path, spec: BundleSpec, meta: Path) -> Non
 
 
 def load_bundle(
-    root: str | Path, precisions: Sequence[Precision] = PRECISIONS, verify_models: bool = True
+    root: str | Path,
+    precisions: Sequence[Precision] = PRECISIONS,
+    verify_models: bool = True,
+    public_key: Path | None = None,
 ) -> Bundle:
     """Open and verify a bundle folder: format, schema, sha256 of every file, footprint,
     cameras, and (with `verify_models`) each model of `precisions` opened in onnxruntime
     with its input and output names and shapes checked; the bundle keeps those models'
-    bytes. Raises InputError naming the file and field of the first problem."""
+    bytes. With `public_key`, bundle.sig must be that key's signature of bundle.json
+    (`nerfoot.formats.signature`). Raises InputError naming the file and field of the
+    first problem."""
     root = Path(root)
     meta = root / BUNDLE_JSON
-    spec = _parse(meta)
+    spec, data = _parse(meta)
+    signed = None if public_key is None else verify_signature(root, data, public_key)
     models = _verify_files(root, spec, precisions)
     footprint, cameras = _geometry(root, spec)
     if verify_models:
         for precision, model in models.items():
             _verify_model(model, root / spec.model_file(precision), spec, meta)
     log.info("bundle %s verified (robot %s, %d cameras)", root, spec.robot.name, len(cameras))
-    return Bundle(root=root, spec=spec, footprint=footprint, cameras=cameras, models=models)
+    return Bundle(
+        root=root,
+        spec=spec,
+        footprint=footprint,
+        cameras=cameras,
+        models=models,
+        sha256=hashlib.sha256(data).hexdigest(),
+        signed_by=None if signed is None else signed.public_key,
+    )
 
 
 def camera_entry(camera: Camera, T_cam_floor: npt.ArrayLike) -> dict[str, Any]:

@@ -216,3 +216,36 @@ def test_bad_bundle_keeps_robot_stopped(
             assert not robot.driving(t0)
             assert robot.first({"watchdog"}, sp.t) is None  # stops keep coming: never silence
         assert d.daemon.status()["bundle"]["ok"] is False
+
+
+def test_a_bundle_not_signed_by_the_trusted_key_keeps_robot_stopped(
+    bundle: Bundle,
+    tmp_path: Path,
+    key_file: Path,
+    loop_config: Callable[..., Any],
+    world: SyntheticWorld,
+) -> None:
+    """With `bundle.public_key`, a bundle signed by someone else is `bundle_invalid`, and
+    the trusted signer's bundle drives (issue 29)."""
+    import shutil
+
+    from nerfoot.formats.signature import sign_bundle, write_signing_key
+
+    signed = shutil.copytree(bundle.root, tmp_path / "bundle")
+    trusted = write_signing_key(tmp_path / "trusted.key")
+    write_signing_key(tmp_path / "intruder.key")
+    sign_bundle(signed, tmp_path / "intruder.key")
+    port = free_port()
+    cfg = loop_config(port, bundle__path=str(signed), bundle__public_key=str(trusted))
+    with receiver("r1", key_file, port, world) as robot:
+        t0 = time.monotonic()
+        with DaemonThread(EdgeDaemon(cfg, context={"world": world})) as d:
+            wait(lambda: robot.first({"stop"}, t0), timeout=3.0, what="a stop")
+            assert "signed by another key" in (d.daemon.bundle_error or "")
+            time.sleep(0.3)
+            assert not robot.driving(t0)
+        sign_bundle(signed, tmp_path / "trusted.key")
+        t1 = time.monotonic()
+        with DaemonThread(EdgeDaemon(cfg, context={"world": world})) as d:
+            wait(lambda: robot.driving(t1), what="driving on the trusted bundle")
+            assert d.daemon.status()["bundle"]["signed_by"] == trusted.read_text().strip()
