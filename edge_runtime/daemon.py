@@ -29,10 +29,11 @@ from typing import TYPE_CHECKING, Any
 from edge_runtime.acks import AckMonitor, AckVerdict
 from edge_runtime.config import EdgeConfig, RobotConfig, SafetyConfig
 from edge_runtime.estop import EstopLatches, estop_path
+from edge_runtime.loaded import LoadedBundle, load
 from edge_runtime.metrics import EdgeMetrics
 from edge_runtime.motion import MotionCheck
 from edge_runtime.perception.handover import Handover
-from edge_runtime.perception.pose import Observation, PoseFitter
+from edge_runtime.perception.pose import Observation
 from edge_runtime.perception.segmenter import Segmenter
 from edge_runtime.perception.tracker import Tracker
 from edge_runtime.pipeline import CameraPipeline, Perception
@@ -43,7 +44,7 @@ from edge_runtime.safety_metrics import SafetyCollector
 from edge_runtime.sources.base import Frame, create_source
 from edge_runtime.sources.reader import CameraReader
 from nerfoot.errors import InputError
-from nerfoot.formats.bundle import Bundle, load_bundle
+from nerfoot.formats.bundle import Bundle
 
 if TYPE_CHECKING:
     from drivers import CommandLink
@@ -134,6 +135,8 @@ class EdgeDaemon:
         self.segmenter: Segmenter | None = None
         self.planning: Planning | None = None
         self.ready = False
+        self.reload_state: dict[str, Any] | None = None
+        """the last reload's result, error and wall time (None: none yet), for /status"""
         self.samples: dict[str, collections.deque[float]] = collections.defaultdict(
             lambda: collections.deque(maxlen=_SAMPLES)
         )
@@ -155,8 +158,9 @@ class EdgeDaemon:
     async def start(self) -> None:
         """Load and verify the bundle, warm the model up, open links, cameras and zenoh."""
         loop = asyncio.get_running_loop()
+        loaded = None
         try:
-            await loop.run_in_executor(None, self._load_model)
+            loaded = await loop.run_in_executor(None, load, self.config)
         except InputError as exc:
             self.bundle_error = str(exc)
             log.error("bundle refused, robots kept stopped: %s", exc)
@@ -164,8 +168,8 @@ class EdgeDaemon:
             await ch.ensure_link(time.monotonic())
             if ch.estopped:  # latched before the restart: e-stop before anything else
                 await ch.stop(StopReason.ESTOP, estop=True)
-        if self.bundle is not None:
-            self._build_pipelines(loop)
+        if loaded is not None:
+            self._build_pipelines(loop, loaded)
         if self.config.zenoh.enabled:
             from edge_runtime.bus import EdgeBus  # noqa: PLC0415  (zenoh only when enabled)
 
@@ -185,50 +189,50 @@ class EdgeDaemon:
             pipe.reader.start()
         log.info("edge daemon started (ready=%s)", self.ready)
 
-    def _load_model(self) -> None:
-        cfg = self.config.bundle
-        bundle = load_bundle(cfg.path, precisions=(cfg.precision,), public_key=cfg.public_key)
-        for name, cam in self.config.cameras.items():
-            if cam.calibration not in bundle.cameras:
-                raise InputError(
-                    f"camera {name!r} uses calibration {cam.calibration!r}, not in the bundle",
-                    path=cfg.path,
-                    field=f"cameras.{name}.calibration",
-                )
-        segmenter = Segmenter(bundle, cfg.precision, cfg.threads)
-        segmenter.warm_up()
-        self.planning = Planning(self.config.planner, bundle.footprint, bundle.spec.robot.height_m)
-        self.bundle, self.segmenter = bundle, segmenter
-
-    def _build_pipelines(self, loop: asyncio.AbstractEventLoop) -> None:
-        assert self.bundle is not None and self.planning is not None
+    def _build_pipelines(self, loop: asyncio.AbstractEventLoop, loaded: LoadedBundle) -> None:
         safety = self.config.safety
         for name, cam in self.config.cameras.items():
-            calib = self.bundle.camera(cam.calibration)
+            model = loaded.cameras[name]
             event = asyncio.Event()
             reader = CameraReader(name, create_source(cam, self.context), _notifier(loop, event))
             pipe = CameraPipeline(
                 name=name,
                 config=cam,
                 reader=reader,
-                calibration=calib,
-                fitter=PoseFitter(name, calib.camera, calib.T_cam_floor, self.bundle.footprint),
-                floor=self.planning.floor(cam, calib),
+                calibration=model.calibration,
+                fitter=model.fitter,
+                floor=model.floor,
                 trackers={rid: _tracker(safety) for rid in cam.robots},
                 pool=ThreadPoolExecutor(1, thread_name_prefix=f"infer-{name}"),
             )
             self.pipelines[name] = pipe
-            for rid in cam.robots:
-                self.planning.add_camera(rid, name, cam, calib)
             self._tasks.append(loop.create_task(self._camera_loop(pipe, event), name=name))
         for rid, rc in self.config.robots.items():
             for goal in rc.goals:
-                self.planning.set_goal(rid, goal.camera, goal)
-        points = self.bundle.footprint.points
-        extent_m = float((points.max(axis=0) - points.min(axis=0)).max())
+                loaded.planning.set_goal(rid, goal.camera, goal)
+        self._install(loaded)
+
+    def _install(self, loaded: LoadedBundle) -> None:
+        """Make `loaded` the bundle in use (on the loop, between two frames): the cameras
+        take its fitters and floors, the planners keep their goals, every track must be
+        confirmed afresh (the footprint or the floor frame may have changed) and the
+        motion checks start over at the new footprint's scale."""
+        if self.planning is not None:
+            loaded.planning.adopt_goals(self.planning)
+        for name, pipe in self.pipelines.items():
+            model = loaded.cameras[name]
+            pipe.calibration, pipe.fitter, pipe.floor = model.calibration, model.fitter, model.floor
+            for tracker in pipe.trackers.values():
+                tracker.suspend()
+        self.bundle, self.segmenter, self.planning = (
+            loaded.bundle,
+            loaded.segmenter,
+            loaded.planning,
+        )
+        safety = self.config.safety
         for rid, rc in self.config.robots.items():
             check = MotionCheck(
-                extent_m,
+                loaded.extent_m,
                 v_max=rc.limits.v_max,
                 a_max=rc.limits.a_max,
                 w_max=rc.limits.w_max,
@@ -238,6 +242,33 @@ class EdgeDaemon:
             )
             self.motion[rid] = check
             self.channels[rid].on_motion = check.command
+
+    async def reload(self) -> bool:
+        """Load the bundle at `bundle.path` again beside the running one and swap it in;
+        a bundle that fails to load, verify or warm up is refused and the running one
+        stays (logged, counted, in /status). True when swapped in."""
+        loop = asyncio.get_running_loop()
+        log.info("reloading the bundle from %s", self.config.bundle.path)
+        try:
+            loaded = await loop.run_in_executor(None, load, self.config)
+        except InputError as exc:
+            self.reload_state = {"result": "refused", "error": str(exc), "t": time.time()}
+            self.metrics.reloads.labels("refused").inc()
+            log.error("bundle reload refused, the running bundle stays: %s", exc)
+            return False
+        if self.bundle is None:  # refused at start: no pipelines to swap into
+            self.reload_state = {
+                "result": "refused",
+                "error": "the bundle was refused at start: restart the daemon",
+                "t": time.time(),
+            }
+            self.metrics.reloads.labels("refused").inc()
+            return False
+        self._install(loaded)
+        self.reload_state = {"result": "ok", "error": None, "t": time.time()}
+        self.metrics.reloads.labels("ok").inc()
+        log.info("bundle reloaded: %s (sha256 %s)", loaded.bundle.root, loaded.bundle.sha256[:16])
+        return True
 
     def stop(self) -> None:
         """Ask `run` to shut down (safe from a signal handler)."""
@@ -644,6 +675,7 @@ class EdgeDaemon:
                 "robot": self.bundle.spec.robot.name if self.bundle else None,
                 "sha256": self.bundle.sha256 if self.bundle else None,
                 "signed_by": self.bundle.signed_by if self.bundle else None,
+                "reload": self.reload_state,
             },
             "cameras": cameras,
             "robots": {rid: self.robot_status(rid, now) for rid in self.channels},

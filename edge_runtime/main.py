@@ -5,6 +5,7 @@ from __future__ import annotations
 import asyncio
 import logging
 import signal
+import time
 from pathlib import Path
 
 from edge_runtime.config import load_config
@@ -22,12 +23,20 @@ async def serve(daemon: EdgeDaemon, notifier: Notifier | None = None) -> None:
     loop = asyncio.get_running_loop()
     notifier = notifier or Notifier()
 
+    reloads: set[asyncio.Task[None]] = set()
+
     def on_signal() -> None:
         notifier.send(STOPPING=1, STATUS="stopping: robots sent a stop")
         daemon.stop()
 
+    def on_reload() -> None:
+        task = loop.create_task(_reload(daemon, notifier))
+        reloads.add(task)  # the loop keeps only weak references to tasks
+        task.add_done_callback(reloads.discard)
+
     for sig in (signal.SIGTERM, signal.SIGINT):
         loop.add_signal_handler(sig, on_signal)
+    loop.add_signal_handler(signal.SIGHUP, on_reload)
     runner = await start_http(daemon)
     reporter = loop.create_task(report_to_systemd(daemon, notifier), name="systemd")
     try:
@@ -37,6 +46,15 @@ async def serve(daemon: EdgeDaemon, notifier: Notifier | None = None) -> None:
         await asyncio.gather(reporter, return_exceptions=True)
         await runner.cleanup()
         notifier.close()
+
+
+async def _reload(daemon: EdgeDaemon, notifier: Notifier) -> None:
+    """SIGHUP (`systemctl reload`): a new bundle beside the running one, then swapped in;
+    systemd sees the unit reloading until it is done, either way."""
+    notifier.send(RELOADING=1, MONOTONIC_USEC=time.clock_gettime_ns(time.CLOCK_MONOTONIC) // 1000)
+    swapped = await daemon.reload()
+    state = "bundle reloaded" if swapped else "bundle reload refused, the old one runs"
+    notifier.send(READY=1, STATUS=state)
 
 
 def run_daemon(config_path: Path) -> int:

@@ -82,6 +82,12 @@ class EdgeMetrics:
         self.handovers = Counter(
             "nerfoot_edge_handovers", "control handed between cameras", ["robot"], registry=r
         )
+        self.reloads = Counter(
+            "nerfoot_edge_bundle_reloads",
+            "bundle reloads, by result (ok, refused)",
+            ["result"],
+            registry=r,
+        )
         self.operator_accepted = Counter(
             "nerfoot_edge_operator_accepted",
             "verified operator messages delivered (goal, clear)",

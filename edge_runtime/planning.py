@@ -99,6 +99,11 @@ class Planning:
         if planner is not None:
             planner.reset()
 
+    def adopt_goals(self, other: Planning) -> None:
+        """Take every goal `other` holds (a reloaded bundle keeps the robots' goals)."""
+        for (rid, camera), goal in other._goals.items():
+            self.set_goal(rid, camera, goal)
+
     def clear_goals(self, rid: str) -> None:
         """Drop every goal of robot `rid` (after an e-stop reset it waits for a new one)."""
         for key in [k for k in self._goals if k[0] == rid]:

@@ -1,0 +1,72 @@
+"""Everything the daemon derives from one bundle, built off the event loop in one piece.
+
+At start and on a reload (SIGHUP, `docs/edge.md`) the bundle is loaded, verified (hashes,
+models, signature), its model warmed up, and each camera's fitter, floor and planners made
+from its calibrations, all before the daemon sees any of it; the daemon then swaps the
+whole `LoadedBundle` in between two frames. A bundle that fails any step never replaces
+the one in use.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from edge_runtime.config import EdgeConfig
+from edge_runtime.perception.pose import PoseFitter
+from edge_runtime.perception.segmenter import Segmenter
+from edge_runtime.planner.floor import DrivableFloor
+from edge_runtime.planning import Planning
+from nerfoot.errors import InputError
+from nerfoot.formats.bundle import Bundle, BundleCamera, load_bundle
+
+
+@dataclass(frozen=True)
+class CameraModel:
+    """What one camera's pipeline takes from the bundle."""
+
+    calibration: BundleCamera
+    fitter: PoseFitter
+    floor: DrivableFloor
+
+
+@dataclass(frozen=True)
+class LoadedBundle:
+    """A verified bundle, its warmed-up segmenter, the planners of every (robot, camera)
+    and each camera's model; `extent_m` is the footprint's longest side (the motion
+    check's scale)."""
+
+    bundle: Bundle
+    segmenter: Segmenter
+    planning: Planning
+    cameras: dict[str, CameraModel]
+    extent_m: float
+
+
+def load(config: EdgeConfig) -> LoadedBundle:
+    """Load `config.bundle` for `config`'s cameras (blocking: run it off the loop);
+    InputError naming the file and field of the first problem."""
+    cfg = config.bundle
+    bundle = load_bundle(cfg.path, precisions=(cfg.precision,), public_key=cfg.public_key)
+    for name, cam in config.cameras.items():
+        if cam.calibration not in bundle.cameras:
+            raise InputError(
+                f"camera {name!r} uses calibration {cam.calibration!r}, not in the bundle",
+                path=cfg.path,
+                field=f"cameras.{name}.calibration",
+            )
+    segmenter = Segmenter(bundle, cfg.precision, cfg.threads)
+    segmenter.warm_up()
+    planning = Planning(config.planner, bundle.footprint, bundle.spec.robot.height_m)
+    cameras = {}
+    for name, cam in config.cameras.items():
+        calib = bundle.camera(cam.calibration)
+        cameras[name] = CameraModel(
+            calib,
+            PoseFitter(name, calib.camera, calib.T_cam_floor, bundle.footprint),
+            planning.floor(cam, calib),
+        )
+        for rid in cam.robots:
+            planning.add_camera(rid, name, cam, calib)
+    points = bundle.footprint.points
+    extent_m = float((points.max(axis=0) - points.min(axis=0)).max())
+    return LoadedBundle(bundle, segmenter, planning, cameras, extent_m)

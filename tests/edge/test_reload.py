@@ -1,0 +1,114 @@
+"""A bundle swapped without a restart: SIGHUP loads the bundle at `bundle.path` beside the
+running one and swaps it in; a tampered one is refused while the old one keeps driving
+(issue 29, item 3). `nerfoot edge run` as a process, its bundle path a symbolic link that
+the test points at each new bundle, as a deployment would."""
+
+from __future__ import annotations
+
+import json
+import shutil
+import signal
+import subprocess
+import sys
+import time
+import urllib.request
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+import pytest
+
+from edge_runtime.synthetic.scene import SyntheticScene
+from nerfoot.cli.cmd_bench_transport import free_port
+from nerfoot.formats.bundle import Bundle
+from nerfoot.formats.signature import sign_bundle, write_signing_key
+from nerfoot.geometry import Pose2D
+from tests.edge.harness import link_options, receiver, wait, write_toml
+
+pytestmark = [pytest.mark.gateway, pytest.mark.slow]
+
+
+def _status(port: int) -> dict[str, Any]:
+    with urllib.request.urlopen(f"http://127.0.0.1:{port}/status", timeout=5) as r:
+        out: dict[str, Any] = json.loads(r.read())
+        return out
+
+
+def _point(link: Path, target: Path) -> None:
+    """Point the symbolic link `link` at `target` atomically."""
+    tmp = link.with_name(link.name + ".new")
+    tmp.symlink_to(target)
+    tmp.replace(link)
+
+
+def _variant(src: Path, dst: Path, key: Path | None, note: str, shrink_m: float = 0.0) -> Path:
+    """A copy of bundle `src` with a metrics note (another bundle.json) and a footprint
+    shrunk by `shrink_m`, signed with `key` (None: the copied signature is left stale)."""
+    shutil.copytree(src, dst)
+    meta = json.loads((dst / "bundle.json").read_text())
+    meta.setdefault("metrics", {})["note"] = note
+    meta["robot"]["footprint_m"][0][0] += shrink_m
+    (dst / "bundle.json").write_text(json.dumps(meta))
+    if key is not None:
+        sign_bundle(dst, key)
+    return dst
+
+
+def test_sighup_swaps_a_signed_bundle_and_refuses_a_tampered_one(
+    tmp_path: Path,
+    bundle: Bundle,
+    scene: SyntheticScene,
+    key_file: Path,
+    make_config: Callable[..., dict[str, Any]],
+) -> None:
+    key = tmp_path / "signing.key"
+    public = write_signing_key(key)
+    first = _variant(bundle.root, tmp_path / "bundle-1", key, "first")
+    second = _variant(first, tmp_path / "bundle-2", key, "second")
+    tampered = _variant(second, tmp_path / "bundle-3", None, "tampered", shrink_m=0.05)
+    current = tmp_path / "current"
+    current.symlink_to(first)
+
+    video = tmp_path / "hall.avi"
+    scene.write_video(str(video), [Pose2D(0.8 + 0.01 * i, 0.0, 0.0) for i in range(30)], fps=15)
+    port, http = free_port(), free_port()
+    raw = make_config(str(video), http__port=http, bundle__path=str(current))
+    raw["bundle"]["public_key"] = str(public)
+    raw["cameras"]["cam0"]["loop"] = True
+    raw["robots"]["r1"]["options"] = link_options(port)
+    cfg = write_toml(tmp_path / "edge.toml", raw)
+    with receiver("r1", key_file, port) as robot:
+        proc = subprocess.Popen(
+            [sys.executable, "-m", "nerfoot.cli", "edge", "run", "--config", str(cfg)],
+            stderr=subprocess.PIPE,
+            text=True,
+        )
+        try:
+            wait(lambda: robot.driving(0.0), timeout=20, what="driving on the first bundle")
+            sha_first = _status(http)["bundle"]["sha256"]
+
+            _point(current, second)
+            proc.send_signal(signal.SIGHUP)
+            wait(lambda: (_status(http)["bundle"]["reload"] or {}).get("result") == "ok")
+            status = _status(http)["bundle"]
+            assert status["sha256"] not in (None, sha_first) and status["ok"]
+            t_swap = time.monotonic()
+            wait(lambda: robot.driving(t_swap), what="driving on the second bundle")
+
+            _point(current, tampered)
+            proc.send_signal(signal.SIGHUP)
+            wait(lambda: _status(http)["bundle"]["reload"]["result"] == "refused")
+            status = _status(http)["bundle"]
+            assert "does not match bundle.json" in status["reload"]["error"]
+            t_refused = time.monotonic()
+            wait(lambda: robot.driving(t_refused), what="the old bundle driving on")
+            assert _status(http)["bundle"]["sha256"] != sha_first  # still the second one
+
+            proc.send_signal(signal.SIGTERM)
+            assert proc.wait(timeout=15) == 0
+        finally:
+            if proc.poll() is None:
+                proc.kill()
+            _, err = proc.communicate()
+    assert "bundle reload refused, the running bundle stays" in err
+    assert current.readlink() == tampered
