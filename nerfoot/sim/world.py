@@ -196,12 +196,21 @@ class SimWorld:
         x1, y1 = corners.max(axis=0)
         rect = np.array([[x0, y0], [x1, y0], [x1, y1], [x0, y1]])
         tile = room.floor.tile_m
-        for z, surface, normal in (
-            (0.0, room.floor, (0.0, 0.0, 1.0)),
-            (room.wall_height_m, room.walls, (0.0, 0.0, -1.0)),
-        ):
-            quad = np.column_stack([rect, np.full(4, z)])
-            _quad(self._client, quad, rect / tile, np.asarray(normal), self._texture(surface))
+        bodies = [
+            _quad(
+                self._client,
+                np.column_stack([rect, np.full(4, z)]),
+                rect / tile,
+                np.asarray(normal),
+                self._texture(surface),
+            )
+            for z, surface, normal in (
+                (0.0, room.floor, (0.0, 0.0, 1.0)),
+                (room.wall_height_m, room.walls, (0.0, 0.0, -1.0)),
+            )
+        ]
+        self._floor_body = bodies[0]
+        """the floor's pybullet body: its id marks floor pixels in segmentation buffers"""
         poly = Polygon(corners)
         if not poly.exterior.is_ccw:
             corners = corners[::-1]
@@ -327,8 +336,12 @@ class SimWorld:
     def drivable_mask(self, camera_name: str) -> npt.NDArray[np.uint8]:
         """The drivable floor as the camera sees it: uint8 image, 255 = free floor.
 
-        Per pixel (lens distortion included): the pixel's ray meets the floor on free space.
-        Floor hidden behind furniture still counts; the planner checks footprints on it.
+        Per pixel (lens distortion included): the pixel shows the floor (the empty room's
+        render has the floor there, not furniture or a wall in front of it) and its ray
+        meets the floor on free space. This is what an integrator paints over a camera
+        picture: floor hidden behind furniture is not drivable, since nothing there can be
+        seen (a robot there would have no track), and a tall cabinet's face in the image is
+        not floor, which the box controller's image check relies on.
         """
         camera, T_cam_world = self._camera(camera_name)
         vs, us = np.mgrid[0 : camera.height, 0 : camera.width]
@@ -337,9 +350,9 @@ class SimWorld:
         ok = np.all(np.isfinite(xy), axis=1)
         inside = np.zeros(len(uv), dtype=bool)
         inside[ok] = shapely.contains_xy(self.free_space(), xy[ok, 0], xy[ok, 1])
-        mask: npt.NDArray[np.uint8] = (inside.reshape(camera.height, camera.width) * 255).astype(
-            np.uint8
-        )
+        labels = self._warps[camera_name].labels(self._background(camera_name).segmentation)
+        seen = inside.reshape(camera.height, camera.width) & (labels == self._floor_body)
+        mask: npt.NDArray[np.uint8] = (seen * 255).astype(np.uint8)
         return mask
 
     # ------------------------------------------------------------------ robots

@@ -13,6 +13,7 @@ from shapely.geometry import Point
 
 from nerfoot.errors import InputError
 from nerfoot.geometry import Pose2D, apply, invert
+from nerfoot.geometry.floor import image_to_floor
 from nerfoot.geometry.polygon import footprint_mask
 from nerfoot.sim.config import default_world_path, load_world_config
 from nerfoot.sim.world import SimWorld
@@ -75,6 +76,33 @@ def test_drivable_mask(world: SimWorld) -> None:
     u, v = cam.project_from(T_cam_world, [[*table.position_m, 0.0]])[0]
     assert 0 <= u < cam.width and 0 <= v < cam.height and mask[round(v), round(u)] == 0
     assert 0.2 < (mask > 0).mean() < 0.95
+
+
+def test_drivable_mask_is_the_floor_the_camera_sees(world: SimWorld) -> None:
+    """A pixel showing furniture is never drivable, even where its ray goes on to free floor
+    behind it: the ray meets the furniture's top first (issue 31: the box controller's
+    image check admitted a robot whose box covered a cabinet's face)."""
+    free = world.free_space()
+    behind_is_free = 0
+    for camera in ("cam1", "cam2"):
+        mask = world.drivable_mask(camera)
+        cam, T_cam_world = world.cameras[camera]
+        for item in world.config.furniture:
+            L, D, H = item.size_m
+            c, s = math.cos(math.radians(item.yaw_deg)), math.sin(math.radians(item.yaw_deg))
+            x0, y0 = item.position_m
+            top = [  # points on the top surface, inset from its edges
+                [x0 + c * a - s * b, y0 + s * a + c * b, H]
+                for a in (-0.4 * L, 0.0, 0.4 * L)
+                for b in (-0.4 * D, 0.0, 0.4 * D)
+            ]
+            for u, v in cam.project_from(T_cam_world, top):
+                if not (0 <= u < cam.width - 1 and 0 <= v < cam.height - 1):
+                    continue
+                assert mask[round(v), round(u)] == 0, (camera, item, u, v)
+                x, y = image_to_floor(cam, T_cam_world, np.array([[u, v]]))[0]
+                behind_is_free += bool(np.isfinite(x) and free.contains(Point(x, y)))
+    assert behind_is_free > 0  # the old rule (ray meets free floor) would have admitted these
 
 
 def test_poses_in_floor_frame_round_trip(world: SimWorld) -> None:
