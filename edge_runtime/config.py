@@ -145,6 +145,18 @@ class LimitsConfig(_Section):
     w_max: float = Field(gt=0, description="angular speed limit, rad/s")
     a_max: float = Field(default=1.0, gt=0, description="linear acceleration limit, m/s^2")
     alpha_max: float = Field(default=3.0, gt=0, description="angular acceleration limit, rad/s^2")
+    v_min: float = Field(
+        default=0.0,
+        le=0,
+        description="reverse speed limit, m/s (negative: the planner may back the robot out "
+        "of a corner; 0 = never reverse); its magnitude at most v_max",
+    )
+
+    @model_validator(mode="after")
+    def _reverse_within_v_max(self) -> LimitsConfig:
+        if -self.v_min > self.v_max:
+            raise ValueError(f"v_min {self.v_min} is faster than v_max {self.v_max} in reverse")
+        return self
 
 
 class GoalConfig(_Section):

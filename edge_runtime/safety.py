@@ -112,13 +112,14 @@ class Limiter:
     def apply(
         self, v: float, w: float, prev: tuple[float, float], dt: float
     ) -> tuple[float, float]:
-        """(v, w) clamped to the speed limits and to what the acceleration limits allow
-        from `prev` in `dt` seconds; NaN becomes 0."""
+        """(v, w) clamped to the speed limits (v to [v_min, v_max]) and to what the
+        acceleration limits allow from `prev` in `dt` seconds (those win: a robot moving
+        faster is slowed at a_max, never stepped); NaN becomes 0."""
         lim = self.limits
         v = 0.0 if not math.isfinite(v) else v
         w = 0.0 if not math.isfinite(w) else w
         dt = max(dt, 0.0)
         dv, dw = lim.a_max * dt, lim.alpha_max * dt
-        v = min(max(v, prev[0] - dv, -lim.v_max), prev[0] + dv, lim.v_max)
+        v = min(max(v, prev[0] - dv, lim.v_min), prev[0] + dv, lim.v_max)
         w = min(max(w, prev[1] - dw, -lim.w_max), prev[1] + dw, lim.w_max)
         return v, w

@@ -83,5 +83,13 @@ def test_limits_always_hold(v: float, w: float, pv: float, pw: float, dt: float)
     assert abs(cw - pw) <= LIMITS.alpha_max * dt + 1e-9
 
 
+def test_reverse_only_where_v_min_allows() -> None:
+    assert Limiter(LIMITS).apply(-0.3, 0.0, (0.0, 0.0), 1.0) == (0.0, 0.0)
+    backs = LimitsConfig(v_max=0.5, w_max=1.0, v_min=-0.2)
+    assert Limiter(backs).apply(-0.3, 0.0, (0.0, 0.0), 1.0) == (-0.2, 0.0)
+    with pytest.raises(ValueError, match="faster than v_max"):
+        LimitsConfig(v_max=0.5, w_max=1.0, v_min=-0.6)
+
+
 def test_nan_becomes_zero() -> None:
     assert Limiter(LIMITS).apply(math.nan, math.inf, (0.0, 0.0), 1.0) == (0.0, 0.0)
