@@ -55,11 +55,13 @@ faketime:
 		|| (apt-get update -qq && apt-get install -y -qq faketime) \
 		|| echo "faketime not installed: the soak's clock-step fault will be skipped"
 
-# Drivers and edge tests again, where torch is not installed at all (fuzz targets at 10^3
-# cases: the main environment fuzzed them at 10^4 already; tests/fuzzing.py).
+# Drivers and edge tests again, where torch is not installed at all: every quick one, and of
+# the slow ones those that run `nerfoot` as a process (the daemon end to end, under systemd,
+# reloading); the other slow ones ran in the main environment already, on the same code.
+# Fuzz targets at 10^3 cases: the main environment fuzzed them at 10^4 (tests/fuzzing.py).
 gateway-test: $(GATEWAY_VENV)/.installed
 	$(GBIN)/python -c "import importlib.util, sys; sys.exit(importlib.util.find_spec('torch') is not None)"
-	NERFOOT_FUZZ=smoke $(GBIN)/pytest -m gateway $(PYTEST_ARGS)
+	NERFOOT_FUZZ=smoke $(GBIN)/pytest -m "gateway and (not slow or process)" $(PYTEST_ARGS)
 
 test: lint typecheck pytest gateway-test
 

@@ -2,9 +2,14 @@
 
 from __future__ import annotations
 
+import json
+import os
+import subprocess
+import sys
 import threading
 import time
-from collections.abc import Iterator
+import urllib.request
+from collections.abc import Iterator, Mapping
 from contextlib import contextmanager
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -96,3 +101,33 @@ def write_toml(path: Path, cfg: dict[str, Any]) -> Path:
     lines = [f"{k} = {_toml(v)}" for k, v in cfg.items()]
     path.write_text("\n".join(lines) + "\n")
     return path
+
+
+@dataclass
+class EdgeProcess:
+    """`nerfoot edge run` as a child process; `stderr` holds its log once it has ended."""
+
+    proc: subprocess.Popen[str]
+    stderr: str = ""
+
+
+@contextmanager
+def edge_process(config: Path, env: Mapping[str, str] | None = None) -> Iterator[EdgeProcess]:
+    """Run `nerfoot edge run --config config` for the duration (killed if still running)."""
+    cmd = [sys.executable, "-m", "nerfoot.cli", "edge", "run", "--config", str(config)]
+    proc = subprocess.Popen(
+        cmd, stderr=subprocess.PIPE, text=True, env=None if env is None else {**os.environ, **env}
+    )
+    running = EdgeProcess(proc)
+    try:
+        yield running
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+        _, running.stderr = proc.communicate()
+
+
+def http_json(port: int, path: str = "/status") -> Any:
+    """GET a JSON page of a daemon's HTTP server on 127.0.0.1."""
+    with urllib.request.urlopen(f"http://127.0.0.1:{port}{path}", timeout=5) as r:
+        return json.loads(r.read())

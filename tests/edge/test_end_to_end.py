@@ -4,11 +4,9 @@ and SIGTERM sending a stop before the process exits."""
 
 from __future__ import annotations
 
-import json
 import shutil
 import signal
 import subprocess
-import sys
 import time
 import urllib.request
 from collections.abc import Callable
@@ -20,7 +18,7 @@ import pytest
 from edge_runtime.synthetic.scene import SyntheticScene
 from nerfoot.cli.cmd_bench_transport import free_port
 from nerfoot.geometry import Pose2D
-from tests.edge.harness import link_options, receiver, wait, write_toml
+from tests.edge.harness import edge_process, http_json, link_options, receiver, wait, write_toml
 
 pytestmark = [pytest.mark.gateway, pytest.mark.slow]
 
@@ -35,6 +33,7 @@ def _chromium() -> str | None:
     return shutil.which("chromium") or shutil.which("chromium-browser")
 
 
+@pytest.mark.process
 def test_daemon_process(
     tmp_path: Path,
     scene: SyntheticScene,
@@ -49,32 +48,22 @@ def test_daemon_process(
     raw["robots"]["r1"]["options"] = link_options(port)
     cfg = write_toml(tmp_path / "edge.toml", raw)
     base = f"http://127.0.0.1:{http}"
-    with receiver("r1", key_file, port) as robot:
-        proc = subprocess.Popen(
-            [sys.executable, "-m", "nerfoot.cli", "edge", "run", "--config", str(cfg)],
-            stderr=subprocess.PIPE,
-            text=True,
-        )
-        try:
-            wait(lambda: robot.driving(0.0), timeout=20, what="velocity commands")
-            status = json.loads(_get(f"{base}/status"))
-            assert status["ready"] and status["bundle"]["ok"]
-            assert status["cameras"]["cam0"]["frames"] > 0
-            assert status["robots"]["r1"]["tracked"] and status["robots"]["r1"]["link_connected"]
-            metrics = _get(f"{base}/metrics").decode()
-            assert 'nerfoot_edge_stage_seconds_bucket{le="0.005",stage="inference"}' in metrics
-            assert "nerfoot_edge_camera_frames_total" in metrics
-            assert _get(f"{base}/live/cam0/frame.jpg")[:2] == b"\xff\xd8"
-            t_term = time.monotonic()
-            proc.send_signal(signal.SIGTERM)
-            assert proc.wait(timeout=15) == 0
-            assert robot.first({"stop"}, t_term) is not None
-            assert not robot.driving(robot.first({"stop"}, t_term).t + 0.01)
-        finally:
-            if proc.poll() is None:
-                proc.kill()
-            _, err = proc.communicate()
-    assert "STOP (shutdown)" in err
+    with receiver("r1", key_file, port) as robot, edge_process(cfg) as edge:
+        wait(lambda: robot.driving(0.0), timeout=20, what="velocity commands")
+        status = http_json(http)
+        assert status["ready"] and status["bundle"]["ok"]
+        assert status["cameras"]["cam0"]["frames"] > 0
+        assert status["robots"]["r1"]["tracked"] and status["robots"]["r1"]["link_connected"]
+        metrics = _get(f"{base}/metrics").decode()
+        assert 'nerfoot_edge_stage_seconds_bucket{le="0.005",stage="inference"}' in metrics
+        assert "nerfoot_edge_camera_frames_total" in metrics
+        assert _get(f"{base}/live/cam0/frame.jpg")[:2] == b"\xff\xd8"
+        t_term = time.monotonic()
+        edge.proc.send_signal(signal.SIGTERM)
+        assert edge.proc.wait(timeout=15) == 0
+        assert robot.first({"stop"}, t_term) is not None
+        assert not robot.driving(robot.first({"stop"}, t_term).t + 0.01)
+    assert "STOP (shutdown)" in edge.stderr
 
 
 @pytest.mark.skipif(_chromium() is None, reason="chromium is not installed")

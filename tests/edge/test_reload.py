@@ -8,10 +8,7 @@ from __future__ import annotations
 import json
 import shutil
 import signal
-import subprocess
-import sys
 import time
-import urllib.request
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any
@@ -23,15 +20,9 @@ from nerfoot.cli.cmd_bench_transport import free_port
 from nerfoot.formats.bundle import Bundle
 from nerfoot.formats.signature import sign_bundle, write_signing_key
 from nerfoot.geometry import Pose2D
-from tests.edge.harness import link_options, receiver, wait, write_toml
+from tests.edge.harness import edge_process, http_json, link_options, receiver, wait, write_toml
 
-pytestmark = [pytest.mark.gateway, pytest.mark.slow]
-
-
-def _status(port: int) -> dict[str, Any]:
-    with urllib.request.urlopen(f"http://127.0.0.1:{port}/status", timeout=5) as r:
-        out: dict[str, Any] = json.loads(r.read())
-        return out
+pytestmark = [pytest.mark.gateway, pytest.mark.slow, pytest.mark.process]
 
 
 def _point(link: Path, target: Path) -> None:
@@ -77,38 +68,28 @@ def test_sighup_swaps_a_signed_bundle_and_refuses_a_tampered_one(
     raw["cameras"]["cam0"]["loop"] = True
     raw["robots"]["r1"]["options"] = link_options(port)
     cfg = write_toml(tmp_path / "edge.toml", raw)
-    with receiver("r1", key_file, port) as robot:
-        proc = subprocess.Popen(
-            [sys.executable, "-m", "nerfoot.cli", "edge", "run", "--config", str(cfg)],
-            stderr=subprocess.PIPE,
-            text=True,
-        )
-        try:
-            wait(lambda: robot.driving(0.0), timeout=20, what="driving on the first bundle")
-            sha_first = _status(http)["bundle"]["sha256"]
+    with receiver("r1", key_file, port) as robot, edge_process(cfg) as edge:
+        wait(lambda: robot.driving(0.0), timeout=20, what="driving on the first bundle")
+        sha_first = http_json(http)["bundle"]["sha256"]
 
-            _point(current, second)
-            proc.send_signal(signal.SIGHUP)
-            wait(lambda: (_status(http)["bundle"]["reload"] or {}).get("result") == "ok")
-            status = _status(http)["bundle"]
-            assert status["sha256"] not in (None, sha_first) and status["ok"]
-            t_swap = time.monotonic()
-            wait(lambda: robot.driving(t_swap), what="driving on the second bundle")
+        _point(current, second)
+        edge.proc.send_signal(signal.SIGHUP)
+        wait(lambda: (http_json(http)["bundle"]["reload"] or {}).get("result") == "ok")
+        status = http_json(http)["bundle"]
+        assert status["sha256"] not in (None, sha_first) and status["ok"]
+        t_swap = time.monotonic()
+        wait(lambda: robot.driving(t_swap), what="driving on the second bundle")
 
-            _point(current, tampered)
-            proc.send_signal(signal.SIGHUP)
-            wait(lambda: _status(http)["bundle"]["reload"]["result"] == "refused")
-            status = _status(http)["bundle"]
-            assert "does not match bundle.json" in status["reload"]["error"]
-            t_refused = time.monotonic()
-            wait(lambda: robot.driving(t_refused), what="the old bundle driving on")
-            assert _status(http)["bundle"]["sha256"] != sha_first  # still the second one
+        _point(current, tampered)
+        edge.proc.send_signal(signal.SIGHUP)
+        wait(lambda: http_json(http)["bundle"]["reload"]["result"] == "refused")
+        status = http_json(http)["bundle"]
+        assert "does not match bundle.json" in status["reload"]["error"]
+        t_refused = time.monotonic()
+        wait(lambda: robot.driving(t_refused), what="the old bundle driving on")
+        assert http_json(http)["bundle"]["sha256"] != sha_first  # still the second one
 
-            proc.send_signal(signal.SIGTERM)
-            assert proc.wait(timeout=15) == 0
-        finally:
-            if proc.poll() is None:
-                proc.kill()
-            _, err = proc.communicate()
-    assert "bundle reload refused, the running bundle stays" in err
+        edge.proc.send_signal(signal.SIGTERM)
+        assert edge.proc.wait(timeout=15) == 0
+    assert "bundle reload refused, the running bundle stays" in edge.stderr
     assert current.readlink() == tampered

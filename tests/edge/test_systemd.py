@@ -9,15 +9,11 @@ it go.
 from __future__ import annotations
 
 import itertools
-import json
 import os
 import signal
 import socket
-import subprocess
-import sys
 import threading
 import time
-import urllib.request
 from collections.abc import Callable, Iterator
 from contextlib import contextmanager
 from pathlib import Path
@@ -30,9 +26,9 @@ from edge_runtime.notify import Notifier
 from edge_runtime.synthetic.scene import SyntheticScene
 from nerfoot.cli.cmd_bench_transport import free_port
 from nerfoot.geometry import Pose2D
-from tests.edge.harness import link_options, receiver, wait, write_toml
+from tests.edge.harness import edge_process, http_json, link_options, receiver, wait, write_toml
 
-pytestmark = [pytest.mark.gateway, pytest.mark.slow]
+pytestmark = [pytest.mark.gateway, pytest.mark.slow, pytest.mark.process]
 
 WATCHDOG_S = 2.0
 HALF_S = WATCHDOG_S / 2
@@ -84,12 +80,6 @@ def managed(path: Path) -> Iterator[Manager]:
         manager.close()
 
 
-def _status(port: int) -> dict[str, Any]:
-    with urllib.request.urlopen(f"http://127.0.0.1:{port}/status", timeout=5) as r:
-        out: dict[str, Any] = json.loads(r.read())
-        return out
-
-
 def _gaps(times: list[float]) -> list[float]:
     return [b - a for a, b in itertools.pairwise(times)]
 
@@ -110,50 +100,42 @@ def test_ready_watchdog_hang_and_stopping(
     raw["robots"]["r1"]["options"] = link_options(port)
     cfg = write_toml(tmp_path / "edge.toml", raw)
     env = {
-        **os.environ,
         "NOTIFY_SOCKET": str(tmp_path / "notify.sock"),
         "WATCHDOG_USEC": str(int(WATCHDOG_S * 1e6)),
     }
     fifo = frames / "9999.png"
-    with managed(tmp_path / "notify.sock") as manager, receiver("r1", key_file, port) as robot:
-        proc = subprocess.Popen(
-            [sys.executable, "-m", "nerfoot.cli", "edge", "run", "--config", str(cfg)],
-            stderr=subprocess.PIPE,
-            text=True,
-            env=env,
-        )
-        try:
-            ready_t = wait(lambda: manager.times("READY")[:1], timeout=30, what="READY=1")[0]
-            status = _status(http)
-            assert status["ready"] and status["bundle"]["ok"]
-            assert manager.statuses()[0].startswith("not ready"), manager.statuses()
-            wait(lambda: manager.times("WATCHDOG", ready_t + 3 * WATCHDOG_S), what="3 periods")
-            pings = manager.times("WATCHDOG", ready_t)
-            assert max(_gaps(pings)) <= HALF_S, _gaps(pings)
+    with (
+        managed(tmp_path / "notify.sock") as manager,
+        receiver("r1", key_file, port) as robot,
+        edge_process(cfg, env) as edge,
+    ):
+        ready_t = wait(lambda: manager.times("READY")[:1], timeout=30, what="READY=1")[0]
+        status = http_json(http)
+        assert status["ready"] and status["bundle"]["ok"]
+        assert manager.statuses()[0].startswith("not ready"), manager.statuses()
+        wait(lambda: manager.times("WATCHDOG", ready_t + 3 * WATCHDOG_S), what="3 periods")
+        pings = manager.times("WATCHDOG", ready_t)
+        assert max(_gaps(pings)) <= HALF_S, _gaps(pings)
 
-            os.mkfifo(fifo)  # the reader lists it at the folder's end, and blocks opening it
-            hang_t = time.monotonic()
-            wait(lambda: any("hung: camera cam0 reader" in s for s in manager.statuses()))
-            time.sleep(WATCHDOG_S)
-            last = manager.times("WATCHDOG")[-1]
-            assert time.monotonic() - last > WATCHDOG_S, "pings went on through the hang"
-            assert last < hang_t + HALF_S + 0.5
+        os.mkfifo(fifo)  # the reader lists it at the folder's end, and blocks opening it
+        hang_t = time.monotonic()
+        wait(lambda: any("hung: camera cam0 reader" in s for s in manager.statuses()))
+        time.sleep(WATCHDOG_S)
+        last = manager.times("WATCHDOG")[-1]
+        assert time.monotonic() - last > WATCHDOG_S, "pings went on through the hang"
+        assert last < hang_t + HALF_S + 0.5
 
-            writer = os.open(fifo, os.O_WRONLY | os.O_NONBLOCK)  # let the reader go
-            fifo.unlink()
-            os.close(writer)
-            wait(lambda: manager.times("WATCHDOG", time.monotonic() - 0.1), what="pings again")
+        writer = os.open(fifo, os.O_WRONLY | os.O_NONBLOCK)  # let the reader go
+        fifo.unlink()
+        os.close(writer)
+        wait(lambda: manager.times("WATCHDOG", time.monotonic() - 0.1), what="pings again")
 
-            t_term = time.monotonic()
-            proc.send_signal(signal.SIGTERM)
-            assert proc.wait(timeout=15) == 0
-            assert manager.times("STOPPING", t_term)
-            assert robot.first({"stop"}, t_term) is not None
-        finally:
-            if proc.poll() is None:
-                proc.kill()
-            _, err = proc.communicate()
-    assert "watchdog pings withheld" in err
+        t_term = time.monotonic()
+        edge.proc.send_signal(signal.SIGTERM)
+        assert edge.proc.wait(timeout=15) == 0
+        assert manager.times("STOPPING", t_term)
+        assert robot.first({"stop"}, t_term) is not None
+    assert "watchdog pings withheld" in edge.stderr
 
 
 def test_notifier_speaks_the_protocol_and_is_silent_without_a_manager(tmp_path: Path) -> None:
