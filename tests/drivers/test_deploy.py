@@ -66,10 +66,10 @@ def test_example_gateways_use_tls_acl_and_loopback_http(name: str) -> None:
     example = _example(name)
     http = example["http"]
     assert ipaddress.ip_address(http["host"]).is_loopback
-    assert http["token_file"].startswith("/run/credentials/nerfoot-edge.service/")
+    assert http["token_file"].startswith("credential:")
     # the daemon's session (goals, e-stop requests): mutual TLS, and an ACL that denies by default
     zconf = example["zenoh"]
-    assert zconf["operator_key_file"].startswith("/run/credentials/nerfoot-edge.service/")
+    assert zconf["operator_key_file"].startswith("credential:")
     daemon = zenoh.Config.from_file(str(_shipped(zconf["config"])))
     assert _json(daemon, "access_control/enabled") is True
     assert _json(daemon, "access_control/default_permission") == "deny"
