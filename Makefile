@@ -35,8 +35,10 @@ lint: setup
 typecheck: setup
 	$(BIN)/mypy
 
+# Every test runs once: here all but the gateway's quick and process tests, which run in
+# the torch-free gateway environment below (the stricter place for them).
 pytest: setup chromium faketime systemd-tools
-	$(BIN)/pytest $(PYTEST_ARGS)
+	$(BIN)/pytest -m "not gateway or (slow and not process)" $(PYTEST_ARGS)
 
 # Headless Chromium for the edge live-view test (Debian package; the test skips without it).
 chromium:
@@ -55,13 +57,13 @@ faketime:
 		|| (apt-get update -qq && apt-get install -y -qq faketime) \
 		|| echo "faketime not installed: the soak's clock-step fault will be skipped"
 
-# Drivers and edge tests again, where torch is not installed at all: every quick one, and of
-# the slow ones those that run `nerfoot` as a process (the daemon end to end, under systemd,
-# reloading); the other slow ones ran in the main environment already, on the same code.
-# Fuzz targets at 10^3 cases: the main environment fuzzed them at 10^4 (tests/fuzzing.py).
-gateway-test: $(GATEWAY_VENV)/.installed
+# The gateway's tests where torch is not installed at all: every quick one, and of the slow
+# ones those that run `nerfoot` as a process (the daemon end to end, under systemd,
+# reloading); the other slow ones run in the main environment (`pytest` above), so each
+# test runs once. Fuzz targets at 10^4 cases here too (tests/fuzzing.py).
+gateway-test: $(GATEWAY_VENV)/.installed systemd-tools
 	$(GBIN)/python -c "import importlib.util, sys; sys.exit(importlib.util.find_spec('torch') is not None)"
-	NERFOOT_FUZZ=smoke $(GBIN)/pytest -m "gateway and (not slow or process)" $(PYTEST_ARGS)
+	$(GBIN)/pytest -m "gateway and (not slow or process)" $(PYTEST_ARGS)
 
 test: lint typecheck pytest gateway-test
 

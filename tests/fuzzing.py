@@ -1,12 +1,9 @@
-"""Hypothesis settings of the fuzz tests: 10^4 cases per target in CI, 10^5 in a deep run,
-10^3 in the torch-free gateway environment's rerun.
+"""Hypothesis settings of the fuzz tests: 10^4 cases per target in CI, 10^5 in a deep run.
 
-Three profiles are registered, `fuzz-ci`, `fuzz-deep` and `fuzz-smoke`; `NERFOOT_FUZZ=deep`
-picks the deep one, `NERFOOT_FUZZ=smoke` the smoke one (`make gateway-test`: that rerun
-checks that the gateway's code runs where torch is not installed; the same targets were
-fuzzed at 10^4 in the main environment of the same `make test`). Fuzz tests decorate
-with `@FUZZ`; other tests that only need the count read `FUZZ_EXAMPLES`. Deep run (about
-ten times the CI time):
+Two profiles are registered, `fuzz-ci` and `fuzz-deep`; `NERFOOT_FUZZ=deep` picks the
+deep one. The fuzz targets are gateway tests: `make test` runs them once, in the torch-free
+gateway environment. Fuzz tests decorate with `@FUZZ`; other tests that only need the
+count read `FUZZ_EXAMPLES`. Deep run (about ten times the CI time):
 
     NERFOOT_FUZZ=deep pytest -p no:cacheprovider tests/drivers/test_fuzz.py tests/edge/test_bus.py
 
@@ -22,7 +19,6 @@ from hypothesis import HealthCheck, settings
 
 CI_EXAMPLES = 10_000
 DEEP_EXAMPLES = 100_000
-SMOKE_EXAMPLES = 1_000
 
 _COMMON = {
     "deadline": None,
@@ -31,11 +27,8 @@ _COMMON = {
 }
 settings.register_profile("fuzz-ci", max_examples=CI_EXAMPLES, **_COMMON)  # type: ignore[arg-type]
 settings.register_profile("fuzz-deep", max_examples=DEEP_EXAMPLES, **_COMMON)  # type: ignore[arg-type]
-settings.register_profile("fuzz-smoke", max_examples=SMOKE_EXAMPLES, **_COMMON)  # type: ignore[arg-type]
 
-PROFILE = {"deep": "fuzz-deep", "smoke": "fuzz-smoke"}.get(
-    os.environ.get("NERFOOT_FUZZ", ""), "fuzz-ci"
-)
+PROFILE = {"deep": "fuzz-deep"}.get(os.environ.get("NERFOOT_FUZZ", ""), "fuzz-ci")
 FUZZ = settings(settings.get_profile(PROFILE))
 """The decorator of every fuzz test: the chosen profile's settings."""
 FUZZ_EXAMPLES: int = FUZZ.max_examples
