@@ -229,6 +229,13 @@ class EdgeDaemon:
             loaded.segmenter,
             loaded.planning,
         )
+        self.metrics.bundle.info(
+            {
+                "robot": loaded.bundle.spec.robot.name,
+                "sha256": loaded.bundle.sha256,
+                "signed_by": loaded.bundle.signed_by or "",
+            }
+        )
         safety = self.config.safety
         for rid, rc in self.config.robots.items():
             check = MotionCheck(
@@ -602,8 +609,8 @@ class EdgeDaemon:
         return out
 
     def summary(self, now: float) -> str:
-        """One line for systemd's STATUS=: cameras with their frame rates, robots with
-        their stop reasons."""
+        """One line for systemd's STATUS=: the bundle's identity (its sha256, shortened),
+        cameras with their frame rates, robots with their stop reasons."""
         cameras = ", ".join(
             f"{name} {pipe.fps(now):.1f} fps" if pipe.reader.connected else f"{name} not open"
             for name, pipe in self.pipelines.items()
@@ -612,7 +619,8 @@ class EdgeDaemon:
             f"{rid} stopped ({ch.stop_reason.value})" if ch.stop_reason else f"{rid} driving"
             for rid, ch in self.channels.items()
         )
-        return f"cameras: {cameras or 'none'}; robots: {robots}"
+        bundle = f"bundle {self.bundle.sha256[:12]}; " if self.bundle else ""
+        return f"{bundle}cameras: {cameras or 'none'}; robots: {robots}"
 
     # ---- status ---------------------------------------------------------------------------
 

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from collections.abc import Callable, Iterator, Mapping
 
-from prometheus_client import CollectorRegistry, Counter, Gauge, Histogram
+from prometheus_client import CollectorRegistry, Counter, Gauge, Histogram, Info
 from prometheus_client.core import CounterMetricFamily, GaugeMetricFamily
 from prometheus_client.registry import Collector
 
@@ -101,4 +101,9 @@ class EdgeMetrics:
             registry=r,
         )
         self.ready = Gauge("nerfoot_edge_ready", "1 once the model is warmed up", registry=r)
+        self.bundle = Info(
+            "nerfoot_edge_bundle",
+            "the bundle in use: robot, sha256 of bundle.json, the verified signer",
+            registry=r,
+        )
         r.register(_ReaderCollector(readers))

@@ -127,7 +127,13 @@ def edge_process(config: Path, env: Mapping[str, str] | None = None) -> Iterator
         _, running.stderr = proc.communicate()
 
 
+def http_text(port: int, path: str) -> str:
+    """GET a page of a daemon's HTTP server on 127.0.0.1."""
+    with urllib.request.urlopen(f"http://127.0.0.1:{port}{path}", timeout=5) as r:
+        text: str = r.read().decode()
+        return text
+
+
 def http_json(port: int, path: str = "/status") -> Any:
     """GET a JSON page of a daemon's HTTP server on 127.0.0.1."""
-    with urllib.request.urlopen(f"http://127.0.0.1:{port}{path}", timeout=5) as r:
-        return json.loads(r.read())
+    return json.loads(http_text(port, path))

@@ -20,7 +20,15 @@ from nerfoot.cli.cmd_bench_transport import free_port
 from nerfoot.formats.bundle import Bundle
 from nerfoot.formats.signature import sign_bundle, write_signing_key
 from nerfoot.geometry import Pose2D
-from tests.edge.harness import edge_process, http_json, link_options, receiver, wait, write_toml
+from tests.edge.harness import (
+    edge_process,
+    http_json,
+    http_text,
+    link_options,
+    receiver,
+    wait,
+    write_toml,
+)
 
 pytestmark = [pytest.mark.gateway, pytest.mark.slow, pytest.mark.process]
 
@@ -77,6 +85,8 @@ def test_sighup_swaps_a_signed_bundle_and_refuses_a_tampered_one(
         wait(lambda: (http_json(http)["bundle"]["reload"] or {}).get("result") == "ok")
         status = http_json(http)["bundle"]
         assert status["sha256"] not in (None, sha_first) and status["ok"]
+        metrics = http_text(http, "/metrics")
+        assert f'sha256="{status["sha256"]}"' in metrics  # nerfoot_edge_bundle_info
         t_swap = time.monotonic()
         wait(lambda: robot.driving(t_swap), what="driving on the second bundle")
 
