@@ -20,7 +20,7 @@ import tempfile
 import time
 from collections.abc import Iterator, Mapping
 from contextlib import ExitStack, contextmanager
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
 
@@ -29,11 +29,12 @@ from edge_runtime.config import EdgeConfig
 from edge_runtime.daemon import EdgeDaemon
 from edge_runtime.daemon_thread import DaemonThread
 from nerfoot.cli.cmd_bench_transport import free_port
-from nerfoot.formats.bundle import load_bundle
+from nerfoot.formats.bundle import BundleCamera, load_bundle
 from nerfoot.geometry import Pose2D, invert
 from nerfoot.sim.drive import DriveConfig, SimSite, SiteRobot
 from nerfoot.sim.world import SimWorld, transform_pose
 from nerfoot.site.config import SitePlan, site_config
+from nerfoot.site.frames import carried, true_calibration
 
 log = logging.getLogger(__name__)
 
@@ -148,6 +149,8 @@ class SiteLoop:
         self.http_port = http_port
         self._world: SimWorld | None = None
         self._site: SimSite | None = None
+        self._frames: dict[str, tuple[BundleCamera, BundleCamera]] = {}
+        """camera -> (the simulator's calibration, the bundle's): the two floor frames"""
         self._thread: DaemonThread | None = None
 
     @property
@@ -183,6 +186,13 @@ class SiteLoop:
         """A world pose in `camera`'s floor frame."""
         return transform_pose(invert(self.world.T_world_floor(camera)), pose)
 
+    def as_seen(self, camera: str, pose: Pose2D) -> Pose2D:
+        """A pose of `camera`'s (simulator's) floor frame in the daemon's, the bundle's
+        calibration of that camera (`nerfoot.site.frames`): where the daemon sees a robot
+        standing there, and where it must be sent to send the robot there."""
+        true, calibrated = self._frames[camera]
+        return carried(pose, true, calibrated)
+
     @contextmanager
     def running(self, start: Pose2D) -> Iterator[SiteLoop]:
         """Everything up and the robot at `start` (floor frame of the first camera); all
@@ -191,6 +201,13 @@ class SiteLoop:
             world = SimWorld.load(self.world_path, robots={ROBOT: self.robot}, seed=self.seed)
             stack.callback(world.close)
             self._world = world
+            self._frames = {
+                cam: (
+                    true_calibration(world, cam),
+                    self.bundle.camera(self.plan.calibrations.get(cam, cam)),
+                )
+                for cam in self.plan.robots[ROBOT]
+            }
             camera = self.plan.robots[ROBOT][0]
             port = free_port()
             links = {ROBOT: {"connect": [f"tcp/127.0.0.1:{port}"], "listen": []}}
@@ -249,12 +266,12 @@ class SiteLoop:
         since: float | None = None
         while time.monotonic() < end:
             s, now = self.status(), time.monotonic()
-            truth = self.true_pose(camera)
+            seen = self.as_seen(camera, self.true_pose(camera))
             ok = (
                 s["tracked"]
                 and s["camera"] == camera
                 and s["pose"] is not None
-                and math.hypot(s["pose"]["x"] - truth.x, s["pose"]["y"] - truth.y) < 0.15
+                and math.hypot(s["pose"]["x"] - seen.x, s["pose"]["y"] - seen.y) < 0.15
                 and not s["motion_mismatch"]
                 and s["stopped"] == "no_goal"
             )
@@ -276,7 +293,8 @@ class SiteLoop:
         before = len(site.report(ROBOT).collisions)
         if not self._settled(route.camera, timeout_s=10.0):
             return self._result(route, "not_tracked", 0.0, before, ())
-        thread.call(daemon._on_goal, ROBOT, route.message())
+        goal = replace(route, goal=self.as_seen(route.camera, route.goal))  # the daemon's frame
+        thread.call(daemon._on_goal, ROBOT, goal.message())
         t0 = time.monotonic()
         trajectory: list[tuple[float, float, float]] = []
         best, best_t, ended, arrived = math.inf, t0, "timeout", False

@@ -56,9 +56,6 @@ from nerfoot.formats.bundle import Bundle, BundleCamera, load_bundle
 from nerfoot.geometry import (
     Footprint,
     Pose2D,
-    floor_homography,
-    floor_to_image,
-    image_to_floor,
     invert,
     make_transform,
     rot_x,
@@ -68,6 +65,7 @@ from nerfoot.sim.config import WorldConfig, load_world_config
 from nerfoot.sim.contact import RoomContact, collision_footprint, collision_overhang_m
 from nerfoot.sim.robots import robot_model
 from nerfoot.sim.world import SimWorld
+from nerfoot.site.frames import through_the_image, true_calibration
 from nerfoot.site.loop import RouteResult
 from trainer.experiments.reach_loop import ClosedLoopResult, LoopSettings, run_closed_loop
 
@@ -149,13 +147,6 @@ def site_floor(world: SimWorld, camera: str, calib: BundleCamera, mask: Path) ->
         fps=world.config.camera(camera).fps,
     )
     return build_floor(config, calib)
-
-
-def true_calibration(world: SimWorld, camera: str) -> BundleCamera:
-    """The camera as the simulator knows it: what a perfectly calibrated bundle holds."""
-    intrinsics, _ = world.cameras[camera]
-    T = world.T_cam_floor(camera)
-    return BundleCamera(camera, intrinsics, T, floor_homography(intrinsics.K, T))
 
 
 def _repeated(poses: F64) -> F64:
@@ -374,25 +365,6 @@ def _touching(
     for i in np.nonzero(where)[0]:
         out[i] = contact.touches(Pose2D(*map(float, world_poses[i])))
     return out
-
-
-def through_the_image(poses: F64, source: BundleCamera, target: BundleCamera) -> F64:
-    """Floor poses (N, 3) of `source`'s floor frame as `target` sees them: each pose's
-    centre and a point 10 cm ahead of it to pixels through `source`, back to the floor
-    through `target`. With the true camera as source and a bundle's as target, these are
-    the poses the daemon fits to a robot standing at the true ones: a rigid error of the
-    bundle's floor frame (where its origin and x axis were put) is no error, as in the
-    daemon, which sees the floor and the robot through the same calibration; what stays is
-    the calibration's distortion of the floor (tilt, height)."""
-    ahead = poses[:, :2] + 0.1 * np.column_stack([np.cos(poses[:, 2]), np.sin(poses[:, 2])])
-    p0, p1 = (
-        image_to_floor(
-            target.camera, target.T_cam_floor, floor_to_image(source.camera, source.T_cam_floor, q)
-        )
-        for q in (poses[:, :2], ahead)
-    )
-    yaw = np.arctan2(p1[:, 1] - p0[:, 1], p1[:, 0] - p0[:, 0])
-    return np.column_stack([p0, yaw])
 
 
 def _summary(
