@@ -27,6 +27,7 @@ from nerfoot.geometry import Footprint, Pose2D
 from nerfoot.sim.contact import RoomContact, collision_footprint
 from nerfoot.sim.robots import RobotModel, robot_model
 from nerfoot.sim.world import SimWorld, transform_pose
+from nerfoot.site.grid import pose_grid
 from nerfoot.site.loop import Route
 
 NEAR_M = 0.15
@@ -79,13 +80,7 @@ SAMPLING_M = 0.01
 
 def _grid(region: BaseGeometry, rng: np.random.Generator) -> Iterator[Pose2D]:
     """The reach grid's poses inside `region`, in a seeded order."""
-    x0, y0, x1, y1 = region.bounds
-    xs = np.arange(math.ceil(x0 / CELL_M), math.floor(x1 / CELL_M) + 1) * CELL_M
-    ys = np.arange(math.ceil(y0 / CELL_M), math.floor(y1 / CELL_M) + 1) * CELL_M
-    gx, gy = np.meshgrid(xs, ys)
-    inside = shapely.contains_xy(region, gx.ravel(), gy.ravel())
-    cells = np.column_stack([gx.ravel()[inside], gy.ravel()[inside]])
-    poses = [(x, y, k * 2.0 * math.pi / HEADINGS) for x, y in cells for k in range(HEADINGS)]
+    poses = pose_grid(region, CELL_M, HEADINGS).poses
     for i in rng.permutation(len(poses)):
         yield Pose2D(*map(float, poses[i]))
 

@@ -66,6 +66,7 @@ from nerfoot.sim.contact import RoomContact, collision_footprint, collision_over
 from nerfoot.sim.robots import robot_model
 from nerfoot.sim.world import SimWorld
 from nerfoot.site.frames import through_the_image, true_calibration
+from nerfoot.site.grid import PoseGrid, pose_grid
 from nerfoot.site.loop import RouteResult
 from trainer.experiments.reach_loop import ClosedLoopResult, LoopSettings, run_closed_loop
 
@@ -87,44 +88,6 @@ class ReachSettings(BaseModel):
 
     cell_m: float = Field(default=0.05, gt=0, description="grid spacing of cell centres, metres")
     headings: int = Field(default=16, ge=1, description="headings per cell, evenly spaced")
-
-
-@dataclass(frozen=True)
-class PoseGrid:
-    """Floor poses (camera floor frame): cell (row, col) indices and headings."""
-
-    poses: F64
-    """(N, 3) x, y, yaw."""
-    cells: npt.NDArray[np.intp]
-    """(N, 2) the (row, col) of each pose's cell in `shape`."""
-    shape: tuple[int, int]
-    origin: tuple[float, float]
-    """Floor (x, y) of cell (0, 0)'s centre."""
-    settings: ReachSettings
-
-    @property
-    def pose_area_m2(self) -> float:
-        """Floor one admitted pose stands for: its cell's area over the headings."""
-        return self.settings.cell_m**2 / self.settings.headings
-
-
-def pose_grid(region: Polygon, settings: ReachSettings) -> PoseGrid:
-    """Every cell centre (multiples of `cell_m`) inside `region`, at every heading."""
-    c = settings.cell_m
-    x0, y0, x1, y1 = region.bounds
-    i0, j0 = math.ceil(y0 / c), math.ceil(x0 / c)
-    ys = np.arange(i0, math.floor(y1 / c) + 1) * c
-    xs = np.arange(j0, math.floor(x1 / c) + 1) * c
-    gx, gy = np.meshgrid(xs, ys)
-    inside = shapely.contains_xy(region, gx, gy)
-    rows, cols = np.nonzero(inside)
-    yaw = np.arange(settings.headings) * (2.0 * math.pi / settings.headings)
-    n, h = len(rows), len(yaw)
-    poses = np.column_stack(
-        [np.repeat(gx[rows, cols], h), np.repeat(gy[rows, cols], h), np.tile(yaw, n)]
-    )
-    cells = np.repeat(np.column_stack([rows, cols]), h, axis=0)
-    return PoseGrid(poses, cells, (len(ys), len(xs)), (j0 * c, i0 * c), settings)
 
 
 def floor_mask(world: SimWorld, camera: str, folder: Path) -> Path:
@@ -273,7 +236,9 @@ def run_reach(
         region = world.view_region(name).intersection(Polygon(config.room.corners_m))
     T = invert(T_world_floor)
     m = [T[0, 0], T[0, 1], T[1, 0], T[1, 1], T[0, 3], T[1, 3]]
-    grid = pose_grid(shapely.affinity.affine_transform(region, m), settings)
+    grid = pose_grid(
+        shapely.affinity.affine_transform(region, m), settings.cell_m, settings.headings
+    )
     margin = planner_params(planner or PlannerConfig(), config.camera(name).fps).margin_m
     height = bundle.spec.robot.height_m
     seen = through_the_image(grid.poses, true_calib, calib)  # the poses as the bundle sees them
@@ -388,9 +353,9 @@ def _summary(
         "gain_pct": _gain(controllers["footprint"]["admissible_floor_m2"], box),
         "oracle_gain_pct": _gain(oracle["admissible_floor_m2"], box),
         "grid": {
-            "cell_m": grid.settings.cell_m,
-            "headings": grid.settings.headings,
-            "cells": len(grid.poses) // grid.settings.headings,
+            "cell_m": grid.cell_m,
+            "headings": grid.headings,
+            "cells": len(grid.poses) // grid.headings,
             "poses": len(grid.poses),
             "area_m2": float(len(grid.poses)) * grid.pose_area_m2,
         },
@@ -536,7 +501,7 @@ def write_reach_report(result: ReachResult, out: Path) -> dict[str, Path]:
     atomic.write_text(paths["table"], reach_table(result.summary))
     atomic.write_json(paths["results"], result.summary)
     grid = result.grid
-    c = grid.settings.cell_m
+    c = grid.cell_m
     extent = (
         grid.origin[0] - c / 2,
         grid.origin[0] + (grid.shape[1] - 0.5) * c,
