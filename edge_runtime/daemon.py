@@ -254,28 +254,24 @@ class EdgeDaemon:
         """Load the bundle at `bundle.path` again beside the running one and swap it in;
         a bundle that fails to load, verify or warm up is refused and the running one
         stays (logged, counted, in /status). True when swapped in."""
-        loop = asyncio.get_running_loop()
+        if self.bundle is None:  # refused at start: no pipelines to swap into
+            return self._reloaded("the bundle was refused at start: restart the daemon")
         log.info("reloading the bundle from %s", self.config.bundle.path)
         try:
-            loaded = await loop.run_in_executor(None, load, self.config)
+            loaded = await asyncio.get_running_loop().run_in_executor(None, load, self.config)
         except InputError as exc:
-            self.reload_state = {"result": "refused", "error": str(exc), "t": time.time()}
-            self.metrics.reloads.labels("refused").inc()
             log.error("bundle reload refused, the running bundle stays: %s", exc)
-            return False
-        if self.bundle is None:  # refused at start: no pipelines to swap into
-            self.reload_state = {
-                "result": "refused",
-                "error": "the bundle was refused at start: restart the daemon",
-                "t": time.time(),
-            }
-            self.metrics.reloads.labels("refused").inc()
-            return False
+            return self._reloaded(str(exc))
         self._install(loaded)
-        self.reload_state = {"result": "ok", "error": None, "t": time.time()}
-        self.metrics.reloads.labels("ok").inc()
         log.info("bundle reloaded: %s (sha256 %s)", loaded.bundle.root, loaded.bundle.sha256[:16])
-        return True
+        return self._reloaded(None)
+
+    def _reloaded(self, error: str | None) -> bool:
+        """Record a reload's result (refused with `error`, or ok); True when ok."""
+        result = "ok" if error is None else "refused"
+        self.reload_state = {"result": result, "error": error, "t": time.time()}
+        self.metrics.reloads.labels(result).inc()
+        return error is None
 
     def stop(self) -> None:
         """Ask `run` to shut down (safe from a signal handler)."""

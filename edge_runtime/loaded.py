@@ -32,14 +32,18 @@ class CameraModel:
 @dataclass(frozen=True)
 class LoadedBundle:
     """A verified bundle, its warmed-up segmenter, the planners of every (robot, camera)
-    and each camera's model; `extent_m` is the footprint's longest side (the motion
-    check's scale)."""
+    and each camera's model."""
 
     bundle: Bundle
     segmenter: Segmenter
     planning: Planning
     cameras: dict[str, CameraModel]
-    extent_m: float
+
+    @property
+    def extent_m(self) -> float:
+        """The footprint's longest side, metres (the motion check's scale)."""
+        points = self.bundle.footprint.points
+        return float((points.max(axis=0) - points.min(axis=0)).max())
 
 
 def load(config: EdgeConfig) -> LoadedBundle:
@@ -67,6 +71,4 @@ def load(config: EdgeConfig) -> LoadedBundle:
         )
         for rid in cam.robots:
             planning.add_camera(rid, name, cam, calib)
-    points = bundle.footprint.points
-    extent_m = float((points.max(axis=0) - points.min(axis=0)).max())
-    return LoadedBundle(bundle, segmenter, planning, cameras, extent_m)
+    return LoadedBundle(bundle, segmenter, planning, cameras)

@@ -372,7 +372,7 @@ def load_bundle(
     root = Path(root)
     meta = root / BUNDLE_JSON
     spec, data = _parse(meta)
-    signed = None if public_key is None else verify_signature(root, data, public_key)
+    signed_by = None if public_key is None else verify_signature(root, data, public_key)
     models = _verify_files(root, spec, precisions)
     footprint, cameras = _geometry(root, spec)
     if verify_models:
@@ -386,7 +386,7 @@ def load_bundle(
         cameras=cameras,
         models=models,
         sha256=hashlib.sha256(data).hexdigest(),
-        signed_by=None if signed is None else signed.public_key,
+        signed_by=signed_by,
     )
 
 

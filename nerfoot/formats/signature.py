@@ -36,7 +36,7 @@ _RAW = serialization.Encoding.Raw, serialization.PublicFormat.Raw
 
 @dataclass(frozen=True)
 class Signed:
-    """What a verified signature vouches for."""
+    """What a new signature vouches for."""
 
     public_key: str
     """the signer's public key, hex (its identity)"""
@@ -98,13 +98,14 @@ def sign_bundle(root: Path, key_path: Path) -> Signed:
         "signature": private.sign(data).hex(),
     }
     write_json(root / SIGNATURE_JSON, signature)
-    return Signed(public, _sha256(data))
+    return Signed(public, hashlib.sha256(data).hexdigest())
 
 
-def verify_signature(root: Path, bundle_json: bytes, public_key: Path) -> Signed:
+def verify_signature(root: Path, bundle_json: bytes, public_key: Path) -> str:
     """Check `root`/bundle.sig against the bytes of bundle.json as they were read for
     loading (never read twice: what is verified is what is used) and the trusted public
-    key at `public_key`. InputError naming bundle.sig and the field otherwise."""
+    key at `public_key`; returns the signer's public key (hex). InputError naming
+    bundle.sig and the field otherwise."""
     trusted = load_public_key(public_key)
     path = root / SIGNATURE_JSON
     try:
@@ -133,8 +134,4 @@ def verify_signature(root: Path, bundle_json: bytes, public_key: Path) -> Signed
             path=path,
             field="signature",
         ) from None
-    return Signed(expected, _sha256(bundle_json))
-
-
-def _sha256(data: bytes) -> str:
-    return hashlib.sha256(data).hexdigest()
+    return expected
