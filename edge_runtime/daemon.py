@@ -192,16 +192,13 @@ class EdgeDaemon:
     def _build_pipelines(self, loop: asyncio.AbstractEventLoop, loaded: LoadedBundle) -> None:
         safety = self.config.safety
         for name, cam in self.config.cameras.items():
-            model = loaded.cameras[name]
             event = asyncio.Event()
             reader = CameraReader(name, create_source(cam, self.context), _notifier(loop, event))
             pipe = CameraPipeline(
                 name=name,
                 config=cam,
                 reader=reader,
-                calibration=model.calibration,
-                fitter=model.fitter,
-                floor=model.floor,
+                model=loaded.cameras[name],
                 trackers={rid: _tracker(safety) for rid in cam.robots},
                 pool=ThreadPoolExecutor(1, thread_name_prefix=f"infer-{name}"),
             )
@@ -220,8 +217,7 @@ class EdgeDaemon:
         if self.planning is not None:
             loaded.planning.adopt_goals(self.planning)
         for name, pipe in self.pipelines.items():
-            model = loaded.cameras[name]
-            pipe.calibration, pipe.fitter, pipe.floor = model.calibration, model.fitter, model.floor
+            pipe.model = loaded.cameras[name]
             for tracker in pipe.trackers.values():
                 tracker.suspend()
         self.bundle, self.segmenter, self.planning = (
@@ -496,7 +492,7 @@ class EdgeDaemon:
                 self.planning.decide,
                 rid,
                 pipe.name,
-                floor=pipe.floor,
+                floor=pipe.model.floor,
                 pose=track.pose,
                 velocity=ch.last,
                 limits=ch.config.limits,

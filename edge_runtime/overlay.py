@@ -43,9 +43,9 @@ def draw(daemon: EdgeDaemon, camera: str) -> npt.NDArray[np.uint8]:
         return img
     img = frame.image.copy()
     h, w = img.shape[:2]
-    cam = pipe.fitter.for_size(w, h)
-    T = pipe.calibration.T_cam_floor
-    for poly in getattr(pipe.floor.region, "geoms", []):
+    cam = pipe.model.fitter.for_size(w, h)
+    T = pipe.model.calibration.T_cam_floor
+    for poly in getattr(pipe.model.floor.region, "geoms", []):
         ring = np.asarray(shapely.segmentize(poly.exterior, 0.05).coords)
         _poly(img, floor_to_image(cam, T, ring), _GREEN, True, 2)
     per = pipe.latest

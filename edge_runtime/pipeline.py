@@ -12,13 +12,13 @@ from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
 
 from edge_runtime.config import CameraConfig
-from edge_runtime.perception.pose import Observation, PoseFitter
+from edge_runtime.loaded import CameraModel
+from edge_runtime.perception.pose import Observation
 from edge_runtime.perception.segmenter import Segmentation, Segmenter
 from edge_runtime.perception.tracker import Tracker
-from edge_runtime.planner import DrivableFloor, PlanResult
+from edge_runtime.planner import PlanResult
 from edge_runtime.sources.base import Frame
 from edge_runtime.sources.reader import CameraReader
-from nerfoot.formats.bundle import BundleCamera
 
 
 @dataclass(frozen=True)
@@ -33,14 +33,13 @@ class Perception:
 
 @dataclass
 class CameraPipeline:
-    """A camera's reader, fitter, floor and per-robot trackers."""
+    """A camera's reader, what it takes from the bundle (calibration, fitter, floor: one
+    `model`, swapped whole on a reload) and per-robot trackers."""
 
     name: str
     config: CameraConfig
     reader: CameraReader
-    calibration: BundleCamera
-    fitter: PoseFitter
-    floor: DrivableFloor
+    model: CameraModel
     trackers: dict[str, Tracker]
     pool: ThreadPoolExecutor
     latest: Perception | None = None
@@ -55,7 +54,7 @@ class CameraPipeline:
     ) -> Perception:
         """Segment a frame and fit up to one footprint per watched robot (worker thread)."""
         seg = segmenter.infer(frame.image)
-        obs = self.fitter.observe(
+        obs = self.model.fitter.observe(
             seg,
             frame.t,
             max_robots=len(self.trackers),
