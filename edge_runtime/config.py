@@ -127,6 +127,14 @@ class CameraConfig(_Section):
     floor: FloorConfig = Field(description="drivable floor of this camera")
     robots: list[str] = Field(min_length=1, description="ids of the robots this camera watches")
     fps: float = Field(default=15.0, gt=0, le=120, description="frame rate cap")
+    pose_error_px: float | None = Field(
+        default=None,
+        ge=0,
+        description="how far (image pixels) this camera may see the robot from where it "
+        "stands: the floor keeps that much more clearance, more of it far from the camera; "
+        "None: the bundle's measurement of the calibration (cameras.<calibration>."
+        "pose_error_px), else edge_runtime.planning.UNMEASURED_POSE_ERROR_PX",
+    )
     loop: bool = Field(
         default=False, description="replay a file or folder from the start at its end"
     )

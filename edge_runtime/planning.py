@@ -68,6 +68,38 @@ def build_floor(config: CameraConfig, calib: BundleCamera) -> DrivableFloor:
     return DrivableFloor.from_image_mask(mask, cam, calib.T_cam_floor, resolution=f.grid_resolution)
 
 
+UNMEASURED_POSE_ERROR_PX = 1.0
+"""The pose error assumed where neither the config nor the bundle gives one: the outline is
+traced on logits resized to camera pixels, so even a perfect segmenter places it within
+about a pixel. A trained segmenter does worse on views unlike its training (5 px measured
+on a calibrated camera, docs/edge.md), which is why `nerfoot calibrate` measures it."""
+
+
+def pose_error_px(config: CameraConfig, calib: BundleCamera) -> float:
+    """The pose error (image pixels) a camera's floor allows for: the config's, else the
+    bundle's measurement, else `UNMEASURED_POSE_ERROR_PX`."""
+    if config.pose_error_px is not None:
+        return config.pose_error_px
+    if calib.pose_error_px is not None:
+        return calib.pose_error_px
+    log.warning(
+        "calibration %s has no measured pose error: assuming %.1f px (nerfoot calibrate "
+        "measures it)",
+        calib.name,
+        UNMEASURED_POSE_ERROR_PX,
+    )
+    return UNMEASURED_POSE_ERROR_PX
+
+
+def seen_floor(config: CameraConfig, calib: BundleCamera) -> DrivableFloor:
+    """A camera's drivable floor as the planner checks it: `build_floor`, with room for the
+    floor the robot's pose error in this camera spans at each place
+    (`DrivableFloor.allowing`)."""
+    return build_floor(config, calib).allowing(
+        calib.camera, calib.T_cam_floor, pose_error_px(config, calib)
+    )
+
+
 class Planning:
     """Planners, goals and floors of every (robot, camera)."""
 
@@ -79,8 +111,8 @@ class Planning:
         self._goals: dict[tuple[str, str], Goal] = {}
 
     def floor(self, config: CameraConfig, calib: BundleCamera) -> DrivableFloor:
-        """A camera's drivable floor (built once at start)."""
-        return build_floor(config, calib)
+        """A camera's drivable floor as checked (`seen_floor`; built once per bundle)."""
+        return seen_floor(config, calib)
 
     def add_camera(self, rid: str, name: str, config: CameraConfig, calib: BundleCamera) -> None:
         """Make the planner of robot `rid` in camera `name`'s floor frame."""

@@ -11,6 +11,7 @@ region is eroded by one pixel first, so pixel quantisation cannot let the box th
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import cv2
@@ -46,7 +47,9 @@ class BoxChecker:
         )
         self.camera = camera
         self.T_cam_floor = np.asarray(T_cam_floor, dtype=np.float64)
-        self._integral: dict[int, tuple[npt.NDArray[np.uint8], npt.NDArray[np.int64]]] = {}
+        self._integral: dict[
+            tuple[int, int], tuple[npt.NDArray[np.uint8], npt.NDArray[np.int64]]
+        ] = {}
 
     def boxes(self, poses: F64) -> F64:
         """Image boxes (..., 4) of the robot at poses (..., 3); NaN where any corner is behind."""
@@ -71,15 +74,18 @@ class BoxChecker:
         box[np.isnan(box).any(axis=1)] = np.nan
         return box.reshape(*shape, 4)
 
-    def check(self, poses: F64, drivable: npt.NDArray[np.uint8]) -> BoxCheckResult:
-        """Candidates' poses (N, K+1, 3) against the drivable image mask (nonzero = drivable)."""
+    def check(
+        self, poses: F64, drivable: npt.NDArray[np.uint8], pose_error_px: float = 0.0
+    ) -> BoxCheckResult:
+        """Candidates' poses (N, K+1, 3) against the drivable image mask (nonzero = drivable),
+        the robot possibly seen `pose_error_px` image pixels from where it is."""
         box = self.boxes(poses)
         swept = np.concatenate(
             [np.fmin(box[:, :-1, :2], box[:, 1:, :2]), np.fmax(box[:, :-1, 2:], box[:, 1:, 2:])],
             axis=2,
         )
         swept = np.where(np.isnan(box[:, :-1]) | np.isnan(box[:, 1:]), np.nan, swept)
-        integral = self._forbidden_integral(drivable)
+        integral = self._forbidden_integral(drivable, math.ceil(pose_error_px))
         h, w = drivable.shape
         with np.errstate(invalid="ignore"):
             # the pixels (centres at integers) whose squares the box touches
@@ -97,18 +103,22 @@ class BoxChecker:
         ok = inside & (bad == 0)
         return BoxCheckResult(safe=np.all(ok, axis=1), boxes=box)
 
-    def _forbidden_integral(self, drivable: npt.NDArray[np.uint8]) -> npt.NDArray[np.int64]:
-        cached = self._integral.get(id(drivable))
+    def _forbidden_integral(
+        self, drivable: npt.NDArray[np.uint8], error_px: int
+    ) -> npt.NDArray[np.int64]:
+        cached = self._integral.get((id(drivable), error_px))
         if cached is not None and cached[0] is drivable:
             return cached[1]
-        # a pixel counts as drivable only with all its neighbours: the box test works in
-        # whole pixels, and this keeps a sub-pixel sliver of the robot off the floor's edge
+        # a pixel counts as drivable only with all its neighbours (the box test works in
+        # whole pixels, and this keeps a sub-pixel sliver of the robot off the floor's edge)
+        # and every pixel the robot may be seen off by
+        side = 3 + 2 * error_px
         eroded = cv2.erode(
-            (drivable > 0).astype(np.uint8), np.ones((3, 3), np.uint8), borderValue=0
+            (drivable > 0).astype(np.uint8), np.ones((side, side), np.uint8), borderValue=0
         )
         forbidden = (eroded == 0).astype(np.uint8)
         integral: npt.NDArray[np.int64] = cv2.integral(forbidden, sdepth=cv2.CV_32S).astype(
             np.int64
         )
-        self._integral = {id(drivable): (drivable, integral)}
+        self._integral = {(id(drivable), error_px): (drivable, integral)}
         return integral

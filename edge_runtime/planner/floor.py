@@ -21,7 +21,7 @@ from __future__ import annotations
 import logging
 import math
 from collections.abc import Iterable, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Any, TypeAlias
 
 import cv2
@@ -31,7 +31,7 @@ import shapely
 from shapely.geometry import MultiPolygon, Polygon
 from shapely.geometry.base import BaseGeometry
 
-from nerfoot.geometry import Camera, floor_to_image, image_to_floor
+from nerfoot.geometry import Camera, floor_metres_per_pixel, floor_to_image, image_to_floor
 from nerfoot.geometry.polygon import rasterize
 from nerfoot.geometry.types import Mat4, Points2
 
@@ -56,6 +56,10 @@ class DrivableFloor:
     clearance: npt.NDArray[np.float32]
     """(rows, cols) lower bound of the distance to forbidden floor from any point of the cell."""
     source_mask: tuple[Camera, Mat4, npt.NDArray[np.uint8]] | None = None
+    pose_error_px: float = 0.0
+    """The pose error (image pixels) `allowance` was made for (`allowing`)."""
+    allowance: npt.NDArray[np.float32] | None = None
+    """(rows, cols) metres of pose error of a robot whose origin is in the cell, or None"""
     _image_masks: dict[tuple[Any, ...], npt.NDArray[np.uint8]] = field(
         default_factory=dict, repr=False
     )
@@ -186,6 +190,11 @@ class DrivableFloor:
 
         Off-grid points read a border cell, which is forbidden (the grid has a forbidden pad).
         """
+        out: npt.NDArray[np.float32] = self._flat[self._cells(z)]
+        return out
+
+    def _cells(self, z: npt.NDArray[np.complex128]) -> npt.NDArray[np.intp]:
+        """Flat indices of the cells holding grid coordinates `z`, clipped to the grid."""
         rows, cols = self.clearance.shape
         j = z.real + 0.5
         np.clip(j, 0.0, cols - 1, out=j)
@@ -194,12 +203,39 @@ class DrivableFloor:
         flat = i.astype(np.intp)
         flat *= cols
         flat += j.astype(np.intp)
-        out: npt.NDArray[np.float32] = self._flat[flat]
-        return out
+        return flat
 
     @property
     def _flat(self) -> npt.NDArray[np.float32]:
         return self.clearance.reshape(-1)
+
+    def allowing(self, camera: Camera, T_cam_floor: Mat4, pose_error_px: float) -> DrivableFloor:
+        """This floor for a robot that `camera` may see up to `pose_error_px` image pixels
+        from where it stands: `allowance` holds, per cell, the floor those pixels span there
+        (`floor_metres_per_pixel`), and the check keeps that much more clearance for a
+        robot whose origin is in the cell (`allowance_grid`), so a pose it admits is on the
+        floor wherever within that error the robot truly is. Infinite where the camera
+        does not see the floor."""
+        if not pose_error_px > 0.0:
+            return self
+        rows, cols = self.shape
+        r = self.resolution
+        jj, ii = np.meshgrid(np.arange(cols), np.arange(rows))
+        centres = np.column_stack(
+            [self.origin[0] + r * jj.ravel(), self.origin[1] + r * ii.ravel()]
+        )
+        metres = floor_metres_per_pixel(camera, T_cam_floor, centres).reshape(rows, cols)
+        allowance = np.where(np.isfinite(metres), pose_error_px * metres, np.inf)
+        log.debug("floor allows %.2f px of pose error", pose_error_px)
+        return replace(self, pose_error_px=pose_error_px, allowance=allowance.astype(np.float32))
+
+    def allowance_grid(self, z: npt.NDArray[np.complex128]) -> npt.NDArray[np.float32]:
+        """The pose-error allowance (metres) of robot origins at grid coordinates `z`
+        (`col + 1j * row`, as `lookup_grid`); 0 everywhere without one."""
+        if self.allowance is None:
+            return np.zeros(z.shape, np.float32)
+        out: npt.NDArray[np.float32] = self.allowance.reshape(-1)[self._cells(z)]
+        return out
 
     def contains(self, polygon_xy: Points2) -> bool:
         """Whether the polygon (N, 2), floor frame, lies inside the drivable region (exact)."""

@@ -160,7 +160,7 @@ class Planner:
         lookups = 0
         if self._box is not None:
             drivable = floor.image_mask(self._box.camera, self._box.T_cam_floor)
-            safe = self._box.check(trajectories.poses, drivable).safe
+            safe = self._box.check(trajectories.poses, drivable, floor.pose_error_px).safe
             clearance = np.full(n, np.nan)
             start_ok = True
         else:

@@ -60,7 +60,8 @@ class SweepChecker:
         margin: float,
     ) -> CheckResult:
         """Check candidates' poses (N, K+1, 3), `motion` (N, K) being each sub-step's largest
-        footprint-point displacement, keeping `margin` metres of extra clearance."""
+        footprint-point displacement, keeping `margin` metres of extra clearance, and the
+        floor's pose-error allowance at each pose's origin (`DrivableFloor.allowing`)."""
         n, k1, _ = poses.shape
         step_gap = np.zeros((n, k1))
         step_gap[:, :-1] = motion
@@ -71,7 +72,8 @@ class SweepChecker:
         shift = shift.ravel()
         turn = np.exp(1j * poses[..., 2]).ravel()
         geo = (0.5 * (self.spacing + step_gap)).ravel()  # sampling gaps, metres
-        thr = geo + margin
+        # and room for where the robot may truly be, by its origin's place in the view
+        thr = geo + margin + floor.allowance_grid(shift.astype(np.complex128))
         cand_of = np.repeat(np.arange(n), k1)
         alive = np.ones(n, dtype=bool)
         clearance = np.full(n, np.inf)

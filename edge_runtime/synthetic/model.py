@@ -143,9 +143,11 @@ def make_synthetic_bundle(
     height_m: float = 0.3,
     robot_name: str = "synthetic",
     threshold: ColourThreshold | None = None,
+    pose_error_px: float | None = None,
 ) -> Bundle:
     """Write a verified `nerfoot-bundle/1` folder around the colour-threshold model, for a
-    robot `height_m` tall (the box check projects that prism), thresholded by `threshold`."""
+    robot `height_m` tall (the box check projects that prism), thresholded by `threshold`;
+    `pose_error_px`, where given, is every camera's (`cameras.<name>.pose_error_px`)."""
     root = Path(root)
     width, height = input_size
     scratch = root.parent / f".{root.name}.models"
@@ -173,6 +175,7 @@ def make_synthetic_bundle(
             outputs={"footprint_logits": "footprint_logits", "heading": "heading"},
             threshold=0.5,
             metrics=dict(metrics or {"note": "colour-threshold test model"}),
+            pose_error_px=None if pose_error_px is None else dict.fromkeys(cameras, pose_error_px),
         )
     finally:
         fp32.unlink()

@@ -86,6 +86,12 @@ class CameraSpec(_Strict):
     dist: list[float] = Field(default_factory=lambda: [0.0] * 5, description="k1, k2, p1, p2, k3")
     T_cam_floor: list[list[float]] = Field(description="4x4 camera pose over the floor frame")
     H_img_floor: list[list[float]] = Field(description="3x3 floor (x, y, 1) to image pixels")
+    pose_error_px: float | None = Field(
+        default=None,
+        ge=0,
+        description="the gateway's single-frame pose error on this camera's capture, image "
+        "pixels (95th percentile; trainer.calibrate.perception); None: not measured",
+    )
 
     @field_validator("K", "H_img_floor")
     @classmethod
@@ -171,6 +177,8 @@ class BundleCamera:
     camera: Camera
     T_cam_floor: Mat4
     H_img_floor: Mat3
+    pose_error_px: float | None = None
+    """the gateway's pose error measured on this camera's capture (image pixels), if any"""
 
 
 @dataclass(frozen=True)
@@ -300,7 +308,9 @@ def _geometry(root: Path, spec: BundleSpec) -> tuple[Footprint, dict[str, Bundle
                 "not a rigid transform", path=meta, field=f"cameras.{name}.T_cam_floor"
             )
         camera = Camera.from_K(cam.K, cam.width, cam.height, cam.dist)
-        cameras[name] = BundleCamera(name, camera, T, np.asarray(cam.H_img_floor, np.float64))
+        cameras[name] = BundleCamera(
+            name, camera, T, np.asarray(cam.H_img_floor, np.float64), cam.pose_error_px
+        )
     return footprint, cameras
 
 
@@ -390,10 +400,13 @@ def load_bundle(
     )
 
 
-def camera_entry(camera: Camera, T_cam_floor: npt.ArrayLike) -> dict[str, Any]:
-    """A bundle.json `cameras.<name>` object for a camera at `T_cam_floor` (H computed)."""
+def camera_entry(
+    camera: Camera, T_cam_floor: npt.ArrayLike, pose_error_px: float | None = None
+) -> dict[str, Any]:
+    """A bundle.json `cameras.<name>` object for a camera at `T_cam_floor` (H computed),
+    with the pose error measured on its capture where there is one."""
     T = np.asarray(T_cam_floor, dtype=np.float64)
-    return {
+    entry: dict[str, Any] = {
         "width": camera.width,
         "height": camera.height,
         "K": camera.K.tolist(),
@@ -401,6 +414,9 @@ def camera_entry(camera: Camera, T_cam_floor: npt.ArrayLike) -> dict[str, Any]:
         "T_cam_floor": T.tolist(),
         "H_img_floor": floor_homography(camera.K, T).tolist(),
     }
+    if pose_error_px is not None:
+        entry["pose_error_px"] = pose_error_px
+    return entry
 
 
 def write_bundle(
@@ -417,12 +433,14 @@ def write_bundle(
     threshold: float = 0.5,
     metrics: Mapping[str, Any] | None = None,
     report_dir: str | Path | None = None,
+    pose_error_px: Mapping[str, float] | None = None,
 ) -> Bundle:
     """Write a complete bundle folder atomically and return it verified by `load_bundle`.
 
     `cameras` maps a capture name to (Camera, T_cam_floor); `input_spec` and `outputs` are
     the bundle.json `model.input` and `model.outputs` objects; the two ONNX files are
-    copied in and hashed; `report_dir`, when given, is copied to `report/`. A bundle that
+    copied in and hashed; `report_dir`, when given, is copied to `report/`; `pose_error_px`
+    gives cameras their measured pose error (`cameras.<name>.pose_error_px`). A bundle that
     would not verify is never left behind (InputError, old folder untouched).
     """
     root = Path(root)
@@ -437,7 +455,10 @@ def write_bundle(
         spec = {
             "format": FORMAT,
             "robot": {"name": robot_name, "footprint_m": footprint.to_json(), "height_m": height_m},
-            "cameras": {name: camera_entry(cam, T) for name, (cam, T) in cameras.items()},
+            "cameras": {
+                name: camera_entry(cam, T, (pose_error_px or {}).get(name))
+                for name, (cam, T) in cameras.items()
+            },
             "model": {
                 "fp32": "model.onnx",
                 "int8": "model.int8.onnx",
@@ -461,19 +482,21 @@ def add_camera(
     *,
     replace: bool = False,
     metrics: Mapping[str, Any] | None = None,
+    pose_error_px: float | None = None,
 ) -> Bundle:
-    """Add (or with `replace`, overwrite) `cameras.<name>` of a verified bundle, with
-    `metrics` kept as `metrics.calibration.<name>`; every listed file re-hashed, the new
-    bundle.json checked like `load_bundle` before it is renamed over the old one, so a
-    reader sees the old bundle or the new one. InputError, bundle untouched, on a name
-    already present (without `replace`) or a bundle that does not verify."""
+    """Add (or with `replace`, overwrite) `cameras.<name>` of a verified bundle, with its
+    measured `pose_error_px` and `metrics` kept as `metrics.calibration.<name>`; every
+    listed file re-hashed, the new bundle.json checked like `load_bundle` before it is
+    renamed over the old one, so a reader sees the old bundle or the new one. InputError,
+    bundle untouched, on a name already present (without `replace`) or a bundle that does
+    not verify."""
     root = Path(root)
     meta = root / BUNDLE_JSON
     load_bundle(root, verify_models=False)
     raw = json.loads(meta.read_text(encoding="utf-8"))
     if name in raw["cameras"] and not replace:
         raise InputError("camera already in the bundle", path=meta, field=f"cameras.{name}")
-    raw["cameras"][name] = camera_entry(camera, T_cam_floor)
+    raw["cameras"][name] = camera_entry(camera, T_cam_floor, pose_error_px)
     if metrics is not None:
         raw.setdefault("metrics", {}).setdefault("calibration", {})[name] = dict(metrics)
     raw["files"] = {f: sha256_file(root / f) for f in raw["files"]}

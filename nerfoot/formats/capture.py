@@ -128,6 +128,8 @@ class Capture:
 
     def read_frames(self) -> Iterator[tuple[int, Image]]:
         """Every frame in order as `(index, BGR uint8 image)`."""
+        if self.frame_count == 0:
+            return
         if self.video is not None:
             yield from _iter_video(self.video, self.frame_count)
             return

@@ -10,6 +10,7 @@ from nerfoot.geometry.camera import Camera
 from nerfoot.geometry.floor import (
     camera_yaw_on_floor,
     floor_homography,
+    floor_metres_per_pixel,
     floor_to_image,
     heading_in_camera,
     image_to_floor,
@@ -37,6 +38,7 @@ __all__ = [
     "camera_yaw_on_floor",
     "ccr",
     "floor_homography",
+    "floor_metres_per_pixel",
     "floor_to_image",
     "has_footprint",
     "heading_in_camera",

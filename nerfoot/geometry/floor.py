@@ -7,7 +7,7 @@ import numpy.typing as npt
 
 from nerfoot.geometry.camera import Camera
 from nerfoot.geometry.transforms import invert
-from nerfoot.geometry.types import Mat3, Mat4, Pixels, Points2, Points3
+from nerfoot.geometry.types import Array, Mat3, Mat4, Pixels, Points2, Points3
 
 
 def floor_homography(K: npt.ArrayLike, T_cam_floor: Mat4) -> Mat3:
@@ -63,3 +63,25 @@ def heading_in_camera(T_cam_floor: Mat4, yaw: float) -> float:
     projected on the floor, counter-clockwise, wrapped to (-pi, pi]."""
     rel = yaw - camera_yaw_on_floor(T_cam_floor)
     return float(np.arctan2(np.sin(rel), np.cos(rel)))
+
+
+_STEP_M = 1e-3
+"""Floor step of the finite differences in `floor_metres_per_pixel` (the map is smooth)."""
+
+
+def floor_metres_per_pixel(camera: Camera, T_cam_floor: Mat4, xy: npt.ArrayLike) -> Array:
+    """(N,) the most floor one image pixel spans at each floor point: the largest stretch of
+    the image-to-floor map there (along the viewing ray, where the floor is foreshortened).
+    An error of e pixels in the image is at most e times this on the floor. NaN where the
+    point is not in front of the camera."""
+    xy = np.asarray(xy, dtype=np.float64).reshape(-1, 2)
+    here = floor_to_image(camera, T_cam_floor, xy)
+    du = (floor_to_image(camera, T_cam_floor, xy + np.array([_STEP_M, 0.0])) - here) / _STEP_M
+    dv = (floor_to_image(camera, T_cam_floor, xy + np.array([0.0, _STEP_M])) - here) / _STEP_M
+    J = np.stack([du, dv], axis=2)  # (N, 2 pixel, 2 floor): pixels per metre
+    smallest = np.linalg.svd(np.nan_to_num(J), compute_uv=False)[:, -1]
+    with np.errstate(divide="ignore"):
+        out: Array = np.where(
+            np.isfinite(J).all(axis=(1, 2)) & (smallest > 0), 1.0 / smallest, np.nan
+        )
+    return out

@@ -7,7 +7,9 @@ footprint can reach, where the image box of a tall robot overlaps the obstacle. 
 starts `back_off_m` behind it, facing it, on clear floor; every pose on the straight way
 in is clear too, so the drive tests the controller's safety check near the obstacle, not
 path finding. A caller may also require the start to pass its own check (`start_ok`: where
-every controller compared admits the robot at rest, so each can set off). Candidates are
+every controller compared admits the robot at rest, so each can set off), and the goal too
+(`goal_ok`: where a perfect footprint is admitted at rest with the camera's pose error,
+which far from a camera keeps a robot decimetres from a wall). Candidates are
 the 5 cm x 16 headings grid of `experiment reach`, visited in the seed's order; goals are
 kept `spacing_m` apart.
 """
@@ -132,6 +134,7 @@ class RoutePlanner:
         seed: int,
         rules: GoalRules | None = None,
         start_ok: Callable[[Pose2D], bool] | None = None,
+        goal_ok: Callable[[Pose2D], bool] | None = None,
     ) -> list[Route]:
         """Up to `count` routes (fewer only where the view holds no more)."""
         rules = rules or GoalRules()
@@ -152,6 +155,8 @@ class RoutePlanner:
                     continue
                 if self._clearance(contact, goal, False) < rules.min_m:
                     continue
+                if goal_ok is not None and not goal_ok(goal):
+                    continue
                 start = self._start(contact, goal, rules, start_ok)
                 if start is not None:
                     out.append(Route(self.camera, start, goal))
@@ -167,6 +172,7 @@ def near_wall_routes(
     *,
     rules: GoalRules | None = None,
     start_ok: Callable[[Pose2D], bool] | None = None,
+    goal_ok: Callable[[Pose2D], bool] | None = None,
 ) -> list[Route]:
     """`count` seeded routes to goals near walls and furniture in `camera`'s view."""
-    return RoutePlanner(world, camera, robot).routes(count, seed, rules, start_ok)
+    return RoutePlanner(world, camera, robot).routes(count, seed, rules, start_ok, goal_ok)

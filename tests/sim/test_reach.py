@@ -52,6 +52,7 @@ def _rebundle(
         footprint=footprint or loaded.footprint,
         height_m=spec["robot"]["height_m"],
         cameras={prefix + n: (c.camera, c.T_cam_floor @ offset) for n, c in loaded.cameras.items()},
+        pose_error_px={prefix + n: c.pose_error_px or 0.0 for n, c in loaded.cameras.items()},
         fp32_model=truth / spec["model"]["fp32"],
         int8_model=truth / spec["model"]["int8"],
         input_spec=spec["model"]["input"],

@@ -11,6 +11,8 @@ from pathlib import Path
 import pytest
 from shapely.geometry import Polygon
 
+from edge_runtime.config import PlannerConfig
+from nerfoot.sim.config import default_world_path
 from nerfoot.sim.contact import RoomContact, collision_footprint
 from nerfoot.sim.world import SimWorld, transform_pose
 from nerfoot.site.goals import NEAR_M, GoalRules, near_wall_routes
@@ -51,13 +53,51 @@ def test_routes_end_near_an_obstacle_on_clear_floor(standin: tuple[Path, Path]) 
     assert WALL_GOAL.min_m <= wall <= WALL_GOAL.near_m
 
 
+WALL_CAMERA = """
+[[cameras]]
+name = "cam1"
+position_m = [2.2, 0.0, 2.5]
+target_m = [4.5, 0.0, 0.0]
+width = 640
+height = 480
+hfov_deg = 70.0
+fps = 10.0
+spin_spot = { x = 3.6, y = 0.0, yaw_deg = 0.0 }
+"""
+"""A camera 2.8 m from the workshop's x = 5 m wall, looking at it: there a pixel is about
+1.3 cm of floor, where cam1's nearest walls are 4.5 m away and a pixel 3 cm and more."""
+
+
+@pytest.fixture(scope="module")
+def wall_site(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, Path, Path]:
+    """(world, slab URDF, its bundle) of the workshop seen by `WALL_CAMERA` alone."""
+    folder = tmp_path_factory.mktemp("wall")
+    room = default_world_path().read_text().split("[[cameras]]")[0]
+    world = folder / "wall.toml"
+    world.write_text(room + WALL_CAMERA)
+    urdf, bundle = write_standin(folder / "standin", world)
+    return world, urdf, bundle.root
+
+
 @pytest.mark.slow
 def test_the_footprint_controller_drives_to_5cm_from_a_wall_without_contact(
-    standin: tuple[Path, Path], tmp_path: Path
+    wall_site: tuple[Path, Path, Path], tmp_path: Path
 ) -> None:
-    urdf, bundle = standin
+    """Fig. 1: where the camera places the robot to a couple of centimetres."""
+    world, urdf, bundle = wall_site
     loop = LoopSettings(goals=0, timeout_s=30.0, stuck_s=5.0)  # just the Fig. 1 goal
-    result = run_reach(bundle, str(urdf), camera="cam1", settings=COARSE, loop=loop)
+    # no margin beyond the measured pose error (about 2 px): the slab's collision shapes
+    # are its visual outline, so nothing the camera cannot see needs room
+    planner = PlannerConfig(margin_m=0.0)
+    result = run_reach(
+        bundle,
+        str(urdf),
+        world_path=world,
+        camera="cam1",
+        settings=COARSE,
+        planner=planner,
+        loop=loop,
+    )
     s = result.summary
     for name in ("footprint", "box"):
         c = s["controllers"][name]

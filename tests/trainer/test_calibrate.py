@@ -93,7 +93,12 @@ def test_calibrate_adds_the_camera(capture: Path, work: Path, tmp_path: Path) ->
     assert set(bundle.cameras) == {"cam1", "cam2"} and result.name == "cam2"
     cam = bundle.camera("cam2")
     np.testing.assert_allclose(cam.H_img_floor, floor_homography(cam.camera.K, cam.T_cam_floor))
-    assert bundle.spec.metrics["calibration"]["cam2"]["prism_iou_mean"] > 0.6
+    figures = bundle.spec.metrics["calibration"]["cam2"]
+    assert figures["prism_iou_mean"] > 0.6
+    # every posed frame went through the daemon's segmenter and fit: found, or missed
+    seen = figures["perception"]
+    assert seen["frames"] + seen["missed"] == figures["frames_posed"]
+    assert cam.pose_error_px == seen["pose_error_px"]
     scores = evaluate_calibration(root, "cam2", capture / "truth")
     assert scores["camera_height_error_pct"] < 1.0  # the capture states the camera height
     # Silhouettes alone (no scene lines, no photometric refinement) on 36 frames of 320x240:

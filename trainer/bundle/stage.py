@@ -11,11 +11,13 @@ import numpy as np
 import numpy.typing as npt
 
 from edge_runtime.perception.segmenter import logit
-from nerfoot.formats.bundle import write_bundle
+from nerfoot.formats.bundle import add_camera, load_bundle, write_bundle
 from nerfoot.formats.poses import read_poses
 from nerfoot.geometry import ccr, has_footprint, mask_iou
+from nerfoot.geometry.types import Mat4
 from trainer.bundle.report import Overlay, write_report
 from trainer.bundle.views import downward_view
+from trainer.calibrate.perception import pose_errors
 from trainer.dataset.nerf_renderer import NerfRenderer
 from trainer.dataset.stage import floor_pose, read_footprint
 from trainer.dataset.store import LoadedDataset, load_dataset, read_labels
@@ -175,7 +177,8 @@ class BundleStage(Stage):
         )
 
         footprint, height_m, fp_obj = read_footprint(ctx.path("footprint.json"))
-        T_cam_floor = floor_pose(read_poses(ctx.path("poses.json")), fp_obj)
+        poses = read_poses(ctx.path("poses.json"))
+        T_cam_floor = floor_pose(poses, fp_obj)
         seg_metrics = json.loads((ctx.path("segmenter") / METRICS_FILE).read_text())
         field_metrics = self._field_metrics(ctx.path("field"))
         metrics: dict[str, Any] = {
@@ -231,13 +234,37 @@ class BundleStage(Stage):
             metrics=metrics,
             report_dir=report,
         )
+        perception = self._measure_perception(ctx, poses, T_cam_floor)
         return {
+            "pose_error_px": perception["pose_error_px"],
             "fp32_ccr": quality["fp32"]["ccr_mean"],
             "int8_ccr": quality["int8"]["ccr_mean"],
             "int8_failures": quality["int8"]["failures"],
             "fp32_ms": latency["fp32"]["ms_median"],
             "int8_ms": latency["int8"]["ms_median"],
         }
+
+    @staticmethod
+    def _measure_perception(
+        ctx: StageContext, poses: dict[int, Mat4], T_cam_floor: Mat4
+    ) -> dict[str, Any]:
+        """The written bundle's own pose error on the capture's posed frames, kept in the
+        bundle as the training camera's `pose_error_px` (the frames were also trained on,
+        so it is a floor, not a held-out figure)."""
+        root, capture = ctx.path("bundle"), ctx.capture
+        figures = pose_errors(
+            load_bundle(root), capture.camera, T_cam_floor, poses, capture.read_frames()
+        )
+        add_camera(
+            root,
+            capture.name,
+            capture.camera,
+            T_cam_floor,
+            replace=True,
+            metrics={"perception": figures},
+            pose_error_px=figures["pose_error_px"],
+        )
+        return figures
 
     @staticmethod
     def _field_metrics(field: Path) -> dict[str, Any] | None:

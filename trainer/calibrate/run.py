@@ -20,6 +20,7 @@ from nerfoot.errors import InputError
 from nerfoot.formats.bundle import BUNDLE_JSON, add_camera, camera_entry, load_bundle
 from nerfoot.formats.capture import load_capture
 from nerfoot.formats.poses import read_poses
+from trainer.calibrate.perception import pose_errors
 from trainer.calibrate.quality import prism_iou
 from trainer.calibrate.robot_check import RobotSize, check_same_robot, measured_size, posed_model
 from trainer.dataset.stage import floor_pose
@@ -125,9 +126,19 @@ def calibrate(capture_dir: Path, bundle_dir: Path, options: CalibrateOptions) ->
         **prism_iou(bundle.footprint, robot.height_m, capture.camera, poses, masks),
         "poses_path": stage_figures.get("path"),
         "frames_posed": len(poses),
+        "perception": pose_errors(
+            bundle, capture.camera, T_cam_floor, poses, capture.read_frames()
+        ),
     }
     add_camera(
-        bundle_dir, name, capture.camera, T_cam_floor, replace=options.force, metrics=quality
+        bundle_dir,
+        name,
+        capture.camera,
+        T_cam_floor,
+        replace=options.force,
+        metrics=quality,
+        pose_error_px=quality["perception"]["pose_error_px"],
     )
     log.info("camera %s calibrated into %s: %s", name, bundle_dir, quality)
-    return Calibration(name, camera_entry(capture.camera, T_cam_floor), quality)
+    entry = camera_entry(capture.camera, T_cam_floor, quality["perception"]["pose_error_px"])
+    return Calibration(name, entry, quality)

@@ -32,7 +32,7 @@ import logging
 import math
 import tempfile
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
 
@@ -49,7 +49,7 @@ from edge_runtime.config import CameraConfig, FloorConfig, PlannerConfig
 from edge_runtime.planner import DrivableFloor
 from edge_runtime.planner.boxcheck import BoxChecker
 from edge_runtime.planner.sweepcheck import SweepChecker
-from edge_runtime.planning import build_floor, planner_params
+from edge_runtime.planning import planner_params, seen_floor
 from nerfoot import atomic
 from nerfoot.errors import InputError
 from nerfoot.formats.bundle import Bundle, BundleCamera, load_bundle
@@ -99,8 +99,9 @@ def floor_mask(world: SimWorld, camera: str, folder: Path) -> Path:
 
 
 def site_floor(world: SimWorld, camera: str, calib: BundleCamera, mask: Path) -> DrivableFloor:
-    """The camera's DrivableFloor as the daemon builds it from a site config whose
-    `floor.mask` is `mask` (the PNG `floor_mask` writes) in the image frame."""
+    """The camera's DrivableFloor as the daemon checks it, from a site config whose
+    `floor.mask` is `mask` (the PNG `floor_mask` writes) in the image frame, with room for
+    the calibration's pose error (`edge_runtime.planning.seen_floor`)."""
     config = CameraConfig(
         source=f"sim:{camera}",
         kind="sim",
@@ -109,7 +110,7 @@ def site_floor(world: SimWorld, camera: str, calib: BundleCamera, mask: Path) ->
         robots=["robot"],
         fps=world.config.camera(camera).fps,
     )
-    return build_floor(config, calib)
+    return seen_floor(config, calib)
 
 
 def _repeated(poses: F64) -> F64:
@@ -144,7 +145,7 @@ def box_admits(
     checker = BoxChecker(footprint, height_m, calib.camera, calib.T_cam_floor)
     drivable = floor.image_mask(calib.camera, calib.T_cam_floor)
     chunks = [
-        checker.check(_repeated(poses[start : start + _CHUNK]), drivable).safe
+        checker.check(_repeated(poses[start : start + _CHUNK]), drivable, floor.pose_error_px).safe
         for start in range(0, len(poses), _CHUNK)
     ]
     return np.concatenate(chunks) if chunks else np.zeros(0, dtype=bool)
@@ -230,7 +231,8 @@ def run_reach(
     with SimWorld(config, seed=seed) as world, tempfile.TemporaryDirectory() as tmp:
         mask = floor_mask(world, name, Path(tmp))
         floor = site_floor(world, name, calib, mask)
-        true_calib = true_calibration(world, name)
+        # the oracle: the true footprint, seen as well as the bundle sees the robot
+        true_calib = replace(true_calibration(world, name), pose_error_px=calib.pose_error_px)
         true_floor = site_floor(world, name, true_calib, mask)
         T_world_floor = world.T_world_floor(name)
         region = world.view_region(name).intersection(Polygon(config.room.corners_m))
@@ -240,12 +242,13 @@ def run_reach(
         shapely.affinity.affine_transform(region, m), settings.cell_m, settings.headings
     )
     margin = planner_params(planner or PlannerConfig(), config.camera(name).fps).margin_m
+    true_footprint = collision_footprint(model)
     height = bundle.spec.robot.height_m
     seen = through_the_image(grid.poses, true_calib, calib)  # the poses as the bundle sees them
     admitted = {
         "footprint": footprint_admits(bundle.footprint, floor, seen, margin),
         "box": box_admits(bundle.footprint, height, calib, floor, seen),
-        "oracle": footprint_admits(collision_footprint(model), true_floor, grid.poses, margin),
+        "oracle": footprint_admits(true_footprint, true_floor, grid.poses, margin),
     }
     with RoomContact(config, model) as contact:
         collides = _touching(
@@ -289,6 +292,9 @@ def run_reach(
             settings=loop,
             on_live=on_live,
             start_ok=lambda pose: _admitted_by_both(bundle, calib, floor, pose, margin),
+            goal_ok=lambda pose: bool(
+                footprint_admits(true_footprint, true_floor, _one(pose), margin)[0]
+            ),
         )
         for c in CONTROLLERS:
             drove = closed.summary["controllers"][c]
@@ -312,11 +318,15 @@ def urdf_planner(robot: str) -> PlannerConfig:
     return PlannerConfig(margin_m=PlannerConfig().margin_m + collision_overhang_m(robot))
 
 
+def _one(pose: Pose2D) -> F64:
+    return np.array([[pose.x, pose.y, pose.yaw]])
+
+
 def _admitted_by_both(
     bundle: Bundle, calib: BundleCamera, floor: DrivableFloor, pose: Pose2D, margin: float
 ) -> bool:
     """Whether both controllers admit the bundle's robot at rest at `pose` (floor frame)."""
-    q = np.array([[pose.x, pose.y, pose.yaw]])
+    q = _one(pose)
     fp = footprint_admits(bundle.footprint, floor, q, margin)
     box = box_admits(bundle.footprint, bundle.spec.robot.height_m, calib, floor, q)
     return bool(fp[0] and box[0])
@@ -424,6 +434,8 @@ def write_truth_bundle(
     visual_footprint: bool = False,
     height_error_pct: float = 0.0,
     tilt_error_deg: float = 0.0,
+    pose_error_px: float | None = 0.0,
+    input_size: tuple[int, int] = (160, 120),
 ) -> Bundle:
     """A bundle of the simulator's truth, for the oracle-equals-footprint case: every camera
     of the world at its true `T_cam_floor`, the robot's true (collision) footprint and
@@ -432,7 +444,10 @@ def write_truth_bundle(
 
     To measure what a bundle's errors cost: `visual_footprint` holds the visual silhouette
     (what a perfect trainer learns) instead; `height_error_pct` scales each camera's height
-    over the floor and `tilt_error_deg` turns it about its x axis (a calibration error)."""
+    over the floor and `tilt_error_deg` turns it about its x axis (a calibration error).
+    `pose_error_px` is what the bundle says its cameras see the robot off by: 0 (the static
+    judge sees it exactly where it stands) unless given; None leaves it unmeasured.
+    `input_size` is the colour model's input (it answers at half of it)."""
     from edge_runtime.synthetic.model import SIM_ROOM, make_synthetic_bundle  # noqa: PLC0415
 
     model = robot_model(robot)
@@ -453,10 +468,12 @@ def write_truth_bundle(
         root,
         cameras,
         footprint,
+        input_size,
         metrics={"note": "simulator truth (colour-threshold model)", **errors},
         height_m=model.height_m,
         robot_name=model.name,
         threshold=SIM_ROOM,
+        pose_error_px=pose_error_px,
     )
 
 

@@ -1,0 +1,74 @@
+"""How far the gateway's own perception places the robot from where a capture's poses put
+it, in one camera's view: the pose error the daemon's safety check must allow for there.
+
+Every posed frame of a spin capture goes through what the daemon runs on a live frame
+(`edge_runtime.perception`: the bundle's int8 segmenter, then the footprint fit, with no
+tracker to smooth it) and the fitted position is compared with the posed one. Both are in
+the camera's calibrated floor frame, so no simulator truth is needed and a real camera is
+measured the same way. The error is kept in image pixels (metres divided by
+`floor_metres_per_pixel` at the robot), because the daemon carries it over the whole view:
+the same few pixels of outline are centimetres near the camera and decimetres far away.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+from collections.abc import Iterable, Mapping
+from typing import Any
+
+import numpy as np
+
+from edge_runtime.perception.pose import PoseFitter
+from edge_runtime.perception.segmenter import Segmenter
+from nerfoot.formats.bundle import Bundle
+from nerfoot.formats.capture import Image
+from nerfoot.geometry import Camera, floor_metres_per_pixel, invert
+from nerfoot.geometry.types import Mat4
+
+log = logging.getLogger(__name__)
+
+POSE_ERROR_QUANTILE = 0.95
+"""The figure the daemon plans with: the error 19 of 20 frames stay within. The largest
+is one frame's outlier, which the tracker's gate and confirmation already catch."""
+
+
+def pose_errors(
+    bundle: Bundle,
+    camera: Camera,
+    T_cam_floor: Mat4,
+    poses: Mapping[int, Mat4],
+    frames: Iterable[tuple[int, Image]],
+) -> dict[str, Any]:
+    """The daemon's single-frame pose error on the posed frames of a capture: quantiles in
+    image pixels (`pose_error_px` is the `POSE_ERROR_QUANTILE` one) and in metres, and the
+    posed frames the fit found no robot in."""
+    segmenter = Segmenter(bundle, "int8", threads=1)
+    fitter = PoseFitter("capture", camera, T_cam_floor, bundle.footprint)
+    T_floor_cam = invert(T_cam_floor)
+    metres, pixels, missed = [], [], 0
+    for i, image in frames:
+        if i not in poses:
+            continue
+        seen = fitter.observe(segmenter.infer(image), t=0.0)
+        if not seen:
+            missed += 1
+            continue
+        where = (T_floor_cam @ poses[i])[:2, 3]
+        error = math.hypot(seen[0].pose.x - where[0], seen[0].pose.y - where[1])
+        metres.append(error)
+        pixels.append(error / float(floor_metres_per_pixel(camera, T_cam_floor, where)[0]))
+    if not pixels:
+        return {"pose_error_px": None, "frames": 0, "missed": missed}
+    px, m = np.asarray(pixels), np.asarray(metres)
+    figures = {
+        "pose_error_px": round(float(np.quantile(px, POSE_ERROR_QUANTILE)), 3),
+        "pose_error_px_median": round(float(np.median(px)), 3),
+        "pose_error_px_max": round(float(px.max()), 3),
+        "pose_error_m_median": round(float(np.median(m)), 4),
+        "pose_error_m_p95": round(float(np.quantile(m, POSE_ERROR_QUANTILE)), 4),
+        "frames": len(px),
+        "missed": missed,
+    }
+    log.info("perception against the capture's poses: %s", figures)
+    return figures
