@@ -7,7 +7,8 @@ GBIN := $(GATEWAY_VENV)/bin
 DEMO_DIR ?= demo-out
 PYTEST_ARGS ?=
 
-.PHONY: setup demo test lint typecheck pytest gateway-test clean chromium faketime systemd-tools
+.PHONY: setup demo test lint typecheck pytest gateway-test clean chromium faketime systemd-tools \
+	rtsp-server
 
 # The full developer environment: gateway, trainer, simulator and dev tools.
 setup: $(VENV)/.installed
@@ -37,7 +38,7 @@ typecheck: setup
 
 # Every test runs once: here all but the gateway's quick and process tests, which run in
 # the torch-free gateway environment below (the stricter place for them).
-pytest: setup chromium faketime systemd-tools
+pytest: setup chromium faketime systemd-tools rtsp-server
 	$(BIN)/pytest -m "not gateway or (slow and not process)" $(PYTEST_ARGS)
 
 # Headless Chromium for the edge live-view test (Debian package; the test skips without it).
@@ -49,6 +50,15 @@ chromium:
 systemd-tools:
 	@command -v systemd-analyze >/dev/null || (apt-get update -qq && apt-get install -y -qq systemd) \
 		|| echo "systemd not installed: the unit checks will be skipped"
+
+# GStreamer's RTSP server and x264 for the camera stream test, run by Debian's own Python
+# (tests/edge/rtsp_server.py; Debian packages, the test skips without them).
+RTSP_PACKAGES := gir1.2-gst-rtsp-server-1.0 gstreamer1.0-plugins-base gstreamer1.0-plugins-good \
+	gstreamer1.0-plugins-ugly python3-gi
+rtsp-server:
+	@dpkg -s $(RTSP_PACKAGES) >/dev/null 2>&1 \
+		|| (apt-get update -qq && apt-get install -y -qq --no-install-recommends $(RTSP_PACKAGES)) \
+		|| echo "GStreamer's RTSP server not installed: the RTSP stream test will be skipped"
 
 # libfaketime for the soak's clock-step fault (Debian package; the soak and its test run
 # without it, the step skipped).

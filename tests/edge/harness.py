@@ -16,7 +16,7 @@ from pathlib import Path
 from typing import Any
 
 from drivers import Receiver, Setpoint, load_key
-from edge_runtime.config import EdgeConfig
+from edge_runtime.config import CameraConfig, EdgeConfig, FloorConfig
 from edge_runtime.synthetic.world import SyntheticWorld
 
 
@@ -137,3 +137,15 @@ def http_text(port: int, path: str) -> str:
 def http_json(port: int, path: str = "/status") -> Any:
     """GET a JSON page of a daemon's HTTP server on 127.0.0.1."""
     return json.loads(http_text(port, path))
+
+
+def camera_config(source: str, **kw: Any) -> CameraConfig:
+    """A camera on `source` watching robot r1 on a token floor (the reader tests need no
+    floor), with `kw` overriding any field."""
+    return CameraConfig(
+        source=source,
+        calibration="cam0",
+        floor=FloorConfig(polygons=[[(0.0, 0.0), (1.0, 0.0), (1.0, 1.0)]]),
+        robots=["r1"],
+        **kw,
+    )

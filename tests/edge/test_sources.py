@@ -14,34 +14,22 @@ import numpy.typing as npt
 import pytest
 from aiohttp import web
 
-from edge_runtime.config import CameraConfig, FloorConfig
+from edge_runtime.config import CameraConfig
 from edge_runtime.sources.base import CameraSource, Image, create_source
 from edge_runtime.sources.noise import ReadNoise
 from edge_runtime.sources.reader import CameraReader
 from edge_runtime.synthetic.scene import SyntheticScene
 from nerfoot.geometry import Pose2D
-from tests.edge.harness import wait
+from tests.edge.harness import camera_config, wait
 
 pytestmark = pytest.mark.gateway
-
-FLOOR = FloorConfig(polygons=[[(0.0, 0.0), (1.0, 0.0), (1.0, 1.0)]])
-
-
-def _camera(source: str, **kw: object) -> CameraConfig:
-    return CameraConfig(
-        source=source,
-        calibration="cam0",
-        floor=FLOOR,
-        robots=["r1"],
-        **kw,  # type: ignore[arg-type]
-    )
 
 
 def test_video_file_newest_frame_and_drops(tmp_path: Path, scene: SyntheticScene) -> None:
     video = tmp_path / "walk.avi"
     poses = [Pose2D(0.5 + 0.05 * i, 0.0, 0.0) for i in range(20)]
     scene.write_video(str(video), poses, fps=30)
-    reader = CameraReader("cam0", create_source(_camera(str(video), fps=60.0)))
+    reader = CameraReader("cam0", create_source(camera_config(str(video), fps=60.0)))
     reader.start()
     try:
         wait(lambda: reader.finished)
@@ -58,7 +46,7 @@ def test_video_file_newest_frame_and_drops(tmp_path: Path, scene: SyntheticScene
 def test_folder_source_loops(tmp_path: Path, scene: SyntheticScene) -> None:
     for i in range(3):  # three different pictures: the same one again would be a repeat
         cv2.imwrite(str(tmp_path / f"{i:04d}.png"), scene.render([Pose2D(1.0 + 0.1 * i, 0.0, 0.0)]))
-    cfg = _camera(str(tmp_path), kind="folder", fps=100.0, loop=True)
+    cfg = camera_config(str(tmp_path), kind="folder", fps=100.0, loop=True)
     reader = CameraReader("cam0", create_source(cfg))
     reader.start()
     try:
@@ -69,7 +57,7 @@ def test_folder_source_loops(tmp_path: Path, scene: SyntheticScene) -> None:
 
 
 def test_missing_source_retries_with_backoff(tmp_path: Path) -> None:
-    cfg = _camera(str(tmp_path / "none.avi"), backoff_min_s=0.05, backoff_max_s=0.1)
+    cfg = camera_config(str(tmp_path / "none.avi"), backoff_min_s=0.05, backoff_max_s=0.1)
     reader = CameraReader("cam0", create_source(cfg))
     reader.start()
     try:
@@ -82,7 +70,7 @@ def test_missing_source_retries_with_backoff(tmp_path: Path) -> None:
 def test_stall_is_detected_once(tmp_path: Path, scene: SyntheticScene) -> None:
     video = tmp_path / "short.avi"
     scene.write_video(str(video), [Pose2D(1.0, 0.0, 0.0)] * 3, fps=30)
-    reader = CameraReader("cam0", create_source(_camera(str(video), stall_s=0.1, fps=30.0)))
+    reader = CameraReader("cam0", create_source(camera_config(str(video), stall_s=0.1, fps=30.0)))
     now = time.monotonic()
     assert reader.check_stall(now + 1.0)
     assert reader.check_stall(now + 1.1)
@@ -134,7 +122,7 @@ def test_http_stream_reconnects(scene: SyntheticScene) -> None:
     server = _MjpegServer(scene.render([Pose2D(1.0, 0.0, 0.0)]))
     port = free_port()
     server.start(port)
-    cfg = _camera(
+    cfg = camera_config(
         f"http://127.0.0.1:{port}/stream.mjpg",
         read_timeout_s=0.5,
         open_timeout_s=0.5,
@@ -187,7 +175,7 @@ def _pictures(scene: SyntheticScene, n: int) -> list[Image]:
 
 
 def test_repeated_picture_is_not_a_new_frame(scene: SyntheticScene) -> None:
-    cfg = _camera("replay", fps=120.0, stall_s=0.3)
+    cfg = camera_config("replay", fps=120.0, stall_s=0.3)
     reader = CameraReader("cam0", _Replay(cfg, _pictures(scene, 3), [0.0]))
     reader.start()
     try:
@@ -204,7 +192,7 @@ def test_stream_timestamp_that_does_not_advance_is_a_repeat(scene: SyntheticScen
     images = [noise.apply(img) for img in _pictures(scene, 6)]
     # 0 = the backend has no timestamp (never judged); then 40, 80, then stuck at 80
     stamps = [0.0, 40.0, 80.0, 80.0, 80.0, 120.0]
-    reader = CameraReader("cam0", _Replay(_camera("replay", fps=120.0), images, stamps))
+    reader = CameraReader("cam0", _Replay(camera_config("replay", fps=120.0), images, stamps))
     reader.start()
     try:
         wait(lambda: reader.counters.repeats >= 5, what="repeats")
@@ -216,7 +204,7 @@ def test_stream_timestamp_that_does_not_advance_is_a_repeat(scene: SyntheticScen
 def test_frozen_video_file_is_seen_through_opencv(tmp_path: Path, scene: SyntheticScene) -> None:
     video = tmp_path / "frozen.avi"
     scene.write_video(str(video), [Pose2D(0.9, 0.1, 0.2)] * 10, fps=30)
-    reader = CameraReader("cam0", create_source(_camera(str(video), fps=120.0)))
+    reader = CameraReader("cam0", create_source(camera_config(str(video), fps=120.0)))
     reader.start()
     try:
         wait(lambda: reader.finished, what="the end of the file")
@@ -231,7 +219,7 @@ def test_simulated_camera_has_sensor_noise(scene: SyntheticScene) -> None:
     world = SyntheticWorld({"cam0": scene}, {"r1": Pose2D(1.0, 0.0, 0.0)})  # nothing moves
     frames = []
     for noise in (1.0, 0.0):
-        cfg = _camera("cam0", kind="synthetic", options={"noise": noise, "seed": 3})
+        cfg = camera_config("cam0", kind="synthetic", options={"noise": noise, "seed": 3})
         source = create_source(cfg, {"world": world})
         source.open()
         frames.append([source.read() for _ in range(3)])
