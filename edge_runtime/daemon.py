@@ -193,7 +193,12 @@ class EdgeDaemon:
         safety = self.config.safety
         for name, cam in self.config.cameras.items():
             event = asyncio.Event()
-            reader = CameraReader(name, create_source(cam, self.context), _notifier(loop, event))
+            reader = CameraReader(
+                name,
+                create_source(cam, self.context),
+                _notifier(loop, event),
+                decoded=lambda seconds: self._observe("decode", seconds),
+            )
             pipe = CameraPipeline(
                 name=name,
                 config=cam,

@@ -61,8 +61,14 @@ class CameraReader:
     """Runs a `CameraSource` in a daemon thread and holds its newest `Frame`."""
 
     def __init__(
-        self, name: str, source: CameraSource, notify: Callable[[], None] | None = None
+        self,
+        name: str,
+        source: CameraSource,
+        notify: Callable[[], None] | None = None,
+        decoded: Callable[[float], None] | None = None,
     ) -> None:
+        """`notify()` is called on every new frame; `decoded(seconds)` with how long each
+        read that gave a picture took (the decode, and for a live stream its wait)."""
         self.name = name
         self._fields = {"camera": name}
         """the structured log fields of this camera's events (nerfoot.logs)"""
@@ -70,6 +76,7 @@ class CameraReader:
         self.config = source.config
         self.counters = ReaderCounters()
         self._notify = notify
+        self._decoded = decoded
         self._lock = threading.Lock()
         self._latest: Frame | None = None
         self._taken = True
@@ -198,6 +205,7 @@ class CameraReader:
                 self.counters.reconnects += 1
                 if not self._open():
                     return
+            began = time.perf_counter()
             try:
                 image = self.source.read()
             except SourceError as exc:
@@ -206,6 +214,8 @@ class CameraReader:
                 self._reopen.set()
                 continue
             now = time.monotonic()
+            if image is not None and self._decoded is not None:
+                self._decoded(time.perf_counter() - began)
             if image is None:
                 if not self.config.loop:
                     self.finished = True

@@ -27,6 +27,7 @@ from edge_runtime.config import EdgeConfig
 from edge_runtime.daemon import EdgeDaemon
 from edge_runtime.daemon_thread import DaemonThread
 from edge_runtime.synthetic.model import make_synthetic_bundle
+from edge_runtime.synthetic.recording import Codec, recording_path, write_recording
 from edge_runtime.synthetic.scene import SyntheticScene, default_camera
 from edge_runtime.synthetic.world import SyntheticWorld
 from nerfoot.cli.cmd_bench_transport import free_port
@@ -37,7 +38,7 @@ FLOOR = [(-0.5, -1.5), (3.0, -1.5), (3.0, 1.5), (-0.5, 1.5)]
 PATROL = ((2.2, 0.0), (2.0, 0.7), (1.2, 0.8), (0.9, 0.0), (1.2, -0.8), (2.0, -0.7))
 """A loop of waypoints, none more than a right angle off the way there, driven round and
 round (a goal straight behind a stopped robot is a standstill for a dynamic window)."""
-STAGES = ("queue", "inference", "fit", "plan", "send", "frame_to_command")
+STAGES = ("decode", "queue", "inference", "fit", "plan", "send", "frame_to_command")
 
 
 @dataclass
@@ -100,15 +101,21 @@ class ClosedLoop:
         cameras: int,
         fps: float,
         footprint: str = "footprint",
+        *,
         recorded: bool = False,
         http_port: int | None = None,
+        resolution: tuple[int, int] | None = None,
+        codec: Codec = "mjpeg",
     ) -> None:
         """`recorded`: the cameras replay a recorded video file through OpenCV (decoding
-        included, open loop: the robots' motion does not change what the cameras see).
+        included, open loop: the robots' motion does not change what the cameras see), at
+        `resolution` (width, height; default the calibration camera's) in `codec`.
         `http_port`: serve /status, /metrics and the live view there while running."""
         self.cameras, self.fps = cameras, fps
         self.footprint = footprint
         self.recorded = recorded
+        self.resolution = resolution
+        self.codec: Codec = codec
         self.http_port = http_port
         self.logs = {f"r{i}": RobotLog() for i in range(cameras)}
         self.daemon: EdgeDaemon | None = None
@@ -133,9 +140,11 @@ class ClosedLoop:
             ports = [free_port() for _ in ids]
             video = None
             if self.recorded:
-                video = tmp / "recorded.avi"
+                video = recording_path(tmp, self.codec)
                 lap = [Pose2D(1.0 + 0.02 * k, 0.1 * math.sin(k / 8.0), 0.0) for k in range(60)]
-                scene.write_video(str(video), lap, fps=self.fps)
+                size = self.resolution or (camera.width, camera.height)
+                frames = (scene.render([pose]) for pose in lap)
+                write_recording(video, frames, self.fps, size, self.codec)
             config = _config(
                 tmp,
                 cameras=self.cameras,

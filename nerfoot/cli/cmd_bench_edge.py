@@ -7,7 +7,9 @@ import logging
 import resource
 import time
 
+from edge_runtime.synthetic.recording import CODECS
 from nerfoot.cli.tree import CommandTree, emit_json
+from nerfoot.errors import InputError
 
 log = logging.getLogger(__name__)
 
@@ -15,8 +17,16 @@ log = logging.getLogger(__name__)
 def _bench(args: argparse.Namespace) -> int:
     from edge_runtime.synthetic.closedloop import STAGES, ClosedLoop  # noqa: PLC0415
 
+    resolution = _resolution(args.resolution)
+    if (resolution is not None or args.codec != "mjpeg") and not args.recorded:
+        raise InputError("--resolution and --codec need --recorded", field="--resolution")
     loop = ClosedLoop(
-        cameras=args.cameras, fps=args.fps, footprint=args.footprint, recorded=args.recorded
+        cameras=args.cameras,
+        fps=args.fps,
+        footprint=args.footprint,
+        recorded=args.recorded,
+        resolution=resolution,
+        codec=args.codec,
     )
     with loop.running():
         time.sleep(args.warmup)
@@ -37,6 +47,8 @@ def _bench(args: argparse.Namespace) -> int:
         {
             "cameras": args.cameras,
             "streams": "recorded" if args.recorded else "simulated",
+            "resolution": list(resolution or (640, 480)),
+            "codec": args.codec if args.recorded else None,
             "fps_target": args.fps,
             "seconds": wall,
             "fps_per_camera": {n: f / wall for n, f in frames.items()},
@@ -67,6 +79,16 @@ def _bench(args: argparse.Namespace) -> int:
     return 0
 
 
+def _resolution(text: str | None) -> tuple[int, int] | None:
+    """`WIDTHxHEIGHT` as (width, height); None stays None."""
+    if text is None:
+        return None
+    width, _, height = text.lower().partition("x")
+    if not (width.isdigit() and height.isdigit() and int(width) > 0 and int(height) > 0):
+        raise InputError(f"{text!r} is not WIDTHxHEIGHT, e.g. 1920x1080", field="--resolution")
+    return int(width), int(height)
+
+
 def _cpu() -> float:
     usage = resource.getrusage(resource.RUSAGE_SELF)
     return usage.ru_utime + usage.ru_stime
@@ -90,5 +112,16 @@ def register(tree: CommandTree) -> None:
         action="store_true",
         help="replay a recorded video file per camera through OpenCV (decoding included; open "
         "loop) instead of live simulated streams",
+    )
+    p.add_argument(
+        "--resolution",
+        default=None,
+        help="WIDTHxHEIGHT of the recorded streams, e.g. 1920x1080 (default 640x480)",
+    )
+    p.add_argument(
+        "--codec",
+        choices=CODECS,
+        default="mjpeg",
+        help="codec of the recorded streams (h264 needs PyAV: the bench extra)",
     )
     p.add_argument("--json", action="store_true", help="one JSON object on stdout")
