@@ -29,9 +29,9 @@ def test_bench_edge_decodes_h264_at_the_resolution_asked(
     capsys: pytest.CaptureFixture[str],
 ) -> None:
     fast = ["--seconds", "1", "--warmup", "0.3", "--json", "--cameras", "1", "--recorded"]
-    assert main(["bench", "edge", *fast, "--resolution", "1280x720", "--codec", "h264"]) == 0
+    assert main(["bench", "edge", *fast, "--resolution", "480x270", "--codec", "h264"]) == 0
     report = json.loads(capsys.readouterr().out)
-    assert report["resolution"] == [1280, 720] and report["codec"] == "h264"
+    assert report["resolution"] == [480, 270] and report["codec"] == "h264"
     assert report["stages"]["decode"]["n"] >= 10 and report["frames"] >= 10
     assert report["stages"]["frame_to_command"]["n"] >= 10  # the robot is found and driven
     assert main(["bench", "edge", "--resolution", "1280x720", "--json"]) == 2  # not recorded

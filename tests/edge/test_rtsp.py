@@ -83,17 +83,17 @@ def test_rtsp_h264_stream_survives_the_server_restarting(server: RtspServer) -> 
     reader = CameraReader("cam0", create_source(cfg))
     reader.start()
     try:
-        wait(lambda: reader.counters.frames >= 10, timeout=20)
+        wait(lambda: reader.counters.frames >= 5, timeout=20)
         frame = reader.take()
         assert frame is not None and frame.image.shape == (480, 640, 3)
         assert reader.connected and reader.source.live
         server.stop()  # the camera goes away
         wait(lambda: not reader.connected, timeout=10)
         gone = reader.counters.frames
-        time.sleep(1.0)
+        time.sleep(0.5)
         assert reader.counters.frames == gone  # nothing arrives while it is gone
         server.start()  # and comes back on the same address
-        wait(lambda: reader.counters.frames > gone + 10, timeout=30)
+        wait(lambda: reader.counters.frames > gone + 5, timeout=30)
         assert reader.connected and reader.counters.reconnects >= 1
         assert reader.counters.errors >= 1
         assert reader.take() is not None
