@@ -71,8 +71,8 @@ def build_floor(config: CameraConfig, calib: BundleCamera) -> DrivableFloor:
 UNMEASURED_POSE_ERROR_PX = 1.0
 """The pose error assumed where neither the config nor the bundle gives one: the outline is
 traced on logits resized to camera pixels, so even a perfect segmenter places it within
-about a pixel. A trained segmenter does worse on views unlike its training (5 px measured
-on a calibrated camera, docs/edge.md), which is why `nerfoot calibrate` measures it."""
+about a pixel. A trained segmenter does worse on views unlike its training, several pixels
+(docs/planner.md), which is why `nerfoot calibrate` measures it."""
 
 
 def pose_error_px(config: CameraConfig, calib: BundleCamera) -> float:

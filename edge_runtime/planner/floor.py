@@ -41,6 +41,7 @@ _BOUNDARY_STEP = 1.0 / 8.0  # spacing of boundary samples (in cells) when cleari
 _PAD_CELLS = 3  # forbidden cells around the region, so off-grid lookups read forbidden floor
 _NEAR_M = 0.05  # floor points closer than this in front of a camera are not drawn in its image
 _EXACT_BAND_M = 0.12  # within this of the boundary, cells get exact distances (shapely)
+_ALLOWANCE_ROWS = 32  # grid rows whose pose-error allowance is computed together
 
 PolygonLike: TypeAlias = BaseGeometry | Sequence[Sequence[float]] | npt.NDArray[np.float64]
 
@@ -220,14 +221,19 @@ class DrivableFloor:
             return self
         rows, cols = self.shape
         r = self.resolution
-        jj, ii = np.meshgrid(np.arange(cols), np.arange(rows))
-        centres = np.column_stack(
-            [self.origin[0] + r * jj.ravel(), self.origin[1] + r * ii.ravel()]
-        )
-        metres = floor_metres_per_pixel(camera, T_cam_floor, centres).reshape(rows, cols)
-        allowance = np.where(np.isfinite(metres), pose_error_px * metres, np.inf)
+        allowance = np.empty((rows, cols), np.float32)
+        xs = self.origin[0] + r * np.arange(cols)
+        # a band of rows at a time: a whole room's grid at once held tens of megabytes of
+        # temporaries, which a long-running daemon keeps as RSS
+        for top in range(0, rows, _ALLOWANCE_ROWS):
+            ys = self.origin[1] + r * np.arange(top, min(rows, top + _ALLOWANCE_ROWS))
+            band = np.column_stack([np.tile(xs, len(ys)), np.repeat(ys, cols)])
+            metres = floor_metres_per_pixel(camera, T_cam_floor, band).reshape(len(ys), cols)
+            allowance[top : top + len(ys)] = np.where(
+                np.isfinite(metres), pose_error_px * metres, np.inf
+            )
         log.debug("floor allows %.2f px of pose error", pose_error_px)
-        return replace(self, pose_error_px=pose_error_px, allowance=allowance.astype(np.float32))
+        return replace(self, pose_error_px=pose_error_px, allowance=allowance)
 
     def allowance_grid(self, z: npt.NDArray[np.complex128]) -> npt.NDArray[np.float32]:
         """The pose-error allowance (metres) of robot origins at grid coordinates `z`

@@ -78,10 +78,11 @@ def floor_metres_per_pixel(camera: Camera, T_cam_floor: Mat4, xy: npt.ArrayLike)
     here = floor_to_image(camera, T_cam_floor, xy)
     du = (floor_to_image(camera, T_cam_floor, xy + np.array([_STEP_M, 0.0])) - here) / _STEP_M
     dv = (floor_to_image(camera, T_cam_floor, xy + np.array([0.0, _STEP_M])) - here) / _STEP_M
-    J = np.stack([du, dv], axis=2)  # (N, 2 pixel, 2 floor): pixels per metre
-    smallest = np.linalg.svd(np.nan_to_num(J), compute_uv=False)[:, -1]
-    with np.errstate(divide="ignore"):
-        out: Array = np.where(
-            np.isfinite(J).all(axis=(1, 2)) & (smallest > 0), 1.0 / smallest, np.nan
-        )
+    # the smallest singular value of each 2x2 Jacobian [du dv] (pixels per metre), in
+    # closed form: s^2 = (|J|^2 - sqrt(|J|^4 - 4 det^2)) / 2 (|J| the Frobenius norm)
+    frobenius = (du**2).sum(axis=1) + (dv**2).sum(axis=1)
+    det = du[:, 0] * dv[:, 1] - du[:, 1] * dv[:, 0]
+    with np.errstate(invalid="ignore", divide="ignore"):
+        low = 0.5 * (frobenius - np.sqrt(np.maximum(frobenius**2 - 4.0 * det**2, 0.0)))
+        out: Array = np.where(low > 0.0, 1.0 / np.sqrt(low), np.nan)
     return out
