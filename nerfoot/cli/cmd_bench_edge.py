@@ -8,7 +8,7 @@ import resource
 import time
 
 from edge_runtime.synthetic.recording import CODECS
-from nerfoot.cli.tree import CommandTree, emit_json
+from nerfoot.cli.tree import CommandTree, emit_json, resolution
 from nerfoot.errors import InputError
 
 log = logging.getLogger(__name__)
@@ -17,15 +17,15 @@ log = logging.getLogger(__name__)
 def _bench(args: argparse.Namespace) -> int:
     from edge_runtime.synthetic.closedloop import STAGES, ClosedLoop  # noqa: PLC0415
 
-    resolution = _resolution(args.resolution)
-    if (resolution is not None or args.codec != "mjpeg") and not args.recorded:
+    size = args.resolution
+    if (size is not None or args.codec != "mjpeg") and not args.recorded:
         raise InputError("--resolution and --codec need --recorded", field="--resolution")
     loop = ClosedLoop(
         cameras=args.cameras,
         fps=args.fps,
         footprint=args.footprint,
         recorded=args.recorded,
-        resolution=resolution,
+        resolution=size,
         codec=args.codec,
     )
     with loop.running():
@@ -47,7 +47,7 @@ def _bench(args: argparse.Namespace) -> int:
         {
             "cameras": args.cameras,
             "streams": "recorded" if args.recorded else "simulated",
-            "resolution": list(resolution or (640, 480)),
+            "resolution": list(size or _camera_size()),
             "codec": args.codec if args.recorded else None,
             "fps_target": args.fps,
             "seconds": wall,
@@ -79,14 +79,12 @@ def _bench(args: argparse.Namespace) -> int:
     return 0
 
 
-def _resolution(text: str | None) -> tuple[int, int] | None:
-    """`WIDTHxHEIGHT` as (width, height); None stays None."""
-    if text is None:
-        return None
-    width, _, height = text.lower().partition("x")
-    if not (width.isdigit() and height.isdigit() and int(width) > 0 and int(height) > 0):
-        raise InputError(f"{text!r} is not WIDTHxHEIGHT, e.g. 1920x1080", field="--resolution")
-    return int(width), int(height)
+def _camera_size() -> tuple[int, int]:
+    """The synthetic streams' own size (what the bench runs at without --resolution)."""
+    from edge_runtime.synthetic.scene import default_camera  # noqa: PLC0415
+
+    camera, _ = default_camera()
+    return camera.width, camera.height
 
 
 def _cpu() -> float:
@@ -115,6 +113,7 @@ def register(tree: CommandTree) -> None:
     )
     p.add_argument(
         "--resolution",
+        type=resolution,
         default=None,
         help="WIDTHxHEIGHT of the recorded streams, e.g. 1920x1080 (default 640x480)",
     )

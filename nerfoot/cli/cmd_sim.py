@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 import logging
 
-from nerfoot.cli.tree import CommandTree, emit_json
+from nerfoot.cli.tree import CommandTree, emit_json, resolution
 from nerfoot.errors import InputError
 
 log = logging.getLogger(__name__)
@@ -20,14 +20,6 @@ def _dist(text: str) -> tuple[float, float, float, float, float]:
         raise argparse.ArgumentTypeError("expected 1 to 5 numbers: k1,k2,p1,p2,k3")
     values += [0.0] * (5 - len(values))
     return (values[0], values[1], values[2], values[3], values[4])
-
-
-def _resolution(text: str) -> tuple[int, int]:
-    try:
-        w, h = (int(x) for x in text.lower().split("x"))
-    except ValueError:
-        raise argparse.ArgumentTypeError("expected WIDTHxHEIGHT, e.g. 640x480") from None
-    return w, h
 
 
 def _seed(text: str) -> int:
@@ -122,7 +114,7 @@ def register(tree: CommandTree) -> None:
     )
     cap.add_argument("--look-height", type=float, help="height of the point the camera aims at, m")
     cap.add_argument("--fov", type=float, help="horizontal field of view, degrees")
-    cap.add_argument("--resolution", type=_resolution, help="image size WIDTHxHEIGHT")
+    cap.add_argument("--resolution", type=resolution, help="image size WIDTHxHEIGHT")
     cap.add_argument(
         "--dist",
         type=_dist,

@@ -60,6 +60,17 @@ GROUP_HELP = {
 }
 
 
+def resolution(text: str) -> tuple[int, int]:
+    """An argparse type: `WIDTHxHEIGHT` (positive) as (width, height)."""
+    try:
+        w, h = (int(x) for x in text.lower().split("x"))
+    except ValueError:
+        raise argparse.ArgumentTypeError("expected WIDTHxHEIGHT, e.g. 640x480") from None
+    if w <= 0 or h <= 0:
+        raise argparse.ArgumentTypeError("WIDTH and HEIGHT must be positive")
+    return w, h
+
+
 def emit_json(obj: Any) -> None:
     """Print one JSON object on stdout: the `--json` output contract of SPEC."""
     sys.stdout.write(json.dumps(obj, default=_jsonable) + "\n")
