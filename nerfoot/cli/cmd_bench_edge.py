@@ -20,6 +20,8 @@ def _bench(args: argparse.Namespace) -> int:
     size = args.resolution
     if (size is not None or args.codec != "mjpeg") and not args.recorded:
         raise InputError("--resolution and --codec need --recorded", field="--resolution")
+    if size is not None and min(size) <= 0:
+        raise InputError(f"{size[0]}x{size[1]}: must be positive", field="--resolution")
     loop = ClosedLoop(
         cameras=args.cameras,
         fps=args.fps,

@@ -61,13 +61,11 @@ GROUP_HELP = {
 
 
 def resolution(text: str) -> tuple[int, int]:
-    """An argparse type: `WIDTHxHEIGHT` (positive) as (width, height)."""
+    """An argparse type: `WIDTHxHEIGHT` as (width, height); each command bounds them."""
     try:
         w, h = (int(x) for x in text.lower().split("x"))
     except ValueError:
         raise argparse.ArgumentTypeError("expected WIDTHxHEIGHT, e.g. 640x480") from None
-    if w <= 0 or h <= 0:
-        raise argparse.ArgumentTypeError("WIDTH and HEIGHT must be positive")
     return w, h
 
 
