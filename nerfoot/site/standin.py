@@ -40,10 +40,10 @@ def write_standin(folder: Path, world: Path | None = None) -> tuple[Path, Bundle
     """The slab's URDF and its truth bundle in `folder`: (URDF path, bundle), each camera's
     pose error measured as `nerfoot calibrate` measures it, on a simulated spin of the slab
     in that camera (the colour model's outline is not exact: about 2 px)."""
-    from nerfoot.formats.bundle import add_camera  # noqa: PLC0415
+    from nerfoot.formats.bundle import load_bundle  # noqa: PLC0415
     from nerfoot.formats.capture import load_capture, load_truth  # noqa: PLC0415
     from nerfoot.sim.capture import generate_capture  # noqa: PLC0415
-    from trainer.calibrate.perception import pose_errors  # noqa: PLC0415
+    from trainer.calibrate.perception import record_pose_error  # noqa: PLC0415
     from trainer.experiments.reach import write_truth_bundle  # noqa: PLC0415
 
     folder.mkdir(parents=True, exist_ok=True)
@@ -51,23 +51,8 @@ def write_standin(folder: Path, world: Path | None = None) -> tuple[Path, Bundle
     urdf.write_text(SLAB_URDF)
     root = folder / "bundle"
     bundle = write_truth_bundle(root, str(urdf), world, pose_error_px=None)
-    for name, calib in bundle.cameras.items():
+    for name in bundle.cameras:
         spin = folder / f"spin-{name}"
         generate_capture(spin, robot=str(urdf), world=world, camera=name, frames=SPIN_FRAMES)
-        figures = pose_errors(
-            bundle,
-            calib.camera,
-            calib.T_cam_floor,
-            load_truth(spin).poses,
-            load_capture(spin).read_frames(),
-        )
-        bundle = add_camera(
-            root,
-            name,
-            calib.camera,
-            calib.T_cam_floor,
-            replace=True,
-            metrics={"perception": figures},
-            pose_error_px=figures["pose_error_px"],
-        )
-    return urdf, bundle
+        record_pose_error(root, name, load_truth(spin).poses, load_capture(spin).read_frames())
+    return urdf, load_bundle(root)

@@ -11,13 +11,12 @@ import numpy as np
 import numpy.typing as npt
 
 from edge_runtime.perception.segmenter import logit
-from nerfoot.formats.bundle import add_camera, load_bundle, write_bundle
+from nerfoot.formats.bundle import write_bundle
 from nerfoot.formats.poses import read_poses
 from nerfoot.geometry import ccr, has_footprint, mask_iou
-from nerfoot.geometry.types import Mat4
 from trainer.bundle.report import Overlay, write_report
 from trainer.bundle.views import downward_view
-from trainer.calibrate.perception import pose_errors
+from trainer.calibrate.perception import record_pose_error
 from trainer.dataset.nerf_renderer import NerfRenderer
 from trainer.dataset.stage import floor_pose, read_footprint
 from trainer.dataset.store import LoadedDataset, load_dataset, read_labels
@@ -234,7 +233,11 @@ class BundleStage(Stage):
             metrics=metrics,
             report_dir=report,
         )
-        perception = self._measure_perception(ctx, poses, T_cam_floor)
+        # the written bundle's own pose error on the capture's posed frames, kept as the
+        # training camera's pose_error_px (frames it also trained on: a floor of the error)
+        perception = record_pose_error(
+            ctx.path("bundle"), ctx.capture.name, poses, ctx.capture.read_frames()
+        )
         return {
             "pose_error_px": perception["pose_error_px"],
             "fp32_ccr": quality["fp32"]["ccr_mean"],
@@ -243,28 +246,6 @@ class BundleStage(Stage):
             "fp32_ms": latency["fp32"]["ms_median"],
             "int8_ms": latency["int8"]["ms_median"],
         }
-
-    @staticmethod
-    def _measure_perception(
-        ctx: StageContext, poses: dict[int, Mat4], T_cam_floor: Mat4
-    ) -> dict[str, Any]:
-        """The written bundle's own pose error on the capture's posed frames, kept in the
-        bundle as the training camera's `pose_error_px` (the frames were also trained on,
-        so it is a floor, not a held-out figure)."""
-        root, capture = ctx.path("bundle"), ctx.capture
-        figures = pose_errors(
-            load_bundle(root), capture.camera, T_cam_floor, poses, capture.read_frames()
-        )
-        add_camera(
-            root,
-            capture.name,
-            capture.camera,
-            T_cam_floor,
-            replace=True,
-            metrics={"perception": figures},
-            pose_error_px=figures["pose_error_px"],
-        )
-        return figures
 
     @staticmethod
     def _field_metrics(field: Path) -> dict[str, Any] | None:

@@ -15,13 +15,14 @@ from __future__ import annotations
 import logging
 import math
 from collections.abc import Iterable, Mapping
+from pathlib import Path
 from typing import Any
 
 import numpy as np
 
 from edge_runtime.perception.pose import PoseFitter
 from edge_runtime.perception.segmenter import Segmenter
-from nerfoot.formats.bundle import Bundle
+from nerfoot.formats.bundle import Bundle, add_camera, load_bundle
 from nerfoot.formats.capture import Image
 from nerfoot.geometry import Camera, floor_metres_per_pixel, invert
 from nerfoot.geometry.types import Mat4
@@ -71,4 +72,25 @@ def pose_errors(
         "missed": missed,
     }
     log.info("perception against the capture's poses: %s", figures)
+    return figures
+
+
+def record_pose_error(
+    root: Path, name: str, poses: Mapping[int, Mat4], frames: Iterable[tuple[int, Image]]
+) -> dict[str, Any]:
+    """`pose_errors` of the bundle at `root` on the capture of its camera `name`, kept in
+    it: `cameras.<name>.pose_error_px` and `metrics.calibration.<name>.perception`
+    (`nerfoot calibrate` writes both as it adds a camera)."""
+    bundle = load_bundle(root)
+    calib = bundle.camera(name)
+    figures = pose_errors(bundle, calib.camera, calib.T_cam_floor, poses, frames)
+    add_camera(
+        root,
+        name,
+        calib.camera,
+        calib.T_cam_floor,
+        replace=True,
+        metrics={"perception": figures},
+        pose_error_px=figures["pose_error_px"],
+    )
     return figures
