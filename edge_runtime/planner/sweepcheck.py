@@ -72,8 +72,9 @@ class SweepChecker:
         shift = shift.ravel()
         turn = np.exp(1j * poses[..., 2]).ravel()
         geo = (0.5 * (self.spacing + step_gap)).ravel()  # sampling gaps, metres
-        # and room for where the robot may truly be, by its origin's place in the view
-        thr = geo + margin + floor.allowance_grid(shift.astype(np.complex128))
+        thr = geo + margin
+        if floor.allowance is not None:  # and room for where the robot may truly be
+            thr += floor.allowance_grid(np.asarray(shift, np.complex128))
         cand_of = np.repeat(np.arange(n), k1)
         alive = np.ones(n, dtype=bool)
         clearance = np.full(n, np.inf)
