@@ -435,7 +435,6 @@ def write_truth_bundle(
     height_error_pct: float = 0.0,
     tilt_error_deg: float = 0.0,
     pose_error_px: float | None = 0.0,
-    input_size: tuple[int, int] = (160, 120),
 ) -> Bundle:
     """A bundle of the simulator's truth, for the oracle-equals-footprint case: every camera
     of the world at its true `T_cam_floor`, the robot's true (collision) footprint and
@@ -446,8 +445,7 @@ def write_truth_bundle(
     (what a perfect trainer learns) instead; `height_error_pct` scales each camera's height
     over the floor and `tilt_error_deg` turns it about its x axis (a calibration error).
     `pose_error_px` is what the bundle says its cameras see the robot off by: 0 (the static
-    judge sees it exactly where it stands) unless given; None leaves it unmeasured.
-    `input_size` is the colour model's input (it answers at half of it)."""
+    judge sees it exactly where it stands) unless given; None leaves it unmeasured."""
     from edge_runtime.synthetic.model import SIM_ROOM, make_synthetic_bundle  # noqa: PLC0415
 
     model = robot_model(robot)
@@ -468,7 +466,6 @@ def write_truth_bundle(
         root,
         cameras,
         footprint,
-        input_size,
         metrics={"note": "simulator truth (colour-threshold model)", **errors},
         height_m=model.height_m,
         robot_name=model.name,
