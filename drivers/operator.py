@@ -1,4 +1,5 @@
-"""Signed operator messages: goals and e-stop requests from people, to the gateway, on zenoh.
+"""Signed operator messages: goals, e-stop requests and bundle reloads from people, to the
+gateway, on zenoh.
 
 The same framing discipline as robot commands (drivers/wire.py), little-endian:
 
@@ -58,6 +59,11 @@ _MIN_FRAME = _LEAD.size + 1 + _FIXED.size + TAG_SIZE
 MAX_FRAME = _LEAD.size + ID_MAX + _FIXED.size + MAX_PAYLOAD + TAG_SIZE
 
 
+def reload_key_expr(gateway_id: str) -> str:
+    """The zenoh key of a gateway's reload queryable (`zenoh.gateway_id` in its config)."""
+    return f"nerfoot/gateway/{check_robot_id(gateway_id)}/reload"
+
+
 class OperatorKind(enum.IntEnum):
     """What an operator message asks for."""
 
@@ -67,6 +73,9 @@ class OperatorKind(enum.IntEnum):
     """latch an emergency stop (an unsigned request does the same: stopping is always allowed)"""
     CLEAR = 3
     """release the e-stop latch; only a verified, fresh one does"""
+    RELOAD = 4
+    """load, verify and swap in the bundle at the gateway's `bundle.path`; the frame's id
+    field holds the gateway's id (`zenoh.gateway_id`), not a robot's"""
 
 
 @dataclass(frozen=True)

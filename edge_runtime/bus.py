@@ -1,4 +1,5 @@
-"""The daemon's zenoh session: robot state out, signed goals and e-stop requests in.
+"""The daemon's zenoh session: robot state out, signed goals, e-stop requests and bundle
+reloads in.
 
 Key expressions (`nerfoot/<robot>/cmd` and `nerfoot/<robot>/status` belong to the
 drivers' signed wire protocol):
@@ -7,15 +8,19 @@ drivers' signed wire protocol):
   carrying JSON `{"camera": name, "waypoints": [[x, y], ...]}`;
 - `nerfoot/<robot>/estop`: anything that is not a verified clear latches an e-stop (plain
   `stop`, a signed estop frame, junk: stopping is always allowed); only a verified, fresh
-  clear frame signed after the latest e-stop arrived releases it.
+  clear frame signed after the latest e-stop arrived releases it;
+- `nerfoot/gateway/<gateway_id>/reload`: a queryable; a query carrying a reload frame signed
+  under the operator key for this gateway's id loads, verifies and swaps in the bundle at
+  `bundle.path` (as SIGHUP does) and is answered with JSON `{"result": "ok" | "refused" |
+  "rejected", ...}` once that is done (`rejected`: the frame itself was refused).
 
-Without `zenoh.operator_key_file` every goal and clear is refused. Refusals are counted per
+Without `zenoh.operator_key_file` every goal, clear and reload is refused. Refusals are counted per
 robot and reason (`EdgeBus.rejected`, metric `nerfoot_edge_operator_rejected_total`); the
-last accepted counter per robot is kept in `<state_dir>/operator.json`, so a restarted
-daemon never accepts a message twice.
+last accepted counter per robot (and for the gateway's reloads, under `gateway/<id>`) is
+kept in `<state_dir>/operator.json`, so a restarted daemon never accepts a message twice.
 
 Threads: zenoh callbacks only look at a message's size and claimed kind; an e-stop is handed
-to the loop at once (`call_soon_threadsafe`), goals and clears go to one worker thread
+to the loop at once (`call_soon_threadsafe`), goals, clears and reloads go to one worker thread
 through a bounded queue, which verifies, persists the counter and then hands over. So an
 e-stop never waits behind a verification or an fsync, and nothing blocks the loop.
 """
@@ -35,7 +40,7 @@ from pathlib import Path
 from typing import Any, NamedTuple, Protocol
 
 from drivers import ConfigError, KeyFileError, load_key
-from drivers.codec import INTERNAL, Rejection
+from drivers.codec import INTERNAL, MALFORMED, Rejection
 from drivers.operator import (
     MAX_FRAME,
     TOO_LARGE,
@@ -44,6 +49,7 @@ from drivers.operator import (
     OperatorVerifier,
     parse_json,
     peek_kind,
+    reload_key_expr,
 )
 from drivers.state import default_state_dir
 from edge_runtime.config import ZenohConfig
@@ -53,8 +59,11 @@ from nerfoot.errors import InputError
 log = logging.getLogger(__name__)
 
 STATE_FILE = "operator.json"
+GATEWAY = "gateway/"
+"""prefix of the gateway's own entry among the robots' (counters, refusals): no robot id
+holds a '/', so `gateway/<id>` never meets one"""
 QUEUE_SIZE = 32
-"""Goals and clears waiting for verification; operators send a few a minute, so a full
+"""Goals, clears and reloads waiting for verification; operators send a few a minute, so a full
 queue is a flood, and its newest messages are refused (`busy`)."""
 
 NO_KEY = "no_key"
@@ -78,18 +87,52 @@ class Sample(Protocol):
     def payload(self) -> Payload: ...
 
 
+class Query(Protocol):
+    """What the bus reads of and does with a zenoh query (zenoh.Query)."""
+
+    @property
+    def payload(self) -> Payload | None: ...
+
+    @property
+    def key_expr(self) -> Any: ...
+
+    def reply(self, key_expr: Any, payload: str) -> None: ...
+
+    def drop(self) -> None: ...
+
+
+Reply = Callable[[dict[str, Any]], None]
+"""answers a reload query once, with a JSON object"""
+
+
+def replier(query: Query) -> Reply:
+    """Answer `query` with a JSON object, then finalise it, which ends the getter's wait."""
+
+    def reply(answer: dict[str, Any]) -> None:
+        try:
+            query.reply(query.key_expr, json.dumps(answer))
+        finally:
+            query.drop()
+
+    return reply
+
+
 class _Pending(NamedTuple):
     robot: str
+    """a robot id, or the gateway's own entry (GATEWAY + id) for a reload"""
     kind: OperatorKind
     frame: bytes
+    reply: Reply | None = None
 
 
 class OperatorInbox:
-    """Verifies what arrives on the goal and e-stop keys, and hands it to the event loop.
+    """Verifies what arrives on the goal, e-stop and reload keys, and hands it to the loop.
 
     `on_goal(rid, obj)` gets the parsed JSON of a verified, fresh goal; `on_estop(rid, True)`
     every message on the e-stop key that is not a verified clear, `on_estop(rid, False)`
-    a verified, fresh clear signed after the latest e-stop arrived. Both run on `loop`.
+    a verified, fresh clear signed after the latest e-stop arrived; `on_reload(reply)` a
+    verified, fresh reload for `gateway_id`, with the callable that answers its query. All
+    three run on `loop`; a refused reload is answered here.
     """
 
     def __init__(
@@ -99,24 +142,33 @@ class OperatorInbox:
         on_goal: Callable[[str, Any], None],
         on_estop: Callable[[str, bool], None],
         *,
+        on_reload: Callable[[Reply], None],
+        gateway_id: str,
         key: bytes | None,
         state_path: Path,
         metrics: EdgeMetrics | None = None,
     ) -> None:
         self._robots = list(robots)
+        self.gateway = GATEWAY + gateway_id
         self._loop = loop
         self._on_goal = on_goal
         self._on_estop = on_estop
+        self._on_reload = on_reload
         self._metrics = metrics
+        ids = {rid: rid for rid in self._robots} | {self.gateway: gateway_id}
         self._verifiers = (
-            {rid: OperatorVerifier(key, rid) for rid in self._robots} if key is not None else None
+            {entry: OperatorVerifier(key, i) for entry, i in ids.items()}
+            if key is not None
+            else None
         )
         try:
             self._counters = OperatorCounters(state_path)
         except ConfigError as exc:
             raise InputError(str(exc), field="state_dir") from None
         self._lock = threading.Lock()
-        self._rejected: dict[str, Counter[str]] = {rid: Counter() for rid in self._robots}
+        self._rejected: dict[str, Counter[str]] = {
+            entry: Counter() for entry in [*self._robots, self.gateway]
+        }
         self._logged: set[tuple[str, str]] = set()
         # a clear signed before this (wall clock) never releases: the latest e-stop's arrival,
         # at first the start, so a clear signed before a restart cannot release anything
@@ -155,6 +207,22 @@ class OperatorInbox:
                     self._enqueue(_Pending(rid, OperatorKind.CLEAR, frame))
                     return
             self._latch(rid)
+
+        return cb
+
+    def reload_callback(self) -> Callable[[Query], None]:
+        """The zenoh queryable callback of `nerfoot/gateway/<id>/reload` (runs on a zenoh
+        thread, never blocks); the query is answered once the reload is done or refused."""
+
+        def cb(query: Query) -> None:
+            item = _Pending(self.gateway, OperatorKind.RELOAD, b"", replier(query))
+            payload = query.payload
+            if payload is None:
+                self._refuse(item, Rejection(MALFORMED, "no payload"))
+            elif len(payload) > MAX_FRAME:
+                self._refuse(item, Rejection(TOO_LARGE, f"{len(payload)} bytes"))
+            else:
+                self._enqueue(item._replace(frame=payload.to_bytes()))
 
         return cb
 
@@ -236,13 +304,16 @@ class OperatorInbox:
             self._refuse(item, Rejection(STATE_ERROR, f"{self._counters.path}: {exc.strerror}"))
             return
         with self._lock:  # deciding and scheduling at once: an e-stop cannot slip between
-            released = result.t > self._latched_at[item.robot]
+            clear = item.kind is OperatorKind.CLEAR
+            released = clear and result.t > self._latched_at[item.robot]
             if item.kind is OperatorKind.GOAL:
                 self._schedule(self._on_goal, item.robot, goal)
+            elif item.kind is OperatorKind.RELOAD:
+                self._schedule(self._on_reload, item.reply)
             elif released:
                 self._latch_scheduled.discard(item.robot)  # a later e-stop schedules anew
                 self._schedule(self._on_estop, item.robot, False)
-        if item.kind is OperatorKind.CLEAR and not released:
+        if clear and not released:
             self._refuse(item, Rejection(BEFORE_ESTOP, "signed before the latest e-stop"))
             return
         if self._metrics is not None:
@@ -250,10 +321,15 @@ class OperatorInbox:
         log.info("robot %s: operator %s accepted (seq %d)", item.robot, item.kind.name, result.seq)
 
     def _refuse(self, item: _Pending, rejection: Rejection) -> None:
-        """Count a refused goal or clear; a refused clear latches (it is not a verified one)."""
+        """Count a refused goal, clear or reload; a refused clear latches (it is not a
+        verified one), a refused reload is answered."""
         self._reject(item.robot, rejection)
         if item.kind is OperatorKind.CLEAR:
             self._latch(item.robot)
+        if item.reply is not None:
+            item.reply(
+                {"result": "rejected", "reason": rejection.reason, "detail": rejection.detail}
+            )
 
     def _reject(self, rid: str, rejection: Rejection) -> None:
         with self._lock:
@@ -274,7 +350,8 @@ class OperatorInbox:
 
 
 class EdgeBus:
-    """The daemon's zenoh session: publishes robot state, subscribes to goals and e-stops."""
+    """The daemon's zenoh session: publishes robot state, subscribes to goals and e-stops,
+    answers reload queries (callbacks as OperatorInbox's)."""
 
     def __init__(
         self,
@@ -284,6 +361,7 @@ class EdgeBus:
         on_goal: Callable[[str, Any], None],
         on_estop: Callable[[str, bool], None],
         *,
+        on_reload: Callable[[Reply], None],
         state_dir: Path | None = None,
         metrics: EdgeMetrics | None = None,
     ) -> None:
@@ -299,12 +377,16 @@ class EdgeBus:
             except KeyFileError as exc:
                 raise InputError(str(exc), field="zenoh.operator_key_file") from None
         else:
-            log.warning("zenoh.operator_key_file is not set: goals and e-stop releases refused")
+            log.warning(
+                "zenoh.operator_key_file is not set: goals, e-stop releases and reloads refused"
+            )
         self.inbox = OperatorInbox(
             robots,
             loop,
             on_goal,
             on_estop,
+            on_reload=on_reload,
+            gateway_id=config.gateway_id,
             key=key,
             state_path=(state_dir or default_state_dir()) / STATE_FILE,
             metrics=metrics,
@@ -333,10 +415,16 @@ class EdgeBus:
                 self._declared.append(
                     self._session.declare_subscriber(f"nerfoot/{rid}/{suffix}", cb)
                 )
+        self._declared.append(
+            self._session.declare_queryable(
+                reload_key_expr(config.gateway_id), self.inbox.reload_callback()
+            )
+        )
 
     @property
     def rejected(self) -> dict[str, Counter[str]]:
-        """Refused goals and clears, per robot and reason (for /status)."""
+        """Refused goals, clears and reloads, per robot (the reloads under GATEWAY + id) and
+        reason (for /status)."""
         return self.inbox.rejected
 
     def publish(self, rid: str, state: dict[str, Any]) -> None:

@@ -33,7 +33,7 @@ from pydantic_core import PydanticCustomError
 
 from drivers.errors import DriverError
 from drivers.messages import Limits
-from drivers.transport import Role, check_robot_id, parse_options, transport_class
+from drivers.transport import ROBOT_ID, Role, check_robot_id, parse_options, transport_class
 from nerfoot.errors import InputError
 
 Point = tuple[float, float]
@@ -267,7 +267,7 @@ class SafetyConfig(_Section):
 
 
 class ZenohConfig(_Section):
-    """The daemon's zenoh session (status, goals, e-stop requests)."""
+    """The daemon's zenoh session (status, goals, e-stop requests, bundle reloads)."""
 
     enabled: bool = Field(default=True, description="open a zenoh session")
     mode: Literal["peer", "client"] = Field(default="peer", description="zenoh mode")
@@ -280,8 +280,14 @@ class ZenohConfig(_Section):
     operator_key_file: KeyFile | None = Field(
         default=None,
         description="operator key file (mode 600, `nerfoot keygen --operator`) or "
-        "credential:NAME: goals and e-stop releases on zenoh must be signed with it; "
-        "without one both are refused",
+        "credential:NAME: goals, e-stop releases and bundle reloads on zenoh must be signed "
+        "with it; without one all three are refused",
+    )
+    gateway_id: str = Field(
+        default="gateway",
+        pattern=f"^{ROBOT_ID.pattern}$",
+        description="this gateway's id on zenoh, 1 to 32 letters, digits, '-' or '_' (one per "
+        "site): `nerfoot edge reload --gateway ID` reaches it at nerfoot/gateway/<ID>/reload",
     )
 
 

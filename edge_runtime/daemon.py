@@ -48,7 +48,7 @@ from nerfoot.formats.bundle import Bundle
 
 if TYPE_CHECKING:
     from drivers import CommandLink
-    from edge_runtime.bus import EdgeBus
+    from edge_runtime.bus import EdgeBus, Reply
 
 log = logging.getLogger(__name__)
 
@@ -137,6 +137,10 @@ class EdgeDaemon:
         self.ready = False
         self.reload_state: dict[str, Any] | None = None
         """the last reload's result, error and wall time (None: none yet), for /status"""
+        self.reloader: Callable[[], Coroutine[Any, Any, bool]] = self.reload
+        """what a reload request over zenoh runs (`edge_runtime.main.serve` wraps `reload`
+        to tell systemd, as SIGHUP does)"""
+        self._reloading = asyncio.Lock()
         self.samples: dict[str, collections.deque[float]] = collections.defaultdict(
             lambda: collections.deque(maxlen=_SAMPLES)
         )
@@ -179,6 +183,7 @@ class EdgeDaemon:
                 loop,
                 self._on_goal,
                 self._on_estop,
+                on_reload=self._on_reload,
                 state_dir=self.config.state_dir,
                 metrics=self.metrics,
             )
@@ -257,15 +262,18 @@ class EdgeDaemon:
         stays (logged, counted, in /status). True when swapped in."""
         if self.bundle is None:  # refused at start: no pipelines to swap into
             return self._reloaded("the bundle was refused at start: restart the daemon")
-        log.info("reloading the bundle from %s", self.config.bundle.path)
-        try:
-            loaded = await asyncio.get_running_loop().run_in_executor(None, load, self.config)
-        except InputError as exc:
-            log.error("bundle reload refused, the running bundle stays: %s", exc)
-            return self._reloaded(str(exc))
-        self._install(loaded)
-        log.info("bundle reloaded: %s (sha256 %s)", loaded.bundle.root, loaded.bundle.sha256[:16])
-        return self._reloaded(None)
+        async with self._reloading:  # one at a time: the last request loads the newest
+            log.info("reloading the bundle from %s", self.config.bundle.path)
+            try:
+                loaded = await asyncio.get_running_loop().run_in_executor(None, load, self.config)
+            except InputError as exc:
+                log.error("bundle reload refused, the running bundle stays: %s", exc)
+                return self._reloaded(str(exc))
+            self._install(loaded)
+            log.info(
+                "bundle reloaded: %s (sha256 %s)", loaded.bundle.root, loaded.bundle.sha256[:16]
+            )
+            return self._reloaded(None)
 
     def _reloaded(self, error: str | None) -> bool:
         """Record a reload's result (refused with `error`, or ok); True when ok."""
@@ -321,6 +329,18 @@ class EdgeDaemon:
             error = f"{type(exc).__name__}: {exc}"
         if error:
             log.warning("robot %s: goal refused: %s", rid, error)
+
+    def _on_reload(self, reply: Reply) -> None:
+        """An operator's verified reload request: reload, then answer with the result and
+        the bundle now running."""
+
+        async def reload_and_answer() -> None:
+            await self.reloader()
+            running = self.status()["bundle"]
+            bundle = {k: running[k] for k in ("path", "robot", "sha256", "signed_by")}
+            reply({**(self.reload_state or {}), "bundle": bundle})
+
+        self._background(reload_and_answer())
 
     def _on_estop(self, rid: str, active: bool) -> None:
         """`active`: latch robot `rid`'s e-stop (any request, authenticated or not);
@@ -681,6 +701,9 @@ class EdgeDaemon:
                 "sha256": self.bundle.sha256 if self.bundle else None,
                 "signed_by": self.bundle.signed_by if self.bundle else None,
                 "reload": self.reload_state,
+                "reload_requests_rejected": (
+                    dict(self.bus.rejected[self.bus.inbox.gateway]) if self.bus else {}
+                ),
             },
             "cameras": cameras,
             "robots": {rid: self.robot_status(rid, now) for rid in self.channels},

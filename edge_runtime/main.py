@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import asyncio
+import functools
 import logging
 import signal
 import time
@@ -23,14 +24,15 @@ async def serve(daemon: EdgeDaemon, notifier: Notifier | None = None) -> None:
     loop = asyncio.get_running_loop()
     notifier = notifier or Notifier()
 
-    reloads: set[asyncio.Task[None]] = set()
+    reloads: set[asyncio.Task[bool]] = set()
+    daemon.reloader = functools.partial(_reload, daemon, notifier)  # `nerfoot edge reload` too
 
     def on_signal() -> None:
         notifier.send(STOPPING=1, STATUS="stopping: robots sent a stop")
         daemon.stop()
 
     def on_reload() -> None:
-        task = loop.create_task(_reload(daemon, notifier))
+        task = loop.create_task(daemon.reloader())
         reloads.add(task)  # the loop keeps only weak references to tasks
         task.add_done_callback(reloads.discard)
 
@@ -48,13 +50,15 @@ async def serve(daemon: EdgeDaemon, notifier: Notifier | None = None) -> None:
         notifier.close()
 
 
-async def _reload(daemon: EdgeDaemon, notifier: Notifier) -> None:
-    """SIGHUP (`systemctl reload`): a new bundle beside the running one, then swapped in;
-    systemd sees the unit reloading until it is done, either way."""
+async def _reload(daemon: EdgeDaemon, notifier: Notifier) -> bool:
+    """SIGHUP (`systemctl reload`) or `nerfoot edge reload`: a new bundle beside the running
+    one, then swapped in (True); systemd sees the unit reloading until it is done, either
+    way."""
     notifier.send(RELOADING=1, MONOTONIC_USEC=time.clock_gettime_ns(time.CLOCK_MONOTONIC) // 1000)
     swapped = await daemon.reload()
     state = "bundle reloaded" if swapped else "bundle reload refused, the old one runs"
     notifier.send(READY=1, STATUS=state)
+    return swapped
 
 
 def run_daemon(config_path: Path) -> int:

@@ -1,15 +1,21 @@
-"""`nerfoot estop` and `nerfoot goal`: operator messages to a gateway over zenoh.
+"""`nerfoot estop`, `nerfoot goal` and `nerfoot edge reload`: operator messages to a gateway
+over zenoh.
 
 `estop ROBOT` latches an e-stop (signed with `--key`, plain `stop` without: the gateway
 honours both); `estop ROBOT --clear --key OPERATOR_KEY` releases it; `goal ROBOT --camera C
 --waypoints X,Y ... --key OPERATOR_KEY` sends a goal. Clears and goals are signed under the
 operator key (drivers/operator.py) and refused by the gateway otherwise. The message is put
 once the gateway's subscriber is seen (up to `--wait`); exit 1 when none was seen.
+
+`edge reload --gateway ID --key OPERATOR_KEY` asks gateway ID (its `zenoh.gateway_id`) to
+load, verify and swap in the bundle at its `bundle.path`, as SIGHUP does: a signed query,
+answered once the reload is done; exit 0 only when the new bundle runs.
 """
 
 from __future__ import annotations
 
 import argparse
+import json
 import logging
 import math
 import time
@@ -57,6 +63,25 @@ def register(tree: CommandTree) -> None:
     goal.add_argument("--key", type=Path, required=True, help="operator key file (mode 600)")
     add_zenoh_options(goal)
 
+    reload = tree.command(
+        "reload",
+        run_reload,
+        help="make a gateway load, verify and swap in its bundle without a restart (signed)",
+        group="edge",
+    )
+    reload.add_argument(
+        "--gateway", default="gateway", help="the gateway's id (its config's zenoh.gateway_id)"
+    )
+    reload.add_argument("--key", type=Path, required=True, help="operator key file (mode 600)")
+    add_zenoh_group(reload)
+    reload.add_argument(
+        "--timeout",
+        type=float,
+        default=60.0,
+        help="wait this long for the answer (s): loading and warming a bundle up takes seconds",
+    )
+    reload.add_argument("--json", action="store_true", help="print the gateway's answer as JSON")
+
 
 def run_estop(args: argparse.Namespace) -> int:
     """Put an e-stop (or a signed clear) on `nerfoot/<robot>/estop`."""
@@ -96,14 +121,70 @@ def run_goal(args: argparse.Namespace) -> int:
     return _put(args, "goal", frame, "goal")
 
 
+def run_reload(args: argparse.Namespace) -> int:
+    """Query `nerfoot/gateway/<id>/reload` with a signed reload; print the answer."""
+    import zenoh  # noqa: PLC0415
+
+    from drivers.operator import OperatorKind, OperatorSigner, reload_key_expr  # noqa: PLC0415
+
+    gateway = _id_arg(args.gateway, "--gateway")
+    frame = OperatorSigner(load_key_arg(args.key), gateway).sign(OperatorKind.RELOAD)
+    answer: dict[str, Any] | None = None
+    try:
+        with zenoh.open(_session_config(args)) as session:
+            for reply in session.get(reload_key_expr(gateway), payload=frame, timeout=args.timeout):
+                if reply.ok is not None:
+                    answer = json.loads(reply.ok.payload.to_bytes())
+                    break
+                if reply.err is not None:
+                    log.error("gateway %s: %s", gateway, reply.err.payload.to_string())
+    except zenoh.ZError as exc:
+        log.error("zenoh: %s", exc)
+        return EXIT_FAILURE
+    if answer is None:
+        log.error("no answer from gateway %s within %.0f s", gateway, args.timeout)
+        return EXIT_FAILURE
+    result = answer.get("result")
+    if result == "ok":
+        log.info("gateway %s runs bundle %s", gateway, answer["bundle"]["sha256"])
+    else:
+        why = answer.get("error") or answer.get("reason")
+        log.error("gateway %s: reload %s: %s", gateway, result, why)
+    if args.json:
+        emit_json(answer)
+    return 0 if result == "ok" else EXIT_FAILURE
+
+
 def _robot_arg(robot: str) -> str:
+    return _id_arg(robot, "ROBOT")
+
+
+def _id_arg(value: str, field: str) -> str:
     from drivers.errors import ConfigError  # noqa: PLC0415
     from drivers.transport import check_robot_id  # noqa: PLC0415
 
     try:
-        return check_robot_id(robot)
+        return check_robot_id(value)
     except ConfigError as exc:
-        raise InputError(str(exc), field="ROBOT") from None
+        raise InputError(str(exc), field=field) from None
+
+
+def _session_config(args: argparse.Namespace) -> Any:
+    """The zenoh session config the zenoh options ask for."""
+    from drivers.errors import ConfigError  # noqa: PLC0415
+    from drivers.transports.zenoh import ZenohOptions, session_config  # noqa: PLC0415
+
+    options = ZenohOptions(
+        mode=args.mode,
+        connect=args.connect,
+        listen=args.listen,
+        config=args.zenoh_config,
+        multicast_scouting=args.multicast_scouting,
+    )
+    try:
+        return session_config(options)
+    except ConfigError as exc:
+        raise InputError(str(exc), field="--zenoh-config") from None
 
 
 def _point(text: str) -> list[float]:
@@ -121,21 +202,8 @@ def _put(args: argparse.Namespace, suffix: str, payload: bytes, kind: str) -> in
     """Open a session, wait for the gateway's subscriber, put `payload` once."""
     import zenoh  # noqa: PLC0415
 
-    from drivers.errors import ConfigError  # noqa: PLC0415
-    from drivers.transports.zenoh import ZenohOptions, session_config  # noqa: PLC0415
-
     key_expr = f"nerfoot/{_robot_arg(args.robot)}/{suffix}"
-    options = ZenohOptions(
-        mode=args.mode,
-        connect=args.connect,
-        listen=args.listen,
-        config=args.zenoh_config,
-        multicast_scouting=args.multicast_scouting,
-    )
-    try:
-        config = session_config(options)
-    except ConfigError as exc:
-        raise InputError(str(exc), field="--zenoh-config") from None
+    config = _session_config(args)
     try:
         with zenoh.open(config) as session:
             # BLOCK: one put, then the session closes; under DROP a congested queue

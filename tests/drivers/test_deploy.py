@@ -7,7 +7,6 @@ import ipaddress
 import json
 import shutil
 import subprocess
-import time
 import tomllib
 from pathlib import Path
 from typing import Any
@@ -21,6 +20,7 @@ from tests.drivers.conftest import ROBOT, free_port, wait_for
 pytestmark = pytest.mark.gateway
 
 DEPLOY = Path(__file__).parents[2] / "deploy" / "zenoh"
+RELOAD_KEY = "nerfoot/gateway/gw/reload"
 
 
 @pytest.mark.parametrize("name", sorted(p.name for p in DEPLOY.glob("*.json5")))
@@ -145,21 +145,33 @@ def test_edge_acl_lets_only_the_operator_certificate_request(tmp_path: Path) -> 
         def heard(sample: zenoh.Sample) -> None:
             requests.append(sample.payload.to_bytes())
 
+        def asked(query: zenoh.Query) -> None:
+            query.reply(query.key_expr, b"reloaded")
+
         subs = [daemon.declare_subscriber(f"nerfoot/r1/{key}", heard) for key in ("estop", "goal")]
+        subs.append(daemon.declare_queryable(RELOAD_KEY, asked))
         # a certificate from the same CA under another name connects, and is not heard
         with _console(tmp_path, "intruder", port) as intruder:
             wait_for(lambda: list(daemon.info.peers_zid()), 10, "the intruder connected")
             for _ in range(10):  # as long as the operator's first request takes to arrive
                 intruder.put("nerfoot/r1/estop", b"clear")
                 intruder.put("nerfoot/r1/goal", b"{}")
-                time.sleep(0.05)
+                assert list(intruder.get(RELOAD_KEY, timeout=0.05)) == []
+            assert list(intruder.get(RELOAD_KEY, timeout=1.0)) == []  # refused, not slow
         with _console(tmp_path, "nerfoot-operator", port) as operator:
 
             def arrived() -> bool:
                 operator.put("nerfoot/r1/estop", b"stop")
                 return bool(requests)
 
+            def answered() -> bool:
+                replies = list(operator.get(RELOAD_KEY, timeout=0.5))
+                return any(
+                    r.ok is not None and r.ok.payload.to_bytes() == b"reloaded" for r in replies
+                )
+
             wait_for(arrived, 10, "the operator's e-stop request")
+            wait_for(answered, 10, "the answer to the operator's reload")
         assert set(requests) == {b"stop"}
         for sub in subs:
             sub.undeclare()

@@ -1,5 +1,6 @@
 """The daemon's zenoh bus over real zenoh on 127.0.0.1: only verified, fresh operator
-messages release an e-stop or set a goal; anything else on the e-stop key latches.
+messages release an e-stop, set a goal or reload the bundle; anything else on the e-stop key
+latches.
 
 Operators are other processes (`python -m nerfoot.cli estop/goal`, or a bare zenoh put),
 so nothing is shared with the bus but the network. Findings 1, 5, 8 and 11 of issue 25.
@@ -11,6 +12,7 @@ from __future__ import annotations
 
 import asyncio
 import contextlib
+import dataclasses
 import json
 import math
 import subprocess
@@ -36,7 +38,15 @@ from drivers.operator import (
     encode_frame,
     parse_json,
 )
-from edge_runtime.bus import BEFORE_ESTOP, NO_KEY, STATE_FILE, EdgeBus, OperatorInbox
+from edge_runtime.bus import (
+    BEFORE_ESTOP,
+    GATEWAY,
+    NO_KEY,
+    STATE_FILE,
+    EdgeBus,
+    OperatorInbox,
+    Reply,
+)
 from edge_runtime.config import ZenohConfig
 from edge_runtime.metrics import EdgeMetrics
 from edge_runtime.planner.goals import MAX_WAYPOINTS, Goal
@@ -49,6 +59,7 @@ from tests.fuzzing import FUZZ
 pytestmark = pytest.mark.gateway
 
 ROBOT = "r1"
+RELOAD_KEY = "nerfoot/gateway/gateway/reload"  # zenoh.gateway_id's default
 BIG = 2_400_000  # bytes: the goal that blocked the loop for 0.3 s (finding 11)
 LOOP_GAP_S = 0.1  # the longest loop pause allowed while big payloads arrive: a third of 0.3 s
 
@@ -77,6 +88,7 @@ class LoopThread:
         self.loop = asyncio.new_event_loop()
         self.goals: list[Any] = []
         self.estops: list[bool] = []
+        self.reloads = 0
         self.max_gap_s = 0.0
         self._thread = threading.Thread(target=self.loop.run_forever, daemon=True)
         self._thread.start()
@@ -98,6 +110,11 @@ class LoopThread:
         """EdgeBus's e-stop callback."""
         assert rid == ROBOT
         self.estops.append(active)
+
+    def on_reload(self, reply: Reply) -> None:
+        """EdgeBus's reload callback: counted, answered as a daemon answers a swap."""
+        self.reloads += 1
+        reply({"result": "ok", "error": None, "bundle": {"sha256": "00" * 32}})
 
     def close(self) -> None:
         """Stop and close the loop."""
@@ -146,6 +163,7 @@ class Rig:
             self.loop.loop,
             self.loop.on_goal,
             self.loop.on_estop,
+            on_reload=self.loop.on_reload,
             state_dir=self.state_dir,
             metrics=self.metrics,
         )
@@ -167,6 +185,12 @@ class Rig:
         """`nerfoot ...` in a child process, connected to the bus."""
         cmd = [sys.executable, "-m", "nerfoot.cli", "-q", *args]
         cmd += ["--connect", self.endpoint, "--wait", "10"]
+        return subprocess.run(cmd, capture_output=True, text=True, timeout=60, check=False)
+
+    def reload(self, key: Path) -> subprocess.CompletedProcess[str]:
+        """`nerfoot edge reload --json` in a child process, signing with `key`."""
+        cmd = [sys.executable, "-m", "nerfoot.cli", "-q", "edge", "reload", "--key", str(key)]
+        cmd += ["--connect", self.endpoint, "--timeout", "20", "--json"]
         return subprocess.run(cmd, capture_output=True, text=True, timeout=60, check=False)
 
     def keyless_put(self, suffix: str, payload: bytes) -> None:
@@ -253,6 +277,41 @@ def test_signed_estop_clear_and_goal_from_the_cli_are_delivered(rig: Rig) -> Non
     assert rig.bus is not None and sum(rig.bus.rejected[ROBOT].values()) == 0
 
 
+def test_a_signed_reload_from_the_cli_is_answered_and_a_foreign_one_rejected(
+    rig: Rig, tmp_path: Path
+) -> None:
+    done = rig.reload(rig.key_file)
+    assert done.returncode == 0, done.stderr
+    assert json.loads(done.stdout)["result"] == "ok" and rig.loop.reloads == 1
+    foreign = tmp_path / "foreign.key"
+    write_key(foreign, generate_key())
+    done = rig.reload(foreign)
+    assert done.returncode == 1
+    assert json.loads(done.stdout) == {"result": "rejected", "reason": "bad_tag", "detail": ""}
+    assert rig.loop.reloads == 1
+    assert rig.bus is not None and rig.bus.rejected[GATEWAY + "gateway"]["bad_tag"] == 1
+
+
+def test_a_replayed_reload_is_rejected(rig: Rig) -> None:
+    us = int(time.time() * 1e6)
+    frame = encode_frame(
+        rig.key, "gateway", OperatorKind.RELOAD, session=1, seq=us, t_us=us, payload=b""
+    )
+    conf = zenoh.Config()
+    conf.insert_json5("mode", '"peer"')
+    conf.insert_json5("scouting/multicast/enabled", "false")
+    conf.insert_json5("connect/endpoints", f'["{rig.endpoint}"]')
+    with zenoh.open(conf) as session:
+        time.sleep(0.3)  # let the session reach the bus
+        answers = [
+            [json.loads(r.ok.payload.to_bytes()) for r in session.get(RELOAD_KEY, payload=frame)]
+            for _ in range(2)
+        ]
+    assert answers[0][0]["result"] == "ok"
+    assert answers[1][0]["result"] == "rejected" and answers[1][0]["reason"] == "replay"
+    assert rig.loop.reloads == 1
+
+
 def test_a_replayed_clear_is_refused_also_after_a_restart(rig: Rig) -> None:
     frame = signed(rig, OperatorKind.CLEAR)
     rig.put("estop", frame)
@@ -316,7 +375,7 @@ def test_a_big_payload_is_dropped_without_blocking_the_loop(rig: Rig) -> None:
     assert rig.loop.max_gap_s < LOOP_GAP_S
 
 
-def test_without_an_operator_key_goals_and_clears_are_refused(tmp_path: Path) -> None:
+def test_without_an_operator_key_goals_clears_and_reloads_are_refused(tmp_path: Path) -> None:
     r = Rig(tmp_path)
     try:
         r.open_bus(with_key=False)
@@ -325,6 +384,9 @@ def test_without_an_operator_key_goals_and_clears_are_refused(tmp_path: Path) ->
         wait(lambda: r.rejected(NO_KEY) == 2, "both refused")
         wait(lambda: r.loop.estops == [True], "the latch")
         assert r.loop.goals == []
+        done = r.reload(r.key_file)
+        assert done.returncode == 1 and json.loads(done.stdout)["reason"] == NO_KEY
+        assert r.loop.reloads == 0
     finally:
         r.close()
 
@@ -397,6 +459,25 @@ class StubSample:
     payload: StubPayload
 
 
+@dataclass
+class StubQuery:
+    """The part of zenoh.Query the bus reads and answers."""
+
+    payload: StubPayload | None
+    key_expr: str = RELOAD_KEY
+    answers: list[Any] = dataclasses.field(default_factory=list)
+    dropped: bool = False
+
+    def reply(self, key_expr: str, payload: str) -> None:
+        """Keep the answer."""
+        assert not self.dropped
+        self.answers.append(json.loads(payload))
+
+    def drop(self) -> None:
+        """Finalise: no answer after this."""
+        self.dropped = True
+
+
 class StubLoop:
     """Keeps what the bus hands over until `run` (as a loop would, later, on its thread)."""
 
@@ -421,18 +502,23 @@ class Handlers:
         self.key = generate_key()
         self.goals: list[Any] = []
         self.estops: list[bool] = []
+        self.reloads: list[Reply] = []
         self.loop = StubLoop()
         self.inbox = OperatorInbox(
             [ROBOT],
             cast(asyncio.AbstractEventLoop, self.loop),
             lambda rid, obj: self.goals.append(obj),
             lambda rid, active: self.estops.append(active),
+            on_reload=self.reloads.append,
+            gateway_id="gateway",
             key=self.key,
             state_path=tmp_path / STATE_FILE,
         )
         self.goal = self.inbox.goal_callback(ROBOT)
         self.estop = self.inbox.estop_callback(ROBOT)
+        self.reload = self.inbox.reload_callback()
         self.signer = OperatorSigner(self.key, ROBOT)
+        self.gateway_signer = OperatorSigner(self.key, "gateway")
 
     def refused(self) -> int:
         """Refusals so far, all reasons."""
@@ -479,6 +565,28 @@ def test_fuzz_estop_handler_latches_on_everything_but_a_verified_clear(
         assert handlers.estops == [True]
 
     run()
+
+
+def test_fuzz_reload_handler_reloads_on_nothing_unsigned_or_mutated(handlers: Handlers) -> None:
+    @FUZZ
+    @given(st.binary(max_size=120), mutations, st.sampled_from(["gateway", ROBOT, None]))
+    def run(data: bytes, m: tuple[int, int, int, bytes], signer: str | None) -> None:
+        if signer is not None:  # a frame for this gateway mutated, or one for a robot
+            frame = OperatorSigner(handlers.key, signer).sign(OperatorKind.RELOAD)
+            data = mutate(frame, *m) if signer == "gateway" else frame
+        query = StubQuery(StubPayload(data))
+        handlers.reload(query)
+        assert handlers.inbox.drain()
+        handlers.loop.run()
+        assert handlers.reloads == []
+        assert query.dropped and [a["result"] for a in query.answers] == ["rejected"]
+
+    run()
+    query = StubQuery(StubPayload(handlers.gateway_signer.sign(OperatorKind.RELOAD)))
+    handlers.reload(query)
+    assert handlers.inbox.drain()
+    handlers.loop.run()
+    assert len(handlers.reloads) == 1 and query.answers == []  # the daemon answers it
 
 
 def test_an_estop_flood_hands_the_loop_one_latch_and_a_later_clear_still_works(

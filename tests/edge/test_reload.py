@@ -1,13 +1,16 @@
-"""A bundle swapped without a restart: SIGHUP loads the bundle at `bundle.path` beside the
-running one and swaps it in; a tampered one is refused while the old one keeps driving
-(issue 29, item 3). `nerfoot edge run` as a process, its bundle path a symbolic link that
-the test points at each new bundle, as a deployment would."""
+"""A bundle swapped without a restart: SIGHUP, or a signed `nerfoot edge reload` over zenoh,
+loads the bundle at `bundle.path` beside the running one and swaps it in; a tampered one is
+refused while the old one keeps driving (issue 29, item 3). `nerfoot edge run` as a process,
+its bundle path a symbolic link that the test points at each new bundle, as a deployment
+would."""
 
 from __future__ import annotations
 
 import json
 import shutil
 import signal
+import subprocess
+import sys
 import time
 from collections.abc import Callable
 from pathlib import Path
@@ -15,6 +18,7 @@ from typing import Any
 
 import pytest
 
+from drivers import generate_key, write_key
 from edge_runtime.synthetic.scene import SyntheticScene
 from nerfoot.cli.cmd_bench_transport import free_port
 from nerfoot.formats.bundle import Bundle
@@ -53,7 +57,15 @@ def _variant(src: Path, dst: Path, key: Path | None, note: str, shrink_m: float 
     return dst
 
 
-def test_sighup_swaps_a_signed_bundle_and_refuses_a_tampered_one(
+def _reload(endpoint: str, key: Path) -> tuple[int, dict[str, Any]]:
+    """`nerfoot edge reload` to gateway `gw` as its own process: exit status, answer."""
+    cmd = [sys.executable, "-m", "nerfoot.cli", "-q", "edge", "reload", "--gateway", "gw"]
+    cmd += ["--key", str(key), "--connect", endpoint, "--timeout", "60", "--json"]
+    done = subprocess.run(cmd, capture_output=True, text=True, timeout=90, check=False)
+    return done.returncode, json.loads(done.stdout)
+
+
+def test_sighup_and_zenoh_swap_a_signed_bundle_and_refuse_a_tampered_one(
     tmp_path: Path,
     bundle: Bundle,
     scene: SyntheticScene,
@@ -65,13 +77,21 @@ def test_sighup_swaps_a_signed_bundle_and_refuses_a_tampered_one(
     first = _variant(bundle.root, tmp_path / "bundle-1", key, "first")
     second = _variant(first, tmp_path / "bundle-2", key, "second")
     tampered = _variant(second, tmp_path / "bundle-3", None, "tampered", shrink_m=0.05)
+    third = _variant(first, tmp_path / "bundle-4", key, "third")
+    operator = tmp_path / "operator.key"
+    write_key(operator, generate_key())
     current = tmp_path / "current"
     current.symlink_to(first)
 
     video = tmp_path / "hall.avi"
     scene.write_video(str(video), [Pose2D(0.8 + 0.01 * i, 0.0, 0.0) for i in range(30)], fps=15)
-    port, http = free_port(), free_port()
+    port, http, bus = free_port(), free_port(), free_port()
+    endpoint = f"tcp/127.0.0.1:{bus}"
     raw = make_config(str(video), http__port=http, bundle__path=str(current))
+    raw["zenoh"] = {
+        "listen": [endpoint], "operator_key_file": str(operator), "gateway_id": "gw",
+    }  # fmt: skip
+    raw["state_dir"] = str(tmp_path / "state")
     raw["bundle"]["public_key"] = str(public)
     raw["cameras"]["cam0"]["loop"] = True
     raw["robots"]["r1"]["options"] = link_options(port)
@@ -97,7 +117,26 @@ def test_sighup_swaps_a_signed_bundle_and_refuses_a_tampered_one(
         assert "does not match bundle.json" in status["reload"]["error"]
         t_refused = time.monotonic()
         wait(lambda: robot.driving(t_refused), what="the old bundle driving on")
-        assert http_json(http)["bundle"]["sha256"] != sha_first  # still the second one
+        sha_second = http_json(http)["bundle"]["sha256"]
+        assert sha_second != sha_first  # still the second one
+
+        _point(current, third)
+        status, answer = _reload(endpoint, operator)
+        assert status == 0 and answer["result"] == "ok", answer
+        assert answer["bundle"]["sha256"] not in (sha_first, sha_second)
+        t_swap = time.monotonic()
+        wait(lambda: robot.driving(t_swap), what="driving on the bundle reloaded over zenoh")
+        _point(current, tampered)
+        status, answer = _reload(endpoint, operator)
+        assert status == 1 and answer["result"] == "refused"
+        assert "does not match bundle.json" in answer["error"]
+        forged = tmp_path / "forged.key"
+        write_key(forged, generate_key())
+        status, answer = _reload(endpoint, forged)
+        assert status == 1 and answer["reason"] == "bad_tag"
+        assert http_json(http)["bundle"]["reload_requests_rejected"] == {"bad_tag": 1}
+        t_refused = time.monotonic()
+        wait(lambda: robot.driving(t_refused), what="the zenoh-reloaded bundle driving on")
 
         edge.proc.send_signal(signal.SIGTERM)
         assert edge.proc.wait(timeout=15) == 0
