@@ -6,25 +6,37 @@ BIN := $(VENV)/bin
 GBIN := $(GATEWAY_VENV)/bin
 DEMO_DIR ?= demo-out
 PYTEST_ARGS ?=
+# the gateway's dependencies at the versions deploy/install.sh installs (make constraints)
+CONSTRAINTS := deploy/gateway-constraints.txt
 
 .PHONY: setup demo test lint typecheck pytest gateway-test clean chromium faketime systemd-tools \
-	rtsp-server
+	rtsp-server constraints
 
 # The full developer environment: gateway, trainer, simulator and dev tools.
 setup: $(VENV)/.installed
 
-$(VENV)/.installed: pyproject.toml
+$(VENV)/.installed: pyproject.toml $(CONSTRAINTS)
 	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
 	$(BIN)/pip install --quiet --upgrade pip
-	$(BIN)/pip install --quiet -e '.[train,sim,dev]'
+	$(BIN)/pip install --quiet --constraint $(CONSTRAINTS) -e '.[train,sim,dev]'
 	touch $@
 
 # The gateway environment as installed on site: the base package (no torch) plus test tools.
-$(GATEWAY_VENV)/.installed: pyproject.toml
+$(GATEWAY_VENV)/.installed: pyproject.toml $(CONSTRAINTS)
 	test -x $(GBIN)/python || $(PYTHON) -m venv $(GATEWAY_VENV)
 	$(GBIN)/pip install --quiet --upgrade pip
-	$(GBIN)/pip install --quiet -e '.[dev]'
+	$(GBIN)/pip install --quiet --constraint $(CONSTRAINTS) -e '.[dev]'
 	touch $@
+
+# Renew the pins: the base package alone in a fresh environment, frozen (then run make test).
+constraints:
+	rm -rf build/constraints-venv
+	$(PYTHON) -m venv build/constraints-venv
+	build/constraints-venv/bin/pip install --quiet .
+	{ sed -n '/^#/p' $(CONSTRAINTS); build/constraints-venv/bin/pip freeze --exclude nerfoot; } \
+		> $(CONSTRAINTS).new
+	mv $(CONSTRAINTS).new $(CONSTRAINTS)
+	rm -rf build/constraints-venv
 
 demo: setup
 	$(BIN)/nerfoot demo --out $(DEMO_DIR)
