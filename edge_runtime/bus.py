@@ -109,8 +109,12 @@ def replier(query: Query) -> Reply:
     """Answer `query` with a JSON object, then finalise it, which ends the getter's wait."""
 
     def reply(answer: dict[str, Any]) -> None:
+        import zenoh  # noqa: PLC0415  (only where a query came)
+
         try:
             query.reply(query.key_expr, json.dumps(answer))
+        except zenoh.ZError as exc:  # the session closing: the asker sees no answer
+            log.warning("reload answer not sent: %s", exc)
         finally:
             query.drop()
 
