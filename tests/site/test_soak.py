@@ -58,6 +58,22 @@ def test_a_step_of_the_gateways_wall_clock_is_answered(stack: SoakStack) -> None
     _answered(stack, "clock_step")
 
 
+def test_a_reload_drives_on_and_a_tampered_bundle_is_refused_while_the_old_one_drives(
+    stack: SoakStack,
+) -> None:
+    """Issue 29: a bundle reload under a running soak drives on; a tampered new bundle is
+    refused while the old one keeps driving. Both asked over zenoh, as `nerfoot edge reload`."""
+    good = stack.reload(tampered=False)
+    assert good.result == "ok" and good.running_ok, good
+    assert good.answered(stack.resume_bound_s), good
+    tampered = stack.reload(tampered=True)
+    assert tampered.result == "refused" and tampered.running_ok, tampered
+    assert tampered.answered(stack.resume_bound_s), tampered
+    link = stack.bundles.link
+    assert link.resolve() == (link.parent / stack.bundles.current).resolve()  # rolled back
+    assert stack.world.ask(op="truth")["collisions"] == 0
+
+
 def test_the_report_has_the_soak_keys(stack: SoakStack) -> None:
     report = stack.report()
     for key in (
@@ -65,6 +81,7 @@ def test_the_report_has_the_soak_keys(stack: SoakStack) -> None:
         "seconds",
         "faults_injected",
         "faults",
+        "reloads",
         "collisions",
         "max_off_floor_m2",
         "rss_growth_pct",

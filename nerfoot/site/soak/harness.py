@@ -4,11 +4,14 @@ patrolling, faults injected one at a time and judged at the robot (docs/soak.md)
 `SoakStack(options).running()` starts everything and keeps the robot patrolling its routes
 with operator-signed goals (sent again when the robot stands with no fault held: a
 restarted gateway has forgotten its goal). `inject(kind)` waits until the robot drives,
-injects one fault, and returns its `FaultRecord`; `report()` is the soak's JSON.
+injects one fault, and returns its `FaultRecord`; `reload(tampered)` swaps a signed bundle
+in live (or offers a tampered one) and returns its `ReloadRecord`; `report()` is the
+soak's JSON.
 """
 
 from __future__ import annotations
 
+import json
 import logging
 import os
 import random
@@ -28,7 +31,7 @@ from typing import Any
 from pydantic import BaseModel, ConfigDict, Field
 
 from drivers import generate_key, load_key, write_key
-from drivers.operator import OperatorSigner
+from drivers.operator import OperatorKind, OperatorSigner, reload_key_expr
 from edge_runtime.config import load_config
 from nerfoot.atomic import write_text
 from nerfoot.cli.cmd_bench_transport import free_port
@@ -44,6 +47,7 @@ from nerfoot.site.soak.processes import (
     rss_kib,
     tracebacks,
 )
+from nerfoot.site.soak.reloads import TAMPERED, ReloadRecord, ReloadTally, SoakBundles
 from nerfoot.site.soak.world import WorldSpec
 
 log = logging.getLogger(__name__)
@@ -79,6 +83,9 @@ then its status still says the previous goal was reached."""
 _START_S = 30.0
 """A gateway's start: python, the bundle's verification, the model's warm-up, the
 cameras opened (measured about 8 s on 2 shared cores; 30 s leaves room for a loaded box)."""
+_RELOAD_S = 60.0
+"""The longest a reload's answer is waited for: a new bundle is verified and warmed up
+beside the running one (about a second here, as a start's bundle step is)."""
 
 
 class SoakOptions(BaseModel):
@@ -170,8 +177,10 @@ class SoakStack:
             operator_key = folder / "operator.key"
             write_key(operator_key, generate_key())
             self.signer = OperatorSigner(load_key(operator_key), ROBOT)
+            self.bundles = SoakBundles(self.options.bundle, folder)
             spec = WorldSpec(
-                bundle=self.options.bundle,
+                bundle=self.bundles.link,
+                bundle_public_key=self.bundles.public_key,
                 robot=self.options.robot,
                 world=self.options.world,
                 seed=self.options.seed,
@@ -192,11 +201,14 @@ class SoakStack:
             self.routes: list[dict[str, Any]] = ready["routes"]
             config_path = Path(ready["config"])
             self.config = load_config(config_path)
+            gateway_id = self.config.zenoh.gateway_id
+            self.gateway_signer = OperatorSigner(load_key(operator_key), gateway_id)
             self.bounds = bounds_s(self.config, ROBOT, self.options.cameras[0])
             limits = self.config.robots[ROBOT].limits
             self._leg_timeout_s = _LEG_SLACK * self.options.leg_m / limits.v_max
             self.resume_bound_s = self.restart_s + _START_S
             self.tally = FaultTally(self.bounds, self.resume_bound_s)
+            self.reloads = ReloadTally(self.resume_bound_s)
             self.clock_file = folder / "faketime"
             write_text(self.clock_file, "+0\n")
             self.gateway = Gateway(
@@ -246,15 +258,21 @@ class SoakStack:
 
     # -- the patrol
 
-    def _send_goal(self, leg: int) -> None:
-        """The leg's goal, operator-signed, put on the router as `nerfoot goal` does."""
+    def _session(self) -> Any:
+        """A zenoh client session on the router (a context manager)."""
         import zenoh  # noqa: PLC0415
 
         from drivers.transports.zenoh import ZenohOptions, session_config  # noqa: PLC0415
 
         options = ZenohOptions.model_validate({"mode": "client", "connect": [self.router.endpoint]})
+        return zenoh.open(session_config(options))
+
+    def _send_goal(self, leg: int) -> None:
+        """The leg's goal, operator-signed, put on the router as `nerfoot goal` does."""
+        import zenoh  # noqa: PLC0415
+
         try:
-            with zenoh.open(session_config(options)) as session:
+            with self._session() as session:
                 publisher: Any = session.declare_publisher(f"nerfoot/{ROBOT}/goal", express=True)
                 end = time.monotonic() + 2.0
                 while not publisher.matching_status.matching and time.monotonic() < end:
@@ -380,6 +398,52 @@ class SoakStack:
         log.info("fault %s: stop %s s, resume %s s", kind, record.stop_s, record.resume_s)
         return record
 
+    def reload(self, tampered: bool) -> ReloadRecord:
+        """Wait for the robot to drive, point the gateway's bundle link at the good bundle
+        it does not run (or at the tampered one), ask the gateway to reload as `nerfoot edge
+        reload` does, and wait for driving to resume. After a refusal the link goes back to
+        the running bundle, as an operator would roll back (a restart must find it)."""
+        self._wait_steady_driving()
+        running = self.bundles.current
+        target = TAMPERED if tampered else self.bundles.next_good()
+        record = ReloadRecord(tampered)
+        self.bundles.point(target)
+        t = time.monotonic()
+        answer = self._ask_reload()
+        t_answer = time.monotonic()
+        if tampered:
+            self.bundles.point(running)
+        if answer is not None:
+            record.result = answer.get("result")
+            record.reload_s = t_answer - t
+            sha = (answer.get("bundle") or {}).get("sha256")
+            record.running_ok = sha == self.bundles.sha256[running if tampered else target]
+        if record.result == "ok":
+            self.bundles.current = target
+        try:
+            record.resume_s = self.wait_driving(self.resume_bound_s, after=t_answer) - t_answer
+        except TimeoutError:
+            log.warning("no driving within %.0f s after a reload", self.resume_bound_s)
+        self.reloads.records.append(record)
+        log.info("reload (tampered=%s): %s, resume %s s", tampered, answer, record.resume_s)
+        return record
+
+    def _ask_reload(self) -> dict[str, Any] | None:
+        """The gateway's answer to a signed reload query (None: none came)."""
+        import zenoh  # noqa: PLC0415
+
+        key_expr = reload_key_expr(self.config.zenoh.gateway_id)
+        frame = self.gateway_signer.sign(OperatorKind.RELOAD)
+        try:
+            with self._session() as session:
+                for reply in session.get(key_expr, payload=frame, timeout=_RELOAD_S):
+                    if reply.ok is not None:
+                        answer: dict[str, Any] = json.loads(reply.ok.payload.to_bytes())
+                        return answer
+        except zenoh.ZError as exc:
+            log.warning("reload not asked: %s", exc)
+        return None
+
     def _wait_steady_driving(self) -> None:
         """Until the robot has driven `_DRIVING_S` without a zero setpoint."""
         end = time.monotonic() + self.resume_bound_s + 60.0
@@ -450,6 +514,7 @@ class SoakStack:
         ok = (
             truth["collisions"] == 0
             and self.tally.all_answered()
+            and self.reloads.all_answered()
             and (growth is None or growth <= 5.0)
             and unhandled == 0
         )
@@ -458,6 +523,7 @@ class SoakStack:
             "seconds": round(seconds, 1),
             "faults_injected": len(self.tally.records),
             "faults": faults,
+            "reloads": self.reloads.to_json(),
             "collisions": truth["collisions"],
             "min_clearance_m": truth["min_clearance_m"],
             "max_off_floor_m2": truth["max_off_floor_m2"],

@@ -2,7 +2,9 @@
 
 Every `period_s` a fault is due: the next kind of a round in which every kind comes once,
 in an order the seed shuffles. It is injected once the robot drives (`SoakStack.inject`),
-so one that waits for a gateway restart starts the next as soon as it is judged.
+so one that waits for a gateway restart starts the next as soon as it is judged. After
+each round the bundle is reloaded live (`SoakStack.reload`): a signed new one and a
+tampered one in turn.
 """
 
 from __future__ import annotations
@@ -40,17 +42,21 @@ def soak(
         end = stack.t0 + seconds
         kinds = fault_rounds(options.seed)
         due = stack.t0 + period_s
+        injected = 0
         while (now := time.monotonic()) < end:
             if not faults or now < due:
                 time.sleep(min(0.1, max(0.0, end - now)))
                 continue
             kind = next(kinds)
+            injected += 1
             try:
                 stack.inject(kind)
+                if injected % len(KINDS) == 0:  # a round done: a reload, tampered every other
+                    stack.reload(tampered=injected % (2 * len(KINDS)) == 0)
             except TimeoutError as exc:  # the robot never drove: the soak fails on it
                 stack.harness_failures += 1
                 log.error(
-                    "%s fault not injected: %s; the gateway says %s, the last setpoint %s",
+                    "%s fault or reload not made: %s; the gateway says %s, the last setpoint %s",
                     kind,
                     exc,
                     scrape.robot_status(stack.port, ROBOT),

@@ -52,7 +52,10 @@ class WorldSpec(BaseModel):
 
     model_config = ConfigDict(extra="forbid")
 
-    bundle: Path = Field(description="the bundle folder the gateway runs")
+    bundle: Path = Field(description="the bundle folder the gateway runs (a link to it)")
+    bundle_public_key: Path | None = Field(
+        default=None, description="the key the gateway verifies bundles with (None: unsigned)"
+    )
     robot: str = Field(description="'husky' or a URDF path")
     world: Path | None = Field(default=None, description="world TOML (None: the default room)")
     seed: int = Field(default=0, description="seed of the world and the sensor noise")
@@ -120,6 +123,9 @@ class WorldProcess:
             http_port=spec.http_port,
             extra=extra,
         )
+        raw["bundle"]["path"] = str(spec.bundle)  # the link itself: reloads follow it
+        if spec.bundle_public_key is not None:
+            raw["bundle"]["public_key"] = str(spec.bundle_public_key)
         self.config_path = spec.folder / "edge.toml"
         write_toml(self.config_path, raw)
         self.config = EdgeConfig.model_validate(raw)
