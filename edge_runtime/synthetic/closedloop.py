@@ -30,8 +30,8 @@ from edge_runtime.synthetic.model import make_synthetic_bundle
 from edge_runtime.synthetic.recording import Codec, recording_path, write_recording
 from edge_runtime.synthetic.scene import SyntheticScene, default_camera
 from edge_runtime.synthetic.world import SyntheticWorld
-from nerfoot.cli.cmd_bench_transport import free_port
 from nerfoot.geometry import Footprint, Pose2D
+from nerfoot.net import free_port
 
 FOOTPRINT = Footprint.rectangle(-0.3, 0.4, -0.25, 0.25)
 FLOOR = [(-0.5, -1.5), (3.0, -1.5), (3.0, 1.5), (-0.5, 1.5)]

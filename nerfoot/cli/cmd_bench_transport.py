@@ -13,7 +13,6 @@ import argparse
 import json
 import logging
 import os
-import socket
 import subprocess
 import sys
 import tempfile
@@ -26,6 +25,7 @@ from typing import TYPE_CHECKING, Any
 
 from nerfoot.cli.tree import CommandTree, emit_json
 from nerfoot.errors import InputError
+from nerfoot.net import free_port
 
 if TYPE_CHECKING:
     import drivers
@@ -72,14 +72,6 @@ class Applied:
             self.rejected += 1
         elif event.get("reason") == "command":
             self.at[int(event["seq"])] = float(event["t"])
-
-
-def free_port() -> int:
-    """A free TCP port on 127.0.0.1."""
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        port: int = s.getsockname()[1]
-        return port
 
 
 @contextmanager

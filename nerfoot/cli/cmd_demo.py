@@ -152,13 +152,13 @@ def _drive(out: Path, robot: str, seed: int, goals: int, http: int) -> dict[str,
     address printed as each controller starts), maps into the training report."""
     from edge_runtime.config import PlannerConfig  # noqa: PLC0415
     from nerfoot.atomic import write_json  # noqa: PLC0415
-    from trainer.experiments.reach import (  # noqa: PLC0415
+    from nerfoot.site.reach import (  # noqa: PLC0415
         MEASURED_MARGIN_M,
         add_to_training_report,
         run_reach,
         write_reach_report,
     )
-    from trainer.experiments.reach_loop import LoopSettings  # noqa: PLC0415
+    from nerfoot.site.reach_loop import LoopSettings  # noqa: PLC0415
 
     bundle = out / "work" / "bundle"
     calibrations = {FIRST: "capture", SECOND: SECOND}

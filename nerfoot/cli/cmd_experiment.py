@@ -111,7 +111,7 @@ def _planner(margin: str | None, robot: str) -> Any:
     if margin is None:
         return PlannerConfig()
     if margin == "urdf":
-        from trainer.experiments.reach import urdf_planner  # noqa: PLC0415
+        from nerfoot.site.reach import urdf_planner  # noqa: PLC0415
 
         return urdf_planner(robot)
     value = _list(margin, float, "--margin")[0]
@@ -180,13 +180,13 @@ def _pose_noise(args: argparse.Namespace) -> int:
 
 
 def _reach(args: argparse.Namespace) -> int:
-    from trainer.experiments.reach import (  # noqa: PLC0415
+    from nerfoot.site.reach import (  # noqa: PLC0415
         add_to_training_report,
         reach_table,
         run_reach,
         write_reach_report,
     )
-    from trainer.experiments.reach_loop import LoopSettings  # noqa: PLC0415
+    from nerfoot.site.reach_loop import LoopSettings  # noqa: PLC0415
 
     if args.report and args.out is None:
         raise InputError("--report needs --out (the folder the maps are written to)", field="--out")

@@ -28,9 +28,9 @@ from drivers import Receiver, load_key
 from edge_runtime.config import EdgeConfig
 from edge_runtime.daemon import EdgeDaemon
 from edge_runtime.daemon_thread import DaemonThread
-from nerfoot.cli.cmd_bench_transport import free_port
 from nerfoot.formats.bundle import BundleCamera, load_bundle
 from nerfoot.geometry import Pose2D, invert
+from nerfoot.net import free_port
 from nerfoot.sim.drive import DriveConfig, SimSite, SiteRobot
 from nerfoot.sim.world import SimWorld, transform_pose
 from nerfoot.site.config import SitePlan, site_config

@@ -43,8 +43,8 @@ def write_standin(folder: Path, world: Path | None = None) -> tuple[Path, Bundle
     from nerfoot.formats.bundle import load_bundle  # noqa: PLC0415
     from nerfoot.formats.capture import load_capture, load_truth  # noqa: PLC0415
     from nerfoot.sim.capture import generate_capture  # noqa: PLC0415
+    from nerfoot.site.reach import write_truth_bundle  # noqa: PLC0415
     from trainer.calibrate.perception import record_pose_error  # noqa: PLC0415
-    from trainer.experiments.reach import write_truth_bundle  # noqa: PLC0415
 
     folder.mkdir(parents=True, exist_ok=True)
     urdf = folder / "slab.urdf"

@@ -15,7 +15,7 @@ from typing import Any
 import pytest
 
 from drivers import generate_key, write_key
-from nerfoot.cli.cmd_bench_transport import free_port
+from nerfoot.net import free_port
 
 ROBOT = "husky1"
 __all__ = ["ROBOT", "Listener", "free_port", "wait_for"]

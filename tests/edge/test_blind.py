@@ -29,8 +29,8 @@ from edge_runtime.pipeline import CameraPipeline, Perception
 from edge_runtime.sources.base import Frame, Image
 from edge_runtime.sources.synthetic import SyntheticSource
 from edge_runtime.synthetic.world import SyntheticWorld
-from nerfoot.cli.cmd_bench_transport import free_port
 from nerfoot.geometry import Pose2D
+from nerfoot.net import free_port
 from tests.edge.harness import link_options, receiver, wait
 
 pytestmark = [pytest.mark.gateway, pytest.mark.slow]

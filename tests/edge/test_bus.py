@@ -51,8 +51,8 @@ from edge_runtime.config import ZenohConfig
 from edge_runtime.metrics import EdgeMetrics
 from edge_runtime.planner.goals import MAX_WAYPOINTS, Goal
 from nerfoot.cli import main
-from nerfoot.cli.cmd_bench_transport import free_port
 from nerfoot.errors import InputError
+from nerfoot.net import free_port
 from tests.drivers.test_fuzz import mutate, mutations
 from tests.fuzzing import FUZZ
 

@@ -16,8 +16,8 @@ from typing import Any
 import pytest
 
 from edge_runtime.synthetic.scene import SyntheticScene
-from nerfoot.cli.cmd_bench_transport import free_port
 from nerfoot.geometry import Pose2D
+from nerfoot.net import free_port
 from tests.edge.harness import edge_process, http_json, link_options, receiver, wait, write_toml
 
 pytestmark = [pytest.mark.gateway, pytest.mark.slow]

@@ -20,8 +20,8 @@ from edge_runtime.daemon import EdgeDaemon
 from edge_runtime.daemon_thread import DaemonThread
 from edge_runtime.synthetic.scene import SyntheticScene
 from edge_runtime.synthetic.world import SyntheticWorld
-from nerfoot.cli.cmd_bench_transport import free_port
 from nerfoot.geometry import Pose2D
+from nerfoot.net import free_port
 from tests.edge.conftest import FLOOR, FOOTPRINT
 from tests.edge.harness import config, link_options, receiver, wait
 

@@ -16,8 +16,8 @@ from edge_runtime.daemon_thread import DaemonThread
 from edge_runtime.synthetic.model import make_synthetic_bundle
 from edge_runtime.synthetic.scene import SyntheticScene, default_camera
 from edge_runtime.synthetic.world import SyntheticWorld
-from nerfoot.cli.cmd_bench_transport import free_port
 from nerfoot.geometry import Pose2D, look_at
+from nerfoot.net import free_port
 from tests.edge.conftest import FOOTPRINT
 from tests.edge.harness import config, link_options, receiver, wait
 

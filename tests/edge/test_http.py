@@ -23,9 +23,9 @@ from edge_runtime.daemon import EdgeDaemon
 from edge_runtime.daemon_thread import DaemonThread
 from edge_runtime.synthetic.scene import SyntheticScene
 from edge_runtime.synthetic.world import SyntheticWorld
-from nerfoot.cli.cmd_bench_transport import free_port
 from nerfoot.formats.bundle import Bundle
 from nerfoot.geometry import Pose2D
+from nerfoot.net import free_port
 from tests.edge.harness import config, link_options, wait
 
 pytestmark = pytest.mark.gateway

@@ -29,7 +29,7 @@ from edge_runtime.config import EdgeConfig
 from edge_runtime.daemon import EdgeDaemon
 from edge_runtime.daemon_thread import DaemonThread
 from edge_runtime.synthetic.world import SyntheticWorld
-from nerfoot.cli.cmd_bench_transport import free_port
+from nerfoot.net import free_port
 from tests.drivers.conftest import Listener
 from tests.edge.harness import wait
 

@@ -20,10 +20,10 @@ import pytest
 
 from drivers import generate_key, write_key
 from edge_runtime.synthetic.scene import SyntheticScene
-from nerfoot.cli.cmd_bench_transport import free_port
 from nerfoot.formats.bundle import Bundle
 from nerfoot.formats.signature import sign_bundle, write_signing_key
 from nerfoot.geometry import Pose2D
+from nerfoot.net import free_port
 from tests.edge.harness import (
     edge_process,
     http_json,

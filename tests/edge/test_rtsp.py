@@ -13,7 +13,7 @@ import pytest
 
 from edge_runtime.sources.base import create_source
 from edge_runtime.sources.reader import CameraReader
-from nerfoot.cli.cmd_bench_transport import free_port
+from nerfoot.net import free_port
 from tests.edge.harness import camera_config, wait
 
 pytestmark = [pytest.mark.gateway, pytest.mark.slow]

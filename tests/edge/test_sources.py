@@ -117,7 +117,7 @@ class _MjpegServer:
 
 @pytest.mark.slow
 def test_http_stream_reconnects(scene: SyntheticScene) -> None:
-    from nerfoot.cli.cmd_bench_transport import free_port
+    from nerfoot.net import free_port
 
     server = _MjpegServer(scene.render([Pose2D(1.0, 0.0, 0.0)]))
     port = free_port()

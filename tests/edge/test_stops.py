@@ -19,8 +19,8 @@ from edge_runtime.config import SafetyConfig
 from edge_runtime.daemon import EdgeDaemon
 from edge_runtime.daemon_thread import DaemonThread
 from edge_runtime.synthetic.world import SyntheticWorld
-from nerfoot.cli.cmd_bench_transport import free_port
 from nerfoot.formats.bundle import Bundle
+from nerfoot.net import free_port
 from tests.edge.harness import Robot, receiver, wait
 
 pytestmark = [pytest.mark.gateway, pytest.mark.slow]

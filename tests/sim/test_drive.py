@@ -24,9 +24,9 @@ from drivers import Receiver, Setpoint, generate_key, open_link
 from drivers.link import CommandLink
 from edge_runtime.config import CameraConfig, FloorConfig
 from edge_runtime.sources.base import create_source
-from nerfoot.cli.cmd_bench_transport import free_port
 from nerfoot.errors import InputError
 from nerfoot.geometry import Pose2D
+from nerfoot.net import free_port
 from nerfoot.sim.contact import TOUCH_M
 from nerfoot.sim.drive import DriveConfig, DriveReport, SimSite, SiteRobot, contact_release_m, ramp
 from nerfoot.sim.world import SimWorld

@@ -18,8 +18,7 @@ from nerfoot.geometry import Footprint, Pose2D, make_transform, rot_z
 from nerfoot.geometry.types import Mat4
 from nerfoot.sim.contact import collision_overhang_m
 from nerfoot.sim.world import SimWorld
-from tests.sim.tiny_room import HALF_LENGTH_M, HALF_WIDTH_M, tiny_room, write_crate
-from trainer.experiments.reach import (
+from nerfoot.site.reach import (
     CLOSED_LOOP_KEYS,
     ReachSettings,
     box_admits,
@@ -30,6 +29,7 @@ from trainer.experiments.reach import (
     write_reach_report,
     write_truth_bundle,
 )
+from tests.sim.tiny_room import HALF_LENGTH_M, HALF_WIDTH_M, tiny_room, write_crate
 
 COARSE = ReachSettings(cell_m=0.1, headings=8)
 

@@ -16,9 +16,9 @@ from nerfoot.sim.config import default_world_path
 from nerfoot.sim.contact import RoomContact, collision_footprint
 from nerfoot.sim.world import SimWorld, transform_pose
 from nerfoot.site.goals import NEAR_M, GoalRules, near_wall_routes
+from nerfoot.site.reach import ReachSettings, run_reach, write_reach_report
+from nerfoot.site.reach_loop import WALL_GOAL, LoopSettings
 from nerfoot.site.standin import write_standin
-from trainer.experiments.reach import ReachSettings, run_reach, write_reach_report
-from trainer.experiments.reach_loop import WALL_GOAL, LoopSettings
 
 COARSE = ReachSettings(cell_m=0.1, headings=8)
 

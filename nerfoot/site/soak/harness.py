@@ -34,7 +34,7 @@ from drivers import generate_key, load_key, write_key
 from drivers.operator import OperatorKind, OperatorSigner, reload_key_expr
 from edge_runtime.config import load_config
 from nerfoot.atomic import write_text
-from nerfoot.cli.cmd_bench_transport import free_port
+from nerfoot.net import free_port
 from nerfoot.site.loop import ROBOT
 from nerfoot.site.soak import scrape
 from nerfoot.site.soak.faults import CAMERA_KINDS, FaultRecord, FaultTally, bounds_s, max_gap_s

@@ -20,7 +20,7 @@ controllers check each pose as the daemon sees the robot standing there: through
 into the bundle's floor frame (`through_the_image`). An admitted pose is `unsafe_admitted`
 where the true robot (URDF collision shapes, at the grid pose mapped to the world by the
 simulator's true floor frame) touches a wall or furniture.
-With `loop` settings, the closed-loop half (`trainer.experiments.reach_loop`) drives both
+With `loop` settings, the closed-loop half (`nerfoot.site.reach_loop`) drives both
 controllers to goals near walls through the full daemon path and fills each controller's
 `goals`, `goals_reached`, `collisions` and `min_clearance_m`; without, they are null.
 """
@@ -68,7 +68,7 @@ from nerfoot.sim.world import SimWorld
 from nerfoot.site.frames import through_the_image, true_calibration
 from nerfoot.site.grid import PoseGrid, pose_grid
 from nerfoot.site.loop import RouteResult
-from trainer.experiments.reach_loop import ClosedLoopResult, LoopSettings, run_closed_loop
+from nerfoot.site.reach_loop import ClosedLoopResult, LoopSettings, run_closed_loop
 
 log = logging.getLogger(__name__)
 matplotlib.use("Agg")
