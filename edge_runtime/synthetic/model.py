@@ -91,6 +91,34 @@ def build_model(
             "AveragePool", ["body_logit"], ["footprint_logits"], kernel_shape=[2, 2], strides=[2, 2]
         ),
     ]
+    nodes += _heading_nodes()
+    graph = helper.make_graph(
+        nodes,
+        "colour_threshold_segmenter",
+        [helper.make_tensor_value_info("image", TensorProto.FLOAT, [1, 3, height, width])],
+        [
+            helper.make_tensor_value_info(
+                "footprint_logits", TensorProto.FLOAT, [1, 1, height // 2, width // 2]
+            ),
+            helper.make_tensor_value_info("heading", TensorProto.FLOAT, [1, 2]),
+        ],
+        inits,
+    )
+    model = helper.make_model(
+        graph, opset_imports=[helper.make_opsetid("", _OPSET)], producer_name="nerfoot-synthetic"
+    )
+    model.ir_version = 8
+    onnx.checker.check_model(model)
+    data: bytes = model.SerializeToString()
+    return data
+
+
+def _heading_nodes() -> list[Any]:
+    """The heading output's nodes: the centroids of the body's and the yellow mark's
+    weights (`w_body`, `w_mark`), and the image direction from one to the other."""
+    from onnx import helper  # noqa: PLC0415  (dev extra, only for synthetic bundles)
+
+    nodes = []
     for w in ("w_body", "w_mark"):
         nodes += [
             helper.make_node("ReduceSum", [w, "axes"], [f"{w}_n0"], keepdims=1),
@@ -112,25 +140,7 @@ def build_model(
             helper.make_node("Reshape", [f"nd{axis}", "shape11"], [f"h{axis}"]),
         ]
     nodes.append(helper.make_node("Concat", ["hv", "hu"], ["heading"], axis=1))
-    graph = helper.make_graph(
-        nodes,
-        "colour_threshold_segmenter",
-        [helper.make_tensor_value_info("image", TensorProto.FLOAT, [1, 3, height, width])],
-        [
-            helper.make_tensor_value_info(
-                "footprint_logits", TensorProto.FLOAT, [1, 1, height // 2, width // 2]
-            ),
-            helper.make_tensor_value_info("heading", TensorProto.FLOAT, [1, 2]),
-        ],
-        inits,
-    )
-    model = helper.make_model(
-        graph, opset_imports=[helper.make_opsetid("", _OPSET)], producer_name="nerfoot-synthetic"
-    )
-    model.ir_version = 8
-    onnx.checker.check_model(model)
-    data: bytes = model.SerializeToString()
-    return data
+    return nodes
 
 
 def make_synthetic_bundle(

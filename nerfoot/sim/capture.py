@@ -164,6 +164,114 @@ def _facing_frame(spin: Spin, T_cam_world: Mat4) -> int:
     return int(np.argmax(cos))
 
 
+@dataclass(frozen=True)
+class _View:
+    """The capture's camera: its spec, its intrinsics and its pose in the world."""
+
+    spec: CameraSpec
+    cam: Camera
+    T_cam_world: Mat4
+
+
+@dataclass
+class _Recorded:
+    """What the frame loop leaves for the capture's files."""
+
+    poses: list[dict[str, Any]]
+    boxes: dict[int, Box]
+    video: bool
+
+
+def _record(
+    sim: SimWorld,
+    view: _View,
+    spin: Spin,
+    folder: Path,
+    *,
+    T_floor_world: Mat4,
+    noise: tuple[np.random.Generator, SensorNoise, DetectorNoise],
+    flicker_amplitude: float,
+) -> _Recorded:
+    """Render every frame of `spin` into `folder` (frames, truth masks) with the lighting's
+    flicker and drift, the sensor's noise and the detector's boxes, all drawn from the
+    capture's generator in frame order; the truth poses in the capture's floor frame."""
+    rng, sensor, detector = noise
+    frames = len(spin.yaw)
+    flicker = flicker_amplitude * smooth_noise(rng, frames, 5)[:, 0]
+    drift = 0.08 * smooth_noise(rng, frames, frames // 3 + 1, dims=3)
+    body = sim.robot_body(ROBOT)
+    (folder / "truth" / "masks").mkdir(parents=True)
+    sink = _Frames(folder, view.spec.fps, view.cam)
+    recorded = _Recorded([], {}, video=sink.video)
+    cut = 0
+    try:
+        for i in range(frames):
+            pose = spin.pose(i)
+            sim.set_robot_pose(ROBOT, pose)
+            nudge = (float(drift[i, 0]), float(drift[i, 1]), float(drift[i, 2]))
+            light = sim.lit(1.0 + float(flicker[i]), nudge)
+            frame = sim.render_frame(view.spec.name, light)
+            mask = frame.segmentation == body
+            cut += int(mask[0].any() or mask[-1].any() or mask[:, 0].any() or mask[:, -1].any())
+            cv2.imwrite(
+                str(folder / "truth" / "masks" / f"{i:06d}.png"), mask.astype(np.uint8) * 255
+            )
+            sink.write(sensor.apply(frame.bgr, rng))
+            box = detector.box(mask, rng)
+            if box is not None:
+                recorded.boxes[i] = box
+            T_world_robot = pose_matrix(pose)
+            recorded.poses.append(
+                {
+                    "frame": i,
+                    "yaw_rad": float(spin.yaw[i] - spin.yaw[0]),
+                    "T_cam_robot": (view.T_cam_world @ T_world_robot).tolist(),
+                    "T_floor_robot": (T_floor_world @ T_world_robot).tolist(),
+                }
+            )
+    finally:
+        sink.close()
+    if cut:
+        log.warning("the robot is cut off by the image border in %d of %d frames", cut, frames)
+    return recorded
+
+
+def _write_truth(
+    folder: Path,
+    sim: SimWorld,
+    view: _View,
+    *,
+    world_name: str,
+    T_world_floor: Mat4,
+    poses: list[dict[str, Any]],
+) -> None:
+    """`truth/`: the robot's poses, its true footprint and the true camera."""
+    model = sim.robot_model(ROBOT)
+    write_json(folder / "truth" / "poses.json", poses)
+    write_json(
+        folder / "truth" / "footprint.json",
+        {
+            "polygon_m": model.footprint.to_json(),
+            "area_m2": model.footprint.area,
+            "height_m": model.height_m,
+            "robot": model.name,
+            "urdf": str(model.urdf),
+        },
+    )
+    write_json(
+        folder / "truth" / "camera.json",
+        {
+            "K": view.cam.K.tolist(),
+            "T_cam_world": view.T_cam_world.tolist(),
+            "T_cam_floor": (view.T_cam_world @ T_world_floor).tolist(),
+            "T_world_floor": T_world_floor.tolist(),
+            "camera": view.cam.to_dict(),
+            "world": world_name,
+            "camera_name": view.spec.name,
+        },
+    )
+
+
 def generate_capture(
     out: str | Path,
     *,
@@ -192,95 +300,51 @@ def generate_capture(
         spec = placement.apply(spec)
     cam, T_cam_world = camera_from_spec(spec)
     rng = np.random.default_rng(seed)
-    sensor = sensor or SensorNoise()
-    detector = detector or DetectorNoise()
+    noise = (rng, sensor or SensorNoise(), detector or DetectorNoise())
     spot = spec.spin_spot
     start = Pose2D(spot.x, spot.y, math.radians(spot.yaw_deg))
     spin = Spin.make(rng, frames, spins, start)
-    flicker = config.lighting.flicker * smooth_noise(rng, frames, 5)[:, 0]
-    drift = 0.08 * smooth_noise(rng, frames, frames // 3 + 1, dims=3)
     T_world_floor = pose_matrix(start)
-    T_floor_world = np.linalg.inv(T_world_floor)
     with SimWorld(config, robots={ROBOT: robot}, seed=seed) as sim, atomic_path(out) as tmp:
         sim.set_camera(spec.name, cam, T_cam_world)
-        model = sim.robot_model(ROBOT)
-        body = sim.robot_body(ROBOT)
-        (tmp / "truth" / "masks").mkdir(parents=True)
-        sink = _Frames(tmp, spec.fps, cam)
-        boxes: dict[int, Box] = {}
-        poses = []
-        cut = 0
-        try:
-            for i in range(frames):
-                pose = spin.pose(i)
-                sim.set_robot_pose(ROBOT, pose)
-                nudge = (float(drift[i, 0]), float(drift[i, 1]), float(drift[i, 2]))
-                light = sim.lit(1.0 + float(flicker[i]), nudge)
-                frame = sim.render_frame(spec.name, light)
-                mask = frame.segmentation == body
-                cut += int(mask[0].any() or mask[-1].any() or mask[:, 0].any() or mask[:, -1].any())
-                cv2.imwrite(
-                    str(tmp / "truth" / "masks" / f"{i:06d}.png"), mask.astype(np.uint8) * 255
-                )
-                sink.write(sensor.apply(frame.bgr, rng))
-                box = detector.box(mask, rng)
-                if box is not None:
-                    boxes[i] = box
-                T_world_robot = pose_matrix(pose)
-                poses.append(
-                    {
-                        "frame": i,
-                        "yaw_rad": float(spin.yaw[i] - spin.yaw[0]),
-                        "T_cam_robot": (T_cam_world @ T_world_robot).tolist(),
-                        "T_floor_robot": (T_floor_world @ T_world_robot).tolist(),
-                    }
-                )
-        finally:
-            sink.close()
-        if cut:
-            log.warning("the robot is cut off by the image border in %d of %d frames", cut, frames)
+        view = _View(spec, cam, T_cam_world)
+        recorded = _record(
+            sim,
+            view,
+            spin,
+            tmp,
+            T_floor_world=np.asarray(np.linalg.inv(T_world_floor), dtype=np.float64),
+            noise=noise,
+            flicker_amplitude=config.lighting.flicker,
+        )
+        boxes = recorded.boxes
         write_boxes(tmp / "boxes.csv", boxes)
         facing = _facing_frame(spin, T_cam_world)
         cam_height = float(np.linalg.inv(T_cam_world)[2, 3])
-        robot_length = float(np.ptp(model.footprint.points[:, 0]))
+        robot_length = float(np.ptp(sim.robot_model(ROBOT).footprint.points[:, 0]))
         write_capture_json(
             tmp,
             cam,
             spec.fps,
-            video=VIDEO_NAME if sink.video else None,
-            frames=None if sink.video else FRAMES_PATTERN,
+            video=VIDEO_NAME if recorded.video else None,
+            frames=None if recorded.video else FRAMES_PATTERN,
             camera_height_m=cam_height if scale == "camera_height" else None,
             robot_length_m=robot_length if scale != "camera_height" else None,
             facing_camera_frame=facing,
         )
-        write_json(tmp / "truth" / "poses.json", poses)
-        write_json(
-            tmp / "truth" / "footprint.json",
-            {
-                "polygon_m": model.footprint.to_json(),
-                "area_m2": model.footprint.area,
-                "height_m": model.height_m,
-                "robot": model.name,
-                "urdf": str(model.urdf),
-            },
-        )
-        write_json(
-            tmp / "truth" / "camera.json",
-            {
-                "K": cam.K.tolist(),
-                "T_cam_world": T_cam_world.tolist(),
-                "T_cam_floor": (T_cam_world @ T_world_floor).tolist(),
-                "T_world_floor": T_world_floor.tolist(),
-                "camera": cam.to_dict(),
-                "world": config.name,
-                "camera_name": spec.name,
-            },
+        _write_truth(
+            tmp,
+            sim,
+            view,
+            world_name=config.name,
+            T_world_floor=T_world_floor,
+            poses=recorded.poses,
         )
     summary = {
         "out": str(out),
         "frames": frames,
         "boxes": len(boxes),
-        "video": VIDEO_NAME if sink.video else FRAMES_PATTERN,
+        "video": VIDEO_NAME if recorded.video else FRAMES_PATTERN,
         "facing_camera_frame": facing,
         "camera_height_m": cam_height,
         "seconds": time.perf_counter() - started,

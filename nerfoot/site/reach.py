@@ -244,12 +244,8 @@ def run_reach(
     margin = planner_params(planner or PlannerConfig(), config.camera(name).fps).margin_m
     true_footprint = collision_footprint(model)
     height = bundle.spec.robot.height_m
-    seen = through_the_image(grid.poses, true_calib, calib)  # the poses as the bundle sees them
-    admitted = {
-        "footprint": footprint_admits(bundle.footprint, floor, seen, margin),
-        "box": box_admits(bundle.footprint, height, calib, floor, seen),
-        "oracle": footprint_admits(true_footprint, true_floor, grid.poses, margin),
-    }
+    judged = _Judged(bundle, calib, floor, true_footprint, true_floor, margin)
+    admitted = _admissions(judged, grid.poses, through_the_image(grid.poses, true_calib, calib))
     with RoomContact(config, model) as contact:
         collides = _touching(
             contact,
@@ -280,27 +276,81 @@ def run_reach(
         on_static(summary)
     closed = None
     if loop is not None:
-        closed = run_closed_loop(
+        closed = _drive(
+            judged,
             bundle_dir,
             robot,
-            camera=name,
-            calibration=calib_name,
-            controllers=CONTROLLERS,
+            summary,
             world_path=world_path,
-            seed=seed,
-            margin_m=margin,
             settings=loop,
             on_live=on_live,
-            start_ok=lambda pose: _admitted_by_both(bundle, calib, floor, pose, margin),
-            goal_ok=lambda pose: bool(
-                footprint_admits(true_footprint, true_floor, _one(pose), margin)[0]
-            ),
         )
-        for c in CONTROLLERS:
-            drove = closed.summary["controllers"][c]
-            summary["controllers"][c].update({k: drove[k] for k in CLOSED_LOOP_KEYS})
-        summary["closed_loop"] = closed.summary
     return ReachResult(grid, admitted, collides, floor, summary, closed)
+
+
+@dataclass(frozen=True)
+class _Judged:
+    """What the closed loop's starts and goals are checked on: the bundle's camera and
+    floor, the true footprint on the truth's floor, the planner's margin."""
+
+    bundle: Bundle
+    calib: BundleCamera
+    floor: DrivableFloor
+    true_footprint: Footprint
+    true_floor: DrivableFloor
+    margin_m: float
+
+
+def _admissions(judged: _Judged, poses: F64, seen: F64) -> dict[str, npt.NDArray[np.bool_]]:
+    """Which grid `poses` each controller admits, and the oracle: the bundle's footprint
+    and its box at the poses as the bundle sees them (`seen`, through the image), the true
+    footprint on the truth's floor at the true ones."""
+    bundle, calib, floor, margin = judged.bundle, judged.calib, judged.floor, judged.margin_m
+    height = bundle.spec.robot.height_m
+    return {
+        "footprint": footprint_admits(bundle.footprint, floor, seen, margin),
+        "box": box_admits(bundle.footprint, height, calib, floor, seen),
+        "oracle": footprint_admits(judged.true_footprint, judged.true_floor, poses, margin),
+    }
+
+
+def _drive(
+    judged: _Judged,
+    bundle_dir: Path,
+    robot: str,
+    summary: dict[str, Any],
+    *,
+    world_path: Path | None,
+    settings: LoopSettings,
+    on_live: Callable[[str, str], None] | None,
+) -> ClosedLoopResult:
+    """The closed-loop half in the static half's camera pair and seed (from its `summary`,
+    where the drives' figures are added): starts both controllers admit, goals the true
+    robot may stand at."""
+    margin = judged.margin_m
+    closed = run_closed_loop(
+        bundle_dir,
+        robot,
+        camera=summary["camera"],
+        calibration=summary["calibration"],
+        controllers=CONTROLLERS,
+        world_path=world_path,
+        seed=summary["seed"],
+        margin_m=margin,
+        settings=settings,
+        on_live=on_live,
+        start_ok=lambda pose: _admitted_by_both(
+            judged.bundle, judged.calib, judged.floor, pose, margin
+        ),
+        goal_ok=lambda pose: bool(
+            footprint_admits(judged.true_footprint, judged.true_floor, _one(pose), margin)[0]
+        ),
+    )
+    for c in CONTROLLERS:
+        drove = closed.summary["controllers"][c]
+        summary["controllers"][c].update({k: drove[k] for k in CLOSED_LOOP_KEYS})
+    summary["closed_loop"] = closed.summary
+    return closed
 
 
 MEASURED_MARGIN_M = 0.04

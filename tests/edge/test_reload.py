@@ -13,6 +13,7 @@ import subprocess
 import sys
 import time
 from collections.abc import Callable
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -65,6 +66,66 @@ def _reload(endpoint: str, key: Path) -> tuple[int, dict[str, Any]]:
     return done.returncode, json.loads(done.stdout)
 
 
+@dataclass
+class _Rig:
+    """The running gateway, its robot, and how the test reaches them."""
+
+    edge: Any
+    robot: Any
+    http: int
+    endpoint: str
+    operator: Path
+    current: Path
+
+    def bundle(self) -> dict[str, Any]:
+        """/status's bundle section."""
+        return dict(http_json(self.http)["bundle"])
+
+    def drives_on(self, what: str) -> None:
+        """The robot drives after now."""
+        t = time.monotonic()
+        wait(lambda: self.robot.driving(t), what=what)
+
+
+def _by_sighup(rig: _Rig, second: Path, tampered: Path) -> None:
+    """SIGHUP swaps in `second`, then refuses `tampered` while `second` drives on."""
+    sha_first = rig.bundle()["sha256"]
+    _point(rig.current, second)
+    rig.edge.proc.send_signal(signal.SIGHUP)
+    wait(lambda: (rig.bundle()["reload"] or {}).get("result") == "ok")
+    status = rig.bundle()
+    assert status["sha256"] not in (None, sha_first) and status["ok"]
+    metrics = http_text(rig.http, "/metrics")
+    assert f'sha256="{status["sha256"]}"' in metrics  # nerfoot_edge_bundle_info
+    rig.drives_on("driving on the second bundle")
+
+    _point(rig.current, tampered)
+    rig.edge.proc.send_signal(signal.SIGHUP)
+    wait(lambda: rig.bundle()["reload"]["result"] == "refused")
+    assert "does not match bundle.json" in rig.bundle()["reload"]["error"]
+    rig.drives_on("the old bundle driving on")
+    assert rig.bundle()["sha256"] == status["sha256"]  # still the second one
+
+
+def _by_zenoh(rig: _Rig, third: Path, tampered: Path, forged: Path) -> None:
+    """`nerfoot edge reload` swaps in `third`, refuses `tampered`, and a reload signed with
+    a key that is not the operator's is rejected; `third` drives on."""
+    sha_before = rig.bundle()["sha256"]
+    _point(rig.current, third)
+    status, answer = _reload(rig.endpoint, rig.operator)
+    assert status == 0 and answer["result"] == "ok", answer
+    assert answer["bundle"]["sha256"] not in (None, sha_before)
+    rig.drives_on("driving on the bundle reloaded over zenoh")
+    _point(rig.current, tampered)
+    status, answer = _reload(rig.endpoint, rig.operator)
+    assert status == 1 and answer["result"] == "refused"
+    assert "does not match bundle.json" in answer["error"]
+    status, answer = _reload(rig.endpoint, forged)
+    assert status == 1 and answer["reason"] == "bad_tag"
+    assert rig.bundle()["reload_requests_rejected"] == {"bad_tag": 1}
+    rig.drives_on("the zenoh-reloaded bundle driving on")
+
+
 def test_sighup_and_zenoh_swap_a_signed_bundle_and_refuse_a_tampered_one(
     tmp_path: Path,
     bundle: Bundle,
@@ -78,8 +139,9 @@ def test_sighup_and_zenoh_swap_a_signed_bundle_and_refuse_a_tampered_one(
     second = _variant(first, tmp_path / "bundle-2", key, "second")
     tampered = _variant(second, tmp_path / "bundle-3", None, "tampered", shrink_m=0.05)
     third = _variant(first, tmp_path / "bundle-4", key, "third")
-    operator = tmp_path / "operator.key"
+    operator, forged = tmp_path / "operator.key", tmp_path / "forged.key"
     write_key(operator, generate_key())
+    write_key(forged, generate_key())
     current = tmp_path / "current"
     current.symlink_to(first)
 
@@ -98,46 +160,9 @@ def test_sighup_and_zenoh_swap_a_signed_bundle_and_refuse_a_tampered_one(
     cfg = write_toml(tmp_path / "edge.toml", raw)
     with receiver("r1", key_file, port) as robot, edge_process(cfg) as edge:
         wait(lambda: robot.driving(0.0), timeout=20, what="driving on the first bundle")
-        sha_first = http_json(http)["bundle"]["sha256"]
-
-        _point(current, second)
-        edge.proc.send_signal(signal.SIGHUP)
-        wait(lambda: (http_json(http)["bundle"]["reload"] or {}).get("result") == "ok")
-        status = http_json(http)["bundle"]
-        assert status["sha256"] not in (None, sha_first) and status["ok"]
-        metrics = http_text(http, "/metrics")
-        assert f'sha256="{status["sha256"]}"' in metrics  # nerfoot_edge_bundle_info
-        t_swap = time.monotonic()
-        wait(lambda: robot.driving(t_swap), what="driving on the second bundle")
-
-        _point(current, tampered)
-        edge.proc.send_signal(signal.SIGHUP)
-        wait(lambda: http_json(http)["bundle"]["reload"]["result"] == "refused")
-        status = http_json(http)["bundle"]
-        assert "does not match bundle.json" in status["reload"]["error"]
-        t_refused = time.monotonic()
-        wait(lambda: robot.driving(t_refused), what="the old bundle driving on")
-        sha_second = http_json(http)["bundle"]["sha256"]
-        assert sha_second != sha_first  # still the second one
-
-        _point(current, third)
-        status, answer = _reload(endpoint, operator)
-        assert status == 0 and answer["result"] == "ok", answer
-        assert answer["bundle"]["sha256"] not in (sha_first, sha_second)
-        t_swap = time.monotonic()
-        wait(lambda: robot.driving(t_swap), what="driving on the bundle reloaded over zenoh")
-        _point(current, tampered)
-        status, answer = _reload(endpoint, operator)
-        assert status == 1 and answer["result"] == "refused"
-        assert "does not match bundle.json" in answer["error"]
-        forged = tmp_path / "forged.key"
-        write_key(forged, generate_key())
-        status, answer = _reload(endpoint, forged)
-        assert status == 1 and answer["reason"] == "bad_tag"
-        assert http_json(http)["bundle"]["reload_requests_rejected"] == {"bad_tag": 1}
-        t_refused = time.monotonic()
-        wait(lambda: robot.driving(t_refused), what="the zenoh-reloaded bundle driving on")
-
+        rig = _Rig(edge, robot, http, endpoint, operator, current)
+        _by_sighup(rig, second, tampered)
+        _by_zenoh(rig, third, tampered, forged)
         edge.proc.send_signal(signal.SIGTERM)
         assert edge.proc.wait(timeout=15) == 0
     assert "bundle reload refused, the running bundle stays" in edge.stderr
