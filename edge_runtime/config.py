@@ -133,7 +133,7 @@ class CameraConfig(_Section):
         description="how far (image pixels) this camera may see the robot from where it "
         "stands: the floor keeps that much more clearance, more of it far from the camera; "
         "None: the bundle's measurement of the calibration (cameras.<calibration>."
-        "pose_error_px), else edge_runtime.planning.UNMEASURED_POSE_ERROR_PX",
+        "pose_error_px), else edge_runtime.robot_planners.UNMEASURED_POSE_ERROR_PX",
     )
     loop: bool = Field(
         default=False, description="replay a file or folder from the start at its end"
@@ -492,7 +492,7 @@ def _file_errors(config: EdgeConfig) -> list[str]:
 def _planner_errors(config: EdgeConfig) -> list[str]:
     """The planner's own refusal of its parameters (options merged in) at each camera's
     frame rate; the daemon would otherwise refuse them at start, as `bundle_invalid`."""
-    from edge_runtime.planning import planner_params  # noqa: PLC0415  (imports this module)
+    from edge_runtime.robot_planners import planner_params  # noqa: PLC0415  (imports this module)
 
     errors = set()
     for cam in config.cameras.values():

@@ -37,8 +37,8 @@ from edge_runtime.perception.pose import Observation
 from edge_runtime.perception.segmenter import Segmenter
 from edge_runtime.perception.tracker import Tracker
 from edge_runtime.pipeline import CameraPipeline, Perception
-from edge_runtime.planning import Planning
 from edge_runtime.robot import LinkFactory, RobotChannel
+from edge_runtime.robot_planners import Planning
 from edge_runtime.safety import Facts, SafetySupervisor, StopReason
 from edge_runtime.safety_metrics import SafetyCollector
 from edge_runtime.sources.base import Frame, create_source

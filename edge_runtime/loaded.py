@@ -15,7 +15,7 @@ from edge_runtime.config import EdgeConfig
 from edge_runtime.perception.pose import PoseFitter
 from edge_runtime.perception.segmenter import Segmenter
 from edge_runtime.planner.floor import DrivableFloor
-from edge_runtime.planning import Planning
+from edge_runtime.robot_planners import Planning
 from nerfoot.errors import InputError
 from nerfoot.formats.bundle import Bundle, BundleCamera, load_bundle
 

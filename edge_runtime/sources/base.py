@@ -18,7 +18,7 @@ Image = npt.NDArray[np.uint8]
 SOURCES: dict[str, str] = {
     "opencv": "edge_runtime.sources.opencv:OpenCVSource",
     "folder": "edge_runtime.sources.folder:FolderSource",
-    "synthetic": "edge_runtime.sources.synthetic:SyntheticSource",
+    "synthetic": "edge_runtime.sources.synthetic_render:SyntheticSource",
     "sim": "edge_runtime.sources.sim:SimSource",
 }
 """Backend name -> "module:Class", imported only when a camera uses it."""

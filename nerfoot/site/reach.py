@@ -3,7 +3,7 @@
 
 Over a grid of floor poses in one camera's view (cell centres every `cell_m`, `headings`
 headings each, the camera's floor frame), each controller's check is the gateway
-planner's own, on the camera's `DrivableFloor` built by `edge_runtime.planning.build_floor`
+planner's own, on the camera's `DrivableFloor` built by `edge_runtime.robot_planners.build_floor`
 from the world's drivable mask drawn over the camera image (as a site's config gives it):
 - `footprint`: the bundle's footprint polygon inside the drivable region (exact, shapely)
   and its boundary samples clear of forbidden floor by the planner's margin (the stop
@@ -49,7 +49,7 @@ from edge_runtime.config import CameraConfig, FloorConfig, PlannerConfig
 from edge_runtime.planner import DrivableFloor
 from edge_runtime.planner.boxcheck import BoxChecker
 from edge_runtime.planner.sweepcheck import SweepChecker
-from edge_runtime.planning import planner_params, seen_floor
+from edge_runtime.robot_planners import planner_params, seen_floor
 from nerfoot import atomic
 from nerfoot.errors import InputError
 from nerfoot.formats.bundle import Bundle, BundleCamera, load_bundle
@@ -101,7 +101,7 @@ def floor_mask(world: SimWorld, camera: str, folder: Path) -> Path:
 def site_floor(world: SimWorld, camera: str, calib: BundleCamera, mask: Path) -> DrivableFloor:
     """The camera's DrivableFloor as the daemon checks it, from a site config whose
     `floor.mask` is `mask` (the PNG `floor_mask` writes) in the image frame, with room for
-    the calibration's pose error (`edge_runtime.planning.seen_floor`)."""
+    the calibration's pose error (`edge_runtime.robot_planners.seen_floor`)."""
     config = CameraConfig(
         source=f"sim:{camera}",
         kind="sim",

@@ -27,7 +27,7 @@ from edge_runtime.daemon_thread import DaemonThread
 from edge_runtime.perception.segmenter import Segmenter
 from edge_runtime.pipeline import CameraPipeline, Perception
 from edge_runtime.sources.base import Frame, Image
-from edge_runtime.sources.synthetic import SyntheticSource
+from edge_runtime.sources.synthetic_render import SyntheticSource
 from edge_runtime.synthetic.world import SyntheticWorld
 from nerfoot.geometry import Pose2D
 from nerfoot.net import free_port

@@ -16,7 +16,7 @@ from edge_runtime.planner import DrivableFloor
 from edge_runtime.planner.bench import CAMERA, HUSKY, HUSKY_HEIGHT_M
 from edge_runtime.planner.boxcheck import BoxChecker
 from edge_runtime.planner.sweepcheck import SweepChecker
-from edge_runtime.planning import UNMEASURED_POSE_ERROR_PX, pose_error_px
+from edge_runtime.robot_planners import UNMEASURED_POSE_ERROR_PX, pose_error_px
 from nerfoot.formats.bundle import Bundle
 from nerfoot.geometry import Camera, Pose2D, floor_metres_per_pixel, floor_to_image, look_at
 

@@ -11,7 +11,7 @@ import pytest
 
 from edge_runtime.config import PlannerConfig
 from edge_runtime.planner import Goal, Limits, Planner
-from edge_runtime.planning import planner_params
+from edge_runtime.robot_planners import planner_params
 from nerfoot.cli import main
 from nerfoot.formats.bundle import Bundle, load_bundle, write_bundle
 from nerfoot.geometry import Footprint, Pose2D, make_transform, rot_z

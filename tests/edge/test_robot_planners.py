@@ -10,7 +10,7 @@ import pytest
 from shapely.geometry import Polygon
 
 from edge_runtime.config import CameraConfig, PlannerConfig
-from edge_runtime.planning import build_floor, planner_params
+from edge_runtime.robot_planners import build_floor, planner_params
 from edge_runtime.synthetic.scene import SyntheticScene
 from nerfoot.errors import InputError
 from nerfoot.formats.bundle import Bundle
