@@ -25,9 +25,9 @@ U = TypeVar("U")
 M = TypeVar("M", bound=pydantic.BaseModel)
 
 TRANSPORTS: dict[str, str] = {
-    "zenoh": "drivers.transports.zenoh:ZenohTransport",
-    "serial": "drivers.transports.serial:SerialTransport",
-    "can": "drivers.transports.can:CanTransport",
+    "zenoh": "drivers.zenoh.transport:ZenohTransport",
+    "serial": "drivers.serial.transport:SerialTransport",
+    "can": "drivers.can.transport:CanTransport",
 }
 
 ROBOT_ID = re.compile(r"[A-Za-z0-9_-]{1,32}")

@@ -371,7 +371,7 @@ class EdgeBus:
     ) -> None:
         import zenoh  # noqa: PLC0415  (only when the daemon opens its session)
 
-        from drivers.transports.zenoh import ZenohOptions, session_config  # noqa: PLC0415
+        from drivers.zenoh.transport import ZenohOptions, session_config  # noqa: PLC0415
 
         robots = list(robots)
         key = None

@@ -388,7 +388,7 @@ def _can_problems(rid: str, robot: RobotConfig) -> list[str]:
         return []
     from can.interfaces import VALID_INTERFACES  # noqa: PLC0415  (python-can, CAN only)
 
-    from drivers.transports.can import CanOptions  # noqa: PLC0415
+    from drivers.can.transport import CanOptions  # noqa: PLC0415
 
     interface = parse_options(CanOptions, "can", robot.options).interface
     if interface in VALID_INTERFACES:
@@ -509,7 +509,7 @@ def _zenoh_errors(options: dict[str, Any]) -> list[str]:
     `: message` to follow the section's key path; empty when it would not."""
     import zenoh  # noqa: PLC0415  (only for configs that use it)
 
-    from drivers.transports.zenoh import ZenohOptions, session_config  # noqa: PLC0415
+    from drivers.zenoh.transport import ZenohOptions, session_config  # noqa: PLC0415
 
     opts = ZenohOptions.model_validate(options)  # already checked by the transport
     if opts.config is not None and not opts.config.is_file():

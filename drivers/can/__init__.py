@@ -1,1 +1,1 @@
-"""The CAN encoding: the shipped DBC file (nerfoot.dbc) and its codec."""
+"""The CAN backend: the shipped DBC file (nerfoot.dbc), its codec and the transport."""

@@ -105,7 +105,7 @@ def receiver_side(
 ) -> Iterator[dict[str, Any]]:
     """Start the robot end; yields the gateway's transport options."""
     import drivers  # noqa: PLC0415 (import-light registration)
-    from drivers.nullmodem import NullModem  # noqa: PLC0415
+    from drivers.serial.nullmodem import NullModem  # noqa: PLC0415
 
     common = [
         "--transport",

@@ -172,7 +172,7 @@ def _id_arg(value: str, field: str) -> str:
 def _session_config(args: argparse.Namespace) -> Any:
     """The zenoh session config the zenoh options ask for."""
     from drivers.errors import ConfigError  # noqa: PLC0415
-    from drivers.transports.zenoh import ZenohOptions, session_config  # noqa: PLC0415
+    from drivers.zenoh.transport import ZenohOptions, session_config  # noqa: PLC0415
 
     options = ZenohOptions(
         mode=args.mode,

@@ -13,8 +13,8 @@ from typing import Any
 from drivers import Command, Kind, Receiver, Rejected, Role, Setpoint
 from drivers.can.codec import CanCodec, CanFrame
 from drivers.counter import SendCounter
-from drivers.nullmodem import NullModem
-from drivers.serial_framing import frame
+from drivers.serial.framing import frame
+from drivers.serial.nullmodem import NullModem
 from drivers.transport import Transport, transport_class
 from drivers.wire import WireCodec
 from tests.drivers.conftest import ROBOT, free_port, wait_for

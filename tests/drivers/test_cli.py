@@ -11,7 +11,7 @@ from pathlib import Path
 import pytest
 
 from drivers import load_key
-from drivers.nullmodem import NullModem
+from drivers.serial.nullmodem import NullModem
 from tests.drivers.conftest import ROBOT, Listener, free_port
 
 pytestmark = pytest.mark.gateway

@@ -26,7 +26,7 @@ from drivers.operator import (
     MAX_FRAME as OPERATOR_MAX_FRAME,
 )
 from drivers.operator import OperatorKind, OperatorMessage, OperatorSigner, OperatorVerifier
-from drivers.serial_framing import MAX_ENCODED, Deframer, SerialCodec
+from drivers.serial.framing import MAX_ENCODED, Deframer, SerialCodec
 from drivers.wire import MAX_FRAME, WireCodec
 from tests.fuzzing import FUZZ, FUZZ_EXAMPLES
 

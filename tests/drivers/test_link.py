@@ -21,7 +21,7 @@ from drivers import (
     TransportError,
     open_link,
 )
-from drivers.nullmodem import NullModem
+from drivers.serial.nullmodem import NullModem
 from tests.drivers.conftest import ROBOT, free_port, wait_for
 
 pytestmark = pytest.mark.gateway
@@ -202,8 +202,8 @@ def test_clock_skew_bound_refuses_old_recordings(key: bytes, tmp_path: Path) -> 
     """After a robot restart, a recording older than the skew bound is not a new session."""
     from drivers import Command, Kind
     from drivers.can.codec import CanCodec
+    from drivers.can.transport import CanTransport
     from drivers.transport import Role
-    from drivers.transports.can import CanTransport
 
     with pair("can", key, tmp_path, max_clock_skew_s=2.0) as (rx, applied, opts, _):
         raw = CanTransport(ROBOT, Role.GATEWAY, opts)

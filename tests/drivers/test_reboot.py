@@ -21,8 +21,8 @@ from drivers.counter import SendCounter
 from drivers.freshness import Freshness
 from drivers.receiver import PERSIST_PERIOD_US
 from drivers.receiver_state import ReceiverState, load_receiver_state, save_receiver_state
-from drivers.transports.zenoh import ZenohTransport
 from drivers.wire import WireCodec
+from drivers.zenoh.transport import ZenohTransport
 from tests.drivers.conftest import ROBOT, Listener, free_port, wait_for
 from tests.drivers.test_cli import nerfoot
 

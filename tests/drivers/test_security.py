@@ -11,7 +11,7 @@ import pytest
 from drivers import Command, Kind
 from drivers.can.codec import CanFrame
 from drivers.counter import SendCounter
-from drivers.serial_framing import frame
+from drivers.serial.framing import frame
 from tests.drivers.conftest import wait_for
 from tests.drivers.rigs import Rig, flip_last, rig
 

@@ -14,7 +14,7 @@ import cantools
 import pytest
 
 from drivers import Limits, Receiver, Setpoint, generate_key, open_link
-from drivers.nullmodem import NullModem
+from drivers.serial.nullmodem import NullModem
 from tests.drivers.conftest import ROBOT, Listener, free_port, wait_for
 
 pytestmark = pytest.mark.gateway

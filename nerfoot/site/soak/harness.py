@@ -262,7 +262,7 @@ class SoakStack:
         """A zenoh client session on the router (a context manager)."""
         import zenoh  # noqa: PLC0415
 
-        from drivers.transports.zenoh import ZenohOptions, session_config  # noqa: PLC0415
+        from drivers.zenoh.transport import ZenohOptions, session_config  # noqa: PLC0415
 
         options = ZenohOptions.model_validate({"mode": "client", "connect": [self.router.endpoint]})
         return zenoh.open(session_config(options))

@@ -1,6 +1,6 @@
 """Serial transport (pyserial: a device path or any URL pyserial opens).
 
-Frames are COBS with CRC-32C (drivers/serial_framing.py). A reader thread deframes the byte
+Frames are COBS with CRC-32C (drivers/serial/framing.py). A reader thread deframes the byte
 stream; when the port fails or disappears it is closed and reopened every `reopen_s` until
 it is back, and writes fail fast with TransportError meanwhile.
 """
@@ -17,7 +17,7 @@ import serial
 
 from drivers.codec import Codec
 from drivers.errors import TransportError
-from drivers.serial_framing import Deframer, SerialCodec
+from drivers.serial.framing import Deframer, SerialCodec
 from drivers.transport import Role, Transport, parse_options
 from drivers.wire import WireCodec
 

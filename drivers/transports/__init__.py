@@ -1,1 +1,0 @@
-"""Transport backends, one module each, registered by name in `drivers.transport.TRANSPORTS`."""

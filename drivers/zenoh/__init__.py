@@ -1,0 +1,1 @@
+"""The zenoh backend: the wire frame (drivers/wire.py) on `nerfoot/<robot>/...` key expressions."""
