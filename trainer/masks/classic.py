@@ -41,35 +41,25 @@ UNSEEN_CHROMA_TOL = 0.06
 as it spins), a pixel whose chromaticity is this far from the first pass's floor is robot.
 The later passes inpaint never-seen pixels from the ring around them, and take the median
 of the few frames that saw the others, both darkened by the robot's shadow in most
-frames; a dark grey wheel did not differ enough from that: on cam2 seeds 5, 8 and 9 the
-near wheel was lost in a third of the frames, mask IoU 0.85-0.91
-(docs/lab/2026-12-24-poses-sessions.md, Session
-12). Chromaticity holds in shadow; the first pass's floor is inpainted from beyond the
-grown boxes, where neither the robot nor a missed part of it is. The pixels are added
-before the edges are re-decided, so a rim of blended colour at the silhouette's edge is
-judged like the rest of the edge (cam2 seed 8: IoU 0.947 / 0.928 mean / min against
-0.942 / 0.918 with the pixels added after, Session 13)."""
+frames; a dark grey wheel did not differ enough from that (cam2 seeds 5, 8 and 9: mask
+IoU 0.85-0.91). Chromaticity holds in shadow; the first pass's floor is inpainted from
+beyond the grown boxes, where neither the robot nor a missed part of it is. The pixels are
+added before the edges are re-decided, so a rim of blended colour at the silhouette's edge
+is judged like the rest of the edge (docs/lab/2026-12-24-poses-sessions.md, "the masks
+where the floor is rarely seen")."""
 RARELY_SEEN = 1 / 3
-"""The share of frames under which a pixel's floor counts as rarely seen. Measured on six
-captures (Session 13), never-seen pixels only against under 10, 20, 30 and 50 % of the
-frames: cam2 seed 9 IoU 0.943, 0.955, 0.958, 0.965, 0.966 mean; cam1 seed 3's lowest
-frame 0.919, 0.933, 0.943, 0.949, 0.955; false pixels on cam1 seed 2 258 -> 266 a frame.
-Sessions 13-16 kept it to a small robot: up close it moved the field's floor contact a
-grid row (the axis 1.26-1.99 cm far on four cam1 captures against 0.25-0.74). Since
-Session 17 it holds for every robot: on cam1 seed 14 the near wheels' lower halves are
-dark grey tyre over wood seen in 16 of 150 frames, in shadow; only 49 grey levels from
-that median against a threshold of 68, they were lost (IoU 0.930 / 0.886 mean / min,
-0.965 / 0.945 with the rule), and on 19 cam1 captures the lowest frame went from
-0.864-0.961 to 0.945-0.960."""
+"""The share of frames under which a pixel's floor counts as rarely seen, for a robot of
+any size: with never-seen pixels only, cam2 seed 9's mean mask IoU was 0.943 against 0.965
+at 30 %, and on 19 cam1 captures the rule took the lowest frame from 0.864-0.961 to
+0.945-0.960 (docs/lab/2026-12-24-poses-sessions.md, "the masks where the floor is rarely
+seen" and "seed 14's masks")."""
 UNSEEN_SHADOW_RATIO = 0.3
 """Where no frame saw the floor, both shadow tests reach down to this share of the
 background's brightness (elsewhere 0.55 and 0.45). The background there is inpainted from
-the ring around, lit or shadowed: its brightness is a guess, its chromaticity the floor's.
-Seed 14's light casts shadows at 0.47 of the lit floor, and on cam2 its cast shadow beside
-the robot, never seen, was taken for robot: 1 % of the robot's area a frame more than 2
-px off the true outline, IoU 0.951 mean; 0.961 with the deeper test (cam2 seed 12: 0.952
--> 0.963). On 38 captures (seeds 0-18, two placements) it took those false pixels from
-0.16 % to 0.05 % of the area and the worst mean IoU from 0.951 to 0.955 (Session 17)."""
+the ring around, lit or shadowed: its brightness is a guess, its chromaticity the floor's,
+and a never-seen cast shadow at 0.47 of the lit floor was taken for robot. On 38 captures
+it took those false pixels from 0.16 % to 0.05 % of the robot's area
+(docs/lab/2026-12-24-poses-sessions.md, "seed 14's masks")."""
 
 
 class ClassicBackend(MaskBackend):

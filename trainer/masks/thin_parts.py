@@ -9,7 +9,8 @@ not the false ones, set the pose error: stage poses on masks with only their mis
 (truth | mask) it gave 0.11 deg. Up close (box ~144 px) it is the other way round: the bars
 are thick enough to survive and a ring of extra pixels is shadow at the robot's base, which
 moved the spin axis 1.3-2.4 cm. So these repairs run for small robots only
-(`SMALL_ROBOT_PX`); docs/lab/2026-12-24-poses-sessions.md, "Session 6", has the measurements.
+(`SMALL_ROBOT_PX`); docs/lab/2026-12-24-poses-sessions.md, "the far camera's masks", has the
+measurements.
 """
 
 from __future__ import annotations

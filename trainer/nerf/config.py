@@ -109,11 +109,10 @@ class NerfSettings:
 
 
 PROFILES: dict[str, dict[str, Any]] = {
-    # The time budget binds long before 3000 steps on a CPU (1000-1500 here), and the coarse
-    # grids step 2-3x faster, so the default marks gave them a third of the steps: the demo
-    # capture's footprint came out at IoU 0.91-0.92 in three runs. These marks (3 % and 10 %
-    # of the budget, about the steps the default gives a 1120-step run) gave 0.949 on two
-    # seeds (docs/lab/2026-12-24-nerf-sessions.md, Session 6).
+    # The time budget binds long before 3000 steps on a CPU, and the coarse grids step 2-3x
+    # faster, so the default marks gave them a third of the steps. These marks (3 % and 10 %
+    # of the budget) took the demo capture's footprint from IoU 0.91-0.92 to 0.949
+    # (docs/lab/2026-12-24-nerf-sessions.md, "The quick profile's resolution schedule").
     "quick": {"iterations": 3000, "max_seconds": 300.0, "upsample_at": (0.03, 0.1)},
     "full": {
         "density_res": 160,

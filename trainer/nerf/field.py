@@ -40,9 +40,9 @@ def sample_grid(grid: Tensor, coords: Tensor) -> Tensor:
     are split into one batch item per thread over the grid expanded (not copied): the
     feature grid's backward took half the time on 2 threads. A grid of several channels is
     read channels-last (a copy per call), so a corner is one cache line, not one per
-    channel: 0.8x the time on one thread (docs/lab/2026-12-24-nerf-sessions.md, Session 7). The
-    parameter itself
-    stays contiguous: fused Adam was 4x slower on a channels-last one.
+    channel: 0.8x the time on one thread (docs/lab/2026-12-24-nerf-sessions.md, "a faster
+    step"). The parameter itself stays contiguous: fused Adam was 4x slower on a
+    channels-last one.
     """
     channels, m = grid.shape[1], coords.shape[0]
     cpu = grid.device.type == "cpu"

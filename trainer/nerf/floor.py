@@ -34,28 +34,24 @@ The lowest solid voxel of the largest connected body was up to 20 cm high: a rou
 wheel's bottom is seen by no camera above it and is often not joined to the body."""
 KNEE_ROWS = 3
 """The contact must also start a run of this many grid rows that meet `KNEE_FRACTION`
-(about 2.6 cm on the quick grid). A field from stage inputs (cam1 seed 1, session 4) left
-a one-row sheet at the hull's bottom, 6 cm under the wheels, with 12 % of the fullest row:
-taken for the contact, it shrank the scene by 3.3 % (axis 6.2 cm off). The wheels give a
-rising run; a sheet gives one row."""
+(about 2.6 cm on the quick grid): the wheels give a rising run, a sheet of haze a single
+row; one 6 cm under the wheels, taken for the contact, shrank the scene by 3.3 %
+(docs/lab/2026-12-24-poses-sessions.md, "After stage nerf")."""
 SUBROWS = 4
 """Heights sampled per row of the hull grid: its centre, then every quarter row up to the
 next. The density grid is trilinear, so the field's solid surface crosses a row anywhere,
 and at the centres alone the contact moved by a whole row (1.2 cm, 1-1.5 cm of axis)
-between runs of one capture. Replayed on 58 photometric fields of 26 captures (Session
-15), the axis went over 1 cm on 1 (worst 1.26, mean 0.40 cm) against 5 at the centres
-(1.59, 0.46); on Session 14's last run's 26, on none (0.84) against 2 (1.13). The same four
-heights shifted by an eighth of a row did worse (mean 0.45 cm): the rule has that much
-play, so it is the grid refined, its own samples kept, not a tuned phase. On a far camera
-it sits low (`BLUR_LIFT`)."""
+between runs of one capture (replayed on 58 photometric fields: the axis over 1 cm on 1
+against 5; docs/lab/2026-12-24-poses-sessions.md, "The contact on four heights a grid
+row"). It is the grid refined, its own samples kept, not a tuned phase. On a far camera it
+sits low (`BLUR_LIFT`)."""
 FLOOR_AGREEMENT_PX = 5.0
 """A field's contact is the floor when within this many image rows of height (at the
 robot's distance, `height_per_row`) of the silhouettes' floor. That floor sits on the
 lowest mask row, so its error is in pixels: where the masks missed the wheels' bottom
-rows (cam2 seeds 8 and 9, 1.6 cm of height a row) it was 3.5 and 6.0 cm (2.2 and 3.8
-rows) above the field's contact, and the field's was the floor (scale 1.6-2.0 % off with
-the silhouettes'). Elsewhere on 26 captures the two agreed within 1.1-2.3 cm (1-1.5 rows).
-The bound was 3 cm before (Session 13)."""
+rows it was 2.2-3.8 rows above the field's contact, and the field's was the floor;
+elsewhere on 26 captures the two agreed within 1-1.5 rows
+(docs/lab/2026-12-24-poses-sessions.md, "the floor's bound")."""
 
 
 def height_per_row(poses: Poses, focal_px: float) -> float:
@@ -74,11 +70,10 @@ def contact_and_bound(fld: RadianceField, poses: Poses, focal_px: float) -> tupl
 BLUR_LIFT = 0.5
 """Where an image row at the robot spans more height than a row of the hull grid, the
 field's bottom is blurred by the image, not the grid, and its knee lies low by about this
-share of the difference (`image_blur_lift`). On 29 photometric fields of cam2 (image rows
-1.6 cm, grid rows 1.22; three runs) the contact that zeroes the axis lay 0.15-0.23 cm
-above the knee on average, 0.4-0.6 of the difference; on cam1's (1.1 cm, under the grid's
-1.19) it lay under it, where nothing is added. Replayed, cam2's axis came to a mean of
-0.19-0.28 cm against 0.36-0.38 with the knee alone, worst 0.73 against 0.93 (Session 15)."""
+share of the difference (`image_blur_lift`): on 29 photometric fields of cam2 the contact
+that zeroes the axis lay 0.4-0.6 of the difference above the knee, and the lift took
+cam2's mean axis from 0.36-0.38 to 0.19-0.28 cm (docs/lab/2026-12-24-poses-sessions.md,
+"lifted on a far camera")."""
 
 
 def image_blur_lift(fld: RadianceField, poses: Poses, focal_px: float) -> float:

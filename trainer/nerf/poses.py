@@ -137,9 +137,9 @@ class PlanePoses(PoseModel):
         """The spin angles (N,), the anchor view's held at its given value.
 
         A heading error that varies smoothly with the heading (once a turn: 1 degree on cam1
-        seed 3 after 460 steps, Session 14) is a mode of every frame together, but each
-        frame's angle learns from its own few rays of a batch (about 14 of 2048): the
-        shared waves (`_spin_basis`) learn it from all of them."""
+        seed 3; docs/lab/2026-12-24-poses-sessions.md, "shared heading modes") is a mode of
+        every frame together, but each frame's angle learns from its own few rays of a batch
+        (about 14 of 2048): the shared waves (`_spin_basis`) learn it from all of them."""
         spin = torch.where(self.held, self.yaw0, self.yaw)
         if self.harmonics == 0:
             return spin

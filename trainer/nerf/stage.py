@@ -64,8 +64,8 @@ class NerfStage(Stage):
         frames = list(result.poses)
         stack = np.stack([result.poses[f] for f in frames])
         # Stage poses stood the robot on its own field's contact; this field's is trusted
-        # within the same bound. The demo's field (session 14) held a sheet of haze at the
-        # hull's bottom, 6.0 cm under that floor, and it scaled the scene by 0.976.
+        # within the same bound: a demo's field held a sheet of haze at the hull's bottom, 6.0
+        # cm under that floor (docs/lab/2026-12-24-nerf-sessions.md, the `make demo` of 104f7fc).
         z_contact, bound = contact_and_bound(result.field, stack, ctx.capture.camera.fy)
         if abs(z_contact) > bound:
             ctx.note(

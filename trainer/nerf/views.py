@@ -93,10 +93,9 @@ def edge_ring_px(masks: npt.NDArray[np.bool_], setting: int = -1) -> int:
 
     Far away the masks miss 1-2 px bars of bumper and tyre rim just outside their edge;
     unlabelled, that ring keeps them from carving the robot and pulling the poses (the far
-    camera's tilt within 0.5 deg on three seeds, docs/lab/2026-12-24-poses-sessions.md, Session 8).
-    Up close the
-    ring is the base's shadow, which the field must see as floor, the same split as the
-    masks' own repairs (`trainer.masks.thin_parts`).
+    camera's tilt within 0.5 deg on three seeds; docs/lab/2026-12-24-poses-sessions.md, "the
+    ring trains unlabelled"). Up close the ring is the base's shadow, which the field must
+    see as floor, the same split as the masks' own repairs (`trainer.masks.thin_parts`).
     """
     if setting >= 0:
         return setting

@@ -10,15 +10,14 @@
   It is split (`axis_along_view_m`, signed, + farther; `axis_across_view_m`) along and
   across the camera's ground direction to the robot: a tilt towards the robot turns into
   a scale error through `camera_height_m` and shows only along
-  (docs/lab/2026-12-24-poses-sessions.md, Session 8);
+  (docs/lab/2026-12-24-poses-sessions.md);
 - camera height error (percent; zero by construction when capture.json gives
   `camera_height_m`) and camera tilt error: the angle between the estimated and the
   true floor normal in the camera frame (degrees);
 - `mask_errors`: the masks' false and missed pixels as percent of the true robot area,
   each split into the 1-px band either side of the true outline (`edge`) and the rest
   (`off_edge`): off-edge false pixels are floor taken for robot (shadow, a wrong
-  background model), which tilt the poses (docs/lab/2026-12-24-poses-sessions.md, Sessions 5 and
-  10).
+  background model), which tilt the poses (docs/lab/2026-12-24-poses-sessions.md).
 
 The same pose figures of `field/poses.json` (stage nerf's photometric plane refinement,
 stood on the floor) come as `refined` when the folder has been trained that far.

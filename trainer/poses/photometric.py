@@ -12,9 +12,8 @@ Where the scene's lines hold the tilt in both directions, the field trains with 
 untrusted ring outside a far robot's masks (`NerfSettings.mask_band_px`): the ring is
 there for the tilt, and let the field grow into the dark contact shadow under the
 wheels, its contact a grid row (1.9 cm) low on three far captures and the axis 1.9-3.2
-cm near (docs/lab/2026-12-24-poses-sessions.md, Session 11). Stage nerf keeps its ring: it holds
-the far robot's
-bumpers in the footprint.
+cm near (docs/lab/2026-12-24-poses-sessions.md, "the tilt from the scene's lines"). Stage
+nerf keeps its ring: it holds the far robot's bumpers in the footprint.
 
 The field's floor contact (`trainer.nerf.floor`), the median of its readings over the
 last third of training (`CONTACT_READINGS`), then becomes the floor, and the scale
@@ -53,11 +52,9 @@ log = logging.getLogger(__name__)
 CONTACT_READINGS = (0.7, 0.8, 0.9)
 """Shares of training at which the field's floor contact is also read; the floor is the
 median of these readings and the last. On cam1 a field's contact jumps by half a grid row
-or more between readings a tenth of training apart (cam1 seed 1: +0.43 cm at 0.7-0.9,
--0.15 cm at the end, with the truth's floor at +1.18): one reading is a noisy measure of
-where the field stands. On 26 captures at 1000 steps the median took that capture's axis
-from 1.09 to 0.53 cm and cam1 seed 9's from 0.05 to 0.55; over 1 cm on 1 capture against
-2, the mean 0.38 cm either way (Session 16). On cam2 the four readings agreed on all 13."""
+or more between readings a tenth of training apart, so one reading is a noisy measure of
+where the field stands (26 captures at 1000 steps: the axis over 1 cm on 1 against 2;
+docs/lab/2026-12-24-poses-sessions.md, "the contact read four times")."""
 
 
 def _contact_reading(fld: RadianceField) -> float:

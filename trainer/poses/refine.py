@@ -165,11 +165,9 @@ def smooth_headings(angles: dict[int, float], n: int, window: int) -> dict[int, 
 
 REFINE_ROUNDS = 2
 """Rounds of geometry fit, then heading search. Headings searched under the first round's
-geometry keep a once-per-turn wave that made up for its axis (4.9 and 5.0 deg on cam1
-seeds 3 and 16 after a single round, with the second geometry fit last), and the
-photometric step's 1000 steps left 0.66 and 0.73 deg of spin RMS from there; searched
-again under the second round's geometry, the wave was 3.6 and 3.0 deg and the spin 0.46
-and 0.42 (Session 17)."""
+geometry keep a once-per-turn wave that made up for its axis; searched again under the
+second's, the photometric step's spin RMS on cam1 seeds 3 and 16 fell from 0.66-0.73 to
+0.42-0.46 deg (docs/lab/2026-12-24-poses-sessions.md, "A second round of geometry fit")."""
 
 
 def refine(

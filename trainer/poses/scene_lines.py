@@ -2,8 +2,7 @@
 
 The robot's silhouettes and colours pin the camera's tilt to 0.15-0.4 degrees on a far
 camera, and with `camera_height_m` every 0.1 degree towards the robot moves the spin
-axis 1.25 cm along the view (docs/lab/2026-12-24-poses-sessions.md, Sessions 8 and 10). The rest of
-the picture
+axis 1.25 cm along the view (docs/lab/2026-12-24-poses-sessions.md). The rest of the picture
 holds a much stronger cue: a building is full of lines that are either vertical (wall
 corners, table legs, door frames) or lie on and parallel to the floor (tile and plank
 seams, wall bases). A family of parallel 3D lines meets in one vanishing point; a
@@ -173,7 +172,7 @@ def refine_segments(grey: npt.NDArray[np.uint8], segs: Array) -> Array:
     Here each segment's edge is found across it on every pixel along it (the gradient's
     peak, interpolated), and a line fitted to those points by weighted total least squares,
     clipping outliers. That halved the far camera's along-view error of the fused normal
-    (docs/lab/2026-12-24-poses-sessions.md, Session 12).
+    (docs/lab/2026-12-24-poses-sessions.md, "the lines refitted on their edges").
     """
     gx = np.asarray(cv2.Sobel(grey, cv2.CV_32F, 1, 0, ksize=3), dtype=np.float32)
     gy = np.asarray(cv2.Sobel(grey, cv2.CV_32F, 0, 1, ksize=3), dtype=np.float32)

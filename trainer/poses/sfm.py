@@ -29,8 +29,8 @@ MIN_FEATURES_PER_INLIER = 2
 """SfM is tried only with a median of this many features per frame for each inlier match
 COLMAP's mapper wants of its first pair (`init_min_num_inliers`, 100): with fewer, no pair
 has them, and the mapper relaxes until it registers a handful of frames or a wrong
-model. On simulated Husky captures at 92-104 features per frame it registered 7-150
-frames, never on a circle (residual 3-57 % of the radius), in 20-64 s (Session 13)."""
+model (simulated Husky captures at 92-104 features per frame: never on a circle;
+docs/lab/2026-12-24-poses-sessions.md, "SfM's gate")."""
 
 PROBE_FRAMES = 15
 """Frames, evenly spread, whose features decide the gate before all are extracted: on the
@@ -40,7 +40,8 @@ simulated captures, which all fail it, the full extraction was most of SfM's tim
 RANDOM_SEED = 0
 """COLMAP's RANSAC draws (two-view verification and the mapper's) are seeded, so one
 capture reconstructs alike from run to run: unseeded, a painted box's 40 frames
-registered all 40 in four runs of six and 3 in the other two (Session 15)."""
+registered all 40 in four runs of six and 3 in the other two
+(docs/lab/2026-12-24-poses-sessions.md, "SfM's path end to end")."""
 
 
 @dataclass(frozen=True)

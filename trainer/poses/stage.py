@@ -45,24 +45,13 @@ PHOTOMETRIC = {
     "spin_harmonics": 2,
     "max_seconds": 0.0,
 }
-"""The photometric refinement's field: coarser and with smaller batches than stage nerf's,
-it takes more steps in the same time, and the poses came out better for it (tilt 0.13
-against 0.41 deg on cam1 seed 0 at 64 voxels, docs/poses.md). Since the scene's lines
-hold the tilt, its floor contact decides the axis: 96 voxels (rows 1.2 cm) rather than 64
-(1.9 cm) put the axis within 0.07-1.13 cm on six captures against 0.15-1.44 (Session 11).
-It trains a fixed number of steps, not for a time: the floor contact, and with it the
-axis, depends on how far the field has trained, and under Session 15's 75 s budget a
-machine 1.7-2.5 times slower took 385-534 steps where Session 15's took 692-1372, and the
-axis of cam1 seed 0 went from 0.30 to 1.46 cm (Session 16). The quick profile's 1000
-steps are about what 75 s gave on Session 15's machine, where masks and poses took
-120-145 s. The headings have not converged in them: twice stage nerf's pose learning
-rate took cam2 seeds 1 and 2 from spin 0.52 and 0.36 deg to 0.45 and 0.31 in the same
-75 s (Session 12). Every frame is posed by the training itself: none is held out, which
-also saves the held-out frames' alignment (7 s of the budget's 82 on cam1, Session 13).
-Its heading error was mostly shared by the frames, a spin-rate error and a wave once a
-turn (1.0 deg on cam1 seed 3 at 460 steps): two waves and the rate learnt from every ray
-(`spin_harmonics`) took the spin of cam1 seeds 3 and 5 from 1.01 and 0.70 deg to 0.32 and
-0.30 in as many steps (Session 14)."""
+"""The photometric refinement's field: coarser and with smaller batches than stage nerf's
+(more steps in the same time), twice its pose learning rate, two shared heading waves and
+the spin rate learnt from every ray (`spin_harmonics`), every frame posed by the training
+(none held out), and a fixed number of steps (each profile's `iterations`), not a time.
+Its floor contact decides the axis and moves with how far the field has trained: 96 voxels
+(rows 1.2 cm) put the axis within 0.07-1.13 cm on six captures against 0.15-1.44 at 64
+(docs/lab/2026-12-24-poses-sessions.md, "the tilt from the scene's lines")."""
 SILHOUETTE_TILT_SIGMA_DEG = 1.0
 """The silhouette refinement's floor normal as the scene lines' prior: it was 0.3-2 deg off
 on the simulated captures (docs/poses.md)."""
