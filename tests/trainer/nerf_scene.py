@@ -13,7 +13,7 @@ import numpy.typing as npt
 
 from nerfoot.geometry import Camera, Footprint, look_at
 from nerfoot.geometry.transforms import make_transform, rot_z
-from trainer.nerf.views import Views
+from trainer.nerf.training_views import Views
 
 BOXES = np.array(
     [

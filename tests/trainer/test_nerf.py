@@ -18,10 +18,10 @@ from trainer.nerf import load_field, load_refined_poses, render_view
 from trainer.nerf.config import NerfSettings
 from trainer.nerf.field import RadianceField
 from trainer.nerf.plane import Poses, fit_plane, rotation_errors_deg
-from trainer.nerf.poses import PlanePoses, SE3Poses, make_pose_model
+from trainer.nerf.pose_model import PlanePoses, SE3Poses, make_pose_model
 from trainer.nerf.store import save_result
 from trainer.nerf.train import Trainer, TrainResult, _batch_loss, split_views, train_field
-from trainer.nerf.views import RayPool, Views
+from trainer.nerf.training_views import RayPool, Views
 
 TINY = {
     "density_res": 32,
@@ -278,7 +278,7 @@ def test_grid_sampling_split_over_threads_matches_one_piece(channels: int) -> No
 
 
 def test_the_ring_just_outside_each_mask_is_flagged_among_the_rays(scene: Scene) -> None:
-    from trainer.nerf.views import ray_pool
+    from trainer.nerf.training_views import ray_pool
 
     views = scene.views.subset(np.arange(2))
     full = ray_pool(views, torch.device("cpu"))
@@ -322,7 +322,7 @@ def missed_edge(trained: TrainResult, scene: Scene) -> MissedEdge:
     import cv2
 
     from trainer.nerf.render import render_rays
-    from trainer.nerf.views import camera_dirs, pool_rays, ray_pool
+    from trainer.nerf.training_views import camera_dirs, pool_rays, ray_pool
 
     views = trained_views(trained, scene, len(scene.views.frames))
     full_masks = views.masks
@@ -376,7 +376,7 @@ def test_a_ring_pixel_may_hold_matter_of_its_colour_but_not_of_another(
 
 def test_the_untrusted_ring_is_a_pixel_round_a_small_robot_only() -> None:
     from trainer.masks.thin_parts import SMALL_ROBOT_PX
-    from trainer.nerf.views import edge_ring_px
+    from trainer.nerf.training_views import edge_ring_px
 
     def robots(size: int) -> np.ndarray:
         masks = np.zeros((5, 240, 320), bool)
@@ -394,7 +394,7 @@ def test_without_a_ring_the_loss_is_the_labelled_one(trained: TrainResult, scene
     # Far from a small robot's edge nothing changes: colour over a random background on
     # robot rays, the mask term on every ray.
     from trainer.nerf.render import render_rays
-    from trainer.nerf.views import camera_dirs, pool_rays, ray_pool
+    from trainer.nerf.training_views import camera_dirs, pool_rays, ray_pool
 
     views = trained_views(trained, scene, 4)
     pool = ray_pool(views, torch.device("cpu"))

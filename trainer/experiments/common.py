@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import json
 import logging
 import time
 from dataclasses import dataclass
@@ -21,7 +20,7 @@ from trainer.nerf.config import NerfSettings
 from trainer.nerf.inputs import frames_to_views
 from trainer.nerf.plane import rotation_errors_deg
 from trainer.nerf.train import train_field
-from trainer.nerf.views import Views
+from trainer.nerf.training_views import Views
 
 log = logging.getLogger(__name__)
 matplotlib.use("Agg")
@@ -159,8 +158,3 @@ def write_report(
 def settings_with(base: dict[str, Any], **over: Any) -> NerfSettings:
     """NerfSettings from the experiment's base overrides plus this cell's."""
     return NerfSettings.from_dict({**base, **over})
-
-
-def dump_json(obj: Any) -> str:
-    """Compact JSON for logs."""
-    return json.dumps(obj, default=float)

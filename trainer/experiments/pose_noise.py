@@ -17,7 +17,7 @@ from trainer.experiments.common import (
     write_report,
 )
 from trainer.nerf.plane import Poses
-from trainer.nerf.views import Views
+from trainer.nerf.training_views import Views
 
 log = logging.getLogger(__name__)
 

@@ -17,21 +17,21 @@ import importlib
 from typing import TYPE_CHECKING, Any
 
 if TYPE_CHECKING:
+    from trainer.nerf.camera_view import render_view
     from trainer.nerf.config import NerfSettings
     from trainer.nerf.field import RadianceField
     from trainer.nerf.store import load_field, load_refined_poses
     from trainer.nerf.train import TrainResult, train_field
-    from trainer.nerf.view import render_view
-    from trainer.nerf.views import Views
+    from trainer.nerf.training_views import Views
 
 _EXPORTS = {
     "NerfSettings": "trainer.nerf.config",
     "RadianceField": "trainer.nerf.field",
     "TrainResult": "trainer.nerf.train",
-    "Views": "trainer.nerf.views",
+    "Views": "trainer.nerf.training_views",
     "load_field": "trainer.nerf.store",
     "load_refined_poses": "trainer.nerf.store",
-    "render_view": "trainer.nerf.view",
+    "render_view": "trainer.nerf.camera_view",
     "train_field": "trainer.nerf.train",
 }
 

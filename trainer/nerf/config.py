@@ -40,7 +40,7 @@ class NerfSettings:
     """Weight of the loss pulling accumulated opacity to the mask (silhouette supervision)."""
     mask_band_px: int = -1
     """Width of the ring just outside each mask whose label is not trusted; -1: 1 px for a
-    small robot, 0 up close (`trainer.nerf.views.edge_ring_px`). A far robot's masks miss
+    small robot, 0 up close (`trainer.nerf.training_views.edge_ring_px`). A far robot's masks miss
     its thin parts there (bumpers, tyre rims, docs/poses.md), and as background rays those
     pixels carve the robot away and pull the poses with it. Ring pixels train unlabelled:
     each renders over its own colour, so the field may hold matter there only of the
@@ -63,7 +63,7 @@ class NerfSettings:
     (`trainer.poses.scene_lines`)."""
     spin_harmonics: int = 0
     """Heading waves (1..k turns per spin) the plane refinement learns on top of the
-    per-frame angles (`trainer.nerf.poses.PlanePoses.spin`)."""
+    per-frame angles (`trainer.nerf.pose_model.PlanePoses.spin`)."""
     pose_warmup: int = 100
     """Iterations before pose corrections start to move (the field first gets coarse shape);
     when the time budget binds, the same share of it."""

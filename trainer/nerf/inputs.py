@@ -13,7 +13,7 @@ from nerfoot.errors import InputError
 from nerfoot.formats.capture import Capture
 from nerfoot.formats.poses import read_poses
 from nerfoot.geometry.types import Mat4
-from trainer.nerf.views import Views
+from trainer.nerf.training_views import Views
 
 MASKS_DIR = "masks"
 POSES_FILE = "poses.json"

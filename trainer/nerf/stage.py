@@ -19,7 +19,7 @@ from trainer.nerf.floor import contact_and_bound, stand_on_floor
 from trainer.nerf.inputs import load_views
 from trainer.nerf.store import save_result, set_threads
 from trainer.nerf.train import recentre, train_field
-from trainer.nerf.views import Views
+from trainer.nerf.training_views import Views
 from trainer.pipeline.stage import Metrics, Stage, StageContext
 from trainer.poses.scene_lines import PIN_SIGMA_DEG, scene_floor
 

@@ -23,16 +23,16 @@ import torch
 from torch.nn import functional
 
 from nerfoot import atomic
+from trainer.nerf.camera_view import render_view
 from trainer.nerf.config import NerfSettings
 from trainer.nerf.field import RadianceField, grid_shape
 from trainer.nerf.hull import visual_hull
 from trainer.nerf.metrics import view_metrics
 from trainer.nerf.plane import Poses, rescale_robot_frame, spin_axis
-from trainer.nerf.poses import PlanePoses, PoseModel, make_pose_model
+from trainer.nerf.pose_model import PlanePoses, PoseModel, make_pose_model
 from trainer.nerf.render import render_rays
 from trainer.nerf.store import default_device, new_field
-from trainer.nerf.view import render_view
-from trainer.nerf.views import (
+from trainer.nerf.training_views import (
     RayPool,
     Views,
     camera_dirs,

@@ -44,7 +44,7 @@ from trainer.nerf.floor import contact_and_bound, contact_height, image_blur_lif
 from trainer.nerf.plane import Poses, fit_plane, yaw_of
 from trainer.nerf.store import set_threads
 from trainer.nerf.train import Track, recentre, train_field
-from trainer.nerf.views import Views
+from trainer.nerf.training_views import Views
 from trainer.poses.spin import SpinModel
 
 log = logging.getLogger(__name__)

@@ -73,10 +73,6 @@ class PoseModel(nn.Module):
         T[:, :3, 3] = t.double().cpu().numpy()
         return np.stack([invert(x) for x in T])
 
-    def regularizer(self) -> Tensor:
-        """A penalty on the corrections (none by default)."""
-        return torch.zeros((), device=self.base_robot_cam.device)
-
 
 class SE3Poses(PoseModel):
     """A free 6-DoF correction per frame, right-multiplied onto camera-to-robot."""

@@ -11,7 +11,6 @@ import torch
 from torch import Tensor
 
 from nerfoot.geometry import Camera
-from nerfoot.geometry.types import Mat4
 from trainer.masks.thin_parts import SMALL_ROBOT_PX, robot_size_px
 from trainer.nerf.metrics import mask_box
 from trainer.nerf.plane import Poses
@@ -55,13 +54,6 @@ def camera_dirs(camera: Camera) -> Tensor:
     d = camera.unproject(np.stack([u.ravel(), v.ravel()], axis=1))
     d /= np.linalg.norm(d, axis=1, keepdims=True)
     return torch.as_tensor(d, dtype=torch.float32)
-
-
-def camera_rays(camera: Camera, T_cam_robot: Mat4, dirs: Tensor, pixel: Tensor) -> RayBatch:
-    """Rays in the robot frame of the pixels `pixel` (flat indices) of a camera at a pose."""
-    T = torch.as_tensor(np.linalg.inv(T_cam_robot), dtype=torch.float32, device=dirs.device)
-    d = dirs[pixel] @ T[:3, :3].t()
-    return RayBatch(T[:3, 3].expand_as(d).contiguous(), d)
 
 
 @dataclass
