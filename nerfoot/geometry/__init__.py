@@ -17,7 +17,7 @@ from nerfoot.geometry.floor import (
     pixel_rays,
     rays_hit_floor,
 )
-from nerfoot.geometry.masks import ccr, has_footprint, mask_iou
+from nerfoot.geometry.masks import ccr, disk, has_footprint, mask_iou
 from nerfoot.geometry.polygon import Footprint, Pose2D
 from nerfoot.geometry.transforms import (
     apply,
@@ -37,6 +37,7 @@ __all__ = [
     "apply",
     "camera_yaw_on_floor",
     "ccr",
+    "disk",
     "floor_homography",
     "floor_metres_per_pixel",
     "floor_to_image",

@@ -12,6 +12,13 @@ MIN_COMPONENT_FRACTION = 0.001
 """A prediction has a footprint when a connected component covers >= 0.1 % of the image."""
 
 
+def disk(radius: int) -> npt.NDArray[np.uint8]:
+    """OpenCV's elliptical structuring element `2 * radius + 1` pixels across: the one
+    kernel every mask's erosion, dilation, opening and closing uses."""
+    size = (2 * radius + 1, 2 * radius + 1)
+    return np.asarray(cv2.getStructuringElement(cv2.MORPH_ELLIPSE, size), dtype=np.uint8)
+
+
 def _binary(mask: Mask) -> npt.NDArray[np.bool_]:
     return np.asarray(mask, dtype=np.float64) > 0
 

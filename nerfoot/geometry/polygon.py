@@ -13,6 +13,7 @@ from shapely.geometry import Polygon as ShapelyPolygon
 
 from nerfoot.geometry.camera import Camera
 from nerfoot.geometry.floor import floor_to_image
+from nerfoot.geometry.masks import disk
 from nerfoot.geometry.types import Mat3, Mat4, Pixels, Points2
 
 _SUBPIXEL_BITS = 4
@@ -139,8 +140,7 @@ def close_gaps(mask: npt.ArrayLike, gap_px: float) -> npt.NDArray[np.bool_]:
     m = np.asarray(mask).astype(bool).astype(np.uint8)
     r = max(1, round(gap_px / 2.0))
     padded = cv2.copyMakeBorder(m, r + 1, r + 1, r + 1, r + 1, cv2.BORDER_CONSTANT, value=0)
-    kernel = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * r + 1, 2 * r + 1))
-    closed = cv2.morphologyEx(padded, cv2.MORPH_CLOSE, kernel)
+    closed = cv2.morphologyEx(padded, cv2.MORPH_CLOSE, disk(r))
     return np.asarray(closed[r + 1 : -(r + 1), r + 1 : -(r + 1)] > 0)
 
 

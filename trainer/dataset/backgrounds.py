@@ -14,7 +14,7 @@ import cv2
 import numpy as np
 import numpy.typing as npt
 
-from nerfoot.geometry import Camera, floor_homography, image_to_floor
+from nerfoot.geometry import Camera, disk, floor_homography, image_to_floor
 from nerfoot.geometry.types import Mat4
 from trainer.masks.background import estimate_background
 
@@ -41,8 +41,8 @@ def background_plate(
     if not stack:
         raise ValueError("no frames for the background plate")
     ys, xs = np.nonzero(union)
-    grow = 2 * int(0.25 * max(np.ptp(xs), np.ptp(ys))) + 1 if len(xs) else 1
-    hidden = cv2.dilate(union, cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (grow, grow))) > 0
+    grow = int(0.25 * max(np.ptp(xs), np.ptp(ys))) if len(xs) else 0
+    hidden = cv2.dilate(union, disk(grow)) > 0
     valid = np.broadcast_to(~hidden, (len(stack), height, width))
     bg = estimate_background(np.stack(stack), np.ascontiguousarray(valid))
     log.info(

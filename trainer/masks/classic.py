@@ -11,6 +11,7 @@ import cv2
 import numpy as np
 import numpy.typing as npt
 
+from nerfoot.geometry import disk
 from trainer.masks.backends import MaskBackend
 from trainer.masks.background import Background, estimate_background
 from trainer.masks.boxes import box_masks, roi_of
@@ -124,7 +125,7 @@ class ClassicBackend(MaskBackend):
         in_box = box_masks(boxes, margin, roi)
         valid = ~box_masks(boxes, 2.0 * margin, roi)
         masks = np.zeros((n, y1 - y0, x1 - x0), dtype=bool)
-        grow = _disk(self.exclude_px)
+        grow = disk(self.exclude_px)
         thin = self.thin_parts if self.thin_parts is not None else size < SMALL_ROBOT_PX
         floor = None
         # Frames are independent within a pass, and OpenCV and NumPy release the GIL:
@@ -266,7 +267,7 @@ class ClassicBackend(MaskBackend):
         """A rough mask with a rough background: difference seeds, GrabCut in the box."""
         diff, (shadow,) = self._evidence(frame, background, outside)
         fg = (diff > self.seed_threshold) & ~shadow & in_box
-        fg = cv2.morphologyEx(fg.astype(np.uint8), cv2.MORPH_OPEN, _disk(1)) > 0
+        fg = cv2.morphologyEx(fg.astype(np.uint8), cv2.MORPH_OPEN, disk(1)) > 0
         if fg.sum() < 30 or self.grabcut_iters <= 0:
             return _clean(fg, self.max_hole_px)
         sure = _sure(diff > 2.5 * self.seed_threshold, fg)
@@ -275,12 +276,7 @@ class ClassicBackend(MaskBackend):
 
 def _sure(strong: npt.NDArray[np.bool_], fg: npt.NDArray[np.bool_]) -> npt.NDArray[np.bool_]:
     """Strong-difference robot pixels, eroded: GrabCut's fixed foreground."""
-    return np.asarray(cv2.erode((strong & fg).astype(np.uint8), _disk(2)) > 0)
-
-
-def _disk(radius: int) -> npt.NDArray[np.uint8]:
-    size = (2 * radius + 1, 2 * radius + 1)
-    return np.asarray(cv2.getStructuringElement(cv2.MORPH_ELLIPSE, size), dtype=np.uint8)
+    return np.asarray(cv2.erode((strong & fg).astype(np.uint8), disk(2)) > 0)
 
 
 def _clean(mask: npt.NDArray[np.bool_], max_hole_px: int) -> npt.NDArray[np.bool_]:

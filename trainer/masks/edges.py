@@ -16,12 +16,9 @@ import cv2
 import numpy as np
 import numpy.typing as npt
 
+from nerfoot.geometry import disk
+
 Mask = npt.NDArray[np.bool_]
-
-
-def _disk(radius: int) -> npt.NDArray[np.uint8]:
-    size = (2 * radius + 1, 2 * radius + 1)
-    return np.asarray(cv2.getStructuringElement(cv2.MORPH_ELLIPSE, size), dtype=np.uint8)
 
 
 def _nearest(target: Mask) -> tuple[npt.NDArray[np.int64], npt.NDArray[np.float32]]:
@@ -51,8 +48,8 @@ def refine_edges(
     keep their label.
     """
     m = mask.astype(np.uint8)
-    inner = cv2.erode(m, _disk(reach_px)) > 0
-    outer = cv2.dilate(m, _disk(reach_px)) == 0
+    inner = cv2.erode(m, disk(reach_px)) > 0
+    outer = cv2.dilate(m, disk(reach_px)) == 0
     if not inner.any() or not outer.any():
         return mask
     band = ~inner & ~outer

@@ -15,7 +15,7 @@ import cv2
 import numpy as np
 import numpy.typing as npt
 
-from nerfoot.geometry import Camera
+from nerfoot.geometry import Camera, disk
 from trainer.nerf.plane import Poses
 
 log = logging.getLogger(__name__)
@@ -65,7 +65,7 @@ def carve(
     tolerance: float,
 ) -> npt.NDArray[np.bool_]:
     """Which points (M, 3) of the robot frame lie inside the visual hull of the masks."""
-    kernel = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * dilate_px + 1, 2 * dilate_px + 1))
+    kernel = disk(dilate_px)
     seen = np.zeros(len(points), np.int32)
     outside = np.zeros(len(points), np.int32)
     for mask, T in zip(masks, poses, strict=True):

@@ -14,7 +14,7 @@ import cv2
 import numpy as np
 import numpy.typing as npt
 
-from nerfoot.geometry import Camera, apply, invert
+from nerfoot.geometry import Camera, apply, disk, invert
 from trainer.poses.spin import SpinModel
 
 Points = npt.NDArray[np.float64]
@@ -77,8 +77,7 @@ class Silhouettes:
         """
         m = self.masks[frame]
         if open_px > 0:
-            disk = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * open_px + 1,) * 2)
-            m = cv2.morphologyEx(m.astype(np.uint8), cv2.MORPH_OPEN, disk) > 0
+            m = cv2.morphologyEx(m.astype(np.uint8), cv2.MORPH_OPEN, disk(open_px)) > 0
         cols = np.flatnonzero(m.any(axis=0))
         if len(cols) == 0:
             return np.zeros((0, 2))
