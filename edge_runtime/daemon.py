@@ -239,6 +239,7 @@ class EdgeDaemon:
             {
                 "robot": loaded.bundle.spec.robot.name,
                 "sha256": loaded.bundle.sha256,
+                "created": loaded.bundle.created,
                 "signed_by": loaded.bundle.signed_by or "",
             }
         )
@@ -337,7 +338,7 @@ class EdgeDaemon:
         async def reload_and_answer() -> None:
             await self.reloader()
             running = self.status()["bundle"]
-            bundle = {k: running[k] for k in ("path", "robot", "sha256", "signed_by")}
+            bundle = {k: running[k] for k in ("path", "robot", "sha256", "created", "signed_by")}
             reply({**(self.reload_state or {}), "bundle": bundle})
 
         self._background(reload_and_answer())
@@ -636,7 +637,10 @@ class EdgeDaemon:
             f"{rid} stopped ({ch.stop_reason.value})" if ch.stop_reason else f"{rid} driving"
             for rid, ch in self.channels.items()
         )
-        bundle = f"bundle {self.bundle.sha256[:12]}; " if self.bundle else ""
+        bundle = ""
+        if self.bundle is not None:
+            b = self.bundle
+            bundle = f"bundle {b.spec.robot.name} {b.sha256[:12]} {b.created}; "
         return f"{bundle}cameras: {cameras or 'none'}; robots: {robots}"
 
     # ---- status ---------------------------------------------------------------------------
@@ -699,6 +703,7 @@ class EdgeDaemon:
                 "error": self.bundle_error,
                 "robot": self.bundle.spec.robot.name if self.bundle else None,
                 "sha256": self.bundle.sha256 if self.bundle else None,
+                "created": self.bundle.created if self.bundle else None,
                 "signed_by": self.bundle.signed_by if self.bundle else None,
                 "reload": self.reload_state,
                 "reload_requests_rejected": (

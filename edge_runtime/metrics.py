@@ -103,7 +103,8 @@ class EdgeMetrics:
         self.ready = Gauge("nerfoot_edge_ready", "1 once the model is warmed up", registry=r)
         self.bundle = Info(
             "nerfoot_edge_bundle",
-            "the bundle in use: robot, sha256 of bundle.json, the verified signer",
+            "the bundle in use: robot, sha256 of bundle.json, when it was written, the "
+            "verified signer",
             registry=r,
         )
         r.register(_ReaderCollector(readers))

@@ -12,6 +12,7 @@ hashed: a file swapped after the check is never the one run. Any I/O error is In
 
 from __future__ import annotations
 
+import datetime
 import errno
 import hashlib
 import json
@@ -195,6 +196,9 @@ class Bundle:
     """sha256 of bundle.json as loaded: the bundle's identity (it holds every file's hash)"""
     signed_by: str | None = None
     """the public key (hex) whose signature was verified, when one was required"""
+    created: str = ""
+    """when bundle.json was written (its modification time, ISO 8601 UTC to the second):
+    kept out of the file, so that the same inputs give the same bundle and hash"""
 
     def model_path(self, precision: Precision = "int8") -> Path:
         """The ONNX file of `precision` ("fp32" or "int8"), for tools that take a path; the
@@ -397,7 +401,17 @@ def load_bundle(
         models=models,
         sha256=hashlib.sha256(data).hexdigest(),
         signed_by=signed_by,
+        created=_written_at(meta),
     )
+
+
+def _written_at(path: Path) -> str:
+    """A file's modification time, ISO 8601 UTC to the second ("" if it cannot be read)."""
+    try:
+        mtime = path.stat().st_mtime
+    except OSError:
+        return ""
+    return datetime.datetime.fromtimestamp(mtime, datetime.UTC).strftime("%Y-%m-%dT%H:%M:%SZ")
 
 
 def camera_entry(

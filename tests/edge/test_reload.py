@@ -97,6 +97,9 @@ def _by_sighup(rig: _Rig, second: Path, tampered: Path) -> None:
     assert status["sha256"] not in (None, sha_first) and status["ok"]
     metrics = http_text(rig.http, "/metrics")
     assert f'sha256="{status["sha256"]}"' in metrics  # nerfoot_edge_bundle_info
+    created = (second / "bundle.json").stat().st_mtime
+    assert status["created"] == time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime(created))
+    assert f'created="{status["created"]}"' in metrics
     rig.drives_on("driving on the second bundle")
 
     _point(rig.current, tampered)

@@ -113,7 +113,8 @@ def test_ready_watchdog_hang_and_stopping(
         status = http_json(http)
         assert status["ready"] and status["bundle"]["ok"]
         assert manager.statuses()[0].startswith("not ready"), manager.statuses()
-        identity = f"bundle {status['bundle']['sha256'][:12]}; cameras: cam0"
+        b = status["bundle"]
+        identity = f"bundle {b['robot']} {b['sha256'][:12]} {b['created']}; cameras: cam0"
         assert any(s.startswith(identity) for s in manager.statuses()), manager.statuses()
         wait(lambda: manager.times("WATCHDOG", ready_t + 3 * WATCHDOG_S), what="3 periods")
         pings = manager.times("WATCHDOG", ready_t)
