@@ -100,6 +100,146 @@ def pair_list(frames: list[int], overlap: int, period: float | None) -> list[tup
     return sorted(pairs)
 
 
+@dataclass(frozen=True)
+class _Crop:
+    """The box around the robot in every chosen frame (16 px margin): SfM sees only it."""
+
+    x0: int
+    y0: int
+    window: tuple[slice, slice]
+
+
+def _robot_crop(masks: npt.NDArray[np.bool_], chosen: list[int]) -> _Crop:
+    """The crop covering the masks of frames `chosen`; `SfmError` when they are all empty."""
+    ys, xs = np.nonzero(masks[chosen].any(axis=0))
+    if len(xs) == 0:
+        raise SfmError("the masks are empty")
+    x0, y0 = max(0, int(xs.min()) - 16), max(0, int(ys.min()) - 16)
+    return _Crop(x0, y0, (slice(y0, int(ys.max()) + 17), slice(x0, int(xs.max()) + 17)))
+
+
+@dataclass(frozen=True)
+class _Extractor:
+    """SIFT extraction of cropped frames inside their eroded masks: the robot's features only."""
+
+    frames: npt.NDArray[np.uint8]
+    masks: npt.NDArray[np.bool_]
+    camera: Camera
+    images: Path
+    mask_dir: Path
+    crop: _Crop
+    kernel: cv2.typing.MatLike
+    threads: int
+    max_features: int
+
+    def __call__(self, database: Path, subset: list[int]) -> list[int]:
+        """SIFT features of the frames `subset` into `database`; keypoints per image."""
+        names = self._write_images(subset)
+        reader = _camera_reader_options(self.camera, self.crop.x0, self.crop.y0)
+        reader.mask_path = self.mask_dir
+        extraction = pycolmap.FeatureExtractionOptions()
+        extraction.num_threads = self.threads
+        extraction.use_gpu = False
+        extraction.sift.max_num_features = self.max_features
+        pycolmap.extract_features(
+            database,
+            self.images,
+            image_names=names,
+            camera_mode=pycolmap.CameraMode.SINGLE,
+            reader_options=reader,
+            extraction_options=extraction,
+            device=pycolmap.Device.cpu,
+        )
+        db = pycolmap.Database.open(database)
+        try:
+            return [db.num_keypoints_for_image(im.image_id) for im in db.read_all_images()]
+        finally:
+            db.close()
+
+    def _write_images(self, subset: list[int]) -> list[str]:
+        """Image names of `subset`, each crop and eroded mask written once (the probe's too)."""
+        names = []
+        for f in subset:
+            name = IMAGE_NAME.format(f)
+            if not (self.images / name).exists():
+                cv2.imwrite(str(self.images / name), self.frames[f][self.crop.window])
+                m = cv2.erode(self.masks[f][self.crop.window].astype(np.uint8) * 255, self.kernel)
+                cv2.imwrite(str(self.mask_dir / f"{name}.png"), m)
+            names.append(name)
+        return names
+
+
+def _check_features(counts: list[int], min_features: int) -> None:
+    """`SfmError` when the probed frames' median keypoints fall under `min_features`."""
+    median = float(np.median(counts)) if counts else 0.0
+    if median < min_features:
+        raise SfmError(
+            f"too few features on the robot ({median:.0f} per frame, needs {min_features})"
+        )
+
+
+def _match_pairs(
+    database: Path, pairs_file: Path, pairs: list[tuple[int, int]], threads: int
+) -> None:
+    """Write `pairs` to `pairs_file`, then match and verify them (RANSAC seeded) into `database`."""
+    pairs_file.write_text(
+        "".join(f"{IMAGE_NAME.format(a)} {IMAGE_NAME.format(b)}\n" for a, b in pairs)
+    )
+    matching = pycolmap.FeatureMatchingOptions()
+    matching.num_threads = threads
+    matching.use_gpu = False
+    pairing = pycolmap.ImportedPairingOptions()
+    pairing.match_list_path = pairs_file
+    verification = pycolmap.TwoViewGeometryOptions()
+    verification.ransac.random_seed = RANDOM_SEED
+    pycolmap.match_image_pairs(
+        database,
+        matching_options=matching,
+        pairing_options=pairing,
+        verification_options=verification,
+        device=pycolmap.Device.cpu,
+    )
+
+
+def _largest_model(
+    database: Path,
+    images: Path,
+    out: Path,
+    options: pycolmap.IncrementalPipelineOptions,
+    threads: int,
+) -> pycolmap.Reconstruction | None:
+    """The mapper's model with most frames (intrinsics fixed, draws seeded); None if none."""
+    options.num_threads = threads
+    options.ba_refine_focal_length = False
+    options.ba_refine_principal_point = False
+    options.ba_refine_extra_params = False
+    options.multiple_models = False
+    options.extract_colors = False
+    options.random_seed = RANDOM_SEED
+    out.mkdir()
+    models = pycolmap.incremental_mapping(database, images, out, options)
+    if not models:
+        return None
+    return max(models.values(), key=lambda r: r.num_reg_images())
+
+
+def _result(recon: pycolmap.Reconstruction, n_chosen: int) -> SfmResult:
+    """The registered frames' poses (images are named by frame) and the model's points."""
+    R: dict[int, Mat3] = {}
+    t: dict[int, npt.NDArray[np.float64]] = {}
+    for image in recon.images.values():
+        if not image.has_pose:
+            continue
+        pose = image.cam_from_world()
+        # Back from the crop's camera to the full frame's: same pose, same camera centre.
+        f = int(Path(image.name).stem)
+        R[f] = np.asarray(pose.rotation.matrix(), dtype=np.float64)
+        t[f] = np.asarray(pose.translation, dtype=np.float64)
+    points = np.array([p.xyz for p in recon.points3D.values()], dtype=np.float64).reshape(-1, 3)
+    log.info("sfm: %d of %d frames registered, %d points", len(R), n_chosen, len(points))
+    return SfmResult(R=R, t=t, points=points)
+
+
 def run_sfm(
     frames: npt.NDArray[np.uint8],
     masks: npt.NDArray[np.bool_],
@@ -130,98 +270,24 @@ def run_sfm(
     images.mkdir(parents=True)
     mask_dir.mkdir()
     chosen = sorted(use) if use is not None else list(range(len(frames)))
-    ys, xs = np.nonzero(masks[chosen].any(axis=0))
-    if len(xs) == 0:
-        raise SfmError("the masks are empty")
-    x0, y0 = max(0, int(xs.min()) - 16), max(0, int(ys.min()) - 16)
-    crop = (slice(y0, int(ys.max()) + 17), slice(x0, int(xs.max()) + 17))
-    kernel = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * erode_px + 1,) * 2)
-
-    def extract(database: Path, subset: list[int]) -> list[int]:
-        """SIFT features of the frames `subset` into `database`; keypoints per image."""
-        names = []
-        for f in subset:
-            name = IMAGE_NAME.format(f)
-            if not (images / name).exists():
-                cv2.imwrite(str(images / name), frames[f][crop])
-                m = cv2.erode(masks[f][crop].astype(np.uint8) * 255, kernel)
-                cv2.imwrite(str(mask_dir / f"{name}.png"), m)
-            names.append(name)
-        reader = _camera_reader_options(camera, x0, y0)
-        reader.mask_path = mask_dir
-        extraction = pycolmap.FeatureExtractionOptions()
-        extraction.num_threads = threads
-        extraction.use_gpu = False
-        extraction.sift.max_num_features = max_features
-        pycolmap.extract_features(
-            database,
-            images,
-            image_names=names,
-            camera_mode=pycolmap.CameraMode.SINGLE,
-            reader_options=reader,
-            extraction_options=extraction,
-            device=pycolmap.Device.cpu,
-        )
-        db = pycolmap.Database.open(database)
-        try:
-            return [db.num_keypoints_for_image(im.image_id) for im in db.read_all_images()]
-        finally:
-            db.close()
-
+    extract = _Extractor(
+        frames=frames,
+        masks=masks,
+        camera=camera,
+        images=images,
+        mask_dir=mask_dir,
+        crop=_robot_crop(masks, chosen),
+        kernel=cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * erode_px + 1,) * 2),
+        threads=threads,
+        max_features=max_features,
+    )
     options = pycolmap.IncrementalPipelineOptions()
     if min_features is None:
         min_features = MIN_FEATURES_PER_INLIER * options.mapper.init_min_num_inliers
     probe = chosen[:: max(1, len(chosen) // PROBE_FRAMES)]
-    counts = extract(work / "probe.db", probe)
-    median = float(np.median(counts)) if counts else 0.0
-    if median < min_features:
-        raise SfmError(
-            f"too few features on the robot ({median:.0f} per frame, needs {min_features})"
-        )
+    _check_features(extract(work / "probe.db", probe), min_features)
     database = work / "database.db"
     extract(database, chosen)
-    pairs_file = work / "pairs.txt"
-    pairs = pair_list(chosen, overlap, period)
-    pairs_file.write_text(
-        "".join(f"{IMAGE_NAME.format(a)} {IMAGE_NAME.format(b)}\n" for a, b in pairs)
-    )
-    matching = pycolmap.FeatureMatchingOptions()
-    matching.num_threads = threads
-    matching.use_gpu = False
-    pairing = pycolmap.ImportedPairingOptions()
-    pairing.match_list_path = pairs_file
-    verification = pycolmap.TwoViewGeometryOptions()
-    verification.ransac.random_seed = RANDOM_SEED
-    pycolmap.match_image_pairs(
-        database,
-        matching_options=matching,
-        pairing_options=pairing,
-        verification_options=verification,
-        device=pycolmap.Device.cpu,
-    )
-    options.num_threads = threads
-    options.ba_refine_focal_length = False
-    options.ba_refine_principal_point = False
-    options.ba_refine_extra_params = False
-    options.multiple_models = False
-    options.extract_colors = False
-    options.random_seed = RANDOM_SEED
-    out = work / "sparse"
-    out.mkdir()
-    models = pycolmap.incremental_mapping(database, images, out, options)
-    if not models:
-        return None
-    recon = max(models.values(), key=lambda r: r.num_reg_images())
-    R: dict[int, Mat3] = {}
-    t: dict[int, npt.NDArray[np.float64]] = {}
-    for image in recon.images.values():
-        if not image.has_pose:
-            continue
-        pose = image.cam_from_world()
-        # Back from the crop's camera to the full frame's: same pose, same camera centre.
-        f = int(Path(image.name).stem)
-        R[f] = np.asarray(pose.rotation.matrix(), dtype=np.float64)
-        t[f] = np.asarray(pose.translation, dtype=np.float64)
-    points = np.array([p.xyz for p in recon.points3D.values()], dtype=np.float64).reshape(-1, 3)
-    log.info("sfm: %d of %d frames registered, %d points", len(R), len(chosen), len(points))
-    return SfmResult(R=R, t=t, points=points)
+    _match_pairs(database, work / "pairs.txt", pair_list(chosen, overlap, period), threads)
+    recon = _largest_model(database, images, work / "sparse", options, threads)
+    return None if recon is None else _result(recon, len(chosen))
