@@ -170,6 +170,76 @@ def learning_rate(peak: float, progress: float) -> float:
     return peak * (0.02 + 0.98 * 0.5 * (1.0 + math.cos(math.pi * (p - WARMUP) / (1.0 - WARMUP))))
 
 
+def _crop_size(cfg: ModelConfig, settings: TrainSettings) -> tuple[int, int] | None:
+    """(w, h) of the training crops, rounded down to multiples of 16; None: whole images."""
+    if settings.crop < 1.0:
+        return (
+            max(16, int(cfg.width * settings.crop) // 16 * 16),
+            max(16, int(cfg.height * settings.crop) // 16 * 16),
+        )
+    return None
+
+
+def _set_lr(opt: torch.optim.Optimizer, lr: float) -> None:
+    """Set the learning rate of every parameter group (the schedule is run by hand)."""
+    for group in opt.param_groups:
+        group["lr"] = lr
+
+
+@dataclass(frozen=True)
+class _Run:
+    """What every training step uses: data, model, optimiser, draws and the schedule."""
+
+    data: LoadedDataset
+    cfg: ModelConfig
+    settings: TrainSettings
+    dev: torch.device
+    model: Segmenter
+    opt: torch.optim.Optimizer
+    rng: np.random.Generator
+    crop_size: tuple[int, int] | None
+    steps_per_epoch: int
+    total_steps: int
+    budget_s: float
+    t0: float
+    """`time.perf_counter()` when training started"""
+
+    def progress(self, step: int) -> float:
+        """The larger of the steps and the time budget used so far (may pass 1)."""
+        return max(step / self.total_steps, (time.perf_counter() - self.t0) / self.budget_s)
+
+    def over_budget(self) -> bool:
+        """Whether the run has used up its wall time."""
+        return time.perf_counter() - self.t0 > self.budget_s
+
+
+def _training_batch(run: _Run, b: npt.NDArray[np.int64]) -> tuple[Tensor, Tensor, Tensor]:
+    """Training tensors of items `b`: random crops when the run crops, randomly mirrored."""
+    if run.crop_size is None:
+        return _batch(run.data, b, run.cfg, run.dev, flip=True)
+    ci, cm = _crops(run.data, b, run.crop_size, run.settings.robot_crops, run.rng)
+    return _tensors(ci, cm, run.data.headings[b], run.cfg, run.dev, flip=True)
+
+
+def _epoch(run: _Run, train_idx: npt.NDArray[np.int64], step: int) -> tuple[dict[str, float], int]:
+    """One pass over `train_idx` in a fresh random order: mean loss parts, step reached."""
+    run.model.train()
+    order = run.rng.permutation(train_idx)
+    sums: dict[str, float] = {}
+    for start in range(0, len(order), run.settings.batch):
+        x, masks, target = _training_batch(run, order[start : start + run.settings.batch])
+        logits, heading = run.model(x)
+        loss, parts = losses(logits, heading, masks, target, run.settings.heading_weight)
+        run.opt.zero_grad(set_to_none=True)
+        loss.backward()  # type: ignore[no-untyped-call]
+        run.opt.step()
+        step += 1
+        _set_lr(run.opt, learning_rate(run.settings.lr, run.progress(step)))
+        for k, v in parts.items():
+            sums[k] = sums.get(k, 0.0) + v / run.steps_per_epoch
+    return sums, step
+
+
 def train(
     data: LoadedDataset,
     cfg: ModelConfig,
@@ -188,20 +258,24 @@ def train(
     model = Segmenter(cfg).to(dev)
     opt = torch.optim.AdamW(model.parameters(), lr=settings.lr, weight_decay=settings.weight_decay)
     steps_per_epoch = max(1, math.ceil(len(train_idx) / settings.batch))
-    total_steps = settings.epochs * steps_per_epoch
-    budget_s = 60.0 * settings.max_minutes
-    crop_size = None
-    if settings.crop < 1.0:
-        crop_size = (
-            max(16, int(cfg.width * settings.crop) // 16 * 16),
-            max(16, int(cfg.height * settings.crop) // 16 * 16),
-        )
     history: list[dict[str, Any]] = []
     best: tuple[float, dict[str, Any]] = (-1.0, {})
     step = 0
-    for group in opt.param_groups:
-        group["lr"] = learning_rate(settings.lr, 0.0)
-    t0 = time.perf_counter()
+    _set_lr(opt, learning_rate(settings.lr, 0.0))
+    run = _Run(
+        data=data,
+        cfg=cfg,
+        settings=settings,
+        dev=dev,
+        model=model,
+        opt=opt,
+        rng=rng,
+        crop_size=_crop_size(cfg, settings),
+        steps_per_epoch=steps_per_epoch,
+        total_steps=settings.epochs * steps_per_epoch,
+        budget_s=60.0 * settings.max_minutes,
+        t0=time.perf_counter(),
+    )
     log.info(
         "training on %s: %d train / %d val images at %dx%d, %d epochs",
         dev,
@@ -212,31 +286,11 @@ def train(
         settings.epochs,
     )
     for epoch in track(range(settings.epochs), settings.epochs):
-        model.train()
-        order = rng.permutation(train_idx)
-        sums: dict[str, float] = {}
-        for start in range(0, len(order), settings.batch):
-            b = order[start : start + settings.batch]
-            if crop_size is None:
-                x, masks, target = _batch(data, b, cfg, dev, flip=True)
-            else:
-                ci, cm = _crops(data, b, crop_size, settings.robot_crops, rng)
-                x, masks, target = _tensors(ci, cm, data.headings[b], cfg, dev, flip=True)
-            logits, heading = model(x)
-            loss, parts = losses(logits, heading, masks, target, settings.heading_weight)
-            opt.zero_grad(set_to_none=True)
-            loss.backward()  # type: ignore[no-untyped-call]
-            opt.step()
-            step += 1
-            progress = max(step / total_steps, (time.perf_counter() - t0) / budget_s)
-            for group in opt.param_groups:
-                group["lr"] = learning_rate(settings.lr, progress)
-            for k, v in parts.items():
-                sums[k] = sums.get(k, 0.0) + v / steps_per_epoch
+        sums, step = _epoch(run, train_idx, step)
         val = evaluate(model, data, val_idx) if len(val_idx) else {}
         row = {
             "epoch": epoch + 1,
-            "seconds": time.perf_counter() - t0,
+            "seconds": time.perf_counter() - run.t0,
             **sums,
             **{f"val_{k}": v for k, v in val.items()},
         }
@@ -245,7 +299,7 @@ def train(
         score = val.get("ccr_mean", -sums.get("dice", 0.0))
         if score > best[0]:
             best = (score, copy.deepcopy(model.state_dict()))
-        if time.perf_counter() - t0 > budget_s:
+        if run.over_budget():
             log.warning(
                 "segmenter: time budget of %.1f min reached after epoch %d",
                 settings.max_minutes,
