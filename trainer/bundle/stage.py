@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import logging
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, ClassVar
 
@@ -13,7 +14,7 @@ import numpy.typing as npt
 from edge_runtime.perception.segmenter import logit
 from nerfoot.formats.bundle import write_bundle
 from nerfoot.formats.poses import read_poses
-from nerfoot.geometry import ccr, has_footprint, mask_iou
+from nerfoot.geometry import Footprint, ccr, has_footprint, mask_iou
 from trainer.bundle.report import Overlay, write_report
 from trainer.bundle.views import downward_view
 from trainer.calibrate.perception import record_pose_error
@@ -24,7 +25,7 @@ from trainer.pipeline.stage import Metrics, Stage, StageContext
 from trainer.segmenter.bench import compare_latency
 from trainer.segmenter.export import HEADING_NAME, LOGITS_NAME, PARITY_ATOL, export_onnx, parity
 from trainer.segmenter.infer import InputContract, OnnxSegmenter
-from trainer.segmenter.model import Segmenter
+from trainer.segmenter.model import ModelConfig, Segmenter
 from trainer.segmenter.quantize import QuantSettings, quantize
 from trainer.segmenter.stage import METRICS_FILE, load_segmenter
 
@@ -109,6 +110,149 @@ def choose_threshold(
     return best, scores
 
 
+@dataclass(frozen=True)
+class _Onnx:
+    """The exported fp32 model, its int8 quantisation, and how they were made."""
+
+    fp32: Path
+    int8: Path
+    flip: bool
+    parity: float
+    """largest |ONNX - PyTorch| of the fp32 model's outputs on the checked images"""
+    quant: QuantSettings
+
+
+def _export(
+    ctx: StageContext,
+    model: Segmenter,
+    data: LoadedDataset,
+    checked: npt.NDArray[np.int64],
+    calib: npt.NDArray[np.int64],
+) -> _Onnx:
+    """fp32 ONNX checked against PyTorch on items `checked`, then int8 calibrated on `calib`."""
+    fp32, int8 = ctx.scratch / "model.onnx", ctx.scratch / "model.int8.onnx"
+    flip = bool(ctx.settings.get("flip_average", False))
+    export_onnx(model, fp32, flip)
+    worst = parity(model, fp32, normalised(data, checked, model), flip)
+    if worst > PARITY_ATOL:
+        raise RuntimeError(f"fp32 ONNX differs from PyTorch by {worst:.2e} > {PARITY_ATOL}")
+    quant = QuantSettings(**ctx.settings.get("quant", {}))
+    quantize(fp32, int8, normalised(data, calib, model), quant)
+    return _Onnx(fp32, int8, flip, worst, quant)
+
+
+@dataclass(frozen=True)
+class _HeldOut:
+    """The threshold chosen and both models' quality and latency on the held-out images."""
+
+    n: int
+    threshold: float
+    tuned_from: str
+    by_threshold: dict[str, float]
+    quality: dict[str, dict[str, Any]]
+    ccrs: dict[str, list[float]]
+    samples: list[Overlay]
+    agreement: float
+    latency: dict[str, dict[str, Any]]
+
+
+def _held_out(
+    ctx: StageContext,
+    onnx: _Onnx,
+    cfg: ModelConfig,
+    *,
+    at_input: LoadedDataset,
+    at_size: LoadedDataset,
+    idx: npt.NDArray[np.int64],
+) -> _HeldOut:
+    """Tune the threshold, evaluate and time both models on `idx`; raise if int8 drifts."""
+    contract = InputContract(cfg.width, cfg.height, cfg.mean, cfg.std)
+    outputs = (LOGITS_NAME, HEADING_NAME)
+    real = np.flatnonzero((at_input.split == "val") & (at_input.source == "capture"))
+    tuned_on, tuned_from = (real, "capture frames") if len(real) else (idx, "dataset images")
+    threshold, by_threshold = choose_threshold(
+        OnnxSegmenter(onnx.fp32, contract, outputs), at_size, tuned_on
+    )
+    log.info(
+        "threshold %.2f from %d held-out %s (CCR by threshold: %s)",
+        threshold,
+        len(tuned_on),
+        tuned_from,
+        by_threshold,
+    )
+    models = {
+        p: OnnxSegmenter(path, contract, outputs, threshold)
+        for p, path in (("fp32", onnx.fp32), ("int8", onnx.int8))
+    }
+    quality, ccrs, samples, agreement = evaluate_models(models, at_size, idx, keep=12)
+    if agreement < INT8_MIN_AGREEMENT:
+        raise RuntimeError(f"int8 masks agree with fp32 on only {agreement:.4f} of pixels")
+    latency = compare_latency(
+        {"fp32": onnx.fp32, "int8": onnx.int8}, runs=int(ctx.settings["latency_runs"])
+    )
+    return _HeldOut(
+        n=len(idx),
+        threshold=threshold,
+        tuned_from=tuned_from,
+        by_threshold=by_threshold,
+        quality=quality,
+        ccrs=ccrs,
+        samples=samples,
+        agreement=agreement,
+        latency=latency,
+    )
+
+
+def _metrics(ctx: StageContext, onnx: _Onnx, held_out: _HeldOut) -> dict[str, Any]:
+    """The bundle's `metrics`: held-out figures, the checks, the segmenter's best epoch."""
+    seg_metrics = json.loads((ctx.path("segmenter") / METRICS_FILE).read_text())
+    return {
+        "held_out": {p: {**held_out.quality[p], **held_out.latency[p]} for p in held_out.quality},
+        "held_out_n": held_out.n,
+        "int8_pixel_agreement": held_out.agreement,
+        "threshold": held_out.threshold,
+        "threshold_from": held_out.tuned_from,
+        "held_out_ccr_by_threshold": held_out.by_threshold,
+        "onnx_parity_max_abs": onnx.parity,
+        "flip_average": onnx.flip,
+        "segmenter": {k: v for k, v in seg_metrics["best"].items()},
+        "quantisation": {
+            "format": onnx.quant.fmt,
+            "per_channel": onnx.quant.per_channel,
+            "op_types": list(onnx.quant.op_types),
+        },
+    }
+
+
+def _report(
+    ctx: StageContext,
+    *,
+    metrics: dict[str, Any],
+    field_metrics: dict[str, Any] | None,
+    held_out: _HeldOut,
+    footprint: Footprint,
+    height_m: float,
+) -> Path:
+    """Write the report (figures, metrics) to scratch/report, which the bundle copies in."""
+    try:
+        downward = downward_view(NerfRenderer(ctx.path("field")), footprint, height_m)
+    except Exception as exc:  # a figure only: the bundle does not depend on it
+        log.warning("no downward view for the report: %s", exc)
+        downward = None
+    report = ctx.scratch / "report"
+    report.mkdir(exist_ok=True)
+    write_report(
+        report,
+        metrics=metrics,
+        field_metrics=field_metrics,
+        curves=ctx.path("segmenter") / "curves.png",
+        downward=downward,
+        samples=held_out.samples,
+        ccrs=held_out.ccrs,
+    )
+    return report
+
+
 class BundleStage(Stage):
     """fp32 + int8 ONNX models, held-out metrics, the report, and bundle.json."""
 
@@ -136,81 +280,21 @@ class BundleStage(Stage):
         calib = rng.choice(
             train, size=min(len(train), int(ctx.settings["calibration"])), replace=False
         )
-
-        fp32, int8 = ctx.scratch / "model.onnx", ctx.scratch / "model.int8.onnx"
-        flip = bool(ctx.settings.get("flip_average", False))
-        export_onnx(model, fp32, flip)
-        checked = normalised(at_input, val[:8] if len(val) else calib[:8], model)
-        worst = parity(model, fp32, checked, flip)
-        if worst > PARITY_ATOL:
-            raise RuntimeError(f"fp32 ONNX differs from PyTorch by {worst:.2e} > {PARITY_ATOL}")
-        quant = QuantSettings(**ctx.settings.get("quant", {}))
-        quantize(fp32, int8, normalised(at_input, calib, model), quant)
-
-        contract = InputContract(cfg.width, cfg.height, cfg.mean, cfg.std)
-        outputs = (LOGITS_NAME, HEADING_NAME)
-        held_out = val if len(val) else calib
-        real = np.flatnonzero((at_input.split == "val") & (at_input.source == "capture"))
-        tuned_on, tuned_from = (
-            (real, "capture frames") if len(real) else (held_out, "dataset images")
+        onnx = _export(ctx, model, at_input, val[:8] if len(val) else calib[:8], calib)
+        held_out = _held_out(
+            ctx, onnx, cfg, at_input=at_input, at_size=at_size, idx=val if len(val) else calib
         )
-        threshold, by_threshold = choose_threshold(
-            OnnxSegmenter(fp32, contract, outputs), at_size, tuned_on
-        )
-        log.info(
-            "threshold %.2f from %d held-out %s (CCR by threshold: %s)",
-            threshold,
-            len(tuned_on),
-            tuned_from,
-            by_threshold,
-        )
-        models = {
-            p: OnnxSegmenter(path, contract, outputs, threshold)
-            for p, path in (("fp32", fp32), ("int8", int8))
-        }
-        quality, ccrs, samples, agreement = evaluate_models(models, at_size, held_out, keep=12)
-        if agreement < INT8_MIN_AGREEMENT:
-            raise RuntimeError(f"int8 masks agree with fp32 on only {agreement:.4f} of pixels")
-        latency = compare_latency(
-            {"fp32": fp32, "int8": int8}, runs=int(ctx.settings["latency_runs"])
-        )
-
         footprint, height_m, fp_obj = read_footprint(ctx.path("footprint.json"))
         poses = read_poses(ctx.path("poses.json"))
         T_cam_floor = floor_pose(poses, fp_obj)
-        seg_metrics = json.loads((ctx.path("segmenter") / METRICS_FILE).read_text())
-        field_metrics = self._field_metrics(ctx.path("field"))
-        metrics: dict[str, Any] = {
-            "held_out": {p: {**quality[p], **latency[p]} for p in quality},
-            "held_out_n": len(held_out),
-            "int8_pixel_agreement": agreement,
-            "threshold": threshold,
-            "threshold_from": tuned_from,
-            "held_out_ccr_by_threshold": by_threshold,
-            "onnx_parity_max_abs": worst,
-            "flip_average": flip,
-            "segmenter": {k: v for k, v in seg_metrics["best"].items()},
-            "quantisation": {
-                "format": quant.fmt,
-                "per_channel": quant.per_channel,
-                "op_types": list(quant.op_types),
-            },
-        }
-        try:
-            downward = downward_view(NerfRenderer(ctx.path("field")), footprint, height_m)
-        except Exception as exc:  # a figure only: the bundle does not depend on it
-            log.warning("no downward view for the report: %s", exc)
-            downward = None
-        report = ctx.scratch / "report"
-        report.mkdir(exist_ok=True)
-        write_report(
-            report,
+        metrics = _metrics(ctx, onnx, held_out)
+        report = _report(
+            ctx,
             metrics=metrics,
-            field_metrics=field_metrics,
-            curves=ctx.path("segmenter") / "curves.png",
-            downward=downward,
-            samples=samples,
-            ccrs=ccrs,
+            field_metrics=self._field_metrics(ctx.path("field")),
+            held_out=held_out,
+            footprint=footprint,
+            height_m=height_m,
         )
         write_bundle(
             ctx.path("bundle"),
@@ -218,8 +302,8 @@ class BundleStage(Stage):
             footprint=footprint,
             height_m=height_m,
             cameras={ctx.capture.name: (ctx.capture.camera, T_cam_floor)},
-            fp32_model=fp32,
-            int8_model=int8,
+            fp32_model=onnx.fp32,
+            int8_model=onnx.int8,
             input_spec={
                 "width": cfg.width,
                 "height": cfg.height,
@@ -229,7 +313,7 @@ class BundleStage(Stage):
                 "std": list(cfg.std),
             },
             outputs={"footprint_logits": LOGITS_NAME, "heading": HEADING_NAME},
-            threshold=threshold,
+            threshold=held_out.threshold,
             metrics=metrics,
             report_dir=report,
         )
@@ -238,6 +322,7 @@ class BundleStage(Stage):
         perception = record_pose_error(
             ctx.path("bundle"), ctx.capture.name, poses, ctx.capture.read_frames()
         )
+        quality, latency = held_out.quality, held_out.latency
         return {
             "pose_error_px": perception["pose_error_px"],
             "fp32_ccr": quality["fp32"]["ccr_mean"],
