@@ -19,7 +19,7 @@ import numpy as np
 import numpy.typing as npt
 import pycolmap
 
-from nerfoot.geometry import Camera
+from nerfoot.geometry import Camera, disk
 from nerfoot.geometry.types import Mat3
 
 log = logging.getLogger(__name__)
@@ -128,7 +128,7 @@ class _Extractor:
     images: Path
     mask_dir: Path
     crop: _Crop
-    kernel: cv2.typing.MatLike
+    kernel: npt.NDArray[np.uint8]
     threads: int
     max_features: int
 
@@ -277,7 +277,7 @@ def run_sfm(
         images=images,
         mask_dir=mask_dir,
         crop=_robot_crop(masks, chosen),
-        kernel=cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * erode_px + 1,) * 2),
+        kernel=disk(erode_px),
         threads=threads,
         max_features=max_features,
     )
