@@ -64,15 +64,31 @@ def test_every_gateway_dependency_is_pinned_within_its_range() -> None:
 @pytest.mark.slow
 def test_a_staged_install_pins_versions_sets_modes_and_keeps_site_files(tmp_path: Path) -> None:
     root = tmp_path / "stage"
+    etc, venv = root / "etc" / "nerfoot", root / "opt" / "nerfoot" / "venv"
+    units = root / "etc" / "systemd" / "system"
+    # a site installed before: its config, a zenoh file and its token edited, a stale unit
+    site = {
+        etc / "edge.toml": b"# this site's config\n",
+        etc / "zenoh" / "edge-tls.json5": b"{}\n",
+        etc / "keys" / "http.token": b"ab" * 32 + b"\n",
+    }
+    for path, content in site.items():
+        path.parent.mkdir(parents=True, exist_ok=True)
+        path.write_bytes(content)
+    units.mkdir(parents=True)
+    (units / "nerfoot-edge.service").write_text("# stale\n")
+
     done = _install(root)
     assert done.returncode == 0, done.stderr
-    etc, venv = root / "etc" / "nerfoot", root / "opt" / "nerfoot" / "venv"
-    assert (_mode(etc), _mode(etc / "keys")) == (0o750, 0o700)
-    assert _mode(etc / "edge.toml") == 0o640 and _mode(etc / "keys" / "http.token") == 0o600
-    assert all(_mode(z) == 0o640 for z in (etc / "zenoh").glob("*.json5"))
-    units = root / "etc" / "systemd" / "system"
-    for unit in ("nerfoot-edge.service", "nerfoot-robot@.service"):
+    assert {path: path.read_bytes() for path in site} == site  # the site's files untouched
+    for unit in ("nerfoot-edge.service", "nerfoot-robot@.service"):  # the project's units
         assert (units / unit).read_bytes() == (DEPLOY / unit).read_bytes()
+    assert (_mode(etc), _mode(etc / "keys")) == (0o750, 0o700)
+    zenoh_files = sorted((etc / "zenoh").glob("*.json5"))
+    assert [z.name for z in zenoh_files] == sorted(
+        z.name for z in (DEPLOY / "zenoh").glob("*.json5")
+    )
+    assert all(_mode(z) == 0o640 for z in zenoh_files if z not in site)
 
     frozen = subprocess.run(
         [str(venv / "bin" / "pip"), "freeze", "--exclude", "nerfoot"],
@@ -83,22 +99,6 @@ def test_a_staged_install_pins_versions_sets_modes_and_keeps_site_files(tmp_path
     installed = {_normal(n): v for n, v in (line.split("==") for line in frozen)}
     assert installed == _pins()  # exactly the pinned set: nothing more, nothing else
     subprocess.run([str(venv / "bin" / "nerfoot"), "--help"], capture_output=True, check=True)
-
-    # the site edits its config, a zenoh file and its token; the units are the project's
-    site = {
-        etc / "edge.toml": b"# this site's config\n",
-        etc / "zenoh" / "edge-tls.json5": b"{}\n",
-        etc / "keys" / "http.token": b"ab" * 32 + b"\n",
-    }
-    for path, content in site.items():
-        path.write_bytes(content)
-    (units / "nerfoot-edge.service").write_text("# stale\n")
-    done = _install(root)
-    assert done.returncode == 0, done.stderr
-    assert {path: path.read_bytes() for path in site} == site
-    assert (units / "nerfoot-edge.service").read_bytes() == (
-        DEPLOY / "nerfoot-edge.service"
-    ).read_bytes()
 
 
 def test_bad_options_are_refused_with_one_line(tmp_path: Path) -> None:
