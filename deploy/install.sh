@@ -62,7 +62,8 @@ install -d -m 755 "${service[@]}" "$root/var/lib/nerfoot"
 # each dependency at its pinned version
 "$python" -m venv "$root$prefix/venv"
 "$root$prefix/venv/bin/pip" install --quiet --constraint "$here/gateway-constraints.txt" "$repo"
-install -m 644 "$repo/docs/edge.md" "$repo/docs/drivers.md" "$root$prefix/share/docs/"
+install -m 644 "$repo/docs/edge.md" "$repo/docs/operations.md" "$repo/docs/drivers.md" \
+    "$root$prefix/share/docs/"
 
 if [[ ! -f "$root/etc/nerfoot/edge.toml" ]]; then
     install -m 640 "${readable[@]}" "$config_example" "$root/etc/nerfoot/edge.toml"

@@ -1,10 +1,10 @@
 """Everything the daemon derives from one bundle, built off the event loop in one piece.
 
-At start and on a reload (SIGHUP, `docs/edge.md`) the bundle is loaded, verified (hashes,
-models, signature), its model warmed up, and each camera's fitter, floor and planners made
-from its calibrations, all before the daemon sees any of it; the daemon then swaps the
-whole `LoadedBundle` in between two frames. A bundle that fails any step never replaces
-the one in use.
+At start and on a reload (SIGHUP or `nerfoot edge reload`, `docs/operations.md`) the bundle
+is loaded, verified (hashes, models, signature), its model warmed up, and each camera's
+fitter, floor and planners made from its calibrations, all before the daemon sees any of it;
+the daemon then swaps the whole `LoadedBundle` in between two frames. A bundle that fails
+any step never replaces the one in use.
 """
 
 from __future__ import annotations

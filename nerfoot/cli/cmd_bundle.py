@@ -1,4 +1,4 @@
-"""`nerfoot bundle keygen|sign|verify`: who vouches for a bundle (Ed25519, docs/edge.md)."""
+"""`nerfoot bundle keygen|sign|verify`: who vouches for a bundle (Ed25519, docs/operations.md)."""
 
 from __future__ import annotations
 

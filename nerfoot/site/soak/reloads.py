@@ -1,7 +1,7 @@
 """Bundle reloads under the soak: signed copies swapped in live, and a tampered one refused.
 
 The gateway runs the bundle behind a symbolic link, with `bundle.public_key` set, as a
-deployment does (docs/edge.md, "Reload without a restart"). A reload points the link at
+deployment does (docs/operations.md, "Reload without a restart"). A reload points the link at
 the next bundle and asks the gateway over zenoh, as `nerfoot edge reload` does. The good
 bundles are signed copies of the soak's bundle that differ in a note, so each swap changes
 the running hash; the tampered one is a signed copy whose footprint was shrunk after
