@@ -335,12 +335,15 @@ class EdgeConfig(_Section):
         """References between sections, and each robot's settings against what its
         transport can do; each problem as `key.path: message` (see `config_errors`)."""
         problems = []
+        from edge_runtime.sources.base import option_problems  # noqa: PLC0415  (imports this)
+
         for name, cam in self.cameras.items():
             problems += [
                 f"cameras.{name}.robots: unknown robot {r!r}"
                 for r in cam.robots
                 if r not in self.robots
             ]
+            problems += option_problems(name, cam)
         for rid, robot in self.robots.items():
             problems += [
                 f"robots.{rid}.goals: unknown camera {g.camera!r}"

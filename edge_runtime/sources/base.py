@@ -6,10 +6,11 @@ import importlib
 from abc import ABC, abstractmethod
 from collections.abc import Mapping
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, ClassVar
 
 import numpy as np
 import numpy.typing as npt
+from pydantic import BaseModel, ValidationError
 
 from edge_runtime.config import CameraConfig
 
@@ -49,6 +50,8 @@ class CameraSource(ABC):
 
     live: bool = True
     paced: bool = True
+    options_model: ClassVar[type[BaseModel] | None] = None
+    """the backend's typed `options` (unknown keys forbidden), checked with the config"""
 
     def __init__(self, config: CameraConfig, context: Mapping[str, Any]) -> None:
         self.config = config
@@ -73,9 +76,29 @@ class CameraSource(ABC):
         return None
 
 
+def source_class(kind: str) -> type[CameraSource]:
+    """The backend class registered as `kind` (its module imported now)."""
+    module_name, _, cls_name = SOURCES[kind].partition(":")
+    cls: type[CameraSource] = getattr(importlib.import_module(module_name), cls_name)
+    return cls
+
+
 def create_source(config: CameraConfig, context: Mapping[str, Any] | None = None) -> CameraSource:
     """Instantiate the backend `config.kind` from the registry (imported lazily)."""
-    module_name, _, cls_name = SOURCES[config.kind].partition(":")
-    cls = getattr(importlib.import_module(module_name), cls_name)
-    source: CameraSource = cls(config, context or {})
-    return source
+    return source_class(config.kind)(config, context or {})
+
+
+def option_problems(name: str, config: CameraConfig) -> list[str]:
+    """What camera `name`'s backend refuses in its `options`, each as
+    `cameras.<name>.options.<key>: message` (none for a backend without a typed model)."""
+    model = source_class(config.kind).options_model
+    if model is None:
+        return []
+    try:
+        model.model_validate(config.options)
+    except ValidationError as exc:
+        return [
+            f"cameras.{name}.options.{'.'.join(str(p) for p in e['loc'])}: {e['msg']}"
+            for e in exc.errors()
+        ]
+    return []

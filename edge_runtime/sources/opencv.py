@@ -1,19 +1,53 @@
-"""OpenCV source: video files, RTSP/HTTP URLs and V4L2 devices, with open/read timeouts."""
+"""OpenCV source: video files, RTSP/HTTP URLs and V4L2 devices, with open/read timeouts
+and hardware decoding where OpenCV's backend offers it."""
 
 from __future__ import annotations
 
 import logging
+from typing import Literal
 
 import cv2
 import numpy as np
+from pydantic import BaseModel, ConfigDict, Field
 
 from edge_runtime.sources.base import CameraSource, Image, SourceError
 
 log = logging.getLogger(__name__)
 
+ACCELERATION = {
+    "none": cv2.VIDEO_ACCELERATION_NONE,
+    "any": cv2.VIDEO_ACCELERATION_ANY,
+    "vaapi": cv2.VIDEO_ACCELERATION_VAAPI,
+    "mfx": cv2.VIDEO_ACCELERATION_MFX,
+    "d3d11": cv2.VIDEO_ACCELERATION_D3D11,
+    "drm": cv2.VIDEO_ACCELERATION_DRM,
+}
+"""`hw_acceleration` names and OpenCV's `VideoAccelerationType` values."""
+
+
+class OpenCVOptions(BaseModel):
+    """The `options` of an `opencv` camera."""
+
+    model_config = ConfigDict(extra="forbid", frozen=True)
+
+    hw_acceleration: Literal["none", "any", "vaapi", "mfx", "d3d11", "drm"] = Field(
+        default="any",
+        description="hardware decoding (CAP_PROP_HW_ACCELERATION): `any` takes what OpenCV's "
+        "FFmpeg backend finds on the box and decodes in software where there is none; `none` "
+        "always decodes in software",
+    )
+    hw_device: int = Field(
+        default=-1, ge=-1, description="the decoder device's index (-1: the backend's choice)"
+    )
+
 
 class OpenCVSource(CameraSource):
-    """`cv2.VideoCapture` with FFmpeg's open and read timeouts set from the config."""
+    """`cv2.VideoCapture` with FFmpeg's open and read timeouts set from the config, and
+    hardware decoding as `options` ask (`OpenCVOptions`)."""
+
+    options_model = OpenCVOptions
+    hw_decode = False
+    """whether the open stream is decoded in hardware"""
 
     def open(self) -> None:
         """Open the file, URL or device."""
@@ -27,6 +61,14 @@ class OpenCVSource(CameraSource):
             cv2.CAP_PROP_READ_TIMEOUT_MSEC,
             int(self.config.read_timeout_s * 1000),
         ]
+        options = OpenCVOptions.model_validate(self.config.options)
+        if not src.startswith("/dev/") and not src.isdigit():  # decoders only, not V4L2 frames
+            params += [
+                cv2.CAP_PROP_HW_ACCELERATION,
+                ACCELERATION[options.hw_acceleration],
+                cv2.CAP_PROP_HW_DEVICE,
+                options.hw_device,
+            ]
         target: int | str = int(src) if src.isdigit() else src
         cap = cv2.VideoCapture(target, cv2.CAP_ANY, params)
         if not cap.isOpened():
@@ -34,6 +76,10 @@ class OpenCVSource(CameraSource):
             raise SourceError(f"cannot open {src}")
         if self.live:
             cap.set(cv2.CAP_PROP_BUFFERSIZE, 1)
+        hw = int(cap.get(cv2.CAP_PROP_HW_ACCELERATION))
+        if hw != cv2.VIDEO_ACCELERATION_NONE or self.hw_decode:
+            log.info("camera %s: hardware decoding %s", src, "on" if hw else "off")
+        self.hw_decode = hw != cv2.VIDEO_ACCELERATION_NONE
         self._cap: cv2.VideoCapture | None = cap
 
     def read(self) -> Image | None:

@@ -216,6 +216,14 @@ UNWORKABLE: dict[str, tuple[Callable[[dict[str, Any], Path], None], str]] = {
         lambda c, _: c["robots"]["r1"].update(watchdog_ms=20_000),
         r"robots\.r1\.watchdog_ms: Input should be less than or equal to 10000",
     ),
+    "camera option its backend refuses": (
+        lambda c, _: c["cameras"]["cam0"].update(options={"hw_acceleration": "cuda"}),
+        r"cameras\.cam0\.options\.hw_acceleration: Input should be 'none', 'any'",
+    ),
+    "camera option its backend does not have": (
+        lambda c, _: c["cameras"]["cam0"].update(options={"buffer": 3}),
+        r"cameras\.cam0\.options\.buffer: Extra inputs are not permitted",
+    ),
     "daemon endpoint zenoh cannot parse": (
         lambda c, _: c["zenoh"].update(enabled=True, listen=["localhost"]),
         r"zenoh: zenoh refuses these settings: .*localhost",

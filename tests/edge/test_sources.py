@@ -43,6 +43,24 @@ def test_video_file_newest_frame_and_drops(tmp_path: Path, scene: SyntheticScene
     assert reader.take() is None
 
 
+@pytest.mark.parametrize("acceleration", ["any", "none"])
+def test_hardware_decoding_is_asked_for_and_software_decodes_where_there_is_none(
+    tmp_path: Path, scene: SyntheticScene, acceleration: str
+) -> None:
+    video = tmp_path / "walk.avi"
+    scene.write_video(str(video), [Pose2D(0.5 + 0.05 * i, 0.0, 0.0) for i in range(5)], fps=15)
+    source = create_source(camera_config(str(video), options={"hw_acceleration": acceleration}))
+    source.open()
+    try:
+        images = [source.read() for _ in range(5)]
+    finally:
+        source.close()
+    plain = cv2.VideoCapture(str(video))
+    expected = [plain.read()[1] for _ in range(5)]
+    plain.release()
+    assert all(np.array_equal(a, b) for a, b in zip(images, expected, strict=True))
+
+
 def test_folder_source_loops(tmp_path: Path, scene: SyntheticScene) -> None:
     for i in range(3):  # three different pictures: the same one again would be a repeat
         cv2.imwrite(str(tmp_path / f"{i:04d}.png"), scene.render([Pose2D(1.0 + 0.1 * i, 0.0, 0.0)]))
