@@ -18,7 +18,6 @@ import tempfile
 from collections.abc import Mapping
 from dataclasses import dataclass, replace
 from pathlib import Path
-from types import TracebackType
 
 import cv2
 import numpy as np
@@ -27,6 +26,7 @@ import shapely
 from shapely.geometry import MultiPoint, MultiPolygon, Polygon
 from shapely.geometry.base import BaseGeometry
 
+from drivers.closing import Closing
 from nerfoot.errors import InputError
 from nerfoot.geometry import Camera, Footprint, Pose2D, invert, look_at, make_transform, rot_z
 from nerfoot.geometry.floor import image_to_floor, pixel_rays
@@ -131,7 +131,7 @@ def furniture_boxes(
     return boxes
 
 
-class SimWorld:
+class SimWorld(Closing):
     """A room, its cameras and robots in one pybullet DIRECT client (use as a context manager)."""
 
     def __init__(
@@ -509,17 +509,6 @@ class SimWorld:
                 p.disconnect(client)
         self._client = self._actors = -1
         shutil.rmtree(self._texture_dir, ignore_errors=True)
-
-    def __enter__(self) -> SimWorld:
-        return self
-
-    def __exit__(
-        self,
-        exc_type: type[BaseException] | None,
-        exc: BaseException | None,
-        tb: TracebackType | None,
-    ) -> None:
-        self.close()
 
 
 def _pose_of(T: Mat4) -> Pose2D:
