@@ -129,15 +129,20 @@ def _list(text: str, kind: type, name: str) -> list[Any]:
 
 
 def _base(text: str) -> dict[str, Any]:
-    from trainer.nerf.config import NerfSettings  # noqa: PLC0415 (import-light CLI)
+    from pydantic import ValidationError  # noqa: PLC0415 (import-light CLI)
+
+    from trainer.nerf.config import NerfSettings  # noqa: PLC0415
 
     try:
         obj = json.loads(text)
-        NerfSettings.from_dict(obj)
-    except (ValueError, TypeError) as exc:
-        raise InputError(str(exc), field="--set") from None
+    except ValueError as exc:
+        raise InputError(f"not JSON ({exc})", field="--set") from None
     if not isinstance(obj, dict):
         raise InputError("must be a JSON object", field="--set")
+    try:
+        NerfSettings.model_validate(obj)
+    except ValidationError as exc:
+        raise InputError.from_validation(exc, path="--set") from None
     return obj
 
 

@@ -5,6 +5,7 @@ import json
 import logging
 import shutil
 from pathlib import Path
+from typing import TypeVar
 
 import numpy as np
 import pytest
@@ -15,7 +16,7 @@ from nerfoot.formats.bundle import load_bundle
 from nerfoot.formats.capture import Capture
 from nerfoot.formats.evalset import EvalSetWriter
 from nerfoot.geometry import Camera, look_at
-from trainer.bundle.stage import BundleStage
+from trainer.bundle.stage import BundleSettings, BundleStage
 from trainer.dataset.backgrounds import TextureBank, procedural_scene
 from trainer.dataset.build import DatasetSettings, build_dataset
 from trainer.dataset.compose import Augment, Scene, compose, render_at
@@ -23,10 +24,15 @@ from trainer.dataset.pybullet_renderer import PybulletRenderer
 from trainer.dataset.renderer import robot_box_corners
 from trainer.dataset.sampling import sample_pose
 from trainer.dataset.store import DatasetWriter
+from trainer.pipeline.settings import Settings
 from trainer.pipeline.stage import Progress, StageContext
-from trainer.segmenter.stage import SegmenterStage
+from trainer.segmenter.model import ModelConfig
+from trainer.segmenter.stage import SegmenterSettings, SegmenterStage
+from trainer.segmenter.train import TrainSettings
 
 pytestmark = pytest.mark.slow
+
+S = TypeVar("S", bound=Settings)
 
 CAMERA = Camera(320, 240, 228.5, 228.5, 159.5, 119.5)
 T_CAM_FLOOR = look_at([-3.5, 0.5, 2.2], [0.0, 0.0, 0.0])
@@ -36,7 +42,7 @@ def _scene(renderer: PybulletRenderer) -> Scene:
     return Scene(CAMERA, T_CAM_FLOOR, renderer.footprint, renderer.height_m)
 
 
-def _ctx(work: Path, stage: str, settings: dict) -> StageContext:
+def _ctx(work: Path, stage: str, settings: S) -> StageContext[S]:
     capture = Capture(
         root=work,
         name="cam0",
@@ -94,12 +100,12 @@ def test_tiny_training_to_bundle_and_eval(
     (work / "poses.json").write_text(
         json.dumps([{"frame": 0, "T_cam_robot": T_CAM_FLOOR.tolist()}])
     )
-    seg = {"model": {"width": 96, "height": 64}, "train": {"epochs": 5, "batch": 16, "lr": 5e-3}}
+    seg = SegmenterSettings(
+        model=ModelConfig(width=96, height=64), train=TrainSettings(epochs=5, batch=16, lr=5e-3)
+    )
     m = SegmenterStage().run(_ctx(work, "segmenter", seg))
     assert m["epochs"] == 5
-    m = BundleStage().run(
-        _ctx(work, "bundle", {"calibration": 24, "latency_runs": 10, "quant": {}})
-    )
+    m = BundleStage().run(_ctx(work, "bundle", BundleSettings(calibration=24, latency_runs=10)))
     assert m["int8_ccr"] > 0.4 and abs(m["int8_ccr"] - m["fp32_ccr"]) < 0.05
     bundle = work / "bundle"
     assert (bundle / "report" / "index.html").is_file()

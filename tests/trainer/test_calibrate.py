@@ -7,8 +7,8 @@ from __future__ import annotations
 import json
 import shutil
 import tempfile
+from collections.abc import Mapping
 from pathlib import Path
-from typing import ClassVar
 
 import numpy as np
 import pytest
@@ -23,7 +23,7 @@ from nerfoot.sim.capture import Placement, generate_capture
 from trainer.calibrate import CalibrateOptions, calibrate
 from trainer.calibrate.evaluate import evaluate_calibration
 from trainer.pipeline import registry
-from trainer.poses.stage import PosesStage
+from trainer.poses.stage import PosesSettings, PosesStage
 
 ROBOT_SCALE_OTHER = 0.6
 """The "other robot" bundle: the capture's robot shrunk to 60 % (beyond the 30 % check)."""
@@ -33,14 +33,10 @@ class FastPoses(PosesStage):
     """Stage poses without the photometric and scene-line refinements: seconds, not minutes,
     on a tiny capture (the silhouettes alone pose it)."""
 
-    profiles: ClassVar = {
-        "quick": {
-            **PosesStage.profiles["quick"],
-            "views": 12,
-            "refine_iters": 10,
-            "photometric": None,
-            "scene_lines": False,
-        }
+    profiles: Mapping[str, PosesSettings] = {
+        "quick": PosesStage.profiles["quick"].model_copy(
+            update={"views": 12, "refine_iters": 10, "photometric": None, "scene_lines": False}
+        )
     }
 
 

@@ -21,6 +21,7 @@ from trainer.masks.backends import make_backend
 from trainer.masks.background import Background, masked_median
 from trainer.masks.boxes import complete_boxes
 from trainer.masks.edges import refine_edges
+from trainer.masks.sam import SamOptions
 from trainer.masks.shadows import ShadowModel, evidence
 from trainer.masks.temporal import repair_outliers
 from trainer.masks.thin_parts import fill_unseen_holes, recover_thin_parts
@@ -92,7 +93,7 @@ def test_a_grey_wheel_over_never_seen_floor_is_robot(monkeypatch: pytest.MonkeyP
     frame = (frame + rng.normal(0.0, 3.0, frame.shape)).astype(np.float32)
     in_box = np.zeros((60, 60), bool)
     in_box[5:55, 5:55] = True
-    backend = classic.ClassicBackend(grabcut_iters=0)
+    backend = classic.ClassicBackend(classic.ClassicOptions(grabcut_iters=0))
     mask = backend._difference(frame, model, in_box, ~in_box, floor=floor, thin=False)
     assert mask[34:44, 16:26].all()
     assert not mask[34:44, 36:46].any()
@@ -129,7 +130,7 @@ def _segment_scene(
     frame = (frame + rng.normal(0.0, 3.0, frame.shape)).astype(np.float32)
     in_box = np.zeros((60, 60), bool)
     in_box[5:55, 5:55] = True
-    backend = classic.ClassicBackend(grabcut_iters=0)
+    backend = classic.ClassicBackend(classic.ClassicOptions(grabcut_iters=0))
     return backend._difference(frame, model, in_box, ~in_box, floor=floor, thin=False)
 
 
@@ -224,11 +225,11 @@ def test_temporal_repair_replaces_an_outlier_frame() -> None:
 
 def test_sam_backend_needs_a_checkpoint_on_disk(tmp_path: Path) -> None:
     with pytest.raises(InputError, match="NERFOOT_SAM_CHECKPOINT"):
-        make_backend("sam", {})
+        make_backend("sam", SamOptions())
     with pytest.raises(InputError, match="checkpoint file is missing"):
-        make_backend("sam", {"checkpoint": str(tmp_path / "sam_vit_b.pth")})
+        make_backend("sam", SamOptions(checkpoint=str(tmp_path / "sam_vit_b.pth")))
     with pytest.raises(InputError, match="unknown mask backend"):
-        make_backend("nope", {})
+        make_backend("nope", SamOptions())
 
 
 @pytest.fixture(scope="module")

@@ -51,7 +51,7 @@ def scene() -> Scene:
 
 @pytest.fixture(scope="module")
 def trained(scene: Scene) -> TrainResult:
-    return train_field(scene.views, NerfSettings.from_dict({**TINY, "refine": "se3"}))
+    return train_field(scene.views, NerfSettings.model_validate({**TINY, "refine": "se3"}))
 
 
 def test_plane_fit_recovers_a_spin(scene: Scene) -> None:
@@ -167,7 +167,7 @@ def test_field_trains_renders_and_saves(trained: TrainResult, scene: Scene, tmp_
     assert m["psnr_box"] > 18.0 and m["ssim_box"] > 0.45, m  # 64x48 pixels, 150 steps
     assert m["psnr_frame"] > m["psnr_box"]
     assert set(trained.poses) == set(scene.views.frames)
-    save_result(tmp_path, trained, NerfSettings.from_dict({**TINY, "refine": "se3"}))
+    save_result(tmp_path, trained, NerfSettings.model_validate({**TINY, "refine": "se3"}))
     fld = load_field(tmp_path)
     assert not any(p.requires_grad for p in fld.parameters())
     frame = trained.heldout[0]
@@ -188,7 +188,7 @@ def test_field_trains_renders_and_saves(trained: TrainResult, scene: Scene, tmp_
 
 @pytest.mark.slow
 def test_training_resumes_from_its_checkpoint(scene: Scene, tmp_path: Path) -> None:
-    settings = NerfSettings.from_dict({**TINY, "iterations": 20, "refine": "plane"})
+    settings = NerfSettings.model_validate({**TINY, "iterations": 20, "refine": "plane"})
     ckpt = tmp_path / "checkpoint.pt"
     first = Trainer(scene.views, settings, torch.device("cpu"))
     first.fit(ckpt)
@@ -197,13 +197,13 @@ def test_training_resumes_from_its_checkpoint(scene: Scene, tmp_path: Path) -> N
     assert second.load_checkpoint(ckpt) and second.iteration == 20
     for a, b in zip(first.field.parameters(), second.field.parameters(), strict=True):
         assert torch.equal(a, b)
-    other = NerfSettings.from_dict({**TINY, "iterations": 21, "refine": "plane"})
+    other = NerfSettings.model_validate({**TINY, "iterations": 21, "refine": "plane"})
     assert not Trainer(scene.views, other, torch.device("cpu")).load_checkpoint(ckpt)
 
 
 @pytest.mark.slow
 def test_a_probe_reads_the_field_at_its_marks_and_resumes(scene: Scene, tmp_path: Path) -> None:
-    settings = NerfSettings.from_dict({**TINY, "iterations": 20, "refine": "plane"})
+    settings = NerfSettings.model_validate({**TINY, "iterations": 20, "refine": "plane"})
     seen: list[int] = []
 
     def probe(fld: RadianceField) -> float:
@@ -221,7 +221,7 @@ def test_a_probe_reads_the_field_at_its_marks_and_resumes(scene: Scene, tmp_path
 
 @pytest.mark.slow
 def test_render_cli(trained: TrainResult, scene: Scene, tmp_path: Path) -> None:
-    save_result(tmp_path / "work" / "field", trained, NerfSettings.from_dict(TINY))
+    save_result(tmp_path / "work" / "field", trained, NerfSettings.model_validate(TINY))
     cams = [
         {
             "name": "front",
@@ -352,7 +352,7 @@ def test_a_ring_pixel_may_hold_matter_of_its_colour_but_not_of_another(
     own[idx] = m.colour[idx]
     floor = own.clone()
     floor[m.edge] = 1.0 - m.colour[m.edge]
-    settings = NerfSettings.from_dict({**TINY, "mask_band_px": 1})
+    settings = NerfSettings.model_validate({**TINY, "mask_band_px": 1})
     poses = make_pose_model("off", m.poses)
 
     def loss(pool: RayPool) -> float:
@@ -401,7 +401,7 @@ def test_without_a_ring_the_loss_is_the_labelled_one(trained: TrainResult, scene
     dirs = camera_dirs(views.camera)
     poses = make_pose_model("off", views.poses)
     idx = torch.randint(len(pool.view), (2048,), generator=torch.Generator().manual_seed(1))
-    settings = NerfSettings.from_dict({**TINY, "mask_band_px": 0})
+    settings = NerfSettings.model_validate({**TINY, "mask_band_px": 0})
     torch.manual_seed(0)
     with torch.no_grad():
         loss, mse = _batch_loss(
@@ -430,4 +430,4 @@ def test_without_a_ring_the_loss_is_the_labelled_one(trained: TrainResult, scene
 
 def test_a_ring_width_below_auto_is_refused() -> None:
     with pytest.raises(ValueError, match="mask_band_px"):
-        NerfSettings.from_dict({"mask_band_px": -2})
+        NerfSettings.model_validate({"mask_band_px": -2})

@@ -35,7 +35,7 @@ def _floating_block(sheet: bool = False, tall: float = BLOCK[5] - LIFT) -> Radia
     fld = new_field(
         torch.tensor([-0.5, -0.5, -0.05]),
         torch.tensor([0.5, 0.5, 0.6]),
-        NerfSettings.from_dict({"density_res": 48, "feature_res": 8}),
+        NerfSettings.model_validate({"density_res": 48, "feature_res": 8}),
     )
     centres = grid_points(
         fld.box_min.numpy().astype(np.float64),

@@ -1,51 +1,68 @@
-"""The stage runner: skip when unchanged, re-run what depends on a change, resume, errors."""
+"""The stage runner: skip when unchanged, re-run what depends on a change, resume, errors,
+and each stage's typed settings."""
 
 from __future__ import annotations
 
 import json
 import time
+from collections.abc import Mapping
 from pathlib import Path
-from typing import ClassVar
 
 import cv2
 import numpy as np
 import pytest
+from pydantic import Field
 
 from nerfoot.cli import main
 from nerfoot.errors import InputError
 from nerfoot.formats.capture import Box, write_boxes, write_capture_json
 from nerfoot.geometry import Camera
+from trainer.pipeline import registry
 from trainer.pipeline.runner import run_pipeline
-from trainer.pipeline.stage import Metrics, Stage, StageContext
+from trainer.pipeline.settings import Settings
+from trainer.pipeline.stage import PROFILES, Metrics, Stage, StageContext
 from trainer.pipeline.threads import thread_map
 
 RUNS: list[str] = []
 FAIL: set[str] = set()
 
 
-class BoxCount(Stage):
+class NoSettings(Settings):
+    """A test stage without settings."""
+
+
+class Factor(Settings):
+    """The settings of test stage `Scaled`."""
+
+    k: int = Field(default=1, description="the factor")
+
+
+class BoxCount(Stage[NoSettings]):
     """Test stage reading the boxes: writes how many there are."""
 
     name = "masks"
     capture_inputs = ("boxes",)
     outputs = ("a.json",)
+    settings_model = NoSettings
+    profiles: Mapping[str, NoSettings] = {"quick": NoSettings(), "full": NoSettings()}
 
-    def run(self, ctx: StageContext) -> Metrics:
+    def run(self, ctx: StageContext[NoSettings]) -> Metrics:
         RUNS.append(self.name)
         ctx.write_json("a.json", {"boxes": len(ctx.capture.boxes)})
         return {"boxes": len(ctx.capture.boxes)}
 
 
-class Scaled(Stage):
+class Scaled(Stage[Factor]):
     """Test stage reading the first stage's output and the scale; can be made to fail midway."""
 
     name = "poses"
     needs = ("masks",)
     capture_inputs = ("scale",)
     outputs = ("b.json", "b")
-    profiles: ClassVar = {"quick": {"k": 1}, "full": {"k": 2}}
+    settings_model = Factor
+    profiles: Mapping[str, Factor] = {"quick": Factor(), "full": Factor(k=2)}
 
-    def run(self, ctx: StageContext) -> Metrics:
+    def run(self, ctx: StageContext[Factor]) -> Metrics:
         RUNS.append(self.name)
         n = json.loads(ctx.path("a.json").read_text())["boxes"]
         with ctx.output_dir("b") as tmp:
@@ -54,8 +71,8 @@ class Scaled(Stage):
                     raise KeyboardInterrupt
                 (tmp / f"{i}.txt").write_text(str(i))
         ctx.note("ran the only path")
-        ctx.write_json("b.json", {"v": n * ctx.settings["k"] * ctx.capture.camera_height_m})
-        return {"k": ctx.settings["k"]}
+        ctx.write_json("b.json", {"v": n * ctx.settings.k * ctx.capture.camera_height_m})
+        return {"k": ctx.settings.k}
 
 
 TEST_STAGES = {
@@ -143,6 +160,13 @@ def test_cli_bad_input_exits_2(tmp_path: Path, capsys: pytest.CaptureFixture[str
     cap = make_capture(tmp_path / "cap")
     assert main(["train", str(cap), "--work", str(tmp_path / "w"), "--until", "nope"]) == 2
     assert "unknown stage" in capsys.readouterr().err
+
+
+def test_every_stage_s_profiles_are_instances_of_its_settings_model() -> None:
+    for target in registry.STAGES.values():
+        stage = registry.load_stage(target)
+        for profile in PROFILES:
+            assert isinstance(stage.profiles[profile], stage.settings_model), (target, profile)
 
 
 def test_thread_map_keeps_the_order_of_its_items(monkeypatch: pytest.MonkeyPatch) -> None:

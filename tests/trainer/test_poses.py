@@ -17,6 +17,7 @@ from nerfoot.formats.capture import load_capture, load_truth
 from nerfoot.geometry import Camera, invert, look_at, make_transform, rotvec_to_matrix
 from nerfoot.sim.capture import Placement, generate_capture
 from tests.sim.conftest import write_painted_box
+from trainer.nerf.config import NerfSettings
 from trainer.nerf.floor import height_per_row
 from trainer.nerfstudio import transform_matrix, transforms
 from trainer.pipeline.runner import run_pipeline
@@ -217,21 +218,23 @@ def test_poses_stage_needs_every_mask(capture: Path, tmp_path: Path) -> None:
         stage.run(ctx)
 
 
-SMALL = {
-    **PosesStage.profiles["quick"],
-    "views": 12,
-    "refine_iters": 12,
-    "photometric": {
-        "density_res": 32,
-        "feature_res": 16,
-        "iterations": 150,
-        "max_seconds": 0,
-        "batch_rays": 512,
-        "hull_views": 12,
-        "test_pose_iterations": 10,
-        "holdout_every": 0,
-    },
-}
+SMALL = PosesStage.profiles["quick"].model_copy(
+    update={
+        "views": 12,
+        "refine_iters": 12,
+        "photometric": NerfSettings(
+            density_res=32,
+            feature_res=16,
+            iterations=150,
+            max_seconds=0,
+            batch_rays=512,
+            hull_views=12,
+            test_pose_iterations=10,
+            holdout_every=0,
+            eval_frames=0,
+        ),
+    }
+)
 """Stage poses' quick profile cut to a test's size: a 32-voxel field trained 150 steps."""
 
 

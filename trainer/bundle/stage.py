@@ -6,10 +6,11 @@ import json
 import logging
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, ClassVar
+from typing import Any
 
 import numpy as np
 import numpy.typing as npt
+from pydantic import Field
 
 from edge_runtime.perception.segmenter import logit
 from nerfoot.formats.bundle import write_bundle
@@ -21,6 +22,7 @@ from trainer.calibrate.perception import record_pose_error
 from trainer.dataset.nerf_renderer import NerfRenderer
 from trainer.dataset.stage import floor_pose, read_footprint
 from trainer.dataset.store import LoadedDataset, load_dataset, read_labels
+from trainer.pipeline.settings import Settings
 from trainer.pipeline.stage import Metrics, Stage, StageContext
 from trainer.segmenter.bench import compare_latency
 from trainer.segmenter.export import HEADING_NAME, LOGITS_NAME, PARITY_ATOL, export_onnx, parity
@@ -110,6 +112,31 @@ def choose_threshold(
     return best, scores
 
 
+class BundleSettings(Settings):
+    """Stage bundle's settings: quantisation, its calibration, the checks."""
+
+    calibration: int = Field(
+        default=96, description="Training images that calibrate the int8 quantisation."
+    )
+    latency_runs: int = Field(default=200, description="Timed runs of each model.")
+    quant: QuantSettings = Field(
+        default_factory=QuantSettings, description="The int8 quantisation."
+    )
+    flip_average: bool = Field(
+        default=False,
+        description="The exported models average each image's output with its mirror's.",
+    )
+
+
+PROFILES = {
+    "quick": BundleSettings(flip_average=True),
+    "full": BundleSettings(calibration=256, latency_runs=500, flip_average=True),
+}
+"""Stage bundle's settings per `nerfoot train --profile`."""
+
+BundleContext = StageContext[BundleSettings]
+
+
 @dataclass(frozen=True)
 class _Onnx:
     """The exported fp32 model, its int8 quantisation, and how they were made."""
@@ -123,7 +150,7 @@ class _Onnx:
 
 
 def _export(
-    ctx: StageContext,
+    ctx: BundleContext,
     model: Segmenter,
     data: LoadedDataset,
     checked: npt.NDArray[np.int64],
@@ -131,12 +158,12 @@ def _export(
 ) -> _Onnx:
     """fp32 ONNX checked against PyTorch on items `checked`, then int8 calibrated on `calib`."""
     fp32, int8 = ctx.scratch / "model.onnx", ctx.scratch / "model.int8.onnx"
-    flip = bool(ctx.settings.get("flip_average", False))
+    flip = ctx.settings.flip_average
     export_onnx(model, fp32, flip)
     worst = parity(model, fp32, normalised(data, checked, model), flip)
     if worst > PARITY_ATOL:
         raise RuntimeError(f"fp32 ONNX differs from PyTorch by {worst:.2e} > {PARITY_ATOL}")
-    quant = QuantSettings(**ctx.settings.get("quant", {}))
+    quant = ctx.settings.quant
     quantize(fp32, int8, normalised(data, calib, model), quant)
     return _Onnx(fp32, int8, flip, worst, quant)
 
@@ -157,7 +184,7 @@ class _HeldOut:
 
 
 def _held_out(
-    ctx: StageContext,
+    ctx: BundleContext,
     onnx: _Onnx,
     cfg: ModelConfig,
     *,
@@ -188,7 +215,7 @@ def _held_out(
     if agreement < INT8_MIN_AGREEMENT:
         raise RuntimeError(f"int8 masks agree with fp32 on only {agreement:.4f} of pixels")
     latency = compare_latency(
-        {"fp32": onnx.fp32, "int8": onnx.int8}, runs=int(ctx.settings["latency_runs"])
+        {"fp32": onnx.fp32, "int8": onnx.int8}, runs=ctx.settings.latency_runs
     )
     return _HeldOut(
         n=len(idx),
@@ -203,7 +230,7 @@ def _held_out(
     )
 
 
-def _metrics(ctx: StageContext, onnx: _Onnx, held_out: _HeldOut) -> dict[str, Any]:
+def _metrics(ctx: BundleContext, onnx: _Onnx, held_out: _HeldOut) -> dict[str, Any]:
     """The bundle's `metrics`: held-out figures, the checks, the segmenter's best epoch."""
     seg_metrics = json.loads((ctx.path("segmenter") / METRICS_FILE).read_text())
     return {
@@ -225,7 +252,7 @@ def _metrics(ctx: StageContext, onnx: _Onnx, held_out: _HeldOut) -> dict[str, An
 
 
 def _report(
-    ctx: StageContext,
+    ctx: BundleContext,
     *,
     metrics: dict[str, Any],
     field_metrics: dict[str, Any] | None,
@@ -253,7 +280,7 @@ def _report(
     return report
 
 
-class BundleStage(Stage):
+class BundleStage(Stage[BundleSettings]):
     """fp32 + int8 ONNX models, held-out metrics, the report, and bundle.json."""
 
     name = "bundle"
@@ -261,12 +288,10 @@ class BundleStage(Stage):
     capture_inputs = ("camera",)
     outputs = ("bundle",)
     version = 3
-    profiles: ClassVar[dict[str, dict[str, Any]]] = {
-        "quick": {"calibration": 96, "latency_runs": 200, "quant": {}, "flip_average": True},
-        "full": {"calibration": 256, "latency_runs": 500, "quant": {}, "flip_average": True},
-    }
+    settings_model = BundleSettings
+    profiles = PROFILES
 
-    def run(self, ctx: StageContext) -> Metrics:
+    def run(self, ctx: StageContext[BundleSettings]) -> Metrics:
         """Export, check, quantise, evaluate, report and write DIR/bundle."""
         model = load_segmenter(ctx.path("segmenter"))
         cfg = model.config
@@ -277,9 +302,7 @@ class BundleStage(Stage):
         rng = np.random.default_rng(0)
         val = np.flatnonzero(at_input.split == "val")
         train = np.flatnonzero(at_input.split == "train")
-        calib = rng.choice(
-            train, size=min(len(train), int(ctx.settings["calibration"])), replace=False
-        )
+        calib = rng.choice(train, size=min(len(train), ctx.settings.calibration), replace=False)
         onnx = _export(ctx, model, at_input, val[:8] if len(val) else calib[:8], calib)
         held_out = _held_out(
             ctx, onnx, cfg, at_input=at_input, at_size=at_size, idx=val if len(val) else calib

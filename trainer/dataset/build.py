@@ -5,10 +5,9 @@ from __future__ import annotations
 import logging
 import time
 from collections.abc import Callable, Iterable
-from dataclasses import dataclass, field
-from typing import Any
 
 import numpy as np
+from pydantic import Field
 
 from nerfoot.geometry import Camera
 from trainer.dataset.backgrounds import Image, TextureBank, procedural_scene
@@ -16,40 +15,51 @@ from trainer.dataset.compose import Augment, Sample, Scene, compose, render_at
 from trainer.dataset.renderer import Renderer, robot_box_corners
 from trainer.dataset.sampling import ViewJitter, jitter_view, sample_pose
 from trainer.dataset.store import DatasetWriter
+from trainer.pipeline.settings import Settings
 
 log = logging.getLogger(__name__)
 
 
-@dataclass(frozen=True)
-class DatasetSettings:
-    """How many images of which kinds (a profile's `dataset` settings)."""
+class DatasetSettings(Settings):
+    """How many images of which kinds (stage dataset's settings extend these)."""
 
-    count: int = 1500
-    """robot views rendered from the field"""
-    copies: int = 1
-    """images composited from each rendered view (other backgrounds and changes): the
-    field's renders are the costly part"""
-    width: int = 320
-    """image width of the dataset (height keeps the camera's aspect)"""
-    generalise: float = 0.3
-    """fraction of synthetic images from other camera heights, tilts and fields of view"""
-    plate: float = 0.6
-    """fraction composited over the capture's background plate (the rest: procedural)"""
-    val_fraction: float = 0.1
-    """fraction of synthetic images held out for validation"""
-    min_box_px: float = 10.0
-    """smallest robot (its box's height, dataset pixels) worth a sample"""
-    seed: int = 0
-    augment: Augment = field(default_factory=Augment)
-    jitter: ViewJitter = field(default_factory=ViewJitter)
-
-    @classmethod
-    def from_dict(cls, d: dict[str, Any]) -> DatasetSettings:
-        """From a profile's settings (unknown keys are an error)."""
-        d = dict(d)
-        aug = Augment(**d.pop("augment", {}))
-        jitter = ViewJitter(**d.pop("jitter", {}))
-        return cls(augment=aug, jitter=jitter, **d)
+    count: int = Field(default=1500, description="robot views rendered from the field")
+    copies: int = Field(
+        default=1,
+        description=(
+            "images composited from each rendered view (other backgrounds and changes): the "
+            "field's renders are the costly part"
+        ),
+    )
+    width: int = Field(
+        default=320,
+        description="image width of the dataset (height keeps the camera's aspect)",
+    )
+    generalise: float = Field(
+        default=0.3,
+        description=(
+            "fraction of synthetic images from other camera heights, tilts and fields of view"
+        ),
+    )
+    plate: float = Field(
+        default=0.6,
+        description=(
+            "fraction composited over the capture's background plate (the rest: procedural)"
+        ),
+    )
+    val_fraction: float = Field(
+        default=0.1,
+        description="fraction of synthetic images held out for validation",
+    )
+    min_box_px: float = Field(
+        default=10.0,
+        description="smallest robot (its box's height, dataset pixels) worth a sample",
+    )
+    seed: int = Field(default=0, description="random seed of the views and compositing")
+    augment: Augment = Field(default_factory=Augment, description="the image changes")
+    jitter: ViewJitter = Field(
+        default_factory=ViewJitter, description="how far generalisation viewpoints stray"
+    )
 
 
 def dataset_size(camera: Camera, width: int) -> tuple[int, int]:

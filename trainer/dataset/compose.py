@@ -8,6 +8,7 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 import numpy.typing as npt
+from pydantic import Field
 
 from nerfoot.geometry import Camera, Footprint, Pose2D, heading_in_camera
 from nerfoot.geometry.polygon import footprint_mask
@@ -23,16 +24,18 @@ from trainer.dataset.renderer import (
     robot_box_corners,
 )
 from trainer.dataset.sampling import robot_transform
+from trainer.pipeline.settings import Settings
 
 
-@dataclass(frozen=True)
-class Augment:
-    """Probabilities and strengths of the image changes (per profile)."""
+class Augment(Settings):
+    """Probabilities and strengths of the image changes (stage dataset's `augment`)."""
 
-    shadow: float = 0.7
-    occlusion: float = 0.2
-    lighting: float = 1.0
-    degrade: float = 1.0
+    shadow: float = Field(default=0.7, description="probability of a cast shadow on the background")
+    occlusion: float = Field(default=0.2, description="probability of an occluder over the robot")
+    lighting: float = Field(default=1.0, description="strength of the lighting changes")
+    degrade: float = Field(
+        default=1.0, description="strength of the camera degradations (blur, noise)"
+    )
 
 
 @dataclass(frozen=True)

@@ -2,28 +2,34 @@
 
 from __future__ import annotations
 
-from dataclasses import dataclass, replace
+from dataclasses import replace
 
 import numpy as np
+from pydantic import Field
 
 from nerfoot.geometry import Camera, Pose2D, image_to_floor, invert, look_at
 from nerfoot.geometry.transforms import make_transform, rot_z
 from nerfoot.geometry.types import Mat4, Points3
 from trainer.dataset.renderer import image_box
+from trainer.pipeline.settings import Settings
 
 
-@dataclass(frozen=True)
-class ViewJitter:
+class ViewJitter(Settings):
     """How far generalisation viewpoints stray from the capture camera."""
 
-    height_scale: tuple[float, float] = (0.7, 1.4)
-    """camera height multiplied by a factor in this range"""
-    tilt_deg: float = 12.0
-    """camera pitch changed by up to this many degrees"""
-    roll_deg: float = 3.0
-    """camera roll up to this many degrees"""
-    focal_scale: tuple[float, float] = (0.8, 1.25)
-    """focal length multiplied by a factor in this range (field of view)"""
+    height_scale: tuple[float, float] = Field(
+        default=(0.7, 1.4),
+        description="camera height multiplied by a factor in this range",
+    )
+    tilt_deg: float = Field(
+        default=12.0,
+        description="camera pitch changed by up to this many degrees",
+    )
+    roll_deg: float = Field(default=3.0, description="camera roll up to this many degrees")
+    focal_scale: tuple[float, float] = Field(
+        default=(0.8, 1.25),
+        description="focal length multiplied by a factor in this range (field of view)",
+    )
 
 
 def jitter_view(

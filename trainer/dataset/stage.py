@@ -5,11 +5,12 @@ from __future__ import annotations
 import json
 from collections.abc import Iterator
 from pathlib import Path
-from typing import Any, ClassVar
+from typing import Any, Literal
 
 import cv2
 import numpy as np
 import numpy.typing as npt
+from pydantic import Field
 
 from nerfoot.errors import InputError
 from nerfoot.formats.poses import read_poses
@@ -59,7 +60,29 @@ def _labelled(
             yield capture_sample(img, camera, labels[i], footprint, size)
 
 
-class DatasetStage(Stage):
+class DatasetStageSettings(DatasetSettings):
+    """Stage dataset's settings: the dataset's, which renderer, and which capture frames."""
+
+    renderer: Literal["nerf", "pybullet"] = Field(
+        default="nerf", description="What renders the robot's views (`make_renderer`)."
+    )
+    capture_every: int = Field(
+        default=1,
+        description=(
+            "Every k-th capture frame is a training image; those halfway between are held out "
+            "(they set the bundle's threshold)."
+        ),
+    )
+
+
+PROFILES = {
+    "quick": DatasetStageSettings(count=900, copies=2, capture_every=2),
+    "full": DatasetStageSettings(count=4000, copies=2),
+}
+"""Stage dataset's settings per `nerfoot train --profile`."""
+
+
+class DatasetStage(Stage[DatasetStageSettings]):
     """Labelled synthetic images rendered from the field, and the labelled capture frames."""
 
     name = "dataset"
@@ -67,17 +90,14 @@ class DatasetStage(Stage):
     capture_inputs = ("camera", "video")
     outputs = ("dataset",)
     version = 2
-    profiles: ClassVar[dict[str, dict[str, Any]]] = {
-        "quick": {"count": 900, "copies": 2, "capture_every": 2},
-        "full": {"count": 4000, "copies": 2, "capture_every": 1},
-    }
+    settings_model = DatasetStageSettings
+    profiles = PROFILES
 
-    def run(self, ctx: StageContext) -> Metrics:
+    def run(self, ctx: StageContext[DatasetStageSettings]) -> Metrics:
         """Render, composite and write DIR/dataset."""
-        settings = dict(ctx.settings)
-        capture_every = int(settings.pop("capture_every", 1))
-        renderer = make_renderer(str(settings.pop("renderer", "nerf")), ctx.work)
-        ds = DatasetSettings.from_dict(settings)
+        ds = ctx.settings
+        capture_every = ds.capture_every
+        renderer = make_renderer(ds.renderer, ctx.work)
         poses = read_poses(ctx.path("poses.json"))
         # capture frames are labelled with the field's jointly refined poses when it has them
         refined = ctx.path("field") / POSES_FILE
@@ -108,7 +128,7 @@ class DatasetStage(Stage):
         return dict(metrics)
 
     @staticmethod
-    def _frames(ctx: StageContext) -> Iterator[Frame]:
+    def _frames(ctx: StageContext[DatasetStageSettings]) -> Iterator[Frame]:
         """(index, RGB frame, robot mask) for every frame with a mask."""
         for i, bgr in ctx.capture.read_frames():
             mask = cv2.imread(str(ctx.path(f"masks/{i:06d}.png")), cv2.IMREAD_GRAYSCALE)

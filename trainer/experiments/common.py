@@ -157,4 +157,4 @@ def write_report(
 
 def settings_with(base: dict[str, Any], **over: Any) -> NerfSettings:
     """NerfSettings from the experiment's base overrides plus this cell's."""
-    return NerfSettings.from_dict({**base, **over})
+    return NerfSettings.model_validate({**base, **over})

@@ -18,6 +18,7 @@ import numpy as np
 import numpy.typing as npt
 import shapely
 import torch
+from pydantic import Field
 from shapely.geometry import Polygon as ShapelyPolygon
 from shapely.geometry.base import BaseGeometry
 
@@ -25,29 +26,45 @@ from nerfoot.geometry import Footprint
 from nerfoot.geometry.polygon import FOOTPRINT_GAP_M, close_gaps
 from trainer.nerf.field import RadianceField
 from trainer.nerf.render import RayBatch, render_chunked
+from trainer.pipeline.settings import Settings
 
 log = logging.getLogger(__name__)
 
 
-@dataclass(frozen=True)
-class FootprintSettings:
+class FootprintSettings(Settings):
     """How the footprint is read off the field."""
 
-    cell_m: float = 0.0025
-    """Size of a column (a pixel of the downward view), metres."""
-    floor_clearance_m: float = 0.03
-    """Density below this height is ignored: the floor and shadows that masks may include.
-    Stage nerf stands the robot on z = 0 to about 1 cm; a shadow on the floor blurs up by
-    a voxel (9 mm at the quick profile): 3 cm keeps both out. A robot's outline is set by
-    its body and its wheels' widest part (a Husky tyre, radius 17.8 cm, reaches 10 cm
-    either side of its axle 3 cm up), so it does not depend on this height (measured on
-    Husky fields: 1 to 5 cm give the same outline)."""
-    threshold: float = 0.5
-    """A column whose opacity exceeds this is robot."""
-    simplify_m: float = 0.003
-    """Douglas-Peucker tolerance of the outline (its edges then move outward to cover)."""
-    gap_m: float = FOOTPRINT_GAP_M
-    """Gaps narrower than this are closed, as in the truth footprint (a planning outline)."""
+    cell_m: float = Field(
+        default=0.0025,
+        description="Size of a column (a pixel of the downward view), metres.",
+    )
+    floor_clearance_m: float = Field(
+        default=0.03,
+        description=(
+            "Density below this height is ignored: the floor and shadows that masks may include. "
+            "Stage nerf stands the robot on z = 0 to about 1 cm; a shadow on the floor blurs up "
+            "by a voxel (9 mm at the quick profile): 3 cm keeps both out. A robot's outline is "
+            "set by its body and its wheels' widest part (a Husky tyre, radius 17.8 cm, reaches "
+            "10 cm either side of its axle 3 cm up), so it does not depend on this height "
+            "(measured on Husky fields: 1 to 5 cm give the same outline)."
+        ),
+    )
+    threshold: float = Field(
+        default=0.5,
+        description="A column whose opacity exceeds this is robot.",
+    )
+    simplify_m: float = Field(
+        default=0.003,
+        description=(
+            "Douglas-Peucker tolerance of the outline (its edges then move outward to cover)."
+        ),
+    )
+    gap_m: float = Field(
+        default=FOOTPRINT_GAP_M,
+        description=(
+            "Gaps narrower than this are closed, as in the truth footprint (a planning outline)."
+        ),
+    )
 
 
 @dataclass

@@ -7,10 +7,8 @@ downward view of the field).
 
 from __future__ import annotations
 
-from collections.abc import Mapping
-from dataclasses import asdict, fields
 from pathlib import Path
-from typing import Any, ClassVar
+from typing import Any
 
 import cv2
 import numpy as np
@@ -37,7 +35,7 @@ def footprint_json(
         "area_m2": result.footprint.area,
         "height_m": result.height_m,
         "source": "field",
-        "settings": asdict(settings),
+        "settings": settings.model_dump(mode="json"),
     }
     if T_cam_floor is not None:
         obj["T_cam_floor"] = np.asarray(T_cam_floor).tolist()
@@ -77,22 +75,23 @@ def write_footprint(work: Path, result: FootprintResult, settings: FootprintSett
     atomic.write_json(work / FOOTPRINT_JSON, obj)
 
 
-class FootprintStage(Stage):
+PROFILES = {"quick": FootprintSettings(), "full": FootprintSettings(cell_m=0.002)}
+"""Stage footprint's settings per `nerfoot train --profile`."""
+
+
+class FootprintStage(Stage[FootprintSettings]):
     """Read the footprint and height off the trained field."""
 
     name = "footprint"
     needs = ("nerf",)
     outputs = (FOOTPRINT_JSON, FOOTPRINT_PNG)
     version = 3
-    profiles: ClassVar[Mapping[str, Mapping[str, Any]]] = {
-        "quick": asdict(FootprintSettings()),
-        "full": asdict(FootprintSettings(cell_m=0.002)),
-    }
+    settings_model = FootprintSettings
+    profiles = PROFILES
 
-    def run(self, ctx: StageContext) -> Metrics:
+    def run(self, ctx: StageContext[FootprintSettings]) -> Metrics:
         """Load the field, extract the footprint, write it."""
-        known = {f.name for f in fields(FootprintSettings)}
-        settings = FootprintSettings(**{k: v for k, v in ctx.settings.items() if k in known})
+        settings = ctx.settings
         set_threads()
         result = extract_footprint(load_field(ctx.path("field")), settings)
         write_footprint(ctx.work, result, settings)

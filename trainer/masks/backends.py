@@ -4,10 +4,11 @@ from __future__ import annotations
 
 import importlib
 from abc import ABC, abstractmethod
-from typing import Any, ClassVar
+from typing import ClassVar
 
 import numpy as np
 import numpy.typing as npt
+from pydantic import BaseModel
 
 from nerfoot.errors import InputError
 from trainer.pipeline.stage import Progress
@@ -33,11 +34,11 @@ class MaskBackend(ABC):
         """(N, H, W) robot masks for (N, H, W, 3) BGR frames and (N, 4) boxes."""
 
 
-def make_backend(name: str, options: dict[str, Any]) -> MaskBackend:
-    """The backend registered as `name`, built with `options`."""
+def make_backend(name: str, options: BaseModel) -> MaskBackend:
+    """The backend registered as `name`, built with its `options` (stage masks' settings)."""
     if name not in BACKENDS:
         raise InputError(f"unknown mask backend {name!r}; known: {', '.join(BACKENDS)}")
     module_name, _, class_name = BACKENDS[name].partition(":")
     cls = getattr(importlib.import_module(module_name), class_name)
-    backend: MaskBackend = cls(**options)
+    backend: MaskBackend = cls(options)
     return backend

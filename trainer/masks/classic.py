@@ -10,6 +10,7 @@ from typing import ClassVar
 import cv2
 import numpy as np
 import numpy.typing as npt
+from pydantic import Field
 
 from nerfoot.geometry import disk
 from trainer.masks.backends import MaskBackend
@@ -28,6 +29,7 @@ from trainer.masks.thin_parts import (
     recover_thin_parts,
     robot_size_px,
 )
+from trainer.pipeline.settings import Settings
 from trainer.pipeline.stage import Progress
 from trainer.pipeline.threads import cpu_threads
 
@@ -63,6 +65,41 @@ it took those false pixels from 0.16 % to 0.05 % of the robot's area
 (docs/lab/2026-12-24-poses-sessions.md, "seed 14's masks")."""
 
 
+class ClassicOptions(Settings):
+    """The classic backend's options (stage masks' `classic`)."""
+
+    box_margin_px: float = Field(
+        default=6.0, description="Pixels each box grows by, besides `box_margin_frac`."
+    )
+    box_margin_frac: float = Field(
+        default=0.06, description="Fraction of the robot's size (its median box) boxes grow by."
+    )
+    seed_threshold: float = Field(
+        default=6.0,
+        description="Colour difference (in noise levels) that seeds the first pass's GrabCut.",
+    )
+    threshold: float = Field(
+        default=10.0, description="Colour difference (in noise levels) that is robot later on."
+    )
+    grabcut_iters: int = Field(
+        default=3, description="GrabCut iterations per frame (0: the difference alone)."
+    )
+    passes: int = Field(
+        default=2,
+        description="Passes, each with the background rebuilt around the last masks (2 or more).",
+    )
+    exclude_px: int = Field(
+        default=7, description="Pixels a mask grows by to keep it out of the next background."
+    )
+    max_hole_px: int = Field(
+        default=30, description="Holes in a mask up to this many pixels are filled."
+    )
+    thin_parts: bool | None = Field(
+        default=None,
+        description="Give the robot back its 1-2 px parts (None: for a small robot in view).",
+    )
+
+
 class ClassicBackend(MaskBackend):
     """Background model + difference, seeded by box-limited GrabCut, in two or more passes.
 
@@ -82,28 +119,9 @@ class ClassicBackend(MaskBackend):
 
     name: ClassVar[str] = "classic"
 
-    def __init__(
-        self,
-        *,
-        box_margin_px: float = 6.0,
-        box_margin_frac: float = 0.06,
-        seed_threshold: float = 6.0,
-        threshold: float = 10.0,
-        grabcut_iters: int = 3,
-        passes: int = 2,
-        exclude_px: int = 7,
-        max_hole_px: int = 30,
-        thin_parts: bool | None = None,
-    ) -> None:
-        self.box_margin_px = box_margin_px
-        self.box_margin_frac = box_margin_frac
-        self.seed_threshold = seed_threshold
-        self.threshold = threshold
-        self.grabcut_iters = grabcut_iters
-        self.passes = max(2, passes)
-        self.exclude_px = exclude_px
-        self.max_hole_px = max_hole_px
-        self.thin_parts = thin_parts
+    def __init__(self, options: ClassicOptions | None = None) -> None:
+        self.options = ClassicOptions() if options is None else options
+        self.passes = max(2, self.options.passes)
         self.shadows = ShadowModel()
         self.cast_shadows = CAST_SHADOWS
         self.unseen_shadows = replace(self.shadows, ratio_min=UNSEEN_SHADOW_RATIO)
@@ -118,15 +136,19 @@ class ClassicBackend(MaskBackend):
         """(N, H, W) masks; the work happens in the region around all boxes."""
         n, height, width = frames.shape[:3]
         size = robot_size_px(boxes)
-        margin = self.box_margin_px + self.box_margin_frac * size
+        margin = self.options.box_margin_px + self.options.box_margin_frac * size
         roi = roi_of(boxes, 2.0 * margin + 4.0, width, height)
         x0, y0, x1, y1 = roi
         stack = frames[:, y0:y1, x0:x1]
         in_box = box_masks(boxes, margin, roi)
         valid = ~box_masks(boxes, 2.0 * margin, roi)
         masks = np.zeros((n, y1 - y0, x1 - x0), dtype=bool)
-        grow = disk(self.exclude_px)
-        thin = self.thin_parts if self.thin_parts is not None else size < SMALL_ROBOT_PX
+        grow = disk(self.options.exclude_px)
+        thin = (
+            self.options.thin_parts
+            if self.options.thin_parts is not None
+            else size < SMALL_ROBOT_PX
+        )
         floor = None
         # Frames are independent within a pass, and OpenCV and NumPy release the GIL:
         # threads share the cores without copying the stack to processes.
@@ -222,16 +244,18 @@ class ClassicBackend(MaskBackend):
         never = ~model.seen
         shadow |= never & deep
         cast |= never & deep_cast
-        difference = _clean((diff > self.threshold) & ~shadow & in_box, self.max_hole_px)
+        difference = _clean(
+            (diff > self.options.threshold) & ~shadow & in_box, self.options.max_hole_px
+        )
         mask = difference
-        if mask.sum() >= 30 and self.grabcut_iters > 0:
-            sure = _sure(diff > 2.5 * self.threshold, mask)
+        if mask.sum() >= 30 and self.options.grabcut_iters > 0:
+            sure = _sure(diff > 2.5 * self.options.threshold, mask)
             mask = self._grabcut(frame, mask, sure, cast & ~shadow, in_box) | (mask & ~cast)
             if thin:
                 mask = recover_thin_parts(mask, difference)
         rarely = model.seen_in_under(RARELY_SEEN) & in_box
         off_colour = rarely & chroma_differs(frame, floor, UNSEEN_CHROMA_TOL)
-        mask = refine_edges(frame, _clean(mask | off_colour, self.max_hole_px))
+        mask = refine_edges(frame, _clean(mask | off_colour, self.options.max_hole_px))
         if thin:
             mask = fill_unseen_holes(mask, model.seen)
         return mask & in_box
@@ -254,8 +278,8 @@ class ClassicBackend(MaskBackend):
         bgd = np.zeros((1, 65), np.float64)
         fgd = np.zeros((1, 65), np.float64)
         mode = cv2.GC_INIT_WITH_MASK
-        cv2.grabCut(image, gc, (0, 0, 0, 0), bgd, fgd, self.grabcut_iters, mode)
-        return _clean((gc == cv2.GC_FGD) | (gc == cv2.GC_PR_FGD), self.max_hole_px)
+        cv2.grabCut(image, gc, (0, 0, 0, 0), bgd, fgd, self.options.grabcut_iters, mode)
+        return _clean((gc == cv2.GC_FGD) | (gc == cv2.GC_PR_FGD), self.options.max_hole_px)
 
     def _seed(
         self,
@@ -266,11 +290,11 @@ class ClassicBackend(MaskBackend):
     ) -> npt.NDArray[np.bool_]:
         """A rough mask with a rough background: difference seeds, GrabCut in the box."""
         diff, (shadow,) = self._evidence(frame, background, outside)
-        fg = (diff > self.seed_threshold) & ~shadow & in_box
+        fg = (diff > self.options.seed_threshold) & ~shadow & in_box
         fg = cv2.morphologyEx(fg.astype(np.uint8), cv2.MORPH_OPEN, disk(1)) > 0
-        if fg.sum() < 30 or self.grabcut_iters <= 0:
-            return _clean(fg, self.max_hole_px)
-        sure = _sure(diff > 2.5 * self.seed_threshold, fg)
+        if fg.sum() < 30 or self.options.grabcut_iters <= 0:
+            return _clean(fg, self.options.max_hole_px)
+        sure = _sure(diff > 2.5 * self.options.seed_threshold, fg)
         return self._grabcut(frame, fg, sure, shadow, in_box)
 
 

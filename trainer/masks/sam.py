@@ -3,17 +3,31 @@
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Any, ClassVar
+from typing import Any, ClassVar, Literal, get_args
 
 import cv2
 import numpy as np
 import numpy.typing as npt
+from pydantic import Field
 
 from nerfoot.errors import InputError
 from trainer.masks.backends import MaskBackend
+from trainer.pipeline.settings import Settings
 from trainer.pipeline.stage import Progress
 
-MODEL_TYPES = ("vit_h", "vit_l", "vit_b")
+ModelType = Literal["vit_h", "vit_l", "vit_b"]
+MODEL_TYPES: tuple[ModelType, ...] = get_args(ModelType)
+
+
+class SamOptions(Settings):
+    """The sam backend's options (stage masks' `sam`)."""
+
+    checkpoint: str | None = Field(
+        default=None, description="SAM checkpoint file (NERFOOT_SAM_CHECKPOINT sets it)."
+    )
+    model_type: ModelType | None = Field(
+        default=None, description="SAM model (None: the one the checkpoint's file name names)."
+    )
 
 
 class SamBackend(MaskBackend):
@@ -21,7 +35,8 @@ class SamBackend(MaskBackend):
 
     name: ClassVar[str] = "sam"
 
-    def __init__(self, checkpoint: str | None = None, model_type: str | None = None) -> None:
+    def __init__(self, options: SamOptions) -> None:
+        checkpoint = options.checkpoint
         if not checkpoint:
             raise InputError(
                 "the sam mask backend needs a checkpoint file on disk: set "
@@ -31,9 +46,7 @@ class SamBackend(MaskBackend):
         path = Path(checkpoint)
         if not path.is_file():
             raise InputError("SAM checkpoint file is missing", path=path)
-        kind = model_type or next((m for m in MODEL_TYPES if m in path.name), "vit_b")
-        if kind not in MODEL_TYPES:
-            raise InputError(f"unknown SAM model type {kind!r}; known: {MODEL_TYPES}")
+        kind = options.model_type or next((m for m in MODEL_TYPES if m in path.name), "vit_b")
         try:
             import segment_anything  # noqa: PLC0415 (optional dependency)
         except ImportError:

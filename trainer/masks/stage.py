@@ -3,23 +3,52 @@
 from __future__ import annotations
 
 import os
+from collections.abc import Mapping
 from pathlib import Path
-from typing import Any, ClassVar
+from typing import Any, Literal
 
 import cv2
 import numpy as np
+from pydantic import Field
 
 from trainer.masks.backends import make_backend
 from trainer.masks.boxes import complete_boxes
+from trainer.masks.classic import ClassicOptions
+from trainer.masks.sam import SamOptions
 from trainer.masks.temporal import repair_outliers
-from trainer.pipeline.stage import Metrics, Stage, StageContext
+from trainer.pipeline.settings import Settings
+from trainer.pipeline.stage import Metrics, Stage, StageContext, merged
 
 MASK_NAME = "{:06d}.png"
 BACKEND_ENV = "NERFOOT_MASKS_BACKEND"
 SAM_CHECKPOINT_ENV = "NERFOOT_SAM_CHECKPOINT"
 
 
-class MasksStage(Stage):
+class MasksSettings(Settings):
+    """Stage masks' settings: the backend and each backend's options."""
+
+    backend: Literal["classic", "sam"] = Field(
+        default="classic",
+        description="Mask backend (NERFOOT_MASKS_BACKEND or NERFOOT_SAM_CHECKPOINT choose it).",
+    )
+    classic: ClassicOptions = Field(
+        default_factory=ClassicOptions, description="The classic backend's options."
+    )
+    sam: SamOptions = Field(default_factory=SamOptions, description="The sam backend's options.")
+    checkpoint_id: tuple[int, int] | None = Field(
+        default=None,
+        description="Size and mtime (ns) of the SAM checkpoint file: a new file runs it again.",
+    )
+
+
+PROFILES = {
+    "quick": MasksSettings(classic=ClassicOptions(grabcut_iters=2, passes=2)),
+    "full": MasksSettings(classic=ClassicOptions(grabcut_iters=4, passes=3)),
+}
+"""Stage masks' settings per `nerfoot train --profile`."""
+
+
+class MasksStage(Stage[MasksSettings]):
     """A robot silhouette for every frame, seeded by the boxes (missing boxes interpolated).
 
     The backend is `classic` unless NERFOOT_MASKS_BACKEND names another, or
@@ -30,30 +59,26 @@ class MasksStage(Stage):
     capture_inputs = ("video", "boxes")
     outputs = ("masks",)
     version = 9
-    profiles: ClassVar = {
-        "quick": {"backend": "classic", "options": {"grabcut_iters": 2, "passes": 2}},
-        "full": {"backend": "classic", "options": {"grabcut_iters": 4, "passes": 3}},
-    }
+    settings_model = MasksSettings
+    profiles = PROFILES
 
-    def settings(self, profile: str) -> dict[str, Any]:
+    def settings(self, profile: str, override: Mapping[str, Any] | None = None) -> MasksSettings:
         """The profile's settings, with the backend chosen by the environment if set."""
-        settings = super().settings(profile)
         checkpoint = os.environ.get(SAM_CHECKPOINT_ENV)
-        backend = os.environ.get(BACKEND_ENV) or ("sam" if checkpoint else settings["backend"])
-        if backend != settings["backend"]:
-            options: dict[str, Any] = {}
-            if backend == "sam":
-                options["checkpoint"] = checkpoint
-                if checkpoint and Path(checkpoint).is_file():
-                    stat = Path(checkpoint).stat()
-                    settings["checkpoint_id"] = [stat.st_size, stat.st_mtime_ns]
-            settings.update(backend=backend, options=options)
-        return settings
+        backend = os.environ.get(BACKEND_ENV) or ("sam" if checkpoint else None)
+        chosen: dict[str, Any] = {} if backend is None else {"backend": backend}
+        if backend == "sam":
+            chosen["sam"] = {"checkpoint": checkpoint}
+            if checkpoint and Path(checkpoint).is_file():
+                stat = Path(checkpoint).stat()
+                chosen["checkpoint_id"] = (stat.st_size, stat.st_mtime_ns)
+        return super().settings(profile, merged(chosen, override or {}))
 
-    def run(self, ctx: StageContext) -> Metrics:
+    def run(self, ctx: StageContext[MasksSettings]) -> Metrics:
         """Segment every frame and write the masks folder atomically."""
         capture = ctx.capture
-        backend = make_backend(ctx.settings["backend"], dict(ctx.settings["options"]))
+        s = ctx.settings
+        backend = make_backend(s.backend, s.classic if s.backend == "classic" else s.sam)
         boxes, given = complete_boxes(capture.boxes, capture.frame_count)
         missing = int((~given).sum())
         if missing:

@@ -7,19 +7,17 @@ Writes `DIR/field/`: `field.pt` (the field, see `trainer.nerf.load_field`), `pos
 
 from __future__ import annotations
 
-from collections.abc import Mapping
-from dataclasses import replace
-from typing import Any, ClassVar
-
 import cv2
 import numpy as np
+from pydantic import Field
 
-from trainer.nerf.config import PROFILES, NerfSettings
+from trainer.nerf.config import NerfSettings
 from trainer.nerf.floor import contact_and_bound, stand_on_floor
 from trainer.nerf.inputs import load_views
 from trainer.nerf.store import save_result, set_threads
 from trainer.nerf.train import recentre, train_field
 from trainer.nerf.training_views import Views
+from trainer.pipeline.settings import Settings
 from trainer.pipeline.stage import Metrics, Stage, StageContext
 from trainer.poses.scene_lines import PIN_SIGMA_DEG, scene_floor
 
@@ -29,7 +27,34 @@ POSES_TILT_SIGMA_DEG = 0.5
 """Stage poses' floor normal as the scene lines' prior (0.02-0.42 deg off, docs/poses.md)."""
 
 
-class NerfStage(Stage):
+class NerfStageSettings(Settings):
+    """Stage nerf's settings: the field and its training, and how many views it trains on."""
+
+    field: NerfSettings = Field(
+        default_factory=NerfSettings, description="The field and its training."
+    )
+    max_views: int = Field(
+        default=0,
+        description="Posed frames loaded for training, evenly spread over them (0: all).",
+    )
+
+
+PROFILES = {
+    # The time budget binds long before 3000 steps on a CPU, and the coarse grids step 2-3x
+    # faster, so the default marks gave them a third of the steps. These marks (3 % and 10 %
+    # of the budget) took the demo capture's footprint from IoU 0.91-0.92 to 0.949
+    # (docs/lab/2026-12-24-nerf-sessions.md, "The quick profile's resolution schedule").
+    "quick": NerfStageSettings(field=NerfSettings(upsample_at=(0.03, 0.1)), max_views=200),
+    "full": NerfStageSettings(
+        field=NerfSettings(
+            density_res=160, feature_res=80, iterations=12000, max_seconds=0.0, eval_frames=16
+        )
+    ),
+}
+"""Stage nerf's settings per `nerfoot train --profile`."""
+
+
+class NerfStage(Stage[NerfStageSettings]):
     """Train the field on the masked frames at the poses of stage poses, refining them."""
 
     name = "nerf"
@@ -37,21 +62,17 @@ class NerfStage(Stage):
     capture_inputs = ("camera", "video", "scale", "facing_camera_frame")
     outputs = (FIELD_DIR,)
     version = 14
-    profiles: ClassVar[Mapping[str, Mapping[str, Any]]] = {
-        name: {**NerfSettings().to_dict(), **over, "max_views": 0 if name == "full" else 200}
-        for name, over in PROFILES.items()
-    }
+    settings_model = NerfStageSettings
+    profiles = PROFILES
 
-    def run(self, ctx: StageContext) -> Metrics:
+    def run(self, ctx: StageContext[NerfStageSettings]) -> Metrics:
         """Load views, train (resuming from the scratch checkpoint), write `field/`."""
-        values: dict[str, Any] = dict(ctx.settings)
-        max_views = int(values.pop("max_views", 0))
-        settings = NerfSettings.from_dict(values)
+        settings = ctx.settings.field
         set_threads()
-        views = load_views(ctx.capture, ctx.work, max_views)
+        views = load_views(ctx.capture, ctx.work, ctx.settings.max_views)
         ctx.note(f"nerf: {len(views.frames)} posed views, refine={settings.refine}")
         if settings.refine == "plane":
-            settings = replace(settings, held_tilt=_held_tilt(ctx, views))
+            settings = settings.model_copy(update={"held_tilt": _held_tilt(ctx, views)})
         result = train_field(
             views,
             settings,
@@ -87,7 +108,9 @@ class NerfStage(Stage):
         return {k: round(v, 4) if isinstance(v, float) else v for k, v in result.metrics.items()}
 
 
-def _held_tilt(ctx: StageContext, views: Views) -> tuple[tuple[float, float, float], ...]:
+def _held_tilt(
+    ctx: StageContext[NerfStageSettings], views: Views
+) -> tuple[tuple[float, float, float], ...]:
     """The directions in which the scene's lines pin the floor normal (stage poses holds it
     there too, `trainer.poses.scene_lines`): the field's plane refinement keeps it."""
     grey = np.stack([cv2.cvtColor(im, cv2.COLOR_RGB2GRAY) for im in views.images])

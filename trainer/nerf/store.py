@@ -47,7 +47,7 @@ def save_field(folder: Path, field: RadianceField, settings: NerfSettings) -> Pa
     target = folder / FIELD_FILE
     payload: dict[str, Any] = {
         "format": FORMAT,
-        "settings": settings.to_dict(),
+        "settings": settings.model_dump(),
         "state": {k: v.detach().cpu() for k, v in field.state_dict().items()},
     }
     with atomic.atomic_path(target) as tmp:
@@ -64,7 +64,7 @@ def load_field(folder: str | Path, device: str | torch.device | None = None) -> 
     payload = torch.load(path, map_location="cpu", weights_only=True)
     if not isinstance(payload, dict) or payload.get("format") != FORMAT:
         raise InputError(f"not a {FORMAT} file", path=path, field="format")
-    settings = NerfSettings.from_dict(payload["settings"])
+    settings = NerfSettings.model_validate(payload["settings"])
     state = payload["state"]
     field = new_field(state["box_min"], state["box_max"], settings)
     field.density = torch.nn.Parameter(torch.empty_like(state["density"]))

@@ -13,7 +13,7 @@ from __future__ import annotations
 import logging
 import time
 from collections.abc import Callable, Iterable, Iterator
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -158,7 +158,9 @@ class Trainer:
         probe: Probe | None = None,
     ) -> None:
         # The untrusted ring's width is resolved here, so checkpoints hold the one used.
-        settings = replace(settings, mask_band_px=edge_ring_px(train.masks, settings.mask_band_px))
+        settings = settings.model_copy(
+            update={"mask_band_px": edge_ring_px(train.masks, settings.mask_band_px)}
+        )
         self.settings = settings
         self.device = device
         anchor = None
@@ -287,7 +289,7 @@ class Trainer:
         """Everything needed to resume."""
         return {
             "format": CHECKPOINT_FORMAT,
-            "settings": self.settings.to_dict(),
+            "settings": self.settings.model_dump(),
             "iteration": self.iteration,
             "seconds": self.seconds,
             "field": self.field.state_dict(),
@@ -307,7 +309,10 @@ class Trainer:
         if not path.exists():
             return False
         state = torch.load(path, map_location=self.device, weights_only=False)
-        if state.get("format") != CHECKPOINT_FORMAT or state["settings"] != self.settings.to_dict():
+        if (
+            state.get("format") != CHECKPOINT_FORMAT
+            or state["settings"] != self.settings.model_dump()
+        ):
             log.info("checkpoint %s is from other settings; starting afresh", path)
             return False
         fs = state["field"]

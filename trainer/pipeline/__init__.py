@@ -10,7 +10,14 @@ How to add a stage
 1. Write a class deriving from `Stage` in your own package, for example
    `trainer/footprint/stage.py`::
 
-       class FootprintStage(Stage):
+       class FootprintSettings(Settings):       # frozen, unknown keys refused
+           '''How the footprint is read off the field.'''
+
+           grid: int = Field(default=128, description="cells along the box's longer side")
+
+       PROFILES = {"quick": FootprintSettings(), "full": FootprintSettings(grid=256)}
+
+       class FootprintStage(Stage[FootprintSettings]):
            '''Footprint polygon from the trained field.'''
 
            name = "footprint"
@@ -18,10 +25,11 @@ How to add a stage
            capture_inputs = ("scale",)          # parts of the capture it reads (see CAPTURE_INPUTS)
            outputs = ("footprint.json",)        # files/folders under the work folder
            version = 1                          # bump when the algorithm's results change
-           profiles = {"quick": {"grid": 128}, "full": {"grid": 256}}
+           settings_model = FootprintSettings   # its settings; defaults are what the code uses
+           profiles = PROFILES                  # an instance of it per profile (hashed)
 
-           def run(self, ctx: StageContext) -> dict[str, float | int | str]:
-               grid = ctx.settings["grid"]
+           def run(self, ctx: StageContext[FootprintSettings]) -> dict[str, float | int | str]:
+               grid = ctx.settings.grid
                ...
                ctx.write_json("footprint.json", {...})       # atomic
                return {"area_m2": area}                       # quality figures for --json

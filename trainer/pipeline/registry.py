@@ -8,6 +8,7 @@ To add a stage, add one line here (see `trainer.pipeline` for the Stage contract
 from __future__ import annotations
 
 import importlib
+from typing import Any
 
 from nerfoot.errors import InputError
 from trainer.pipeline.stage import Stage
@@ -26,7 +27,7 @@ STAGES: dict[str, str] = {
 }
 
 
-def load_stage(target: str) -> type[Stage]:
+def load_stage(target: str) -> type[Stage[Any]]:
     """Import the Stage class named by a "module:Class" target."""
     module_name, _, class_name = target.partition(":")
     cls = getattr(importlib.import_module(module_name), class_name)

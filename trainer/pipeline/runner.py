@@ -17,6 +17,7 @@ from nerfoot.errors import InputError
 from nerfoot.formats.capture import Capture, load_capture
 from trainer.pipeline import registry
 from trainer.pipeline.hashing import hash_capture_inputs, hash_json, hash_paths
+from trainer.pipeline.settings import Settings
 from trainer.pipeline.stage import (
     PROFILES,
     Metrics,
@@ -88,13 +89,16 @@ def run_pipeline(
         log.info("train %s -> %s (profile %s, until %s)", capture_dir, work, profile, until)
         for name in names:
             stage = registry.load_stage(table[name])()
+            settings = stage.settings(profile)
             missing = [n for n in stage.needs if n not in output_hashes]
             if missing:
                 raise InputError(
                     f"stage {name!r} needs {missing}, which this build does not provide",
                     field="--until",
                 )
-            result, out_hash = _run_stage(stage, capture, work, profile, output_hashes)
+            result, out_hash = _run_stage(
+                stage, settings, capture, work, profile=profile, upstream=output_hashes
+            )
             output_hashes[name] = out_hash
             results.append(result)
         total = time.perf_counter() - started
@@ -102,13 +106,15 @@ def run_pipeline(
     return RunSummary(str(capture_dir), str(work), profile, until, round(total, 3), results)
 
 
-def _stage_key(stage: Stage, capture_root: Path, profile: str, upstream: dict[str, str]) -> str:
+def _stage_key(
+    stage: Stage[Any], settings: Settings, capture_root: Path, upstream: dict[str, str]
+) -> str:
     """The hash of everything `stage` reads: capture parts, upstream outputs, settings."""
     return hash_json(
         {
             "stage": stage.name,
             "version": stage.version,
-            "settings": stage.settings(profile),
+            "settings": settings.model_dump(mode="json"),
             "capture": hash_capture_inputs(capture_root, stage.capture_inputs),
             "needs": {n: upstream[n] for n in stage.needs},
         }
@@ -116,9 +122,15 @@ def _stage_key(stage: Stage, capture_root: Path, profile: str, upstream: dict[st
 
 
 def _run_stage(
-    stage: Stage, capture: Capture, work: Path, profile: str, upstream: dict[str, str]
+    stage: Stage[Any],
+    settings: Settings,
+    capture: Capture,
+    work: Path,
+    *,
+    profile: str,
+    upstream: dict[str, str],
 ) -> tuple[StageResult, str]:
-    key = _stage_key(stage, Path(capture.root), profile, upstream)
+    key = _stage_key(stage, settings, Path(capture.root), upstream)
     state_path = work / STATE_DIR / "state" / f"{stage.name}.json"
     state = _read_state(state_path)
     current = hash_paths(work, stage.outputs)
@@ -154,7 +166,7 @@ def _run_stage(
         capture=capture,
         work=work,
         profile=profile,
-        settings=stage.settings(profile),
+        settings=settings,
         log=stage_log,
         progress=Progress(stage.name, progress_enabled()),
         scratch=scratch,

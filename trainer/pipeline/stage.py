@@ -10,8 +10,9 @@ from collections.abc import Iterable, Iterator, Mapping
 from contextlib import contextmanager
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import TYPE_CHECKING, Any, ClassVar, TypeVar
+from typing import TYPE_CHECKING, Any, ClassVar, Generic, TypeVar
 
+from pydantic import ValidationError
 from rich.console import Console
 from rich.progress import (
     BarColumn,
@@ -23,11 +24,14 @@ from rich.progress import (
 from rich.progress import Progress as RichProgress
 
 from nerfoot import atomic
+from nerfoot.errors import InputError
+from trainer.pipeline.settings import Settings
 
 if TYPE_CHECKING:
     from nerfoot.formats.capture import Capture
 
 T = TypeVar("T")
+S = TypeVar("S", bound=Settings)
 
 Metrics = dict[str, float | int | str]
 """Quality figures a stage reports (they appear in `nerfoot train --json`)."""
@@ -36,8 +40,8 @@ PROFILES = ("quick", "full")
 """Profile names: `quick` for a fast usable result, `full` for the best one."""
 
 
-class Stage(ABC):
-    """One step of the pipeline.
+class Stage(ABC, Generic[S]):
+    """One step of the pipeline, its settings an instance of `S` (a `Settings` model).
 
     Subclasses declare, as class attributes:
     - `name`: the stage's name (as in the registry and `--until`);
@@ -46,7 +50,12 @@ class Stage(ABC):
       CAPTURE_INPUTS`: "camera", "fps", "scale", "facing_camera_frame", "video", "boxes");
     - `outputs`: files or folders it writes, relative to the work folder;
     - `version`: bump it when a code change alters the results (it is hashed);
-    - `profiles`: the settings for each profile (hashed; `ctx.settings` is the chosen one).
+    - `settings_model`: its settings model, `S`, whose defaults are what the code uses;
+    - `profiles`: an instance of `S` for each profile (hashed; `ctx.settings` is the chosen
+      one, with the run's overrides on top).
+
+    `settings_model` and `profiles` are typed by `S`, which a ClassVar cannot be: they are
+    class attributes all the same.
     """
 
     name: ClassVar[str]
@@ -54,15 +63,36 @@ class Stage(ABC):
     capture_inputs: ClassVar[tuple[str, ...]] = ()
     outputs: ClassVar[tuple[str, ...]] = ()
     version: ClassVar[int] = 1
-    profiles: ClassVar[Mapping[str, Mapping[str, Any]]] = {"quick": {}, "full": {}}
+    settings_model: type[S]
+    profiles: Mapping[str, S]
 
-    def settings(self, profile: str) -> dict[str, Any]:
-        """The settings of `profile` for this stage (what `ctx.settings` holds)."""
-        return dict(self.profiles.get(profile, {}))
+    def settings(self, profile: str, override: Mapping[str, Any] | None = None) -> S:
+        """The settings of `profile` for this stage (what `ctx.settings` holds), with the keys
+        of `override` on top (nested groups merged key by key); an unknown key or a wrong
+        value is an InputError naming the stage and the field."""
+        chosen = self.profiles[profile]
+        if not override:
+            return chosen
+        try:
+            return self.settings_model.model_validate(merged(chosen.model_dump(), override))
+        except ValidationError as exc:
+            raise InputError.from_validation(exc, path="settings", prefix=self.name) from None
 
     @abstractmethod
-    def run(self, ctx: StageContext) -> Metrics:
+    def run(self, ctx: StageContext[S]) -> Metrics:
         """Do the work, write every output atomically, and return quality figures."""
+
+
+def merged(base: Mapping[str, Any], over: Mapping[str, Any]) -> dict[str, Any]:
+    """`base` with the keys of `over` on top; where both hold a mapping, merged alike."""
+    out = dict(base)
+    for key, value in over.items():
+        below = out.get(key)
+        if isinstance(value, Mapping) and isinstance(below, Mapping):
+            out[key] = merged(below, value)
+        else:
+            out[key] = value
+    return out
 
 
 class Progress:
@@ -95,13 +125,13 @@ class Progress:
 
 
 @dataclass
-class StageContext:
+class StageContext(Generic[S]):
     """What a running stage gets: the capture, the work folder, its settings, log, progress."""
 
     capture: Capture
     work: Path
     profile: str
-    settings: dict[str, Any]
+    settings: S
     log: logging.Logger
     progress: Progress
     scratch: Path

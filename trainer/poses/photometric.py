@@ -29,7 +29,6 @@ than a grid row (a far camera), the contact is lifted by half the difference
 from __future__ import annotations
 
 import logging
-from collections.abc import Mapping
 from dataclasses import dataclass, replace
 from typing import Any
 
@@ -91,13 +90,13 @@ def refine_photometric(
     model: SpinModel,
     frames_bgr: npt.NDArray[np.uint8],
     masks: npt.NDArray[np.bool_],
-    settings: Mapping[str, Any],
+    settings: NerfSettings,
     *,
     held_tilt: npt.ArrayLike = (),
     track: Track | None = None,
 ) -> PhotometricResult:
-    """The spin model after a field training from `model`; `settings` override the field's
-    defaults (`NerfSettings`; `max_seconds` is the time budget). `model` must stand on the
+    """The spin model after a field training from `model` with the field's `settings`
+    (`max_seconds` is the time budget). `model` must stand on the
     silhouettes' floor (stage poses' anchor). Its floor normal is kept along the camera-frame
     directions `held_tilt` (where the scene's lines know it).
 
@@ -107,10 +106,11 @@ def refine_photometric(
     rgb = np.stack([cv2.cvtColor(frames_bgr[f], cv2.COLOR_BGR2RGB) for f in frames])
     poses = np.stack([model.T_cam_robot(f) for f in frames])
     views = Views(capture.camera, frames, rgb, masks[frames], poses)
-    held = np.asarray(held_tilt, dtype=np.float64).reshape(-1, 3).tolist()
-    nerf = NerfSettings.from_dict({"eval_frames": 0, **settings, "held_tilt": held})
+    pinned = np.asarray(held_tilt, dtype=np.float64).reshape(-1, 3)
+    held = tuple((float(x), float(y), float(z)) for x, y, z in pinned)
+    nerf = settings.model_copy(update={"held_tilt": held})
     if len(held) == 2 and nerf.mask_band_px < 0:
-        nerf = replace(nerf, mask_band_px=0)
+        nerf = nerf.model_copy(update={"mask_band_px": 0})
     set_threads()
     result = train_field(
         views,

@@ -3,16 +3,19 @@
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Any, ClassVar
+from typing import Any
 
 import cv2
 import numpy as np
 import numpy.typing as npt
+from pydantic import Field
 
 from nerfoot.errors import InputError
 from nerfoot.geometry import Camera
 from trainer.masks.stage import MASK_NAME
+from trainer.nerf.config import NerfSettings
 from trainer.nerfstudio import write_transforms
+from trainer.pipeline.settings import Settings
 from trainer.pipeline.stage import Metrics, Stage, StageContext
 from trainer.poses.anchor import (
     extent_along,
@@ -36,19 +39,21 @@ MAX_CIRCLE_RESIDUAL = 0.02
 """SfM camera centres farther than this (relative to the radius) from a circle: not a spin."""
 MIN_ARC_DEG = 270.0
 """SfM must register frames over most of a turn; headings are not extrapolated further."""
-PHOTOMETRIC = {
-    "density_res": 96,
-    "feature_res": 48,
-    "batch_rays": 2048,
-    "lr_pose": 2e-3,
-    "holdout_every": 0,
-    "spin_harmonics": 2,
-    "max_seconds": 0.0,
-}
+PHOTOMETRIC = NerfSettings(
+    density_res=96,
+    feature_res=48,
+    iterations=1000,
+    batch_rays=2048,
+    lr_pose=2e-3,
+    holdout_every=0,
+    eval_frames=0,
+    spin_harmonics=2,
+    max_seconds=0.0,
+)
 """The photometric refinement's field: coarser and with smaller batches than stage nerf's
 (more steps in the same time), twice its pose learning rate, two shared heading waves and
 the spin rate learnt from every ray (`spin_harmonics`), every frame posed by the training
-(none held out), and a fixed number of steps (each profile's `iterations`), not a time.
+(none held out, none rendered for metrics), and a fixed number of steps, not a time.
 Its floor contact decides the axis and moves with how far the field has trained: 96 voxels
 (rows 1.2 cm) put the axis within 0.07-1.13 cm on six captures against 0.15-1.44 at 64
 (docs/lab/2026-12-24-poses-sessions.md, "the tilt from the scene's lines")."""
@@ -57,7 +62,49 @@ SILHOUETTE_TILT_SIGMA_DEG = 1.0
 on the simulated captures (docs/poses.md)."""
 
 
-class PosesStage(Stage):
+class PosesSettings(Settings):
+    """Stage poses' settings."""
+
+    sfm_features: int = Field(default=2048, description="Most SIFT features SfM keeps per frame.")
+    sfm_overlap: int = Field(
+        default=8,
+        description="SfM matches each frame with this many next ones (and those a turn on).",
+    )
+    min_registered: float = Field(
+        default=0.6,
+        description="SfM must register this fraction of the frames, else the fallback poses.",
+    )
+    views: int = Field(
+        default=24, description="Evenly spaced silhouettes that carve the visual hull."
+    )
+    refine_iters: int = Field(
+        default=40, description="Iterations of the spin model's silhouette refinement."
+    )
+    photometric: NerfSettings | None = Field(
+        default=PHOTOMETRIC,
+        description="The photometric refinement's field and its training (None: no refinement).",
+    )
+    scene_lines: bool = Field(
+        default=True, description="Hold the floor normal where the scene's lines pin it."
+    )
+
+
+PROFILES = {
+    "quick": PosesSettings(),
+    "full": PosesSettings(
+        sfm_features=4096,
+        sfm_overlap=12,
+        views=48,
+        refine_iters=200,
+        photometric=PHOTOMETRIC.model_copy(update={"iterations": 2400}),
+    ),
+}
+"""Stage poses' settings per `nerfoot train --profile`."""
+
+PosesContext = StageContext[PosesSettings]
+
+
+class PosesStage(Stage[PosesSettings]):
     """Camera poses relative to the robot: SfM + spin model, or the silhouette fallback."""
 
     name = "poses"
@@ -65,28 +112,10 @@ class PosesStage(Stage):
     capture_inputs = ("camera", "fps", "video", "scale", "facing_camera_frame")
     outputs = ("poses.json", "transforms.json", "images")
     version = 21
-    profiles: ClassVar = {
-        "quick": {
-            "sfm_features": 2048,
-            "sfm_overlap": 8,
-            "min_registered": 0.6,
-            "views": 24,
-            "refine_iters": 40,
-            "photometric": {**PHOTOMETRIC, "iterations": 1000},
-            "scene_lines": True,
-        },
-        "full": {
-            "sfm_features": 4096,
-            "sfm_overlap": 12,
-            "min_registered": 0.6,
-            "views": 48,
-            "refine_iters": 200,
-            "photometric": {**PHOTOMETRIC, "iterations": 2400},
-            "scene_lines": True,
-        },
-    }
+    settings_model = PosesSettings
+    profiles = PROFILES
 
-    def run(self, ctx: StageContext) -> Metrics:
+    def run(self, ctx: PosesContext) -> Metrics:
         """Estimate, anchor and refine the spin model; write the poses atomically."""
         capture = ctx.capture
         s = ctx.settings
@@ -94,7 +123,7 @@ class PosesStage(Stage):
         sil = Silhouettes(masks, capture.camera)
         frames = capture.load_frames()
         n = capture.frame_count
-        views = silhouette_views(masks, s["views"])
+        views = silhouette_views(masks, s.views)
         model, path, figures = self._initial(ctx, frames, masks, sil, views)
         model = _fill_angles(model, n)
         model = self._anchor(ctx, model, sil, views)
@@ -109,7 +138,7 @@ class PosesStage(Stage):
             model,
             sil,
             views,
-            iters=s["refine_iters"],
+            iters=s.refine_iters,
             progress=ctx.progress,
             anchor=lambda m: self._scale_by_length(
                 ctx, self._anchor(ctx, m, sil, views), sil, views
@@ -152,12 +181,12 @@ class PosesStage(Stage):
 
     @staticmethod
     def _scene_floor(
-        ctx: StageContext, frames: npt.NDArray[np.uint8], masks: npt.NDArray[np.bool_], up: Floats
+        ctx: PosesContext, frames: npt.NDArray[np.uint8], masks: npt.NDArray[np.bool_], up: Floats
     ) -> SceneFloor | None:
         """The floor normal from the scene's lines (`scene_lines`), `up` (the silhouettes')
         its prior, where they pin it in at least one direction; else None, and the images
         decide the tilt."""
-        if not ctx.settings["scene_lines"]:
+        if not ctx.settings.scene_lines:
             return None
         grey = np.stack([cv2.cvtColor(f, cv2.COLOR_BGR2GRAY) for f in frames])
         found = scene_floor(grey, masks, ctx.capture.camera, up, SILHOUETTE_TILT_SIGMA_DEG)
@@ -175,7 +204,7 @@ class PosesStage(Stage):
 
     @staticmethod
     def _photometric(
-        ctx: StageContext,
+        ctx: PosesContext,
         model: SpinModel,
         frames: npt.NDArray[np.uint8],
         masks: npt.NDArray[np.bool_],
@@ -184,7 +213,7 @@ class PosesStage(Stage):
     ) -> PhotometricResult | None:
         """The silhouette model refined on the frames' colours (`refine_photometric`);
         None where the profile turns it off or no field can be carved from the model."""
-        if ctx.settings["photometric"] is None:
+        if ctx.settings.photometric is None:
             return None
         try:
             found = refine_photometric(
@@ -192,7 +221,7 @@ class PosesStage(Stage):
                 model,
                 frames,
                 masks,
-                ctx.settings["photometric"],
+                ctx.settings.photometric,
                 held_tilt=held_tilt,
                 track=lambda steps, total: ctx.progress.track(steps, total, "photometric"),
             )
@@ -208,7 +237,7 @@ class PosesStage(Stage):
 
     @staticmethod
     def _anchor(
-        ctx: StageContext, model: SpinModel, sil: Silhouettes, views: list[int]
+        ctx: PosesContext, model: SpinModel, sil: Silhouettes, views: list[int]
     ) -> SpinModel:
         """Floor through the robot's lowest point; metric scale from the camera height."""
         model = place_floor(model, sil, views)
@@ -217,7 +246,7 @@ class PosesStage(Stage):
 
     @staticmethod
     def _scale_by_length(
-        ctx: StageContext, model: SpinModel, sil: Silhouettes, views: list[int]
+        ctx: PosesContext, model: SpinModel, sil: Silhouettes, views: list[int]
     ) -> SpinModel:
         """Metric scale from the robot's length along its forward axis, where given."""
         length_m = ctx.capture.robot_length_m
@@ -227,7 +256,7 @@ class PosesStage(Stage):
 
     def _initial(
         self,
-        ctx: StageContext,
+        ctx: PosesContext,
         frames: npt.NDArray[np.uint8],
         masks: npt.NDArray[np.bool_],
         sil: Silhouettes,
@@ -244,14 +273,14 @@ class PosesStage(Stage):
                 masks,
                 ctx.capture.camera,
                 ctx.scratch,
-                overlap=s["sfm_overlap"],
-                max_features=s["sfm_features"],
+                overlap=s.sfm_overlap,
+                max_features=s.sfm_features,
             )
         except SfmError as exc:
             sfm, why = None, str(exc)
         registered = len(sfm.frames) if sfm else 0
         figures["sfm_registered"] = registered
-        if sfm is not None and registered >= s["min_registered"] * n:
+        if sfm is not None and registered >= s.min_registered * n:
             try:
                 fit = fit_circle(sfm)
             except ValueError as exc:
@@ -269,14 +298,14 @@ class PosesStage(Stage):
                     f"{100 * fit.residual_rel:.1f} %, arc {fit.arc_deg:.0f} deg)"
                 )
         elif not why:
-            why = f"SfM registered {registered} of {n} frames (needs {s['min_registered']:.0%})"
+            why = f"SfM registered {registered} of {n} frames (needs {s.min_registered:.0%})"
         ctx.note(f"poses from the feature-free circular-motion fallback: {why}")
         height = ctx.capture.camera_height_m or 1.0
         model = circular_motion(masks, sil, views, height=height, progress=ctx.progress)
         return model, "fallback", figures
 
 
-def _read_masks(ctx: StageContext) -> npt.NDArray[np.bool_]:
+def _read_masks(ctx: PosesContext) -> npt.NDArray[np.bool_]:
     return read_masks(ctx.path("masks"), ctx.capture.camera, ctx.capture.frame_count)
 
 

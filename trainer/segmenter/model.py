@@ -12,40 +12,36 @@ the robot's features from being diluted by the background).
 
 from __future__ import annotations
 
-from dataclasses import asdict, dataclass
-from typing import Any
+from typing import Literal
 
 import torch
+from pydantic import Field
 from torch import Tensor, nn
 
+from trainer.pipeline.settings import Settings
 
-@dataclass(frozen=True)
-class ModelConfig:
+
+class ModelConfig(Settings):
     """Architecture and input contract of a segmenter."""
 
-    width: int = 192
-    """input width, pixels (a multiple of 16)"""
-    height: int = 144
-    """input height, pixels (a multiple of 16)"""
-    channels: tuple[int, int, int, int] = (16, 24, 48, 96)
-    """feature channels at strides 2, 4, 8 and 16"""
-    upsample: str = "nearest"
-    """decoder upsampling: "nearest" resize or "deconv" (2x2 transposed convolution)"""
-    mean: tuple[float, float, float] = (0.45, 0.45, 0.45)
-    std: tuple[float, float, float] = (0.25, 0.25, 0.25)
-
-    def to_dict(self) -> dict[str, Any]:
-        """JSON-ready dict."""
-        return asdict(self)
-
-    @classmethod
-    def from_dict(cls, d: dict[str, Any]) -> ModelConfig:
-        """From `to_dict`'s output."""
-        d = dict(d)
-        for key in ("channels", "mean", "std"):
-            if key in d:
-                d[key] = tuple(d[key])
-        return cls(**d)
+    width: int = Field(default=192, description="input width, pixels (a multiple of 16)")
+    height: int = Field(default=144, description="input height, pixels (a multiple of 16)")
+    channels: tuple[int, int, int, int] = Field(
+        default=(16, 24, 48, 96),
+        description="feature channels at strides 2, 4, 8 and 16",
+    )
+    upsample: Literal["nearest", "deconv"] = Field(
+        default="nearest",
+        description=(
+            'decoder upsampling: "nearest" resize or "deconv" (2x2 transposed convolution)'
+        ),
+    )
+    mean: tuple[float, float, float] = Field(
+        default=(0.45, 0.45, 0.45), description="RGB mean subtracted from the [0, 1] input"
+    )
+    std: tuple[float, float, float] = Field(
+        default=(0.25, 0.25, 0.25), description="RGB deviation the input is divided by"
+    )
 
 
 def conv_bn_relu(cin: int, cout: int, stride: int = 1) -> nn.Sequential:

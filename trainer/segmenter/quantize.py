@@ -14,9 +14,8 @@ from __future__ import annotations
 import logging
 import tempfile
 from collections.abc import Iterator
-from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import Any, Literal
 
 import numpy as np
 import numpy.typing as npt
@@ -29,29 +28,45 @@ from onnxruntime.quantization import (
     quantize_static,
 )
 from onnxruntime.quantization.shape_inference import quant_pre_process
+from pydantic import Field
 
+from trainer.pipeline.settings import Settings
 from trainer.segmenter.export import INPUT_NAME
 
 log = logging.getLogger(__name__)
 
 
-@dataclass(frozen=True)
-class QuantSettings:
+class QuantSettings(Settings):
     """Static quantisation choices (measured: see docs/segmenter.md)."""
 
-    per_channel: bool = True
-    fmt: str = "qdq"
-    """"qdq" (QuantizeLinear/DequantizeLinear pairs) or "qoperator" (QLinearConv...)"""
-    op_types: tuple[str, ...] = ("Conv", "Relu", "Add", "Resize", "ConvTranspose")
-    """operator types to quantise; others stay fp32"""
-    exclude_first: bool = True
-    """keep the first convolution (3-channel RGB input) in fp32: measured faster"""
-    exclude_mask_head: bool = False
-    """keep the last convolution (the footprint logits) in fp32; the heading head (pooling,
-    Gemm) is never quantised: it is tiny and its ops are not in `op_types`"""
-    method: str = "minmax"
-    """calibration: "minmax", "percentile" or "entropy\""""
-    extra: dict[str, Any] = field(default_factory=dict)
+    per_channel: bool = Field(default=True, description="weights quantised per output channel")
+    fmt: Literal["qdq", "qoperator"] = Field(
+        default="qdq",
+        description=(
+            '"qdq" (QuantizeLinear/DequantizeLinear pairs) or "qoperator" (QLinearConv...)'
+        ),
+    )
+    op_types: tuple[str, ...] = Field(
+        default=("Conv", "Relu", "Add", "Resize", "ConvTranspose"),
+        description="operator types to quantise; others stay fp32",
+    )
+    exclude_first: bool = Field(
+        default=True,
+        description="keep the first convolution (3-channel RGB input) in fp32: measured faster",
+    )
+    exclude_mask_head: bool = Field(
+        default=False,
+        description=(
+            "keep the last convolution (the footprint logits) in fp32; the heading head (pooling, "
+            "Gemm) is never quantised: it is tiny and its ops are not in `op_types`"
+        ),
+    )
+    method: Literal["minmax", "percentile", "entropy"] = Field(
+        default="minmax", description="calibration method"
+    )
+    extra: dict[str, Any] = Field(
+        default_factory=dict, description="extra_options of onnxruntime's quantize_static"
+    )
 
 
 class _Reader(CalibrationDataReader):  # type: ignore[misc]

@@ -3,15 +3,16 @@
 from __future__ import annotations
 
 import json
-from dataclasses import asdict
 from pathlib import Path
-from typing import Any, ClassVar
+from typing import Any
 
 import torch
+from pydantic import Field
 
 from nerfoot.atomic import write_json
 from nerfoot.errors import InputError
 from trainer.dataset.store import load_dataset
+from trainer.pipeline.settings import Settings
 from trainer.pipeline.stage import Metrics, Stage, StageContext
 from trainer.segmenter.model import ModelConfig, Segmenter
 from trainer.segmenter.plots import plot_history
@@ -27,7 +28,11 @@ def save_segmenter(
 ) -> dict[str, Any]:
     """Write the trained network, its config, its metrics and curves into `folder`."""
     torch.save(model.state_dict(), folder / MODEL_FILE)
-    write_json(folder / CONFIG_FILE, {"model": model.config.to_dict(), "train": asdict(settings)})
+    config = {
+        "model": model.config.model_dump(mode="json"),
+        "train": settings.model_dump(mode="json"),
+    }
+    write_json(folder / CONFIG_FILE, config)
     final = {k: v for k, v in history[-1].items()} if history else {}
     best = max(history, key=lambda h: h.get("val_ccr_mean", 0.0)) if history else {}
     metrics = {"best": best, "final": final, "history": history}
@@ -40,7 +45,7 @@ def save_segmenter(
 def load_segmenter(folder: Path) -> Segmenter:
     """The trained network of a DIR/segmenter folder (eval mode, CPU)."""
     try:
-        cfg = ModelConfig.from_dict(json.loads((folder / CONFIG_FILE).read_text())["model"])
+        cfg = ModelConfig.model_validate(json.loads((folder / CONFIG_FILE).read_text())["model"])
         state = torch.load(folder / MODEL_FILE, map_location="cpu", weights_only=True)
     except (OSError, ValueError, KeyError, TypeError) as exc:
         raise InputError(f"no trained segmenter ({exc})", path=folder) from None
@@ -49,28 +54,38 @@ def load_segmenter(folder: Path) -> Segmenter:
     return model.eval()
 
 
-class SegmenterStage(Stage):
+class SegmenterSettings(Settings):
+    """Stage segmenter's settings: the network and its training."""
+
+    model: ModelConfig = Field(
+        default_factory=ModelConfig, description="The network's architecture and input."
+    )
+    train: TrainSettings = Field(default_factory=TrainSettings, description="Its training.")
+
+
+INPUT = ModelConfig(width=256, height=192)
+"""Both profiles' network input."""
+PROFILES = {
+    "quick": SegmenterSettings(model=INPUT, train=TrainSettings(epochs=80, max_minutes=14.0)),
+    "full": SegmenterSettings(model=INPUT, train=TrainSettings(epochs=80, max_minutes=60.0)),
+}
+"""Stage segmenter's settings per `nerfoot train --profile`."""
+
+
+class SegmenterStage(Stage[SegmenterSettings]):
     """Trains the footprint segmenter on the dataset (CPU, or a GPU when present)."""
 
     name = "segmenter"
     needs = ("dataset",)
     outputs = ("segmenter",)
     version = 1
-    profiles: ClassVar[dict[str, dict[str, Any]]] = {
-        "quick": {
-            "model": {"width": 256, "height": 192},
-            "train": {"epochs": 80, "max_minutes": 14.0},
-        },
-        "full": {
-            "model": {"width": 256, "height": 192},
-            "train": {"epochs": 80, "max_minutes": 60.0},
-        },
-    }
+    settings_model = SegmenterSettings
+    profiles = PROFILES
 
-    def run(self, ctx: StageContext) -> Metrics:
+    def run(self, ctx: StageContext[SegmenterSettings]) -> Metrics:
         """Load the dataset at the input size, train, save."""
-        cfg = ModelConfig.from_dict(ctx.settings.get("model", {}))
-        settings = TrainSettings(**ctx.settings.get("train", {}))
+        cfg = ctx.settings.model
+        settings = ctx.settings.train
         data = load_dataset(ctx.path("dataset"), cfg.width, cfg.height)
         model, history = train(
             data,

@@ -19,33 +19,46 @@ from typing import Any
 import numpy as np
 import numpy.typing as npt
 import torch
+from pydantic import Field
 from torch import Tensor
 from torch.nn import functional as F  # noqa: N812 (the usual alias)
 
 from trainer.dataset.store import LoadedDataset
+from trainer.pipeline.settings import Settings
 from trainer.segmenter.model import ModelConfig, Segmenter
 
 log = logging.getLogger(__name__)
 
 
-@dataclass(frozen=True)
-class TrainSettings:
-    """Optimisation settings (a profile's `segmenter` settings)."""
+class TrainSettings(Settings):
+    """Optimisation settings (stage segmenter's `train`)."""
 
-    epochs: int = 12
-    batch: int = 32
-    lr: float = 3e-3
-    weight_decay: float = 1e-4
-    heading_weight: float = 0.3
-    max_minutes: float = 12.0
-    """stop after the epoch that passes this wall time (the quick profile's budget)"""
-    threads: int = 2
-    seed: int = 0
-    crop: float = 0.5
-    """training crops are this fraction of the input's width and height (1 = whole images):
-    a fully convolutional network learns the same from crops, several times faster"""
-    robot_crops: float = 0.8
-    """fraction of crops placed around the robot (the others anywhere: background too)"""
+    epochs: int = Field(default=12, description="passes over the training images")
+    batch: int = Field(default=32, description="images per gradient step")
+    lr: float = Field(default=3e-3, description="peak AdamW learning rate (`learning_rate`)")
+    weight_decay: float = Field(default=1e-4, description="AdamW weight decay")
+    heading_weight: float = Field(
+        default=0.3, description="weight of the heading loss against the footprint's"
+    )
+    max_minutes: float = Field(
+        default=12.0,
+        description="stop after the epoch that passes this wall time (the quick profile's budget)",
+    )
+    threads: int = Field(default=2, description="torch CPU threads")
+    seed: int = Field(default=0, description="random seed of initialisation, order and crops")
+    crop: float = Field(
+        default=0.5,
+        description=(
+            "training crops are this fraction of the input's width and height (1 = whole images): "
+            "a fully convolutional network learns the same from crops, several times faster"
+        ),
+    )
+    robot_crops: float = Field(
+        default=0.8,
+        description=(
+            "fraction of crops placed around the robot (the others anywhere: background too)"
+        ),
+    )
 
 
 def device() -> torch.device:
