@@ -1,5 +1,5 @@
 """The stage runner: skip when unchanged, re-run what depends on a change, resume, errors,
-and each stage's typed settings."""
+and each stage's typed settings: profiles and overrides."""
 
 from __future__ import annotations
 
@@ -7,6 +7,7 @@ import json
 import time
 from collections.abc import Mapping
 from pathlib import Path
+from typing import Any
 
 import cv2
 import numpy as np
@@ -100,7 +101,7 @@ def capture(tmp_path: Path) -> Path:
     return make_capture(tmp_path / "cap")
 
 
-def _statuses(capture: Path, work: Path, **kw: str) -> dict[str, str]:
+def _statuses(capture: Path, work: Path, **kw: Any) -> dict[str, str]:
     summary = run_pipeline(capture, work, until="poses", stages=TEST_STAGES, **kw)
     return {s.name: s.status for s in summary.stages}
 
@@ -167,6 +168,41 @@ def test_every_stage_s_profiles_are_instances_of_its_settings_model() -> None:
         stage = registry.load_stage(target)
         for profile in PROFILES:
             assert isinstance(stage.profiles[profile], stage.settings_model), (target, profile)
+
+
+def test_an_unknown_or_mistyped_override_is_refused_before_anything_runs(
+    capture: Path, tmp_path: Path
+) -> None:
+    work = tmp_path / "work"
+    bad = [
+        ({"poses": {"kk": 3}}, "settings: poses.kk: Extra inputs"),
+        ({"poses": {"k": "x"}}, "settings: poses.k: Input should be a valid integer"),
+    ]
+    for overrides, message in bad:
+        with pytest.raises(InputError) as err:
+            _statuses(capture, work, overrides=overrides)
+        assert str(err.value).startswith(message) and "\n" not in str(err.value)
+    with pytest.raises(InputError, match="--set: no stage 'nerf'"):
+        _statuses(capture, work, overrides={"nerf": {"k": 3}})
+    assert RUNS == [] and not work.exists()
+
+
+def test_cli_set_overrides_a_stage_s_settings(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    cap, work = str(make_capture(tmp_path / "cap")), str(tmp_path / "w")
+    args = ["train", cap, "--work", work, "--until", "masks", "--set"]
+    assert main([*args, 'masks={"backend": "classic", "classic": {"passes": "many"}}']) == 2
+    err = capsys.readouterr().err.strip()
+    assert err == (
+        "nerfoot: error: settings: masks.classic.passes: Input should be a valid integer, "
+        "unable to parse string as an integer"
+    )
+    assert len(err.splitlines()) == 1
+    assert main([*args, "masks={nope"]) == 2
+    assert "--set" in capsys.readouterr().err
+    assert main([*args, "masks"]) == 2
+    assert "STAGE=JSON" in capsys.readouterr().err
 
 
 def test_thread_map_keeps_the_order_of_its_items(monkeypatch: pytest.MonkeyPatch) -> None:

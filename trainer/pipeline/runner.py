@@ -6,7 +6,7 @@ import json
 import logging
 import shutil
 import time
-from collections.abc import Iterator
+from collections.abc import Iterator, Mapping
 from contextlib import contextmanager
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
@@ -69,17 +69,21 @@ def run_pipeline(
     until: str = "bundle",
     profile: str = "quick",
     stages: dict[str, str] | None = None,
+    *,
+    overrides: Mapping[str, Mapping[str, Any]] | None = None,
 ) -> RunSummary:
     """Run the stages up to `until` on the capture, in the work folder; see `trainer.pipeline`.
 
-    `stages` replaces the registry (an ordered name -> "module:Class" map), for tests.
+    `overrides` maps a stage's name to settings put on top of its profile's (`Stage.
+    settings`); every one is checked before any stage runs. `stages` replaces the registry
+    (an ordered name -> "module:Class" map), for tests.
     """
     if profile not in PROFILES:
         raise InputError(
             f"unknown profile {profile!r}; profiles: {', '.join(PROFILES)}", field="--profile"
         )
     names = registry.stages_until(until, stages)
-    table = registry.STAGES if stages is None else stages
+    chosen = _chosen_settings(names, profile, overrides or {}, stages)
     capture = load_capture(capture_dir)
     work.mkdir(parents=True, exist_ok=True)
     started = time.perf_counter()
@@ -88,8 +92,7 @@ def run_pipeline(
     with _log_to(work / LOG_FILE):
         log.info("train %s -> %s (profile %s, until %s)", capture_dir, work, profile, until)
         for name in names:
-            stage = registry.load_stage(table[name])()
-            settings = stage.settings(profile)
+            stage, settings = chosen[name]
             missing = [n for n in stage.needs if n not in output_hashes]
             if missing:
                 raise InputError(
@@ -104,6 +107,25 @@ def run_pipeline(
         total = time.perf_counter() - started
         log.info("done in %.1f s", total)
     return RunSummary(str(capture_dir), str(work), profile, until, round(total, 3), results)
+
+
+def _chosen_settings(
+    names: list[str],
+    profile: str,
+    overrides: Mapping[str, Mapping[str, Any]],
+    stages: dict[str, str] | None,
+) -> dict[str, tuple[Stage[Any], Settings]]:
+    """Each stage to run and its settings, and every override checked (also of a stage
+    after `until`): an InputError before anything runs."""
+    table = registry.STAGES if stages is None else stages
+    unknown = [n for n in overrides if n not in table]
+    if unknown:
+        raise InputError(f"no stage {unknown[0]!r}; stages are: {', '.join(table)}", field="--set")
+    chosen: dict[str, tuple[Stage[Any], Settings]] = {}
+    for name in [*names, *(n for n in overrides if n not in names)]:
+        stage = registry.load_stage(table[name])()
+        chosen[name] = (stage, stage.settings(profile, overrides.get(name)))
+    return chosen
 
 
 def _stage_key(
