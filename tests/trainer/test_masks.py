@@ -23,6 +23,7 @@ from trainer.masks.boxes import complete_boxes
 from trainer.masks.edges import refine_edges
 from trainer.masks.sam import SamOptions
 from trainer.masks.shadows import ShadowModel, evidence
+from trainer.masks.stage import PROFILES
 from trainer.masks.temporal import repair_outliers
 from trainer.masks.thin_parts import fill_unseen_holes, recover_thin_parts
 from trainer.pipeline.runner import run_pipeline
@@ -267,6 +268,8 @@ def test_masks_with_ten_percent_of_boxes_missing(sparse_capture: Path, tmp_path:
     assert np.mean(ious) > 0.8 and min(ious) > 0.6
     state = json.loads((tmp_path / "work" / ".nerfoot" / "state" / "masks.json").read_text())
     assert state["metrics"] == stage.metrics
+    assert state["settings"] == PROFILES["quick"].model_dump(mode="json")
+    assert state["settings"]["classic"]["grabcut_iters"] == 2
 
 
 @pytest.mark.slow

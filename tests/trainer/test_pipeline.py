@@ -1,5 +1,5 @@
 """The stage runner: skip when unchanged, re-run what depends on a change, resume, errors,
-and each stage's typed settings: profiles and overrides."""
+and each stage's typed settings: profiles, overrides, the record of what a stage ran with."""
 
 from __future__ import annotations
 
@@ -19,7 +19,7 @@ from nerfoot.errors import InputError
 from nerfoot.formats.capture import Box, write_boxes, write_capture_json
 from nerfoot.geometry import Camera
 from trainer.pipeline import registry
-from trainer.pipeline.runner import run_pipeline
+from trainer.pipeline.runner import STATE_DIR, run_pipeline
 from trainer.pipeline.settings import Settings
 from trainer.pipeline.stage import PROFILES, Metrics, Stage, StageContext
 from trainer.pipeline.threads import thread_map
@@ -185,6 +185,21 @@ def test_an_unknown_or_mistyped_override_is_refused_before_anything_runs(
     with pytest.raises(InputError, match="--set: no stage 'nerf'"):
         _statuses(capture, work, overrides={"nerf": {"k": 3}})
     assert RUNS == [] and not work.exists()
+
+
+def test_an_override_is_hashed_and_recorded_with_the_settings_a_stage_ran_with(
+    capture: Path, tmp_path: Path
+) -> None:
+    work = tmp_path / "work"
+    state = work / STATE_DIR / "state"
+    _statuses(capture, work)
+    assert json.loads((state / "masks.json").read_text())["settings"] == {}
+    assert json.loads((state / "poses.json").read_text())["settings"] == {"k": 1}
+    over = {"poses": {"k": 3}}
+    assert _statuses(capture, work, overrides=over) == {"masks": "skipped", "poses": "ran"}
+    assert json.loads((state / "poses.json").read_text())["settings"] == {"k": 3}
+    assert json.loads((work / "b.json").read_text())["v"] == 4 * 3 * 2.0  # boxes, k, height
+    assert _statuses(capture, work, overrides=over) == {"masks": "skipped", "poses": "skipped"}
 
 
 def test_cli_set_overrides_a_stage_s_settings(

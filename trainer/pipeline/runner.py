@@ -30,7 +30,8 @@ from trainer.pipeline.stage import (
 log = logging.getLogger(__name__)
 
 STATE_DIR = ".nerfoot"
-"""Runner bookkeeping inside the work folder: state/<stage>.json and scratch/<stage>/."""
+"""Runner bookkeeping inside the work folder: state/<stage>.json (what the stage last ran
+with and made: its key, settings, outputs' hash, metrics, notes) and scratch/<stage>/."""
 LOG_FILE = "train.log"
 
 
@@ -204,6 +205,7 @@ def _run_stage(
         state_path,
         {
             "key": key,
+            "settings": settings.model_dump(mode="json"),
             "outputs_hash": out_hash,
             "metrics": metrics,
             "notes": ctx.notes,
