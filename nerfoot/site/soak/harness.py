@@ -406,9 +406,9 @@ class SoakStack:
         self._wait_steady_driving()
         running = self.bundles.current
         target = TAMPERED if tampered else self.bundles.next_good()
-        record = ReloadRecord(tampered)
         self.bundles.point(target)
         t = time.monotonic()
+        record = ReloadRecord(tampered, t)
         answer = self._ask_reload()
         t_answer = time.monotonic()
         if tampered:
@@ -530,6 +530,7 @@ class SoakStack:
             "watchdog_stops": truth["watchdog_stops"],
             "rss_growth_pct": growth,
             "rss_growths_pct": growths,
+            "rss_reloaded_same_age_pct": self.reloaded_growth_pct(min(60.0, seconds / 5)),
             "unhandled_exceptions": unhandled,
             "frame_to_command_ms": {
                 "p50": None if p50 is None else round(p50 * 1e3, 1),
@@ -545,16 +546,17 @@ class SoakStack:
         """RSS growth, percent, like with like: `world` (its last sample against its first
         after `warmup_s`), `gateway_same_age` (the largest RSS of later gateway
         incarnations at the same age, `warmup_s` or `_GATEWAY_AGE_S` after their start,
-        against the first one's at that age) and `gateway_longest` (the longest
-        incarnation's last sample against its own at that age). Only those with two
-        samples or more."""
+        against the first one's at that age; only incarnations that were asked no reload
+        before that age: a reload holds two bundles for a moment, and the allocator keeps
+        that high-water mark, so one that reloaded is not like the first) and
+        `gateway_longest` (the longest incarnation's last sample against its own at that
+        age, reloads and all). Only those with two samples or more."""
         growths: dict[str, float] = {}
         world = [kib for t, kib in self.rss["world"] if t >= self.t0 + warmup_s]
         if len(world) >= 2:
             growths["world"] = _pct(world[-1], world[0])
         age_s = min(warmup_s, _GATEWAY_AGE_S)
-        at_age = [next((kib for a, kib in inc if a >= age_s), None) for inc in self.gateway_rss]
-        aged = [kib for kib in at_age if kib is not None]
+        aged, _ = self._at_age(age_s)
         if len(aged) >= 2:
             growths["gateway_same_age"] = _pct(max(aged[1:]), aged[0])
         longest = max(self.gateway_rss, key=len, default=[])
@@ -562,6 +564,26 @@ class SoakStack:
         if len(late) >= 2:
             growths["gateway_longest"] = _pct(late[-1], late[0])
         return growths
+
+    def reloaded_growth_pct(self, warmup_s: float) -> float | None:
+        """How much more RSS, percent, the incarnations asked a reload before the comparison
+        age held at that age than the first incarnation (reported, not judged: see
+        `rss_growths_pct`); None without both."""
+        clean, reloaded = self._at_age(min(warmup_s, _GATEWAY_AGE_S))
+        return _pct(max(reloaded), clean[0]) if clean and reloaded else None
+
+    def _at_age(self, age_s: float) -> tuple[list[int], list[int]]:
+        """Each gateway incarnation's RSS (KiB) at `age_s` after its start, in start order:
+        those asked no reload before then, and those that were."""
+        asked = [r.t for r in self.reloads.records]
+        clean: list[int] = []
+        reloaded: list[int] = []
+        for start, samples in zip(self.gateway.starts, self.gateway_rss, strict=False):
+            kib = next((k for a, k in samples if a >= age_s), None)
+            if kib is not None:
+                early = any(start <= t < start + age_s for t in asked)
+                (reloaded if early else clean).append(kib)
+        return clean, reloaded
 
 
 def _pct(now: int, then: int) -> float:

@@ -74,6 +74,8 @@ class ReloadRecord:
     """One reload asked of the gateway, and what came of it."""
 
     tampered: bool
+    t: float = 0.0
+    """when it was asked (the host's monotonic clock)"""
     result: str | None = None
     """the gateway's answer: ok, refused, rejected (None: no answer)"""
     running_ok: bool = False
