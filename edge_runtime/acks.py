@@ -7,7 +7,7 @@ long our oldest unacknowledged frame has waited. Two ways a link goes wrong, bot
 - `robot_rejects`: the robot refuses our frames. Its rejected count rises while our
   frames go unacknowledged, or it reports a `last_seq` above anything we sent on this link
   (it accepted a counter ahead of ours, e.g. from a gateway whose clock ran ahead: every
-  frame of ours is now a replay to it). Recovery: docs/edge.md, "Stops".
+  frame of ours is now a replay to it). Recovery: docs/operations.md, "Recovering a robot".
 - `link_delay`: frames unacknowledged longer than `safety.ack_timeout_ms` without the
   robot reporting rejections (no status at all, or acknowledgements late). This also
   bounds a slowly growing delay that the robot's own clock check cannot see. A link whose
