@@ -9,8 +9,8 @@ PYTEST_ARGS ?=
 # the gateway's dependencies at the versions deploy/install.sh installs (make constraints)
 CONSTRAINTS := deploy/gateway-constraints.txt
 
-.PHONY: setup demo test lint typecheck pytest gateway-test clean chromium faketime systemd-tools \
-	rtsp-server constraints
+.PHONY: setup demo test lint typecheck pytest gateway-test gateway-fuzz clean chromium faketime \
+	systemd-tools rtsp-server constraints
 
 # The full developer environment: gateway, trainer, simulator and dev tools.
 setup: $(VENV)/.installed
@@ -86,9 +86,19 @@ faketime:
 # test runs once. Fuzz targets at 10^4 cases here too (tests/fuzzing.py).
 gateway-test: $(GATEWAY_VENV)/.installed systemd-tools
 	$(GBIN)/python -c "import importlib.util, sys; sys.exit(importlib.util.find_spec('torch') is not None)"
-	$(GBIN)/pytest -m "gateway and (not slow or process)" $(PYTEST_ARGS)
+	$(GBIN)/pytest -m "gateway and (not slow or process) and not fuzz" $(PYTEST_ARGS)
 
-test: lint typecheck pytest gateway-test
+# The gateway's fuzz targets: pure CPU and no timing, so `make test` runs them beside the
+# main suite at the lowest priority, on the core that suite leaves idle while it waits on
+# real time (it averages under one of CI's two); nothing timed there gives way to them.
+gateway-fuzz: $(GATEWAY_VENV)/.installed
+	nice -n 19 $(GBIN)/pytest -m "gateway and fuzz" $(PYTEST_ARGS)
+
+# Installs first, one at a time (apt takes one lock), then the two suites side by side.
+test: lint typecheck
+	$(MAKE) --no-print-directory chromium faketime systemd-tools rtsp-server $(GATEWAY_VENV)/.installed
+	$(MAKE) --no-print-directory --output-sync=target -j2 pytest gateway-fuzz
+	$(MAKE) --no-print-directory gateway-test
 
 clean:
 	rm -rf $(VENV) $(GATEWAY_VENV) $(DEMO_DIR) .mypy_cache .ruff_cache .pytest_cache

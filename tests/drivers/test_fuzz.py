@@ -30,7 +30,7 @@ from drivers.serial.framing import MAX_ENCODED, Deframer, SerialCodec
 from drivers.wire import MAX_FRAME, WireCodec
 from tests.fuzzing import FUZZ, FUZZ_EXAMPLES
 
-pytestmark = pytest.mark.gateway
+pytestmark = [pytest.mark.gateway, pytest.mark.fuzz]
 
 KEY = bytes(range(32))
 ROBOT = "husky1"

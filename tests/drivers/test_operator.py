@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import json
 import time
+from collections.abc import Callable
 from pathlib import Path
 
 import pytest
@@ -52,21 +53,26 @@ def test_signed_goal_round_trips() -> None:
 
 
 @pytest.mark.parametrize(
-    ("frame", "accept", "reason"),
+    ("make", "accept", "reason"),
     [
-        (b"clear", CLEARS, MALFORMED),
-        (b"", CLEARS, MALFORMED),
-        (frame_at(time.time(), OperatorKind.GOAL), CLEARS, MALFORMED),
-        (frame_at(time.time())[:-1], CLEARS, MALFORMED),
-        (frame_at(time.time())[:-1] + b"\x00", CLEARS, BAD_TAG),
-        (b"\x00" * (MAX_FRAME + 1), CLEARS, TOO_LARGE),
-        (frame_at(time.time() - 2 * MAX_SKEW_S), CLEARS, STALE),
-        (frame_at(time.time() + 2 * MAX_SKEW_S), CLEARS, STALE),
+        (lambda now: b"clear", CLEARS, MALFORMED),
+        (lambda now: b"", CLEARS, MALFORMED),
+        (lambda now: frame_at(now, OperatorKind.GOAL), CLEARS, MALFORMED),
+        (lambda now: frame_at(now)[:-1], CLEARS, MALFORMED),
+        (lambda now: frame_at(now)[:-1] + b"\x00", CLEARS, BAD_TAG),
+        (lambda now: b"\x00" * (MAX_FRAME + 1), CLEARS, TOO_LARGE),
+        (lambda now: frame_at(now - 2 * MAX_SKEW_S), CLEARS, STALE),
+        (lambda now: frame_at(now + 2 * MAX_SKEW_S), CLEARS, STALE),
     ],
     ids=["text", "empty", "kind", "short", "tag", "too_large", "old", "future"],
 )
-def test_rejections(frame: bytes, accept: frozenset[OperatorKind], reason: str) -> None:
-    got = OperatorVerifier(KEY, ROBOT).decode(frame, accept, 0, time.time())
+def test_rejections(
+    make: Callable[[float], bytes], accept: frozenset[OperatorKind], reason: str
+) -> None:
+    # the frame is made when the test runs: one made at collection would drift into the
+    # accepted window while earlier tests run
+    now = time.time()
+    got = OperatorVerifier(KEY, ROBOT).decode(make(now), accept, 0, now)
     assert isinstance(got, Rejection) and got.reason == reason
 
 

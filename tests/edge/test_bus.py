@@ -539,6 +539,7 @@ def handlers(tmp_path: Path) -> Iterator[Handlers]:
     h.inbox.close()
 
 
+@pytest.mark.fuzz
 def test_fuzz_goal_handler_delivers_no_unsigned_or_mutated_goal(handlers: Handlers) -> None:
     @FUZZ
     @given(st.binary(max_size=120), mutations, st.booleans())
@@ -552,6 +553,7 @@ def test_fuzz_goal_handler_delivers_no_unsigned_or_mutated_goal(handlers: Handle
     run()
 
 
+@pytest.mark.fuzz
 def test_fuzz_estop_handler_latches_on_everything_but_a_verified_clear(
     handlers: Handlers,
 ) -> None:
@@ -567,6 +569,7 @@ def test_fuzz_estop_handler_latches_on_everything_but_a_verified_clear(
     run()
 
 
+@pytest.mark.fuzz
 def test_fuzz_reload_handler_reloads_on_nothing_unsigned_or_mutated(handlers: Handlers) -> None:
     @FUZZ
     @given(st.binary(max_size=120), mutations, st.sampled_from(["gateway", ROBOT, None]))
@@ -645,6 +648,7 @@ def finite(value: Any) -> bool:
     return True
 
 
+@pytest.mark.fuzz
 @FUZZ
 @given(json_text())
 def test_fuzz_goal_json_is_finite_and_parses_or_is_refused(payload: bytes) -> None:
