@@ -25,8 +25,8 @@ GOOD = ("bundle-a", "bundle-b")
 """The good copies, taken in turn."""
 TAMPERED = "bundle-tampered"
 TAMPER_M = 0.05
-"""How far the tampered copy's first footprint vertex moves inwards: a smaller footprint,
-the change an attacker would want, 5 cm (any change fails the signature)."""
+"""How far (m) the tampered copy's first footprint vertex moves along -x: the kind of edit
+an attacker would make to the footprint (any change at all fails the signature)."""
 
 
 class SoakBundles:
