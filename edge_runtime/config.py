@@ -335,7 +335,7 @@ class EdgeConfig(_Section):
         """References between sections, and each robot's settings against what its
         transport can do; each problem as `key.path: message` (see `config_errors`)."""
         problems = []
-        from edge_runtime.sources.base import option_problems  # noqa: PLC0415  (imports this)
+        from edge_runtime.sources.base import option_error  # noqa: PLC0415  (imports this)
 
         for name, cam in self.cameras.items():
             problems += [
@@ -343,7 +343,8 @@ class EdgeConfig(_Section):
                 for r in cam.robots
                 if r not in self.robots
             ]
-            problems += option_problems(name, cam)
+            if (error := option_error(cam)) is not None:
+                problems += [f"cameras.{name}.options.{m}" for m in _messages(error)]
         for rid, robot in self.robots.items():
             problems += [
                 f"robots.{rid}.goals: unknown camera {g.camera!r}"

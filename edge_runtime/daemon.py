@@ -44,7 +44,7 @@ from edge_runtime.safety_metrics import SafetyCollector
 from edge_runtime.sources.base import Frame, create_source
 from edge_runtime.sources.reader import CameraReader
 from nerfoot.errors import InputError
-from nerfoot.formats.bundle import Bundle
+from nerfoot.formats.bundle import IDENTITY_KEYS, Bundle
 
 if TYPE_CHECKING:
     from drivers import CommandLink
@@ -235,14 +235,7 @@ class EdgeDaemon:
             loaded.segmenter,
             loaded.planning,
         )
-        self.metrics.bundle.info(
-            {
-                "robot": loaded.bundle.spec.robot.name,
-                "sha256": loaded.bundle.sha256,
-                "created": loaded.bundle.created,
-                "signed_by": loaded.bundle.signed_by or "",
-            }
-        )
+        self.metrics.bundle.info({k: v or "" for k, v in loaded.bundle.identity().items()})
         safety = self.config.safety
         for rid, rc in self.config.robots.items():
             check = MotionCheck(
@@ -337,8 +330,8 @@ class EdgeDaemon:
 
         async def reload_and_answer() -> None:
             await self.reloader()
-            running = self.status()["bundle"]
-            bundle = {k: running[k] for k in ("path", "robot", "sha256", "created", "signed_by")}
+            running = self.bundle.identity() if self.bundle else {}
+            bundle = {"path": str(self.config.bundle.path), **running}
             reply({**(self.reload_state or {}), "bundle": bundle})
 
         self._background(reload_and_answer())
@@ -701,10 +694,7 @@ class EdgeDaemon:
                 "precision": self.config.bundle.precision,
                 "ok": self.bundle is not None,
                 "error": self.bundle_error,
-                "robot": self.bundle.spec.robot.name if self.bundle else None,
-                "sha256": self.bundle.sha256 if self.bundle else None,
-                "created": self.bundle.created if self.bundle else None,
-                "signed_by": self.bundle.signed_by if self.bundle else None,
+                **(self.bundle.identity() if self.bundle else dict.fromkeys(IDENTITY_KEYS)),
                 "reload": self.reload_state,
                 "reload_requests_rejected": (
                     dict(self.bus.rejected[self.bus.inbox.gateway]) if self.bus else {}

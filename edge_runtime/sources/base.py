@@ -88,17 +88,14 @@ def create_source(config: CameraConfig, context: Mapping[str, Any] | None = None
     return source_class(config.kind)(config, context or {})
 
 
-def option_problems(name: str, config: CameraConfig) -> list[str]:
-    """What camera `name`'s backend refuses in its `options`, each as
-    `cameras.<name>.options.<key>: message` (none for a backend without a typed model)."""
+def option_error(config: CameraConfig) -> ValidationError | None:
+    """Why the camera's backend refuses its `options` (None: it takes them, or it has no
+    typed model)."""
     model = source_class(config.kind).options_model
     if model is None:
-        return []
+        return None
     try:
         model.model_validate(config.options)
     except ValidationError as exc:
-        return [
-            f"cameras.{name}.options.{'.'.join(str(p) for p in e['loc'])}: {e['msg']}"
-            for e in exc.errors()
-        ]
-    return []
+        return exc
+    return None

@@ -76,10 +76,10 @@ class OpenCVSource(CameraSource):
             raise SourceError(f"cannot open {src}")
         if self.live:
             cap.set(cv2.CAP_PROP_BUFFERSIZE, 1)
-        hw = int(cap.get(cv2.CAP_PROP_HW_ACCELERATION))
-        if hw != cv2.VIDEO_ACCELERATION_NONE or self.hw_decode:
-            log.info("camera %s: hardware decoding %s", src, "on" if hw else "off")
-        self.hw_decode = hw != cv2.VIDEO_ACCELERATION_NONE
+        hw_decode = int(cap.get(cv2.CAP_PROP_HW_ACCELERATION)) != cv2.VIDEO_ACCELERATION_NONE
+        if hw_decode != self.hw_decode:  # said once, and again only if it changes
+            log.info("camera %s: hardware decoding %s", src, "on" if hw_decode else "off")
+        self.hw_decode = hw_decode
         self._cap: cv2.VideoCapture | None = cap
 
     def read(self) -> Image | None:

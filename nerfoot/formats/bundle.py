@@ -182,6 +182,11 @@ class BundleCamera:
     """the gateway's pose error measured on this camera's capture (image pixels), if any"""
 
 
+IDENTITY_KEYS = ("robot", "sha256", "created", "signed_by")
+"""The keys of `Bundle.identity`, in its order (a gateway without a bundle reports each as
+None)."""
+
+
 @dataclass(frozen=True)
 class Bundle:
     """A verified bundle: its folder, its parsed bundle.json and geometry-core objects."""
@@ -199,6 +204,12 @@ class Bundle:
     created: str = ""
     """when bundle.json was written (its modification time, ISO 8601 UTC to the second):
     kept out of the file, so that the same inputs give the same bundle and hash"""
+
+    def identity(self) -> dict[str, str | None]:
+        """Who the bundle is, as the gateway reports it: its robot's name, the sha256 of its
+        bundle.json, when that was written, and the verified signer (None: not required)."""
+        values = (self.spec.robot.name, self.sha256, self.created, self.signed_by)
+        return dict(zip(IDENTITY_KEYS, values, strict=True))
 
     def model_path(self, precision: Precision = "int8") -> Path:
         """The ONNX file of `precision` ("fp32" or "int8"), for tools that take a path; the

@@ -509,7 +509,8 @@ class SoakStack:
         p50, p99 = scrape.quantile(buckets, 0.5), scrape.quantile(buckets, 0.99)
         over = scrape.over_top_pct(buckets)
         faults = self.tally.to_json()
-        growths = self.rss_growths_pct(warmup_s=min(60.0, seconds / 5))
+        warmup_s = min(60.0, seconds / 5)
+        growths = self.rss_growths_pct(warmup_s)
         growth = max(growths.values()) if growths else None
         ok = (
             truth["collisions"] == 0
@@ -530,7 +531,7 @@ class SoakStack:
             "watchdog_stops": truth["watchdog_stops"],
             "rss_growth_pct": growth,
             "rss_growths_pct": growths,
-            "rss_reloaded_same_age_pct": self.reloaded_growth_pct(min(60.0, seconds / 5)),
+            "rss_reloaded_same_age_pct": self.reloaded_growth_pct(warmup_s),
             "unhandled_exceptions": unhandled,
             "frame_to_command_ms": {
                 "p50": None if p50 is None else round(p50 * 1e3, 1),
