@@ -23,6 +23,7 @@ from __future__ import annotations
 
 import enum
 import json
+import logging
 import math
 import struct
 import threading
@@ -38,6 +39,8 @@ from drivers.errors import CommandError, ConfigError
 from drivers.state import read_state, write_state
 from drivers.transport import check_robot_id
 from drivers.wire import ID_MAX
+
+log = logging.getLogger(__name__)
 
 VERSION = 1
 DOMAIN = b"nerfoot/operator/1"
@@ -62,6 +65,22 @@ MAX_FRAME = _LEAD.size + ID_MAX + _FIXED.size + MAX_PAYLOAD + TAG_SIZE
 def reload_key_expr(gateway_id: str) -> str:
     """The zenoh key of a gateway's reload queryable (`zenoh.gateway_id` in its config)."""
     return f"nerfoot/gateway/{check_robot_id(gateway_id)}/reload"
+
+
+def request_reload(
+    session: Any, key: bytes, gateway_id: str, timeout_s: float
+) -> dict[str, Any] | None:
+    """Ask gateway `gateway_id` to reload its bundle over an open zenoh `session` (a query
+    carrying a reload frame signed with operator `key`); its JSON answer, or None when none
+    came within `timeout_s`. An error reply is logged and waited past."""
+    frame = OperatorSigner(key, gateway_id).sign(OperatorKind.RELOAD)
+    for reply in session.get(reload_key_expr(gateway_id), payload=frame, timeout=timeout_s):
+        if reply.ok is not None:
+            answer: dict[str, Any] = json.loads(reply.ok.payload.to_bytes())
+            return answer
+        if reply.err is not None:
+            log.error("gateway %s: %s", gateway_id, reply.err.payload.to_string())
+    return None
 
 
 class OperatorKind(enum.IntEnum):

@@ -15,7 +15,6 @@ answered once the reload is done; exit 0 only when the new bundle runs.
 from __future__ import annotations
 
 import argparse
-import json
 import logging
 import math
 import time
@@ -125,19 +124,13 @@ def run_reload(args: argparse.Namespace) -> int:
     """Query `nerfoot/gateway/<id>/reload` with a signed reload; print the answer."""
     import zenoh  # noqa: PLC0415
 
-    from drivers.operator import OperatorKind, OperatorSigner, reload_key_expr  # noqa: PLC0415
+    from drivers.operator import request_reload  # noqa: PLC0415
 
     gateway = _id_arg(args.gateway, "--gateway")
-    frame = OperatorSigner(load_key_arg(args.key), gateway).sign(OperatorKind.RELOAD)
-    answer: dict[str, Any] | None = None
+    key = load_key_arg(args.key)
     try:
         with zenoh.open(_session_config(args)) as session:
-            for reply in session.get(reload_key_expr(gateway), payload=frame, timeout=args.timeout):
-                if reply.ok is not None:
-                    answer = json.loads(reply.ok.payload.to_bytes())
-                    break
-                if reply.err is not None:
-                    log.error("gateway %s: %s", gateway, reply.err.payload.to_string())
+            answer = request_reload(session, key, gateway, args.timeout)
     except zenoh.ZError as exc:
         log.error("zenoh: %s", exc)
         return EXIT_FAILURE

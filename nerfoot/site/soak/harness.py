@@ -11,7 +11,6 @@ soak's JSON.
 
 from __future__ import annotations
 
-import json
 import logging
 import os
 import random
@@ -31,7 +30,7 @@ from typing import Any
 from pydantic import BaseModel, ConfigDict, Field
 
 from drivers import generate_key, load_key, write_key
-from drivers.operator import OperatorKind, OperatorSigner, reload_key_expr
+from drivers.operator import OperatorSigner, request_reload
 from edge_runtime.config import load_config
 from nerfoot.atomic import write_text
 from nerfoot.net import free_port
@@ -176,7 +175,8 @@ class SoakStack:
             stack.callback(self.router.stop)
             operator_key = folder / "operator.key"
             write_key(operator_key, generate_key())
-            self.signer = OperatorSigner(load_key(operator_key), ROBOT)
+            self.operator_key = load_key(operator_key)
+            self.signer = OperatorSigner(self.operator_key, ROBOT)
             self.bundles = SoakBundles(self.options.bundle, folder)
             spec = WorldSpec(
                 bundle=self.bundles.link,
@@ -201,8 +201,6 @@ class SoakStack:
             self.routes: list[dict[str, Any]] = ready["routes"]
             config_path = Path(ready["config"])
             self.config = load_config(config_path)
-            gateway_id = self.config.zenoh.gateway_id
-            self.gateway_signer = OperatorSigner(load_key(operator_key), gateway_id)
             self.bounds = bounds_s(self.config, ROBOT, self.options.cameras[0])
             limits = self.config.robots[ROBOT].limits
             self._leg_timeout_s = _LEG_SLACK * self.options.leg_m / limits.v_max
@@ -432,14 +430,11 @@ class SoakStack:
         """The gateway's answer to a signed reload query (None: none came)."""
         import zenoh  # noqa: PLC0415
 
-        key_expr = reload_key_expr(self.config.zenoh.gateway_id)
-        frame = self.gateway_signer.sign(OperatorKind.RELOAD)
         try:
             with self._session() as session:
-                for reply in session.get(key_expr, payload=frame, timeout=_RELOAD_S):
-                    if reply.ok is not None:
-                        answer: dict[str, Any] = json.loads(reply.ok.payload.to_bytes())
-                        return answer
+                return request_reload(
+                    session, self.operator_key, self.config.zenoh.gateway_id, _RELOAD_S
+                )
         except zenoh.ZError as exc:
             log.warning("reload not asked: %s", exc)
         return None
