@@ -87,7 +87,7 @@ fi
 
 cat <<MSG
 next steps:
-  1. copy the model bundle to /var/lib/nerfoot/bundle (nerfoot-bundle/1 from 'nerfoot train')
+  1. copy the model bundle to /var/lib/nerfoot/bundle (nerfoot-bundle from 'nerfoot train')
   2. per robot: nerfoot keygen --out /etc/nerfoot/keys/<robot>.key (same key on the robot), a
      LoadCredential=<robot>.key:/etc/nerfoot/keys/<robot>.key line in the unit (systemctl edit)
   3. the operator key: nerfoot keygen --operator --out /etc/nerfoot/keys/operator.key (the same

@@ -77,7 +77,7 @@ class _Section(BaseModel):
 class BundleConfig(_Section):
     """Which model bundle to load and how to run it."""
 
-    path: Path = Field(description="nerfoot-bundle/1 folder")
+    path: Path = Field(description="nerfoot-bundle folder")
     precision: Literal["int8", "fp32"] = Field(default="int8", description="model file to run")
     threads: int = Field(default=2, ge=1, le=64, description="onnxruntime intra-op threads")
     public_key: Path | None = Field(
@@ -85,6 +85,36 @@ class BundleConfig(_Section):
         description="trusted Ed25519 public key (`nerfoot bundle keygen` writes KEY.pub): when "
         "set, a bundle without bundle.sig by this key, or changed since it was signed, is "
         "refused (bundle_invalid, robots kept stopped)",
+    )
+
+
+class CropsConfig(_Section):
+    """Where the bundle's crop model (`model.roi`) runs: a window around each tracked robot,
+    at the camera's own resolution (docs/edge.md, Crops)."""
+
+    enabled: bool = Field(
+        default=True,
+        description="segment tracked robots in windows with the crop model, where the "
+        "bundle has one (false: the full-frame model on every frame)",
+    )
+    full_frame_every: int = Field(
+        default=15,
+        ge=1,
+        description="frames between full-frame checks while every robot of a camera is "
+        "tracked (a robot entering, a track gone wrong); a robot without a confirmed track "
+        "makes every frame a full frame",
+    )
+    slack_m: float = Field(
+        default=0.1,
+        ge=0,
+        description="how far from its track's prediction a robot may be, m: the window "
+        "holds the robot at that offset along each floor axis",
+    )
+    slack_s: float = Field(
+        default=0.2,
+        ge=0,
+        description="seconds of the robot's speed added to `slack_m` (with the time since "
+        "it was last seen): a faster robot gets a wider window",
     )
 
 
@@ -323,6 +353,9 @@ class EdgeConfig(_Section):
     safety: SafetyConfig = Field(default_factory=SafetyConfig, description="safety supervisor")
     zenoh: ZenohConfig = Field(default_factory=ZenohConfig, description="zenoh session")
     http: HttpConfig = Field(default_factory=HttpConfig, description="HTTP server")
+    crops: CropsConfig = Field(
+        default_factory=CropsConfig, description="the crop model around tracked robots"
+    )
     state_dir: Path | None = Field(
         default=None,
         description="folder of the daemon's persisted state (e-stop latches, operator "

@@ -211,6 +211,7 @@ class EdgeDaemon:
                 model=loaded.cameras[name],
                 trackers={rid: _tracker(safety) for rid in cam.robots},
                 pool=ThreadPoolExecutor(1, thread_name_prefix=f"infer-{name}"),
+                crops=self.config.crops,
             )
             self.pipelines[name] = pipe
             self._tasks.append(loop.create_task(self._camera_loop(pipe, event), name=name))
@@ -411,8 +412,8 @@ class EdgeDaemon:
             perception = await asyncio.get_running_loop().run_in_executor(
                 pipe.pool, pipe.perceive, self.segmenter, frame, hints
             )
-            self._observe("inference", perception.segmentation.seconds)
-            self._observe("fit", perception.done_t - t0 - perception.segmentation.seconds)
+            self._observe("inference", perception.inference_s)
+            self._observe("fit", perception.done_t - t0 - perception.inference_s)
             await self._on_perception(pipe, perception)
         finally:
             pipe.busy_since = None
@@ -434,7 +435,7 @@ class EdgeDaemon:
             confidence = None if seen is None else seen.confidence
             self.views[rid][pipe.name] = CameraView(
                 per.frame.t,
-                per.segmentation.seconds,
+                per.inference_s,
                 obs,
                 None if confidence is None else _finite_or_zero(confidence),
             )

@@ -11,6 +11,9 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+import numpy as np
+import numpy.typing as npt
+
 from edge_runtime.config import EdgeConfig
 from edge_runtime.perception.pose import PoseFitter
 from edge_runtime.perception.segmenter import Segmenter
@@ -18,6 +21,7 @@ from edge_runtime.planner.floor import DrivableFloor
 from edge_runtime.robot_planners import Planning
 from nerfoot.errors import InputError
 from nerfoot.formats.bundle import Bundle, BundleCamera, load_bundle
+from nerfoot.geometry.window import prism_corners
 
 
 @dataclass(frozen=True)
@@ -27,6 +31,8 @@ class CameraModel:
     calibration: BundleCamera
     fitter: PoseFitter
     floor: DrivableFloor
+    prism: npt.NDArray[np.float64]
+    """the robot's prism corners (8, 3), robot frame: what a crop window must hold"""
 
 
 @dataclass(frozen=True)
@@ -68,6 +74,7 @@ def load(config: EdgeConfig) -> LoadedBundle:
             calib,
             PoseFitter(name, calib.camera, calib.T_cam_floor, bundle.footprint),
             planning.floor(cam, calib),
+            prism_corners(bundle.footprint, bundle.spec.robot.height_m),
         )
         for rid in cam.robots:
             planning.add_camera(rid, name, cam, calib)

@@ -91,26 +91,27 @@ class PoseFitter:
         """Up to `max_robots` observations, largest component first. `yaw_hints[i]`
         (a tracker's prediction) replaces the heading output for the i-th component.
 
-        Components are found on the model-resolution mask, then each one's window is
-        resized to camera pixels and its outline traced there."""
+        Components are found on the model-resolution mask (of the whole frame, or of the
+        window the crop model saw), then each one's box is resized to camera pixels and
+        its outline traced there."""
         width, height = seg.image_size
         camera = self.for_size(width, height)
         low = (seg.logits > seg.logit_threshold).astype(np.uint8)
-        h, w = low.shape
-        sx, sy = width / w, height / h
+        per_logit = seg.camera_pixels_per_logit
         _, _, stats, _ = cv2.connectedComponentsWithStats(low, connectivity=8)
         order = np.argsort(-stats[1:, cv2.CC_STAT_AREA]) + 1
         min_area = MIN_COMPONENT_FRACTION * width * height
         out: list[Observation] = []
         for label in order:
-            if len(out) >= max_robots or stats[label, cv2.CC_STAT_AREA] * sx * sy < 0.5 * min_area:
+            too_small = stats[label, cv2.CC_STAT_AREA] * per_logit < 0.5 * min_area
+            if len(out) >= max_robots or too_small:
                 break
             x0, y0 = stats[label, cv2.CC_STAT_LEFT], stats[label, cv2.CC_STAT_TOP]
             x1 = x0 + stats[label, cv2.CC_STAT_WIDTH]
             y1 = y0 + stats[label, cv2.CC_STAT_HEIGHT]
-            u0, v0 = max(0, int((x0 - 1) * sx)), max(0, int((y0 - 1) * sy))
-            u1 = min(width, int(np.ceil((x1 + 1) * sx)))
-            v1 = min(height, int(np.ceil((y1 + 1) * sy)))
+            u0, v0, u1, v1 = seg.camera_box(x0, y0, x1, y1)
+            if u1 <= u0 or v1 <= v0:
+                continue
             logits = seg.roi(u0, v0, u1, v1)
             n, labels, roi_stats, _ = cv2.connectedComponentsWithStats(
                 (logits > seg.logit_threshold).astype(np.uint8), connectivity=8

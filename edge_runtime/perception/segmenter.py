@@ -19,7 +19,8 @@ import numpy as np
 import numpy.typing as npt
 
 from nerfoot.errors import InputError
-from nerfoot.formats.bundle import Bundle, Precision
+from nerfoot.formats.bundle import Bundle, ModelSpec, Precision, RoiSpec
+from nerfoot.geometry.window import Window
 
 log = logging.getLogger(__name__)
 
@@ -68,9 +69,10 @@ def logit(p: float) -> float:
 
 @dataclass(frozen=True)
 class Segmentation:
-    """One frame's model output. The logits stay at the model's resolution; `roi` resizes
-    a window of them to camera pixels (SPEC's bilinear resize, computed only where a
-    component was found, which is most of the saving on a 640x480 stream)."""
+    """One model output over a frame, or over a window of it (the crop model). The logits
+    stay at the model's resolution; `roi` resizes a window of them to camera pixels (SPEC's
+    bilinear resize, computed only where a component was found, which is most of the
+    saving on a 640x480 stream)."""
 
     logits: npt.NDArray[np.float32]
     """(h, w) footprint logits at the model's output resolution"""
@@ -82,15 +84,54 @@ class Segmentation:
     """SPEC heading (radians) relative to the camera"""
     seconds: float
     """inference wall time (pre-processing included)"""
+    window: Window | None = None
+    """the camera image's window the logits cover (None: the whole image)"""
+
+    @property
+    def extent(self) -> tuple[float, float, float, float]:
+        """(u0, v0, width, height), camera pixels, of what the logits cover."""
+        if self.window is None:
+            return 0.0, 0.0, float(self.image_size[0]), float(self.image_size[1])
+        w = self.window
+        return w.u0, w.v0, w.side, w.side
+
+    def camera_box(self, x0: int, y0: int, x1: int, y1: int) -> tuple[int, int, int, int]:
+        """A box of logit pixels (exclusive end) as camera pixels, grown by one logit pixel
+        each way and clipped to the image and to what the logits cover."""
+        h, w = self.logits.shape
+        e0, f0, ew, eh = self.extent
+        sx, sy = ew / w, eh / h
+        width, height = self.image_size
+        u0 = max(0, int(e0), int(e0 + (x0 - 1) * sx))
+        v0 = max(0, int(f0), int(f0 + (y0 - 1) * sy))
+        u1 = min(width, int(np.ceil(e0 + ew)), int(np.ceil(e0 + (x1 + 1) * sx)))
+        v1 = min(height, int(np.ceil(f0 + eh)), int(np.ceil(f0 + (y1 + 1) * sy)))
+        return u0, v0, u1, v1
+
+    @property
+    def camera_pixels_per_logit(self) -> float:
+        """Camera pixels (area) one logit pixel covers."""
+        h, w = self.logits.shape
+        _, _, ew, eh = self.extent
+        return float((ew / w) * (eh / h))
 
     def roi(self, u0: int, v0: int, u1: int, v1: int) -> npt.NDArray[np.float32]:
         """Logits resized to camera pixels [v0:v1, u0:u1] (as `cv2.resize` INTER_LINEAR
-        would give them: pixel centres aligned, borders replicated)."""
+        would give them: pixel centres aligned, borders replicated); outside a window's
+        logits, below every threshold."""
         h, w = self.logits.shape
-        sx, sy = w / self.image_size[0], h / self.image_size[1]
-        M = np.array([[sx, 0.0, (u0 + 0.5) * sx - 0.5], [0.0, sy, (v0 + 0.5) * sy - 0.5]])
+        e0, f0, ew, eh = self.extent
+        sx, sy = w / ew, h / eh
+        M = np.array([[sx, 0.0, (u0 - e0 + 0.5) * sx - 0.5], [0.0, sy, (v0 - f0 + 0.5) * sy - 0.5]])
+        logits = self.logits
+        if self.window is not None:  # replicate the window's edge, then nothing beyond it
+            edge = cv2.copyMakeBorder(logits, 1, 1, 1, 1, cv2.BORDER_REPLICATE)
+            logits = np.asarray(
+                cv2.copyMakeBorder(edge, 1, 1, 1, 1, cv2.BORDER_CONSTANT, value=-1e4), np.float32
+            )
+            M[:, 2] += 2.0
         out = cv2.warpAffine(
-            self.logits,
+            logits,
             M,
             (u1 - u0, v1 - v0),
             flags=cv2.INTER_LINEAR | cv2.WARP_INVERSE_MAP,
@@ -104,49 +145,105 @@ class Segmentation:
         return self.roi(0, 0, w, h) > self.logit_threshold
 
 
-class Segmenter:
-    """An onnxruntime session on one of the bundle's models, built from the bytes the
-    bundle hashed (the file is not opened again: a swap after the check cannot run)."""
+@dataclass(frozen=True)
+class _Model:
+    """One onnxruntime session and its input contract."""
 
-    def __init__(self, bundle: Bundle, precision: Precision = "int8", threads: int = 2) -> None:
-        path = bundle.model_path(precision)
+    session: Any
+    input_name: str
+    outputs: list[str]
+    size: tuple[int, int]
+    swap: bool
+    mean: tuple[float, float, float]
+    std: tuple[float, float, float]
+    logit_threshold: float
+
+    @classmethod
+    def open(cls, model: bytes, spec: ModelSpec | RoiSpec, threads: int, path: Path) -> _Model:
         try:
-            self._session = open_session(bundle.model_bytes(precision), threads)
+            session = open_session(model, threads)
         except InputError:
             raise
         except Exception as exc:  # onnxruntime's errors are untyped
             raise InputError(f"onnxruntime cannot load the model ({exc})", path=path) from None
+        return cls(
+            session=session,
+            input_name=session.get_inputs()[0].name,
+            outputs=[spec.outputs.footprint_logits, spec.outputs.heading],
+            size=(spec.input.width, spec.input.height),
+            swap=spec.input.order == "RGB",  # camera images are BGR
+            mean=spec.input.mean,
+            std=spec.input.std,
+            logit_threshold=logit(spec.threshold),
+        )
+
+    def run(
+        self, image: npt.NDArray[np.uint8], image_size: tuple[int, int], window: Window | None
+    ) -> Segmentation:
+        t0 = time.perf_counter()
+        x = model_input(image, self.size, self.mean, self.std, self.swap)
+        logits, heading = self.session.run(self.outputs, {self.input_name: x})
+        cos_h, sin_h = float(heading[0, 0]), float(heading[0, 1])
+        return Segmentation(
+            logits=np.ascontiguousarray(logits[0, 0], dtype=np.float32),
+            image_size=image_size,
+            logit_threshold=self.logit_threshold,
+            heading=math.atan2(sin_h, cos_h),
+            seconds=time.perf_counter() - t0,
+            window=window,
+        )
+
+
+class Segmenter:
+    """onnxruntime sessions on the bundle's models (the full-frame one, and the crop model
+    where the bundle has one), built from the bytes the bundle hashed (the file is not
+    opened again: a swap after the check cannot run)."""
+
+    def __init__(self, bundle: Bundle, precision: Precision = "int8", threads: int = 2) -> None:
         spec = bundle.spec.model
-        self._input_name = self._session.get_inputs()[0].name
-        self._outputs = [spec.outputs.footprint_logits, spec.outputs.heading]
-        self._size = (spec.input.width, spec.input.height)
-        self._swap = spec.input.order == "RGB"  # camera images are BGR
-        self._mean = spec.input.mean
-        self._std = spec.input.std
-        self._logit_threshold = logit(spec.threshold)
+        self._full = _Model.open(
+            bundle.model_bytes(precision), spec, threads, bundle.model_path(precision)
+        )
+        self._crop: _Model | None = None
+        self.roi: RoiSpec | None = spec.roi
+        if spec.roi is not None and precision in bundle.roi_models:
+            self._crop = _Model.open(
+                bundle.model_bytes(precision, roi=True),
+                spec.roi,
+                threads,
+                bundle.root / spec.roi.model_file(precision),
+            )
+        else:
+            self.roi = None
         self.precision = precision
         self.ready = False
 
+    @property
+    def crop_size(self) -> int | None:
+        """The crop model's input side (None: the bundle has no crop model)."""
+        return None if self._crop is None else self._crop.size[0]
+
     def warm_up(self, runs: int = 3) -> None:
-        """Run the model a few times so the first real frame is not slow (then `ready`)."""
-        w, h = self._size
-        blank = np.zeros((h, w, 3), np.uint8)
-        for _ in range(runs):
-            self.infer(blank)
+        """Run the models a few times so the first real frame is not slow (then `ready`)."""
+        for model in (self._full, self._crop):
+            if model is None:
+                continue
+            w, h = model.size
+            blank = np.zeros((h, w, 3), np.uint8)
+            for _ in range(runs):
+                model.run(blank, (w, h), None)
         self.ready = True
         log.info("segmenter (%s) warmed up", self.precision)
 
     def infer(self, image: npt.NDArray[np.uint8]) -> Segmentation:
-        """Segment one BGR camera image."""
-        t0 = time.perf_counter()
-        x = model_input(image, self._size, self._mean, self._std, self._swap)
-        logits, heading = self._session.run(self._outputs, {self._input_name: x})
+        """Segment one whole BGR camera image with the full-frame model."""
         h, w = image.shape[:2]
-        cos_h, sin_h = float(heading[0, 0]), float(heading[0, 1])
-        return Segmentation(
-            logits=np.ascontiguousarray(logits[0, 0], dtype=np.float32),
-            image_size=(w, h),
-            logit_threshold=self._logit_threshold,
-            heading=math.atan2(sin_h, cos_h),
-            seconds=time.perf_counter() - t0,
-        )
+        return self._full.run(image, (w, h), None)
+
+    def infer_window(self, image: npt.NDArray[np.uint8], window: Window) -> Segmentation:
+        """Segment one window of a BGR camera image with the crop model (`crop_size` not
+        None), the window cut as the trainer cuts its crops (`Window.cut`)."""
+        if self._crop is None:
+            raise ValueError("the bundle has no crop model")
+        h, w = image.shape[:2]
+        return self._crop.run(window.cut(image, self._crop.size[0]), (w, h), window)

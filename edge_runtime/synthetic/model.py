@@ -18,7 +18,7 @@ from typing import Any
 import numpy as np
 import numpy.typing as npt
 
-from nerfoot.formats.bundle import Bundle, write_bundle
+from nerfoot.formats.bundle import Bundle, RoiModel, write_bundle
 from nerfoot.geometry import Camera, Footprint
 
 BODY_RGB = (230, 30, 30)
@@ -154,10 +154,13 @@ def make_synthetic_bundle(
     robot_name: str = "synthetic",
     threshold: ColourThreshold | None = None,
     pose_error_px: float | None = None,
+    crop_size: int | None = None,
 ) -> Bundle:
-    """Write a verified `nerfoot-bundle/1` folder around the colour-threshold model, for a
+    """Write a verified `nerfoot-bundle/2` folder around the colour-threshold model, for a
     robot `height_m` tall (the box check projects that prism), thresholded by `threshold`;
-    `pose_error_px`, where given, is every camera's (`cameras.<name>.pose_error_px`)."""
+    `pose_error_px`, where given, is every camera's (`cameras.<name>.pose_error_px`);
+    `crop_size` adds the same model at that square input as the crop model (`model.roi`,
+    the window rule `CROP_MARGIN` and `CROP_MIN_SIDE_PX`)."""
     root = Path(root)
     width, height = input_size
     scratch = root.parent / f".{root.name}.models"
@@ -165,6 +168,18 @@ def make_synthetic_bundle(
     fp32, int8 = scratch / "model.onnx", scratch / "model.int8.onnx"
     fp32.write_bytes(build_model(width, height, False, threshold))
     int8.write_bytes(build_model(width, height, True, threshold))
+    roi = None
+    if crop_size is not None:
+        roi = RoiModel(
+            scratch / "model.roi.onnx",
+            scratch / "model.roi.int8.onnx",
+            {**_INPUT, "width": crop_size, "height": crop_size},
+            threshold=0.5,
+            margin=CROP_MARGIN,
+            min_side_px=CROP_MIN_SIDE_PX,
+        )
+        roi.fp32.write_bytes(build_model(crop_size, crop_size, False, threshold))
+        roi.int8.write_bytes(build_model(crop_size, crop_size, True, threshold))
     try:
         return write_bundle(
             root,
@@ -174,20 +189,21 @@ def make_synthetic_bundle(
             cameras=cameras,
             fp32_model=fp32,
             int8_model=int8,
-            input_spec={
-                "width": width,
-                "height": height,
-                "order": "RGB",
-                "layout": "NCHW",
-                "mean": [0.0, 0.0, 0.0],
-                "std": [1.0, 1.0, 1.0],
-            },
+            input_spec={**_INPUT, "width": width, "height": height},
             outputs={"footprint_logits": "footprint_logits", "heading": "heading"},
             threshold=0.5,
             metrics=dict(metrics or {"note": "colour-threshold test model"}),
             pose_error_px=None if pose_error_px is None else dict.fromkeys(cameras, pose_error_px),
+            roi=roi,
         )
     finally:
-        fp32.unlink()
-        int8.unlink()
+        for path in scratch.iterdir():
+            path.unlink()
         scratch.rmdir()
+
+
+_INPUT = {"order": "RGB", "layout": "NCHW", "mean": [0.0, 0.0, 0.0], "std": [1.0, 1.0, 1.0]}
+CROP_MARGIN = 0.25
+"""The test bundles' crop window margin: a quarter of the robot's box each side."""
+CROP_MIN_SIDE_PX = 48.0
+"""The test bundles' smallest crop window, camera pixels."""

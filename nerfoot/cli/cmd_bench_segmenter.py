@@ -20,7 +20,7 @@ def register(tree: CommandTree) -> None:
             "and int8 models, run call by call in turn so both see the same CPU load."
         ),
     )
-    parser.add_argument("bundle", type=Path, help="bundle folder (nerfoot-bundle/1)")
+    parser.add_argument("bundle", type=Path, help="bundle folder (nerfoot-bundle/1 or /2)")
     parser.add_argument("--threads", type=int, default=2, help="onnxruntime intra-op threads")
     parser.add_argument("--runs", type=int, default=300, help="timed calls per model")
     parser.add_argument("--json", action="store_true", help="print one JSON object on stdout")

@@ -21,7 +21,7 @@ def register(tree: CommandTree) -> None:
     sign = tree.command(
         "sign", run_sign, group="bundle", help="sign a bundle's bundle.json (writes bundle.sig)"
     )
-    sign.add_argument("bundle", type=Path, help="nerfoot-bundle/1 folder")
+    sign.add_argument("bundle", type=Path, help="nerfoot-bundle folder")
     sign.add_argument("--key", type=Path, required=True, help="signing key (bundle keygen)")
     sign.add_argument("--json", action="store_true", help="one JSON object on stdout")
     verify = tree.command(
@@ -30,7 +30,7 @@ def register(tree: CommandTree) -> None:
         group="bundle",
         help="verify a bundle in full: hashes, models, and its signature by a trusted key",
     )
-    verify.add_argument("bundle", type=Path, help="nerfoot-bundle/1 folder")
+    verify.add_argument("bundle", type=Path, help="nerfoot-bundle folder")
     verify.add_argument(
         "--public-key", type=Path, required=True, help="the trusted public key (KEY.pub)"
     )

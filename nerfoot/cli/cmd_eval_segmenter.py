@@ -24,7 +24,7 @@ def register(tree: CommandTree) -> None:
             "Also prints box_baseline: the robot's image bounding box used as the mask."
         ),
     )
-    parser.add_argument("bundle", type=Path, help="bundle folder (nerfoot-bundle/1)")
+    parser.add_argument("bundle", type=Path, help="bundle folder (nerfoot-bundle/1 or /2)")
     parser.add_argument("evalset", type=Path, help="evaluation set folder (nerfoot-evalset/1)")
     parser.add_argument("--threads", type=int, default=2, help="onnxruntime intra-op threads")
     parser.add_argument(

@@ -71,7 +71,7 @@ def _register_reach(tree: CommandTree) -> None:
             "(and one 5 cm from a wall) through the full daemon path. docs/reach.md."
         ),
     )
-    rp.add_argument("--bundle", type=Path, required=True, help="nerfoot-bundle/1 folder")
+    rp.add_argument("--bundle", type=Path, required=True, help="nerfoot-bundle folder")
     rp.add_argument("--robot", required=True, help="husky or a URDF file: the true robot")
     rp.add_argument("--world", type=Path, default=None, help="world TOML; none: the shipped room")
     rp.add_argument("--seed", type=int, default=0, help="world seed (textures, later goals)")

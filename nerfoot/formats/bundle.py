@@ -1,4 +1,5 @@
-"""The model bundle `nerfoot-bundle/1`: the one reader/verifier and the one writer.
+"""The model bundle `nerfoot-bundle/2` (and `/1`, still read): the one reader/verifier and
+the one writer. `/2` adds the optional crop model, `model.roi` (docs/bundle.md).
 
 The trainer's bundle stage writes a bundle with `write_bundle`; the gateway opens it with
 `load_bundle`, which refuses (with `InputError` naming the file and the field) a bundle
@@ -12,6 +13,7 @@ hashed: a file swapped after the check is never the one run. Any I/O error is In
 
 from __future__ import annotations
 
+import dataclasses
 import datetime
 import errno
 import hashlib
@@ -37,7 +39,9 @@ from nerfoot.geometry.types import Mat3, Mat4
 
 log = logging.getLogger(__name__)
 
-FORMAT = "nerfoot-bundle/1"
+FORMAT = "nerfoot-bundle/2"
+FORMATS = ("nerfoot-bundle/1", FORMAT)
+"""Formats read: `/1` is `/2` without `model.roi`."""
 BUNDLE_JSON = "bundle.json"
 Precision = Literal["fp32", "int8"]
 PRECISIONS: tuple[Precision, ...] = ("fp32", "int8")
@@ -138,6 +142,39 @@ class OutputSpec(_Strict):
     heading: str = Field(min_length=1, description="[1, 2] (cos, sin) of the heading")
 
 
+class RoiSpec(_Strict):
+    """bundle.json `model.roi`: the crop model, run on a square window around each tracked
+    robot (`nerfoot.geometry.window.robot_window`) resized to its input."""
+
+    fp32: PlainName = Field(default="model.roi.onnx", description="fp32 ONNX file")
+    int8: PlainName = Field(
+        default="model.roi.int8.onnx", description="statically quantised ONNX file"
+    )
+    input: InputSpec
+    outputs: OutputSpec
+    threshold: float = Field(default=0.5, gt=0, lt=1, description="sigmoid(logit) threshold")
+    margin: float = Field(
+        ge=0,
+        le=2,
+        description="the window's margin around the robot's image box, a fraction of the "
+        "box's longer side on each side",
+    )
+    min_side_px: float = Field(
+        gt=0, description="the smallest window side, camera pixels (bounds the zoom)"
+    )
+
+    @field_validator("input")
+    @classmethod
+    def _square(cls, v: InputSpec) -> InputSpec:
+        if v.width != v.height or v.letterbox:
+            raise ValueError("the crop model's input is square and not letterboxed")
+        return v
+
+    def model_file(self, precision: Precision) -> str:
+        """The file name of the crop model of `precision`."""
+        return self.int8 if precision == "int8" else self.fp32
+
+
 class ModelSpec(_Strict):
     """bundle.json `model`: the two ONNX files and their contract."""
 
@@ -146,12 +183,15 @@ class ModelSpec(_Strict):
     input: InputSpec
     outputs: OutputSpec
     threshold: float = Field(default=0.5, gt=0, lt=1, description="sigmoid(logit) threshold")
+    roi: RoiSpec | None = Field(
+        default=None, description="the crop model (format /2; absent: full frames only)"
+    )
 
 
 class BundleSpec(_Strict):
     """The whole of bundle.json."""
 
-    format: str = Field(description=f"must be {FORMAT}")
+    format: str = Field(description=f"one of {', '.join(FORMATS)}")
     robot: RobotSpec
     cameras: dict[str, CameraSpec] = Field(min_length=1)
     model: ModelSpec
@@ -197,6 +237,8 @@ class Bundle:
     cameras: Mapping[str, BundleCamera]
     models: Mapping[Precision, bytes]
     """the ONNX bytes of each precision loaded, exactly as hashed"""
+    roi_models: Mapping[Precision, bytes] = dataclasses.field(default_factory=dict)
+    """the crop model's ONNX bytes of each precision loaded (empty: no `model.roi`)"""
     sha256: str = ""
     """sha256 of bundle.json as loaded: the bundle's identity (it holds every file's hash)"""
     signed_by: str | None = None
@@ -216,11 +258,14 @@ class Bundle:
         gateway runs `model_bytes`, which cannot have changed since they were hashed."""
         return self.root / self.spec.model_file(precision)
 
-    def model_bytes(self, precision: Precision = "int8") -> bytes:
-        """The verified ONNX bytes of `precision` (InputError if it was not loaded)."""
-        if precision not in self.models:
-            raise InputError(f"the {precision} model was not loaded", path=self.root)
-        return self.models[precision]
+    def model_bytes(self, precision: Precision = "int8", *, roi: bool = False) -> bytes:
+        """The verified ONNX bytes of `precision`, of the crop model with `roi` (InputError
+        if it was not loaded)."""
+        models = self.roi_models if roi else self.models
+        if precision not in models:
+            what = "crop model" if roi else "model"
+            raise InputError(f"the {precision} {what} was not loaded", path=self.root)
+        return models[precision]
 
     def camera(self, name: str) -> BundleCamera:
         """The calibration camera `name`, or an InputError listing the known ones."""
@@ -254,15 +299,20 @@ def _parse(path: Path) -> tuple[BundleSpec, bytes]:
         raise InputError(f"unreadable JSON ({exc})", path=path) from None
     if not isinstance(raw, dict):
         raise InputError("must hold a JSON object", path=path)
-    if raw.get("format") != FORMAT:
+    if raw.get("format") not in FORMATS:
         raise InputError(
-            f"is {raw.get('format')!r}, expected {FORMAT!r}", path=path, field="format"
+            f"is {raw.get('format')!r}, expected one of {', '.join(map(repr, FORMATS))}",
+            path=path,
+            field="format",
         )
     try:
-        return BundleSpec.model_validate(raw), data
+        spec = BundleSpec.model_validate(raw)
     except ValidationError as exc:
         err = exc.errors()[0]
         raise InputError(err["msg"], path=path, field=_field_name(err["loc"])) from None
+    if spec.model.roi is not None and spec.format != FORMAT:
+        raise InputError(f"a crop model needs {FORMAT!r}", path=path, field="model.roi")
+    return spec, data
 
 
 def _read_plain(path: Path) -> bytes:
@@ -285,13 +335,20 @@ def _read_plain(path: Path) -> bytes:
         raise InputError(f"cannot read: {exc.strerror}", path=path) from None
 
 
+def _model_files(spec: BundleSpec, precisions: Sequence[Precision]) -> list[str]:
+    """The files of the models of `precisions`, the crop model's included."""
+    roi = spec.model.roi
+    names = [spec.model_file(p) for p in precisions]
+    return names + ([roi.model_file(p) for p in precisions] if roi is not None else [])
+
+
 def _verify_files(
     root: Path, spec: BundleSpec, precisions: Sequence[Precision]
-) -> dict[Precision, bytes]:
-    """Check every listed file's sha256; the model bytes of `precisions`, as hashed."""
+) -> dict[str, bytes]:
+    """Check every listed file's sha256; the bytes of the models of `precisions` (the crop
+    model's too), as hashed, by file name."""
     meta = root / BUNDLE_JSON
-    for precision in precisions:
-        name = spec.model_file(precision)
+    for name in _model_files(spec, precisions):
         if name not in spec.files:
             raise InputError("no sha256 for this model file", path=meta, field=f"files.{name}")
     verified = {}
@@ -305,7 +362,7 @@ def _verify_files(
                 field=f"files.{name}",
             )
         verified[name] = data
-    return {p: verified[spec.model_file(p)] for p in precisions}
+    return {name: verified[name] for name in _model_files(spec, precisions)}
 
 
 def _geometry(root: Path, spec: BundleSpec) -> tuple[Footprint, dict[str, BundleCamera]]:
@@ -333,9 +390,11 @@ def _dims(shape: Sequence[Any]) -> list[int | None]:
     return [d if isinstance(d, int) and d > 0 else None for d in shape]
 
 
-def _verify_model(model: bytes, path: Path, spec: BundleSpec, meta: Path) -> None:
+def _verify_model(
+    model: bytes, path: Path, spec: ModelSpec | RoiSpec, meta: Path, key: str = "model"
+) -> None:
     """Open `model` (the bytes of `path`) in onnxruntime and check its input and outputs
-    against bundle.json."""
+    against bundle.json's `key` (`model` or `model.roi`)."""
     import onnxruntime as ort  # noqa: PLC0415  (heavy: only when a bundle is verified)
 
     options = ort.SessionOptions()
@@ -351,7 +410,7 @@ def _verify_model(model: bytes, path: Path, spec: BundleSpec, meta: Path) -> Non
     inputs = session.get_inputs()
     if len(inputs) != 1:
         raise InputError(f"model has {len(inputs)} inputs, expected 1", path=path)
-    want_in = [1, 3, spec.model.input.height, spec.model.input.width]
+    want_in = [1, 3, spec.input.height, spec.input.width]
     got_in = _dims(inputs[0].shape)
     if len(got_in) != 4 or any(
         g is not None and g != w for g, w in zip(got_in, want_in, strict=True)
@@ -359,10 +418,10 @@ def _verify_model(model: bytes, path: Path, spec: BundleSpec, meta: Path) -> Non
         raise InputError(
             f"input {inputs[0].name!r} has shape {inputs[0].shape}, bundle.json says {want_in}",
             path=meta,
-            field="model.input",
+            field=f"{key}.input",
         )
     outputs = {o.name: _dims(o.shape) for o in session.get_outputs()}
-    names = spec.model.outputs
+    names = spec.outputs
     for field, name, rank, fixed in (
         ("footprint_logits", names.footprint_logits, 4, {0: 1, 1: 1}),
         ("heading", names.heading, 2, {0: 1, 1: 2}),
@@ -371,14 +430,14 @@ def _verify_model(model: bytes, path: Path, spec: BundleSpec, meta: Path) -> Non
             raise InputError(
                 f"model {path.name} has no output {name!r} (has: {', '.join(outputs)})",
                 path=meta,
-                field=f"model.outputs.{field}",
+                field=f"{key}.outputs.{field}",
             )
         shape = outputs[name]
         if len(shape) != rank or any(shape[i] not in (None, v) for i, v in fixed.items()):
             raise InputError(
                 f"output {name!r} of {path.name} has shape {shape}, wrong for {field}",
                 path=meta,
-                field=f"model.outputs.{field}",
+                field=f"{key}.outputs.{field}",
             )
 
 
@@ -398,11 +457,17 @@ def load_bundle(
     meta = root / BUNDLE_JSON
     spec, data = _parse(meta)
     signed_by = None if public_key is None else verify_signature(root, data, public_key)
-    models = _verify_files(root, spec, precisions)
+    files = _verify_files(root, spec, precisions)
     footprint, cameras = _geometry(root, spec)
+    models = {p: files[spec.model_file(p)] for p in precisions}
+    roi = spec.model.roi
+    roi_models = {p: files[roi.model_file(p)] for p in precisions} if roi is not None else {}
     if verify_models:
         for precision, model in models.items():
-            _verify_model(model, root / spec.model_file(precision), spec, meta)
+            _verify_model(model, root / spec.model_file(precision), spec.model, meta)
+        if roi is not None:
+            for precision, model in roi_models.items():
+                _verify_model(model, root / roi.model_file(precision), roi, meta, "model.roi")
     log.info("bundle %s verified (robot %s, %d cameras)", root, spec.robot.name, len(cameras))
     return Bundle(
         root=root,
@@ -410,6 +475,7 @@ def load_bundle(
         footprint=footprint,
         cameras=cameras,
         models=models,
+        roi_models=roi_models,
         sha256=hashlib.sha256(data).hexdigest(),
         signed_by=signed_by,
         created=_written_at(meta),
@@ -444,6 +510,31 @@ def camera_entry(
     return entry
 
 
+@dataclass(frozen=True)
+class RoiModel:
+    """The crop model a bundle is written with: its two ONNX files and contract."""
+
+    fp32: Path
+    int8: Path
+    input_spec: Mapping[str, Any]
+    """bundle.json `model.roi.input`"""
+    threshold: float
+    margin: float
+    min_side_px: float
+
+    def entry(self, outputs: Mapping[str, str]) -> dict[str, Any]:
+        """The `model.roi` object (the crop model has the full-frame model's outputs)."""
+        return {
+            "fp32": "model.roi.onnx",
+            "int8": "model.roi.int8.onnx",
+            "input": dict(self.input_spec),
+            "outputs": dict(outputs),
+            "threshold": self.threshold,
+            "margin": self.margin,
+            "min_side_px": self.min_side_px,
+        }
+
+
 def write_bundle(
     root: str | Path,
     *,
@@ -459,24 +550,29 @@ def write_bundle(
     metrics: Mapping[str, Any] | None = None,
     report_dir: str | Path | None = None,
     pose_error_px: Mapping[str, float] | None = None,
+    roi: RoiModel | None = None,
 ) -> Bundle:
     """Write a complete bundle folder atomically and return it verified by `load_bundle`.
 
     `cameras` maps a capture name to (Camera, T_cam_floor); `input_spec` and `outputs` are
     the bundle.json `model.input` and `model.outputs` objects; the two ONNX files are
     copied in and hashed; `report_dir`, when given, is copied to `report/`; `pose_error_px`
-    gives cameras their measured pose error (`cameras.<name>.pose_error_px`). A bundle that
-    would not verify is never left behind (InputError, old folder untouched).
+    gives cameras their measured pose error (`cameras.<name>.pose_error_px`); `roi` adds
+    the crop model (`model.roi`). A bundle that would not verify is never left behind
+    (InputError, old folder untouched).
     """
     root = Path(root)
     with atomic_path(root) as tmp:
         tmp.mkdir(parents=True)
-        shutil.copyfile(fp32_model, tmp / "model.onnx")
-        shutil.copyfile(int8_model, tmp / "model.int8.onnx")
+        copies = {"model.onnx": fp32_model, "model.int8.onnx": int8_model}
+        if roi is not None:
+            copies.update({"model.roi.onnx": roi.fp32, "model.roi.int8.onnx": roi.int8})
+        for name, source in copies.items():
+            shutil.copyfile(source, tmp / name)
         (tmp / "report").mkdir()
         if report_dir is not None:
             shutil.copytree(report_dir, tmp / "report", dirs_exist_ok=True)
-        files = {name: sha256_file(tmp / name) for name in ("model.onnx", "model.int8.onnx")}
+        files = {name: sha256_file(tmp / name) for name in copies}
         spec = {
             "format": FORMAT,
             "robot": {"name": robot_name, "footprint_m": footprint.to_json(), "height_m": height_m},
@@ -490,6 +586,7 @@ def write_bundle(
                 "input": dict(input_spec),
                 "outputs": dict(outputs),
                 "threshold": threshold,
+                **({"roi": roi.entry(outputs)} if roi is not None else {}),
             },
             "metrics": dict(metrics or {}),
             "files": files,

@@ -138,3 +138,88 @@ def test_handover_with_hysteresis() -> None:
     b.update(Pose2D(0, 0, 0), 0.4, 0.9)
     assert h.choose({"a": a, "b": b}, {"a": 100.0, "b": 10.0}, 0.7) == "b"  # a is lost
     assert h.handovers == 1
+
+
+@pytest.fixture(scope="module")
+def crop_bundle(tmp_path_factory: pytest.TempPathFactory) -> Bundle:
+    from edge_runtime.synthetic.model import make_synthetic_bundle
+    from edge_runtime.synthetic.scene import default_camera
+    from tests.edge.conftest import FOOTPRINT
+
+    root = tmp_path_factory.mktemp("crops") / "bundle"
+    return make_synthetic_bundle(root, {"cam0": default_camera()}, FOOTPRINT, crop_size=96)
+
+
+def test_a_robot_fitted_in_its_crop_window_where_the_full_frame_put_it(
+    crop_bundle: Bundle, scene: SyntheticScene
+) -> None:
+    from edge_runtime.perception.crops import robot_window_at
+    from nerfoot.geometry.window import prism_corners
+
+    seg = Segmenter(crop_bundle, "int8", threads=1)
+    assert seg.roi is not None and seg.crop_size == 96
+    cal = crop_bundle.camera("cam0")
+    fitter = PoseFitter("cam0", cal.camera, cal.T_cam_floor, crop_bundle.footprint)
+    prism = prism_corners(crop_bundle.footprint, crop_bundle.spec.robot.height_m)
+    for truth in (Pose2D(1.2, 0.3, 0.4), Pose2D(2.5, -0.8, 2.0)):
+        image = scene.render([truth])
+        full = fitter.observe(seg.infer(image), 0.0)[0].pose
+        # predicted 5 cm off: the window holds the robot anyway
+        guess = Pose2D(truth.x + 0.05, truth.y - 0.05, truth.yaw)
+        window = robot_window_at(
+            fitter.camera, cal.T_cam_floor, prism, guess, slack_m=0.1, rule=seg.roi
+        )
+        assert window is not None
+        out = seg.infer_window(image, window)
+        crop = fitter.observe(out, 0.0, yaw_hints=[truth.yaw])[0].pose
+        assert math.hypot(crop.x - truth.x, crop.y - truth.y) < 0.03
+        assert math.hypot(crop.x - full.x, crop.y - full.y) < 0.03
+        # nothing outside the window is footprint
+        mask = out.full_mask()
+        u1, v1 = window.u0 + window.side, window.v0 + window.side
+        assert not mask[:, : max(0, int(window.u0) - 1)].any()
+        assert not mask[int(v1) + 2 :, :].any() and not mask[:, int(u1) + 2 :].any()
+
+
+def test_the_pipeline_crops_a_tracked_robot_and_checks_the_full_frame(
+    crop_bundle: Bundle, scene: SyntheticScene
+) -> None:
+    from concurrent.futures import ThreadPoolExecutor
+
+    from edge_runtime.config import CropsConfig
+    from edge_runtime.loaded import CameraModel
+    from edge_runtime.pipeline import CameraPipeline
+    from edge_runtime.sources.base import Frame
+    from nerfoot.geometry.window import prism_corners
+
+    seg = Segmenter(crop_bundle, "int8", threads=1)
+    cal = crop_bundle.camera("cam0")
+    model = CameraModel(
+        cal,
+        PoseFitter("cam0", cal.camera, cal.T_cam_floor, crop_bundle.footprint),
+        None,  # type: ignore[arg-type]  (perception needs no floor)
+        prism_corners(crop_bundle.footprint, crop_bundle.spec.robot.height_m),
+    )
+    tracker = _tracker(confirm_hits=3)
+    pipe = CameraPipeline(
+        name="cam0",
+        config=None,  # type: ignore[arg-type]
+        reader=None,  # type: ignore[arg-type]
+        model=model,
+        trackers={"r": tracker},
+        pool=ThreadPoolExecutor(1),
+        crops=CropsConfig(full_frame_every=5),
+    )
+    windowed = []
+    for k in range(15):
+        t = 0.1 * k
+        truth = Pose2D(1.0 + 0.05 * k, 0.2, 0.3)  # 0.5 m/s along x
+        per = pipe.perceive(seg, Frame("cam0", scene.render([truth]), t, k), {"r": None})
+        windowed.append(per.segmentations[0].window is not None)
+        obs = per.observations[0]
+        assert math.hypot(obs.pose.x - truth.x, obs.pose.y - truth.y) < 0.03
+        tracker.update(obs.pose, t, obs.confidence)
+    pipe.pool.shutdown()
+    # full frames until the track is confirmed (3 hits), then crops with a check every 5th
+    assert windowed[:3] == [False] * 3
+    assert windowed[3:] == [True, True, True, True, False] * 2 + [True, True]

@@ -171,3 +171,49 @@ def test_model_runs_from_the_bytes_hashed(bundle_dir: Path, tmp_path: Path) -> N
     assert Segmenter(bundle, "int8", threads=1).infer(image).image_size == image.shape[1::-1]
     (root / "model.int8.onnx").unlink()
     assert Segmenter(bundle, "int8", threads=1).infer(image).image_size == image.shape[1::-1]
+
+
+@pytest.fixture(scope="module")
+def crop_bundle_dir(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    root = tmp_path_factory.mktemp("b2") / "bundle"
+    make_synthetic_bundle(root, {"cam0": default_camera()}, FOOTPRINT, crop_size=64)
+    return root
+
+
+def test_a_crop_model_is_verified_and_kept_as_hashed(crop_bundle_dir: Path) -> None:
+    bundle = load_bundle(crop_bundle_dir)
+    roi = bundle.spec.model.roi
+    assert bundle.spec.format == "nerfoot-bundle/2" and roi is not None
+    assert (roi.input.width, roi.input.height) == (64, 64)
+    assert bundle.model_bytes("int8", roi=True) == (crop_bundle_dir / roi.int8).read_bytes()
+    assert set(bundle.spec.files) >= {"model.roi.onnx", "model.roi.int8.onnx"}
+
+
+def test_format_1_still_reads(tmp_path: Path, bundle_dir: Path) -> None:
+    root = _copy(bundle_dir, tmp_path / "old")
+    _edit(root, {"format": "nerfoot-bundle/1"})
+    assert load_bundle(root).spec.model.roi is None
+
+
+@pytest.mark.parametrize(
+    ("change", "field"),
+    [
+        ({"format": "nerfoot-bundle/1"}, "model.roi"),
+        ({"model.roi.input.width": 80}, "model.roi.input"),
+        ({"model.roi.margin": -0.1}, "model.roi.margin"),
+        ({"files.model.roi.int8.onnx": "0" * 64}, "files.model.roi.int8.onnx"),
+    ],
+)
+def test_a_bad_crop_model_is_refused_naming_its_field(
+    tmp_path: Path, crop_bundle_dir: Path, change: dict[str, object], field: str
+) -> None:
+    root = _copy(crop_bundle_dir, tmp_path / "bad")
+    if "files.model.roi.int8.onnx" in change:
+        meta = json.loads((root / "bundle.json").read_text())
+        meta["files"]["model.roi.int8.onnx"] = "0" * 64
+        (root / "bundle.json").write_text(json.dumps(meta))
+    else:
+        _edit(root, change)
+    with pytest.raises(InputError) as err:
+        load_bundle(root)
+    assert err.value.field == field

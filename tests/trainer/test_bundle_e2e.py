@@ -20,6 +20,7 @@ from trainer.bundle.stage import BundleSettings, BundleStage
 from trainer.dataset.backgrounds import TextureBank, procedural_scene
 from trainer.dataset.build import DatasetSettings, build_dataset
 from trainer.dataset.compose import Augment, Scene, compose, render_at
+from trainer.dataset.crops import CROPS_DIR, CropSettings, build_crops
 from trainer.dataset.pybullet_renderer import PybulletRenderer
 from trainer.dataset.renderer import robot_box_corners
 from trainer.dataset.sampling import sample_pose
@@ -94,6 +95,18 @@ def test_tiny_training_to_bundle_and_eval(
         settings=DatasetSettings(count=60, copies=2, min_box_px=25.0, generalise=0.0),
     )
     writer.finish({})
+    crop_rule = CropSettings(count=60, size=64)
+    crops = DatasetWriter(work / "dataset" / CROPS_DIR, 64, 64)
+    build_crops(
+        crops,
+        renderer,
+        _scene(renderer),
+        plate=None,
+        settings=crop_rule,
+        dataset=DatasetSettings(generalise=0.0),
+        min_box_px=25.0,
+    )
+    crops.finish({"roi": {"margin": crop_rule.margin, "min_side_px": crop_rule.min_side_px}})
     (work / "footprint.json").write_text(
         json.dumps({"polygon_m": renderer.footprint.to_json(), "height_m": renderer.height_m})
     )
@@ -101,15 +114,20 @@ def test_tiny_training_to_bundle_and_eval(
         json.dumps([{"frame": 0, "T_cam_robot": T_CAM_FLOOR.tolist()}])
     )
     seg = SegmenterSettings(
-        model=ModelConfig(width=96, height=64), train=TrainSettings(epochs=5, batch=16, lr=5e-3)
+        model=ModelConfig(width=96, height=64),
+        train=TrainSettings(epochs=5, batch=16, lr=5e-3),
+        crops=TrainSettings(epochs=5, batch=16, lr=5e-3, crop=1.0),
     )
     m = SegmenterStage().run(_ctx(work, "segmenter", seg))
-    assert m["epochs"] == 5
+    assert m["epochs"] == 5 and m["crops_epochs"] == 5
     m = BundleStage().run(_ctx(work, "bundle", BundleSettings(calibration=24, latency_runs=10)))
     assert m["int8_ccr"] > 0.4 and abs(m["int8_ccr"] - m["fp32_ccr"]) < 0.05
+    assert float(m["crops_int8_ccr"]) > 0.4
     bundle = work / "bundle"
     assert (bundle / "report" / "index.html").is_file()
-    assert load_bundle(bundle).spec.model.input.width == 96
+    spec = load_bundle(bundle).spec
+    assert spec.model.input.width == 96
+    assert spec.model.roi is not None and spec.model.roi.input.width == 64
 
     _evalset(tmp_path / "evalset", renderer, 6)
     assert main(["eval", "segmenter", str(bundle), str(tmp_path / "evalset"), "--json"]) == 0

@@ -13,12 +13,13 @@ import numpy.typing as npt
 from pydantic import Field
 
 from edge_runtime.perception.segmenter import logit
-from nerfoot.formats.bundle import write_bundle
+from nerfoot.formats.bundle import RoiModel, write_bundle
 from nerfoot.formats.poses import read_poses
 from nerfoot.geometry import Footprint, ccr, has_footprint, mask_iou
 from trainer.bundle.report import Overlay, write_report
 from trainer.bundle.views import downward_view
 from trainer.calibrate.perception import record_pose_error
+from trainer.dataset.crops import CROPS_DIR
 from trainer.dataset.nerf_renderer import NerfRenderer
 from trainer.dataset.stage import floor_pose, read_footprint
 from trainer.dataset.store import LoadedDataset, load_dataset, read_labels
@@ -29,7 +30,7 @@ from trainer.segmenter.export import HEADING_NAME, LOGITS_NAME, PARITY_ATOL, exp
 from trainer.segmenter.infer import InputContract, OnnxSegmenter
 from trainer.segmenter.model import ModelConfig, Segmenter
 from trainer.segmenter.quantize import QuantSettings, quantize
-from trainer.segmenter.stage import METRICS_FILE, load_segmenter
+from trainer.segmenter.stage import CROPS_SUBDIR, METRICS_FILE, load_segmenter
 
 log = logging.getLogger(__name__)
 
@@ -155,9 +156,12 @@ def _export(
     data: LoadedDataset,
     checked: npt.NDArray[np.int64],
     calib: npt.NDArray[np.int64],
+    *,
+    stem: str = "model",
 ) -> _Onnx:
-    """fp32 ONNX checked against PyTorch on items `checked`, then int8 calibrated on `calib`."""
-    fp32, int8 = ctx.scratch / "model.onnx", ctx.scratch / "model.int8.onnx"
+    """fp32 ONNX checked against PyTorch on items `checked`, then int8 calibrated on `calib`
+    (files `stem`.onnx and `stem`.int8.onnx in scratch)."""
+    fp32, int8 = ctx.scratch / f"{stem}.onnx", ctx.scratch / f"{stem}.int8.onnx"
     flip = ctx.settings.flip_average
     export_onnx(model, fp32, flip)
     worst = parity(model, fp32, normalised(data, checked, model), flip)
@@ -230,9 +234,12 @@ def _held_out(
     )
 
 
-def _metrics(ctx: BundleContext, onnx: _Onnx, held_out: _HeldOut) -> dict[str, Any]:
-    """The bundle's `metrics`: held-out figures, the checks, the segmenter's best epoch."""
-    seg_metrics = json.loads((ctx.path("segmenter") / METRICS_FILE).read_text())
+def _metrics(
+    ctx: BundleContext, onnx: _Onnx, held_out: _HeldOut, subdir: str = ""
+) -> dict[str, Any]:
+    """The bundle's `metrics` of one model: held-out figures, the checks, the segmenter's
+    best epoch (of the network in DIR/segmenter/`subdir`)."""
+    seg_metrics = json.loads((ctx.path("segmenter") / subdir / METRICS_FILE).read_text())
     return {
         "held_out": {p: {**held_out.quality[p], **held_out.latency[p]} for p in held_out.quality},
         "held_out_n": held_out.n,
@@ -280,6 +287,47 @@ def _report(
     return report
 
 
+def _input_spec(cfg: ModelConfig) -> dict[str, Any]:
+    """bundle.json's `input` object of a network."""
+    return {
+        "width": cfg.width,
+        "height": cfg.height,
+        "order": "RGB",
+        "layout": "NCHW",
+        "mean": list(cfg.mean),
+        "std": list(cfg.std),
+    }
+
+
+def _crop_model(ctx: BundleContext) -> tuple[RoiModel, dict[str, Any]] | None:
+    """The crop model exported, quantised, its threshold tuned and both precisions
+    evaluated on the held-out crops, with its figures (None: the dataset has no crops)."""
+    root = ctx.path("dataset") / CROPS_DIR
+    if not root.is_dir():
+        return None
+    model = load_segmenter(ctx.path("segmenter") / CROPS_SUBDIR)
+    cfg = model.config
+    data = load_dataset(root, cfg.width, cfg.height)
+    rng = np.random.default_rng(0)
+    val = np.flatnonzero(data.split == "val")
+    train = np.flatnonzero(data.split == "train")
+    calib = rng.choice(train, size=min(len(train), ctx.settings.calibration), replace=False)
+    onnx = _export(ctx, model, data, val[:8] if len(val) else calib[:8], calib, stem="model.roi")
+    held_out = _held_out(
+        ctx, onnx, cfg, at_input=data, at_size=data, idx=val if len(val) else calib
+    )
+    rule = read_labels(root)["roi"]
+    roi = RoiModel(
+        onnx.fp32,
+        onnx.int8,
+        _input_spec(cfg),
+        threshold=held_out.threshold,
+        margin=float(rule["margin"]),
+        min_side_px=float(rule["min_side_px"]),
+    )
+    return roi, _metrics(ctx, onnx, held_out, CROPS_SUBDIR)
+
+
 class BundleStage(Stage[BundleSettings]):
     """fp32 + int8 ONNX models, held-out metrics, the report, and bundle.json."""
 
@@ -287,7 +335,7 @@ class BundleStage(Stage[BundleSettings]):
     needs = ("poses", "nerf", "footprint", "dataset", "segmenter")
     capture_inputs = ("camera",)
     outputs = ("bundle",)
-    version = 3
+    version = 4
     settings_model = BundleSettings
     profiles = PROFILES
 
@@ -311,6 +359,9 @@ class BundleStage(Stage[BundleSettings]):
         poses = read_poses(ctx.path("poses.json"))
         T_cam_floor = floor_pose(poses, fp_obj)
         metrics = _metrics(ctx, onnx, held_out)
+        crop = _crop_model(ctx)
+        if crop is not None:
+            metrics["crops"] = crop[1]
         report = _report(
             ctx,
             metrics=metrics,
@@ -327,18 +378,12 @@ class BundleStage(Stage[BundleSettings]):
             cameras={ctx.capture.name: (ctx.capture.camera, T_cam_floor)},
             fp32_model=onnx.fp32,
             int8_model=onnx.int8,
-            input_spec={
-                "width": cfg.width,
-                "height": cfg.height,
-                "order": "RGB",
-                "layout": "NCHW",
-                "mean": list(cfg.mean),
-                "std": list(cfg.std),
-            },
+            input_spec=_input_spec(cfg),
             outputs={"footprint_logits": LOGITS_NAME, "heading": HEADING_NAME},
             threshold=held_out.threshold,
             metrics=metrics,
             report_dir=report,
+            roi=None if crop is None else crop[0],
         )
         # the written bundle's own pose error on the capture's posed frames, kept as the
         # training camera's pose_error_px (frames it also trained on: a floor of the error)
@@ -346,7 +391,7 @@ class BundleStage(Stage[BundleSettings]):
             ctx.path("bundle"), ctx.capture.name, poses, ctx.capture.read_frames()
         )
         quality, latency = held_out.quality, held_out.latency
-        return {
+        out: Metrics = {
             "pose_error_px": perception["pose_error_px"],
             "fp32_ccr": quality["fp32"]["ccr_mean"],
             "int8_ccr": quality["int8"]["ccr_mean"],
@@ -354,6 +399,12 @@ class BundleStage(Stage[BundleSettings]):
             "fp32_ms": latency["fp32"]["ms_median"],
             "int8_ms": latency["int8"]["ms_median"],
         }
+        if crop is not None:
+            crops = crop[1]["held_out"]
+            out.update(
+                crops_int8_ccr=crops["int8"]["ccr_mean"], crops_int8_ms=crops["int8"]["ms_median"]
+            )
+        return out
 
     @staticmethod
     def _field_metrics(field: Path) -> dict[str, Any] | None:

@@ -3,7 +3,9 @@ it, in one camera's view: the pose error the daemon's safety check must allow fo
 
 Every posed frame of a spin capture goes through what the daemon runs on a live frame
 (`edge_runtime.perception`: the bundle's int8 segmenter, then the footprint fit, with no
-tracker to smooth it) and the fitted position is compared with the posed one. Both are in
+tracker to smooth it; where the bundle has a crop model, the robot the full frame found is
+fitted again in its crop window, as the daemon does for a tracked robot) and the fitted
+position is compared with the posed one. Both are in
 the camera's calibrated floor frame, so no simulator truth is needed and a real camera is
 measured the same way. The error is kept in image pixels (metres divided by
 `floor_metres_per_pixel` at the robot), because the daemon carries it over the whole view:
@@ -20,12 +22,15 @@ from typing import Any
 
 import numpy as np
 
+from edge_runtime.config import CropsConfig
+from edge_runtime.perception.crops import robot_window_at
 from edge_runtime.perception.pose import PoseFitter
 from edge_runtime.perception.segmenter import Segmenter
 from nerfoot.formats.bundle import Bundle, add_camera, load_bundle
 from nerfoot.formats.capture import Image
 from nerfoot.geometry import Camera, floor_metres_per_pixel, invert
 from nerfoot.geometry.types import Mat4
+from nerfoot.geometry.window import prism_corners
 
 log = logging.getLogger(__name__)
 
@@ -46,12 +51,25 @@ def pose_errors(
     posed frames the fit found no robot in."""
     segmenter = Segmenter(bundle, "int8", threads=1)
     fitter = PoseFitter("capture", camera, T_cam_floor, bundle.footprint)
+    prism = prism_corners(bundle.footprint, bundle.spec.robot.height_m)
     T_floor_cam = invert(T_cam_floor)
     metres, pixels, missed = [], [], 0
     for i, image in frames:
         if i not in poses:
             continue
         seen = fitter.observe(segmenter.infer(image), t=0.0)
+        if seen and segmenter.roi is not None:
+            window = robot_window_at(
+                fitter.camera,
+                T_cam_floor,
+                prism,
+                seen[0].pose,
+                slack_m=CropsConfig().slack_m,
+                rule=segmenter.roi,
+            )
+            if window is not None:
+                hint: list[float | None] = [seen[0].pose.yaw]
+                seen = fitter.observe(segmenter.infer_window(image, window), 0.0, yaw_hints=hint)
         if not seen:
             missed += 1
             continue

@@ -19,7 +19,8 @@ from nerfoot.geometry.types import Mat4
 from trainer.dataset.backgrounds import Image, background_plate
 from trainer.dataset.build import DatasetSettings, build_dataset, dataset_size
 from trainer.dataset.compose import Sample, Scene, capture_sample
-from trainer.dataset.renderer import make_renderer
+from trainer.dataset.crops import CROPS_DIR, CropSettings, build_crops, capture_crops
+from trainer.dataset.renderer import Renderer, make_renderer
 from trainer.dataset.store import DatasetWriter
 from trainer.nerf.store import POSES_FILE, load_refined_poses
 from trainer.pipeline.stage import Metrics, Stage, StageContext
@@ -73,11 +74,17 @@ class DatasetStageSettings(DatasetSettings):
             "(they set the bundle's threshold)."
         ),
     )
+    crops: CropSettings = Field(
+        default_factory=CropSettings,
+        description="The crop model's dataset, in DIR/dataset/crops (`count` 0: none).",
+    )
 
 
 PROFILES = {
-    "quick": DatasetStageSettings(count=900, copies=2, capture_every=2),
-    "full": DatasetStageSettings(count=4000, copies=2),
+    "quick": DatasetStageSettings(
+        count=900, copies=2, capture_every=2, crops=CropSettings(count=900)
+    ),
+    "full": DatasetStageSettings(count=4000, copies=2, crops=CropSettings(count=3000)),
 }
 """Stage dataset's settings per `nerfoot train --profile`."""
 
@@ -89,7 +96,7 @@ class DatasetStage(Stage[DatasetStageSettings]):
     needs = ("masks", "poses", "nerf", "footprint")
     capture_inputs = ("camera", "video")
     outputs = ("dataset",)
-    version = 2
+    version = 3
     settings_model = DatasetStageSettings
     profiles = PROFILES
 
@@ -125,7 +132,65 @@ class DatasetStage(Stage[DatasetStageSettings]):
                 track=lambda r: ctx.progress.track(r, total=len(r), description="rendering"),
             )
             writer.finish({"camera": small.to_dict()})
+            if ds.crops.count > 0:
+                metrics.update(
+                    self._crops(
+                        ctx,
+                        tmp / CROPS_DIR,
+                        renderer,
+                        Scene(camera, floor_pose(poses, fp_obj), footprint, height_m),
+                        frames=frames,
+                        held=held,
+                        labels=labels,
+                        scale=camera.width / size[0],
+                    )
+                )
         return dict(metrics)
+
+    @staticmethod
+    def _crops(
+        ctx: StageContext[DatasetStageSettings],
+        root: Path,
+        renderer: Renderer,
+        scene: Scene,
+        *,
+        frames: list[Frame],
+        held: list[Frame],
+        labels: dict[int, Mat4],
+        scale: float,
+    ) -> dict[str, float | int]:
+        """The crop dataset in `root`: rendered crops, then the capture frames' crops
+        (those `held` out for validation), at the capture camera's own resolution;
+        `scale` is camera pixels per full-frame dataset pixel."""
+        ds = ctx.settings
+        crops = ds.crops
+        camera = scene.camera
+        writer = DatasetWriter(root, crops.size, crops.size)
+        plate = background_plate(((img, m) for _, img, m in frames), camera.width, camera.height)
+        metrics = build_crops(
+            writer,
+            renderer,
+            scene,
+            plate=plate,
+            settings=crops,
+            dataset=ds,
+            min_box_px=ds.min_box_px * scale,
+            track=lambda r: ctx.progress.track(r, total=len(r), description="crops"),
+        )
+        rng = np.random.default_rng(ds.seed + 2)
+        for split, chosen in (("train", frames[:: ds.capture_every]), ("val", held)):
+            posed = ((img, labels[i]) for i, img, _ in chosen if i in labels)
+            for sample in capture_crops(
+                rng, posed, camera, scene.footprint, scene.height_m, settings=crops
+            ):
+                writer.add(sample, "capture", split)
+        writer.finish(
+            {
+                "camera": camera.to_dict(),
+                "roi": {"margin": crops.margin, "min_side_px": crops.min_side_px},
+            }
+        )
+        return metrics
 
     @staticmethod
     def _frames(ctx: StageContext[DatasetStageSettings]) -> Iterator[Frame]:

@@ -11,7 +11,8 @@ from pydantic import Field
 
 from nerfoot.atomic import write_json
 from nerfoot.errors import InputError
-from trainer.dataset.store import load_dataset
+from trainer.dataset.crops import CROPS_DIR
+from trainer.dataset.store import load_dataset, read_labels
 from trainer.pipeline.settings import Settings
 from trainer.pipeline.stage import Metrics, Stage, StageContext
 from trainer.segmenter.model import ModelConfig, Segmenter
@@ -61,13 +62,31 @@ class SegmenterSettings(Settings):
         default_factory=ModelConfig, description="The network's architecture and input."
     )
     train: TrainSettings = Field(default_factory=TrainSettings, description="Its training.")
+    crops: TrainSettings = Field(
+        default_factory=lambda: TrainSettings(crop=1.0),
+        description="The crop model's training, where the dataset has crops (the network "
+        "as `model`, its input the crops' square size; whole crops: a window is the robot "
+        "and its surroundings already).",
+    )
 
 
 INPUT = ModelConfig(width=256, height=192)
 """Both profiles' network input."""
+CROP_EPOCHS = 24
+"""The quick profile's crop model epochs."""
+CROPS_SUBDIR = "crops"
+"""The crop model's folder inside DIR/segmenter."""
 PROFILES = {
-    "quick": SegmenterSettings(model=INPUT, train=TrainSettings(epochs=80, max_minutes=14.0)),
-    "full": SegmenterSettings(model=INPUT, train=TrainSettings(epochs=80, max_minutes=60.0)),
+    "quick": SegmenterSettings(
+        model=INPUT,
+        train=TrainSettings(epochs=80, max_minutes=14.0),
+        crops=TrainSettings(epochs=CROP_EPOCHS, crop=1.0, max_minutes=0.0),
+    ),
+    "full": SegmenterSettings(
+        model=INPUT,
+        train=TrainSettings(epochs=80, max_minutes=60.0),
+        crops=TrainSettings(epochs=2 * CROP_EPOCHS, crop=1.0, max_minutes=0.0),
+    ),
 }
 """Stage segmenter's settings per `nerfoot train --profile`."""
 
@@ -78,7 +97,7 @@ class SegmenterStage(Stage[SegmenterSettings]):
     name = "segmenter"
     needs = ("dataset",)
     outputs = ("segmenter",)
-    version = 1
+    version = 2
     settings_model = SegmenterSettings
     profiles = PROFILES
 
@@ -93,12 +112,37 @@ class SegmenterStage(Stage[SegmenterSettings]):
             settings,
             track=lambda it, n: ctx.progress.track(it, total=n, description="epochs"),
         )
+        crops_root = ctx.path("dataset") / CROPS_DIR
+        crop_run = None
+        if crops_root.is_dir():
+            side = int(read_labels(crops_root)["width"])
+            crop_cfg = cfg.model_copy(update={"width": side, "height": side})
+            crop_run = train(
+                load_dataset(crops_root, side, side),
+                crop_cfg,
+                ctx.settings.crops,
+                track=lambda it, n: ctx.progress.track(it, total=n, description="crop epochs"),
+            )
         with ctx.output_dir("segmenter") as tmp:
             metrics = save_segmenter(tmp, model, settings, history)
-        best = metrics["best"]
-        return {
-            "epochs": len(history),
-            "val_ccr_mean": float(best.get("val_ccr_mean", 0.0)),
-            "val_heading_err_deg_median": float(best.get("val_heading_err_deg_median", 0.0)),
-            "train_seconds": float(history[-1]["seconds"]) if history else 0.0,
-        }
+            out = _summary(metrics, history)
+            if crop_run is not None:
+                (tmp / CROPS_SUBDIR).mkdir()
+                crop_metrics = save_segmenter(
+                    tmp / CROPS_SUBDIR, crop_run[0], ctx.settings.crops, crop_run[1]
+                )
+                out.update(
+                    {f"crops_{k}": v for k, v in _summary(crop_metrics, crop_run[1]).items()}
+                )
+        return out
+
+
+def _summary(metrics: dict[str, Any], history: list[dict[str, Any]]) -> Metrics:
+    """The stage's figures of one trained model."""
+    best = metrics["best"]
+    return {
+        "epochs": len(history),
+        "val_ccr_mean": float(best.get("val_ccr_mean", 0.0)),
+        "val_heading_err_deg_median": float(best.get("val_heading_err_deg_median", 0.0)),
+        "train_seconds": float(history[-1]["seconds"]) if history else 0.0,
+    }

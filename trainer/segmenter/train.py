@@ -222,8 +222,8 @@ class _Run:
         return max(step / self.total_steps, (time.perf_counter() - self.t0) / self.budget_s)
 
     def over_budget(self) -> bool:
-        """Whether the run has used up its wall time."""
-        return time.perf_counter() - self.t0 > self.budget_s
+        """Whether the run has used up its wall time (a budget of 0: no budget)."""
+        return self.budget_s > 0 and time.perf_counter() - self.t0 > self.budget_s
 
 
 def _training_batch(run: _Run, b: npt.NDArray[np.int64]) -> tuple[Tensor, Tensor, Tensor]:
