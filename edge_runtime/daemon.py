@@ -685,6 +685,7 @@ class EdgeDaemon:
                 "stalls": c.stalls,
                 "errors": c.errors,
                 "repeats": c.repeats,
+                "cropped_frames": pipe.cropped,
                 "last_frame_age_ms": None if last is None else (now - last) * 1e3,
             }
         return {

@@ -59,6 +59,8 @@ class CameraPipeline:
     busy_since: float | None = None
     """when the frame now being processed (inference, fit, plan, send) was taken"""
     crops: CropsConfig = field(default_factory=CropsConfig)
+    cropped: int = 0
+    """frames segmented in crop windows (the others: full frames)"""
     _fps_t: list[float] = field(default_factory=list)
     _since_full: int = 0
     """frames since the full-frame model last ran"""
@@ -79,6 +81,7 @@ class CameraPipeline:
             )
             return Perception(frame, (seg,), obs, time.monotonic())
         self._since_full += 1
+        self.cropped += 1
         segs, found = [], []
         for rid, window in windows.items():
             seg = segmenter.infer_window(frame.image, window)

@@ -244,7 +244,7 @@ def run_reach(
     margin = planner_params(planner or PlannerConfig(), config.camera(name).fps).margin_m
     true_footprint = collision_footprint(model)
     height = bundle.spec.robot.height_m
-    judged = _Judged(bundle, calib, floor, true_footprint, true_floor, margin)
+    judged = _Judged(bundle, calib, floor, true_footprint, true_floor, margin, true_calib)
     admitted = _admissions(judged, grid.poses, through_the_image(grid.poses, true_calib, calib))
     with RoomContact(config, model) as contact:
         collides = _touching(
@@ -299,6 +299,7 @@ class _Judged:
     true_footprint: Footprint
     true_floor: DrivableFloor
     margin_m: float
+    true_calib: BundleCamera
 
 
 def _admissions(judged: _Judged, poses: F64, seen: F64) -> dict[str, npt.NDArray[np.bool_]]:
@@ -344,6 +345,14 @@ def _drive(
         ),
         goal_ok=lambda pose: bool(
             footprint_admits(judged.true_footprint, judged.true_floor, _one(pose), margin)[0]
+        ),
+        wall_ok=lambda pose: bool(
+            footprint_admits(
+                judged.bundle.footprint,
+                judged.floor,
+                through_the_image(_one(pose), judged.true_calib, judged.calib),
+                margin,
+            )[0]
         ),
     )
     for c in CONTROLLERS:

@@ -70,17 +70,23 @@ def draw_routes(
     margin_m: float,
     start_ok: Callable[[Pose2D], bool] | None = None,
     goal_ok: Callable[[Pose2D], bool] | None = None,
+    wall_ok: Callable[[Pose2D], bool] | None = None,
 ) -> tuple[Route | None, tuple[Route, ...]]:
     """The Fig. 1 route (None where the view has no such wall) and `goals` near-obstacle
     routes no closer than `margin_m` admits a perfect footprint, in `camera`'s view, each
-    starting where `start_ok` holds and ending where `goal_ok` does. The Fig. 1 goal is
-    drawn whatever the margin: its 5 cm are the collision shapes', and the planner keeps its
-    margin from the footprint."""
+    starting where `start_ok` holds and ending where `goal_ok` does (the Fig. 1 goal where
+    `wall_ok` does). The Fig. 1 goal is drawn whatever the margin: its 5 cm are the
+    collision shapes', and the planner keeps its margin from the footprint, so a perfect
+    footprint (`goal_ok`) is never admitted there under a margin of 4 cm or more;
+    `wall_ok` says where the controller's own footprint is."""
     rules = GoalRules().for_margin(margin_m)
-    checks = {"start_ok": start_ok, "goal_ok": goal_ok}
     with SimWorld(load_world_config(world_path), seed=seed) as world:
-        wall = near_wall_routes(world, camera, robot, 1, seed, rules=WALL_GOAL, **checks)
-        rest = near_wall_routes(world, camera, robot, goals, seed, rules=rules, **checks)
+        wall = near_wall_routes(
+            world, camera, robot, 1, seed, rules=WALL_GOAL, start_ok=start_ok, goal_ok=wall_ok
+        )
+        rest = near_wall_routes(
+            world, camera, robot, goals, seed, rules=rules, start_ok=start_ok, goal_ok=goal_ok
+        )
     return (wall[0] if wall else None), tuple(rest)
 
 
@@ -110,12 +116,14 @@ def run_closed_loop(
     on_live: Callable[[str, str], None] | None = None,
     start_ok: Callable[[Pose2D], bool] | None = None,
     goal_ok: Callable[[Pose2D], bool] | None = None,
+    wall_ok: Callable[[Pose2D], bool] | None = None,
 ) -> ClosedLoopResult:
     """Drive the same routes with each controller on the bundle, in world camera `camera`
     (the bundle's `calibration`). `on_live(controller, url)` is called as each controller
     starts driving, with its live view's address when `settings.http_port` is set. Routes
     start where `start_ok` holds (every controller admits the robot there at rest) and end
-    where `goal_ok` does (a perfect footprint is admitted there at rest)."""
+    where `goal_ok` does (a perfect footprint is admitted there at rest); the Fig. 1 goal
+    where `wall_ok` does (the bundle's footprint is admitted there at rest)."""
     settings = settings or LoopSettings()
     wall, rest = draw_routes(
         world_path,
@@ -126,6 +134,7 @@ def run_closed_loop(
         margin_m=margin_m,
         start_ok=start_ok,
         goal_ok=goal_ok,
+        wall_ok=wall_ok,
     )
     routes = ((wall,) if wall else ()) + rest
     drives: dict[str, tuple[RouteResult, ...]] = {}
