@@ -57,5 +57,12 @@ def _eval(args: argparse.Namespace) -> int:
             f"{p}: CCR {r['ccr_mean']:.4f}  IoU {r['iou_mean']:.4f}  failures {r['failures']}"
             f"/{result['n']}  {r['ms_median']:.2f} ms median ({args.threads} threads)"
         )
+    for p in precisions if "crops" in result else ():
+        r = result["crops"][p]
+        print(
+            f"crops {p}: CCR {r['ccr_mean']:.4f}  IoU {r['iou_mean']:.4f}  failures "
+            f"{r['failures']}/{result['n']}  {r['ms_median']:.2f} ms median (window around "
+            f"the true pose +-{result['crops']['slack_m']} m)"
+        )
     print(f"box baseline: CCR {result['box_baseline']['ccr_mean']:.4f}")
     return 0

@@ -494,6 +494,7 @@ def write_truth_bundle(
     height_error_pct: float = 0.0,
     tilt_error_deg: float = 0.0,
     pose_error_px: float | None = 0.0,
+    crop_size: int | None = None,
 ) -> Bundle:
     """A bundle of the simulator's truth, for the oracle-equals-footprint case: every camera
     of the world at its true `T_cam_floor`, the robot's true (collision) footprint and
@@ -504,7 +505,8 @@ def write_truth_bundle(
     (what a perfect trainer learns) instead; `height_error_pct` scales each camera's height
     over the floor and `tilt_error_deg` turns it about its x axis (a calibration error).
     `pose_error_px` is what the bundle says its cameras see the robot off by: 0 (the static
-    judge sees it exactly where it stands) unless given; None leaves it unmeasured."""
+    judge sees it exactly where it stands) unless given; None leaves it unmeasured.
+    `crop_size` gives it the same model as a crop model of that input (`model.roi`)."""
     from edge_runtime.synthetic.model import SIM_ROOM, make_synthetic_bundle  # noqa: PLC0415
 
     model = robot_model(robot)
@@ -530,6 +532,7 @@ def write_truth_bundle(
         robot_name=model.name,
         threshold=SIM_ROOM,
         pose_error_px=pose_error_px,
+        crop_size=crop_size,
     )
 
 

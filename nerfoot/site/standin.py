@@ -31,13 +31,17 @@ SLAB_URDF = """<?xml version="1.0"?>
 """0.5 x 0.36 m, 2.2 cm tall: its silhouette is its footprint from any camera."""
 
 
+CROP_SIZE = 96
+"""The stand-in bundle's crop model input: the colour model at any size, so the closed
+loop's tests drive through the crop path the gateway takes for a trained bundle."""
 SPIN_FRAMES = 24
 """Frames of each camera's spin on which the bundle's pose error is measured (0.6 s a
 camera; 24 frames gave 1.91 and 1.81 px on cam1 and cam2, 150 frames 1.92 and 1.82)."""
 
 
 def write_standin(folder: Path, world: Path | None = None) -> tuple[Path, Bundle]:
-    """The slab's URDF and its truth bundle in `folder`: (URDF path, bundle), each camera's
+    """The slab's URDF and its truth bundle (with a crop model) in `folder`: (URDF path,
+    bundle), each camera's
     pose error measured as `nerfoot calibrate` measures it, on a simulated spin of the slab
     in that camera (the colour model's outline is not exact: about 2 px)."""
     from nerfoot.formats.bundle import load_bundle  # noqa: PLC0415
@@ -50,7 +54,7 @@ def write_standin(folder: Path, world: Path | None = None) -> tuple[Path, Bundle
     urdf = folder / "slab.urdf"
     urdf.write_text(SLAB_URDF)
     root = folder / "bundle"
-    bundle = write_truth_bundle(root, str(urdf), world, pose_error_px=None)
+    bundle = write_truth_bundle(root, str(urdf), world, pose_error_px=None, crop_size=CROP_SIZE)
     for name in bundle.cameras:
         spin = folder / f"spin-{name}"
         generate_capture(spin, robot=str(urdf), world=world, camera=name, frames=SPIN_FRAMES)

@@ -137,6 +137,7 @@ def test_tiny_training_to_bundle_and_eval(
         assert set(out[p]) >= {"ccr_mean", "iou_mean", "failures", "ms_median"}
         assert out[p]["ccr_mean"] > 0.3
     assert 0.0 < out["box_baseline"]["ccr_mean"] < 1.0
+    assert out["crops"]["int8"]["ccr_mean"] > 0.3 and out["crops"]["slack_m"] > 0
 
     # tampered copies are refused with a clear error, and eval exits 2 with one line
     bad = tmp_path / "bad_hash"

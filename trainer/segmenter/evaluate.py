@@ -15,10 +15,14 @@ from typing import Any
 
 import numpy as np
 
+from edge_runtime.config import CropsConfig
+from edge_runtime.perception.crops import robot_window_at
+from edge_runtime.perception.segmenter import Segmenter
 from nerfoot.formats.bundle import Bundle, Precision
 from nerfoot.formats.evalset import EvalSet
 from nerfoot.geometry import Pose2D, ccr, has_footprint, heading_in_camera, mask_iou
 from nerfoot.geometry.polygon import rasterize
+from nerfoot.geometry.window import prism_corners
 from trainer.dataset.renderer import image_box, robot_box_corners
 from trainer.dataset.sampling import robot_transform
 from trainer.segmenter.infer import DEFAULT_THREADS, InputContract, OnnxSegmenter
@@ -71,6 +75,52 @@ def _summary(
     }
 
 
+def crop_quality(
+    bundle: Bundle,
+    evalset: EvalSet,
+    precisions: Sequence[Precision],
+    *,
+    threads: int = DEFAULT_THREADS,
+    track: Callable[[Iterable[int]], Iterable[int]] = lambda it: it,
+) -> dict[str, Any]:
+    """The crop model's quality per precision as the gateway runs it on a tracked robot:
+    each image's window around the robot's true pose, give or take the gateway's default
+    slack (`CropsConfig.slack_m`), the mask in camera pixels against the truth."""
+    rule = bundle.spec.model.roi
+    assert rule is not None
+    prism = prism_corners(bundle.footprint, bundle.spec.robot.height_m)
+    slack = CropsConfig().slack_m
+    models = {p: Segmenter(bundle, p, threads) for p in precisions}
+    acc: dict[str, dict[str, Any]] = {
+        p: {"ccr": [], "iou": [], "fail": 0, "ms": [], "herr": []} for p in models
+    }
+    for i in track(range(len(evalset))):
+        item = evalset.items[i]
+        bgr = np.ascontiguousarray(evalset.image(i))
+        truth = evalset.mask(i) > 0
+        pose = Pose2D(item.x, item.y, item.yaw_rad)
+        window = robot_window_at(
+            evalset.camera, evalset.T_cam_world, prism, pose, slack_m=slack, rule=rule
+        )
+        true_heading = heading_in_camera(evalset.T_cam_world, item.yaw_rad)
+        for p, m in models.items():
+            a = acc[p]
+            if window is None:
+                a["fail"] += 1
+                continue
+            seg = m.infer_window(bgr, window)
+            pred = seg.full_mask()
+            found = has_footprint(pred)
+            a["ccr"].append(ccr(pred, truth) if found else 0.0)
+            a["iou"].append(mask_iou(pred, truth))
+            a["fail"] += int(not found)
+            a["ms"].append(1e3 * seg.seconds)
+            d = seg.heading - true_heading
+            a["herr"].append(abs(np.degrees(np.arctan2(np.sin(d), np.cos(d)))))
+    out = {p: _summary(a["ccr"], a["iou"], a["fail"], a["ms"], a["herr"]) for p, a in acc.items()}
+    return {**out, "slack_m": slack}
+
+
 def evaluate_bundle(
     bundle: Bundle,
     evalset: EvalSet,
@@ -82,7 +132,8 @@ def evaluate_bundle(
     keep: int = 0,
 ) -> dict[str, Any]:
     """SPEC's `eval segmenter` object: n, and per precision CCR/IoU/failures/latency;
-    plus `box_baseline` and, with `keep`, the first `keep` predictions for figures."""
+    plus `box_baseline`, the crop model's figures (`crops`, `crop_quality`) where the
+    bundle has one, and, with `keep`, the first `keep` predictions for figures."""
     models = segmenters(bundle, precisions, threads)
     first = evalset.image(0)[..., ::-1]
     for m in models.values():  # warm-up: first runs allocate and are not representative
@@ -121,6 +172,8 @@ def evaluate_bundle(
     for p, a in acc.items():
         out[p] = _summary(a["ccr"], a["iou"], a["fail"], a["ms"], a["herr"])
     out["box_baseline"] = {"ccr_mean": float(np.mean(box_ccr)), "iou_mean": float(np.mean(box_iou))}
+    if bundle.spec.model.roi is not None:
+        out["crops"] = crop_quality(bundle, evalset, precisions, threads=threads, track=track)
     out["threads"] = threads
     out["per_image"] = per_image
     if keep:
