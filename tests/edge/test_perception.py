@@ -223,3 +223,38 @@ def test_the_pipeline_crops_a_tracked_robot_and_checks_the_full_frame(
     # full frames until the track is confirmed (3 hits), then crops with a check every 5th
     assert windowed[:3] == [False] * 3
     assert windowed[3:] == [True, True, True, True, False] * 2 + [True, True]
+
+
+def test_a_window_only_for_a_confirmed_track_and_wider_for_a_faster_robot(
+    crop_bundle: Bundle,
+) -> None:
+    from edge_runtime.perception.crops import tracked_window
+    from nerfoot.geometry.window import prism_corners
+
+    cal = crop_bundle.camera("cam0")
+    rule = crop_bundle.spec.model.roi
+    assert rule is not None
+    prism = prism_corners(crop_bundle.footprint, crop_bundle.spec.robot.height_m)
+
+    def window(tracker: Tracker, t: float) -> float | None:
+        w = tracked_window(
+            tracker,
+            t,
+            camera=cal.camera,
+            T_cam_floor=cal.T_cam_floor,
+            corners=prism,
+            rule=rule,
+            slack_m=0.1,
+            slack_s=0.2,
+        )
+        return None if w is None else w.side
+
+    slow, fast = _tracker(confirm_hits=2), _tracker(confirm_hits=2)
+    slow.update(Pose2D(1.5, 0.0, 0.0), 0.0, 0.9)
+    assert window(slow, 0.05) is None  # tentative: the full frame finds it
+    for k in range(1, 4):
+        slow.update(Pose2D(1.5 + 0.01 * k, 0.0, 0.0), 0.1 * k, 0.9)
+        fast.update(Pose2D(1.5 + 0.1 * k, 0.0, 0.0), 0.1 * k, 0.9)
+    a, b = window(slow, 0.35), window(fast, 0.35)
+    assert a is not None and b is not None and b > a
+    assert window(slow, 10.0) is None  # lost
