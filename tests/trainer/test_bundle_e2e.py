@@ -116,7 +116,7 @@ def test_tiny_training_to_bundle_and_eval(
     seg = SegmenterSettings(
         model=ModelConfig(width=96, height=64),
         train=TrainSettings(epochs=5, batch=16, lr=5e-3),
-        crops=TrainSettings(epochs=5, batch=16, lr=5e-3, crop=1.0),
+        crops=TrainSettings(epochs=5, batch=16, lr=5e-3, crop=1.0, max_minutes=0.0),
     )
     m = SegmenterStage().run(_ctx(work, "segmenter", seg))
     assert m["epochs"] == 5 and m["crops_epochs"] == 5

@@ -219,7 +219,10 @@ class _Run:
 
     def progress(self, step: int) -> float:
         """The larger of the steps and the time budget used so far (may pass 1)."""
-        return max(step / self.total_steps, (time.perf_counter() - self.t0) / self.budget_s)
+        steps = step / self.total_steps
+        if self.budget_s <= 0:
+            return steps
+        return max(steps, (time.perf_counter() - self.t0) / self.budget_s)
 
     def over_budget(self) -> bool:
         """Whether the run has used up its wall time (a budget of 0: no budget)."""
