@@ -93,9 +93,12 @@ class CropsConfig(_Section):
     at the camera's own resolution (docs/edge.md, Crops)."""
 
     enabled: bool = Field(
-        default=True,
+        default=False,
         description="segment tracked robots in windows with the crop model, where the "
-        "bundle has one (false: the full-frame model on every frame)",
+        "bundle has one (false: the full-frame model on every frame). Off by default: the "
+        "trained crop model measured worse in the simulated room than the full-frame one "
+        "(docs/edge.md, Crops); turn it on where `nerfoot eval segmenter` on the site's own "
+        "images shows its `crops` figures better",
     )
     full_frame_every: int = Field(
         default=15,

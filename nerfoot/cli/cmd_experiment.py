@@ -93,6 +93,11 @@ def _register_reach(tree: CommandTree) -> None:
         "shapes reach past the robot's visible outline; none: the config default",
     )
     rp.add_argument("--timeout", type=float, default=60.0, help="seconds each drive may take")
+    rp.add_argument(
+        "--crops",
+        action="store_true",
+        help="the daemon segments tracked robots with the bundle's crop model (crops.enabled)",
+    )
     rp.add_argument("--out", type=Path, default=None, help="folder for table.md, reach.png")
     rp.add_argument(
         "--report",
@@ -204,7 +209,11 @@ def _reach(args: argparse.Namespace) -> int:
         camera=args.camera,
         calibration=args.calibration,
         planner=planner,
-        loop=LoopSettings(goals=args.goals, timeout_s=args.timeout) if args.goals > 0 else None,
+        loop=(
+            LoopSettings(goals=args.goals, timeout_s=args.timeout, crops=args.crops)
+            if args.goals > 0
+            else None
+        ),
     )
     if args.out is not None:
         paths = write_reach_report(result, args.out)

@@ -42,6 +42,8 @@ class SitePlan:
     """Frame rate cap of every camera (None: the world camera's own rate)."""
     calibrations: Mapping[str, str] = field(default_factory=dict)
     """world camera -> the bundle's name for it (default: the same name)."""
+    crops: bool = False
+    """segment tracked robots with the bundle's crop model (the gateway's `crops.enabled`)"""
 
 
 def camera_names(
@@ -115,6 +117,7 @@ def site_config(
         "cameras": cameras,
         "robots": robots,
         "planner": planner,
+        "crops": {"enabled": plan.crops},
         "zenoh": {"enabled": False},
         "http": {"port": http_port},
         **(extra or {}),

@@ -131,10 +131,11 @@ class SiteLoop:
         margin_m: float | None = None,
         http_port: int | None = None,
         calibrations: Mapping[str, str] | None = None,
+        crops: bool = False,
     ) -> None:
         """`robot`: 'husky' or a URDF path; `cameras`: the world cameras the daemon reads
         (each calibrated in the bundle under the same name, or the one `calibrations`
-        gives)."""
+        gives); `crops`: the daemon segments tracked robots with the crop model."""
         self.bundle = load_bundle(bundle)
         self.robot = robot
         self.plan = SitePlan(
@@ -142,6 +143,7 @@ class SiteLoop:
             controller=controller,
             margin_m=margin_m,
             calibrations=dict(calibrations or {}),
+            crops=crops,
         )
         self.world_path = world
         self.seed = seed

@@ -49,6 +49,11 @@ class LoopSettings(BaseModel):
         le=65535,
         description="serve the daemon's live view, /status and /metrics on 127.0.0.1 while driving",
     )
+    crops: bool = Field(
+        default=False,
+        description="the daemon segments tracked robots with the bundle's crop model "
+        "(the gateway's `crops.enabled`)",
+    )
 
 
 @dataclass(frozen=True)
@@ -149,6 +154,7 @@ def run_closed_loop(
             margin_m=margin_m,
             calibrations={camera: calibration},
             http_port=settings.http_port,
+            crops=settings.crops,
         )
         done: list[RouteResult] = []
         if not routes:
@@ -179,6 +185,7 @@ def run_closed_loop(
         "wall_5cm": None if wall is None else _wall_goal(wall, drives),
         "timeout_s": settings.timeout_s,
         "stuck_s": settings.stuck_s,
+        "crops": settings.crops,
     }
     return ClosedLoopResult(routes, drives, summary)
 

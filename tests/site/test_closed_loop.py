@@ -85,7 +85,8 @@ def test_the_footprint_controller_drives_to_5cm_from_a_wall_without_contact(
 ) -> None:
     """Fig. 1: where the camera places the robot to a couple of centimetres."""
     world, urdf, bundle = wall_site
-    loop = LoopSettings(goals=0, timeout_s=30.0, stuck_s=5.0)  # just the Fig. 1 goal
+    # just the Fig. 1 goal, through the crop model (the stand-in bundle has one)
+    loop = LoopSettings(goals=0, timeout_s=30.0, stuck_s=5.0, crops=True)
     # no margin beyond the measured pose error (about 2 px): the slab's collision shapes
     # are its visual outline, so nothing the camera cannot see needs room
     planner = PlannerConfig(margin_m=0.0)

@@ -3,8 +3,9 @@ it, in one camera's view: the pose error the daemon's safety check must allow fo
 
 Every posed frame of a spin capture goes through what the daemon runs on a live frame
 (`edge_runtime.perception`: the bundle's int8 segmenter, then the footprint fit, with no
-tracker to smooth it; where the bundle has a crop model, the robot the full frame found is
-fitted again in its crop window, as the daemon does for a tracked robot) and the fitted
+tracker to smooth it; with crops on, as the gateway's `crops.enabled`, the robot the full
+frame found is fitted again in its crop window, as the daemon does for a tracked robot,
+where the bundle has a crop model) and the fitted
 position is compared with the posed one. Both are in
 the camera's calibrated floor frame, so no simulator truth is needed and a real camera is
 measured the same way. The error is kept in image pixels (metres divided by
@@ -45,10 +46,13 @@ def pose_errors(
     T_cam_floor: Mat4,
     poses: Mapping[int, Mat4],
     frames: Iterable[tuple[int, Image]],
+    *,
+    crops: bool = CropsConfig().enabled,
 ) -> dict[str, Any]:
     """The daemon's single-frame pose error on the posed frames of a capture: quantiles in
     image pixels (`pose_error_px` is the `POSE_ERROR_QUANTILE` one) and in metres, and the
-    posed frames the fit found no robot in."""
+    posed frames the fit found no robot in; with `crops` (the gateway's `crops.enabled`),
+    through the crop model where the bundle has one."""
     segmenter = Segmenter(bundle, "int8", threads=1)
     fitter = PoseFitter("capture", camera, T_cam_floor, bundle.footprint)
     prism = prism_corners(bundle.footprint, bundle.spec.robot.height_m)
@@ -58,7 +62,7 @@ def pose_errors(
         if i not in poses:
             continue
         seen = fitter.observe(segmenter.infer(image), t=0.0)
-        if seen and segmenter.roi is not None:
+        if seen and crops and segmenter.roi is not None:
             window = robot_window_at(
                 fitter.camera,
                 T_cam_floor,
@@ -94,14 +98,19 @@ def pose_errors(
 
 
 def record_pose_error(
-    root: Path, name: str, poses: Mapping[int, Mat4], frames: Iterable[tuple[int, Image]]
+    root: Path,
+    name: str,
+    poses: Mapping[int, Mat4],
+    frames: Iterable[tuple[int, Image]],
+    *,
+    crops: bool = CropsConfig().enabled,
 ) -> dict[str, Any]:
     """`pose_errors` of the bundle at `root` on the capture of its camera `name`, kept in
     it: `cameras.<name>.pose_error_px` and `metrics.calibration.<name>.perception`
     (`nerfoot calibrate` writes both as it adds a camera)."""
     bundle = load_bundle(root)
     calib = bundle.camera(name)
-    figures = pose_errors(bundle, calib.camera, calib.T_cam_floor, poses, frames)
+    figures = pose_errors(bundle, calib.camera, calib.T_cam_floor, poses, frames, crops=crops)
     add_camera(
         root,
         name,
