@@ -133,7 +133,8 @@ class _Extractor:
     max_features: int
 
     def __call__(self, database: Path, subset: list[int]) -> list[int]:
-        """SIFT features of the frames `subset` into `database`; keypoints per image."""
+        """SIFT features of the frames `subset` into `database`, the images numbered in the
+        order of `subset`; keypoints per image."""
         names = self._write_images(subset)
         reader = _camera_reader_options(self.camera, self.crop.x0, self.crop.y0)
         reader.mask_path = self.mask_dir
@@ -141,6 +142,17 @@ class _Extractor:
         extraction.num_threads = self.threads
         extraction.use_gpu = False
         extraction.sift.max_num_features = self.max_features
+        # The frames enter the database in order before extraction: left to the extraction,
+        # they are numbered as its threads finish them, and the mapper's choices follow the
+        # numbers (on 2 threads a painted box's poses differed in their last bits run to run).
+        pycolmap.Database.open(database).close()
+        pycolmap.import_images(
+            database,
+            self.images,
+            camera_mode=pycolmap.CameraMode.SINGLE,
+            image_names=names,
+            options=reader,
+        )
         pycolmap.extract_features(
             database,
             self.images,

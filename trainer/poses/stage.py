@@ -111,7 +111,7 @@ class PosesStage(Stage[PosesSettings]):
     needs = ("masks",)
     capture_inputs = ("camera", "fps", "video", "scale", "facing_camera_frame")
     outputs = ("poses.json", "transforms.json", "images")
-    version = 21
+    version = 22
     settings_model = PosesSettings
     profiles = PROFILES
 
