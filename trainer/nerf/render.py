@@ -118,12 +118,14 @@ def render_rays(
         w, _ = _weights(depth, ray_idx, n_rays)
         keep = w > CULL_WEIGHT
     ray_idx, t = ray_idx[keep], t[keep]
-    pts = rays.origins[ray_idx] + t[:, None] * rays.dirs[ray_idx]
+    # index_select: its backward sums a ray's samples in order (`pool_rays`).
+    dirs = rays.dirs.index_select(0, ray_idx)
+    pts = rays.origins.index_select(0, ray_idx) + t[:, None] * dirs
     depth = field.optical_depth(pts) * scale
     w, alpha = _weights(depth, ray_idx, n_rays)
     out_rgb = torch.zeros(n_rays, 3, device=pts.device)
     lit = slice(None) if colour is None else colour[ray_idx]
-    rgb = field.color(pts[lit], rays.dirs[ray_idx[lit]])
+    rgb = field.color(pts[lit], dirs[lit])
     out_rgb = out_rgb.index_add(0, ray_idx[lit], w[lit, None] * rgb)
     opacity = torch.zeros(n_rays, device=pts.device).index_add(0, ray_idx, w)
     return Rendered(out_rgb, opacity, alpha)

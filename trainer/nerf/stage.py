@@ -61,7 +61,7 @@ class NerfStage(Stage[NerfStageSettings]):
     needs = ("masks", "poses")
     capture_inputs = ("camera", "video", "scale", "facing_camera_frame")
     outputs = (FIELD_DIR,)
-    version = 14
+    version = 15
     settings_model = NerfStageSettings
     profiles = PROFILES
 

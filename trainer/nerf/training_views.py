@@ -72,10 +72,14 @@ class RayPool:
 
 def pool_rays(R: Tensor, t: Tensor, pool: RayPool, dirs: Tensor, idx: Tensor) -> RayBatch:
     """Rays in the robot frame of the pool's rays `idx`, from the views' camera rotations
-    R (V, 3, 3) and centres t (V, 3) in the robot frame (a pose model's output)."""
+    R (V, 3, 3) and centres t (V, 3) in the robot frame (a pose model's output).
+
+    Gathered by `index_select`, whose backward sums each view's rays in order: advanced
+    indexing's adds them with CPU atomics on 2 threads, in the last bits different from
+    run to run."""
     view = pool.view[idx]
-    d = (R[view] @ dirs[pool.pixel[idx]][:, :, None]).squeeze(-1)
-    return RayBatch(t[view], d)
+    d = (R.index_select(0, view) @ dirs[pool.pixel[idx]][:, :, None]).squeeze(-1)
+    return RayBatch(t.index_select(0, view), d)
 
 
 def edge_ring_px(masks: npt.NDArray[np.bool_], setting: int = -1) -> int:
