@@ -35,10 +35,23 @@ class NerfSettings(Settings):
             "Width of the colour MLP's one hidden layer (on 2 CPU cores the MLP dominates a step)."
         ),
     )
-    iterations: int = Field(default=3000, description="Gradient steps of training.")
+    iterations: int = Field(
+        default=1500,
+        description=(
+            "Gradient steps of training, its whole budget: every schedule is a fraction of it. "
+            "1500 keeps about the 5 minutes of the 300-second budget it replaces on 2 CPU cores: "
+            "ten `make demo` runs made 636-1976 steps in that time, median 1439 "
+            "(docs/lab/2026-12-24-budgets.md)."
+        ),
+    )
     max_seconds: float = Field(
-        default=300.0,
-        description="Training stops at this wall time even before `iterations` (0 = no limit).",
+        default=0.0,
+        ge=0.0,
+        description=(
+            "Opt-in wall-time cap: training stops there even before `iterations`, with a "
+            "warning, and the result then depends on the machine's speed and load. 0 (the "
+            "default): no cap, the same inputs and seed give the same field."
+        ),
     )
     batch_rays: int = Field(default=4096, description="Rays per gradient step.")
     lr_grid: float = Field(
@@ -95,8 +108,7 @@ class NerfSettings(Settings):
     upsample_at: tuple[float, ...] = Field(
         default=(0.08, 0.2),
         description=(
-            "Fractions of training (`Trainer.progress`: of `iterations`, or of `max_seconds` when "
-            "that binds first) at which the grids double, up to their full resolution."
+            "Fractions of `iterations` at which the grids double, up to their full resolution."
         ),
     )
     step_ratio: float = Field(
@@ -129,8 +141,7 @@ class NerfSettings(Settings):
     pose_warmup: int = Field(
         default=100,
         description=(
-            "Iterations before pose corrections start to move (the field first gets coarse "
-            "shape); when the time budget binds, the same share of it."
+            "Iterations before pose corrections start to move (the field first gets coarse shape)."
         ),
     )
     holdout_every: int = Field(

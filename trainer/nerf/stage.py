@@ -40,15 +40,15 @@ class NerfStageSettings(Settings):
 
 
 PROFILES = {
-    # The time budget binds long before 3000 steps on a CPU, and the coarse grids step 2-3x
-    # faster, so the default marks gave them a third of the steps. These marks (3 % and 10 %
-    # of the budget) took the demo capture's footprint from IoU 0.91-0.92 to 0.949
-    # (docs/lab/2026-12-24-nerf-sessions.md, "The quick profile's resolution schedule").
+    # The default's 1500 steps (`NerfSettings.iterations`: about 5 minutes on 2 CPU cores),
+    # the grids doubling at 3 % and 10 % of them, not at 8 % and 20 %: what the coarse grids
+    # empty is pruned before the finer ones train, and with the later marks the tyres'
+    # corners and the rear edge did not come back (the demo capture's footprint IoU
+    # 0.91-0.92 against 0.949; docs/lab/2026-12-24-nerf-sessions.md, "The quick profile's
+    # resolution schedule"; counted in steps: docs/lab/2026-12-24-budgets.md).
     "quick": NerfStageSettings(field=NerfSettings(upsample_at=(0.03, 0.1)), max_views=200),
     "full": NerfStageSettings(
-        field=NerfSettings(
-            density_res=160, feature_res=80, iterations=12000, max_seconds=0.0, eval_frames=16
-        )
+        field=NerfSettings(density_res=160, feature_res=80, iterations=12000, eval_frames=16)
     ),
 }
 """Stage nerf's settings per `nerfoot train --profile`."""

@@ -205,13 +205,10 @@ class Trainer:
         return opt
 
     def progress(self) -> float:
-        """How far training is, 0..1: by steps, or by time when the time budget binds first
-        (so a slow or busy machine still goes through every resolution and the decay)."""
-        s = self.settings
-        done = self.iteration / max(1, s.iterations)
-        if s.max_seconds > 0:
-            done = max(done, self.seconds / s.max_seconds)
-        return min(1.0, done)
+        """How far training is, 0..1, by steps: every schedule (resolution, learning-rate
+        decay, the probe's marks) follows the steps, never the clock, so the same inputs and
+        seed train the same field on any machine under any load."""
+        return min(1.0, self.iteration / max(1, self.settings.iterations))
 
     def _level(self) -> int:
         shape = tuple(self.field.density.shape[2:])
@@ -235,9 +232,7 @@ class Trainer:
         s = self.settings
         done = self.progress()
         decay = 0.1**done
-        # The warmup is a share of training too: on a busy machine 100 steps can be most
-        # of the time budget.
-        warm = self.iteration >= s.pose_warmup or done >= s.pose_warmup / max(1, s.iterations)
+        warm = self.iteration >= s.pose_warmup
         for i, (group, base) in enumerate(
             zip(self.optimizer.param_groups, self.base_lrs, strict=True)
         ):
@@ -329,7 +324,8 @@ class Trainer:
         return True
 
     def fit(self, checkpoint: Path | None, track: Track | None = None) -> None:
-        """Train until `iterations` or `max_seconds`, checkpointing on the way."""
+        """Train until `iterations` (or the opt-in `max_seconds`, with a warning),
+        checkpointing on the way."""
         s = self.settings
         if checkpoint is not None:
             self.load_checkpoint(checkpoint)
@@ -354,8 +350,12 @@ class Trainer:
             if checkpoint is not None and self.iteration % s.checkpoint_every == 0:
                 self.save_checkpoint(checkpoint)
             if s.max_seconds > 0 and self.seconds >= s.max_seconds:
-                log.info(
-                    "time budget of %.0f s reached at iteration %d", s.max_seconds, self.iteration
+                log.warning(
+                    "nerf: the time cap of %.0f s stopped training at iteration %d of %d: "
+                    "the field now depends on this machine's speed and load",
+                    s.max_seconds,
+                    self.iteration,
+                    s.iterations,
                 )
                 break
         self.prune()

@@ -95,10 +95,9 @@ def refine_photometric(
     held_tilt: npt.ArrayLike = (),
     track: Track | None = None,
 ) -> PhotometricResult:
-    """The spin model after a field training from `model` with the field's `settings`
-    (`max_seconds` is the time budget). `model` must stand on the
-    silhouettes' floor (stage poses' anchor). Its floor normal is kept along the camera-frame
-    directions `held_tilt` (where the scene's lines know it).
+    """The spin model after a field training from `model` with the field's `settings`.
+    `model` must stand on the silhouettes' floor (stage poses' anchor). Its floor normal is
+    kept along the camera-frame directions `held_tilt` (where the scene's lines know it).
 
     Raises ValueError when the masks and poses carve an empty visual hull, or the field
     has no opaque voxel to stand on."""

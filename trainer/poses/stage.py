@@ -48,12 +48,11 @@ PHOTOMETRIC = NerfSettings(
     holdout_every=0,
     eval_frames=0,
     spin_harmonics=2,
-    max_seconds=0.0,
 )
 """The photometric refinement's field: coarser and with smaller batches than stage nerf's
 (more steps in the same time), twice its pose learning rate, two shared heading waves and
 the spin rate learnt from every ray (`spin_harmonics`), every frame posed by the training
-(none held out, none rendered for metrics), and a fixed number of steps, not a time.
+(none held out, none rendered for metrics), and 1000 steps.
 Its floor contact decides the axis and moves with how far the field has trained: 96 voxels
 (rows 1.2 cm) put the axis within 0.07-1.13 cm on six captures against 0.15-1.44 at 64
 (docs/lab/2026-12-24-poses-sessions.md, "the tilt from the scene's lines")."""

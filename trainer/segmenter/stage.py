@@ -65,9 +65,13 @@ class SegmenterSettings(Settings):
 
 INPUT = ModelConfig(width=256, height=192)
 """Both profiles' network input."""
+EPOCHS = TrainSettings(epochs=80)
+"""Both profiles' training: 80 epochs, 7-13 minutes of `make demo` on 2 CPU cores (80 gave
+the evaluation set's CCR 0.935 against 40's 0.931, docs/segmenter.md); 80 epochs always
+came within the 14 minutes that capped them before (docs/lab/2026-12-24-budgets.md)."""
 PROFILES = {
-    "quick": SegmenterSettings(model=INPUT, train=TrainSettings(epochs=80, max_minutes=14.0)),
-    "full": SegmenterSettings(model=INPUT, train=TrainSettings(epochs=80, max_minutes=60.0)),
+    "quick": SegmenterSettings(model=INPUT, train=EPOCHS),
+    "full": SegmenterSettings(model=INPUT, train=EPOCHS),
 }
 """Stage segmenter's settings per `nerfoot train --profile`."""
 
@@ -78,7 +82,7 @@ class SegmenterStage(Stage[SegmenterSettings]):
     name = "segmenter"
     needs = ("dataset",)
     outputs = ("segmenter",)
-    version = 1
+    version = 2
     settings_model = SegmenterSettings
     profiles = PROFILES
 

@@ -41,8 +41,13 @@ class TrainSettings(Settings):
         default=0.3, description="weight of the heading loss against the footprint's"
     )
     max_minutes: float = Field(
-        default=12.0,
-        description="stop after the epoch that passes this wall time (the quick profile's budget)",
+        default=0.0,
+        ge=0.0,
+        description=(
+            "opt-in wall-time cap: training stops after the epoch that passes it, with a "
+            "warning, and the network then depends on the machine's speed and load; 0 (the "
+            "default): no cap, the same dataset and seed give the same network"
+        ),
     )
     threads: int = Field(default=2, description="torch CPU threads")
     seed: int = Field(default=0, description="random seed of initialisation, order and crops")
@@ -174,9 +179,8 @@ WARMUP = 0.1
 
 
 def learning_rate(peak: float, progress: float) -> float:
-    """Linear warm-up then cosine decay over `progress` in [0, 1]; progress is the larger
-    of the steps and the time budget used, so a run cut short by the budget still ends
-    with a decayed learning rate (the one-cycle recipe, driven by the clock as well)."""
+    """Linear warm-up then cosine decay over `progress` in [0, 1], the fraction of the
+    training steps done (the one-cycle recipe)."""
     p = min(max(progress, 0.0), 1.0)
     if p < WARMUP:
         return peak * (0.1 + 0.9 * p / WARMUP)
@@ -213,17 +217,17 @@ class _Run:
     crop_size: tuple[int, int] | None
     steps_per_epoch: int
     total_steps: int
-    budget_s: float
     t0: float
     """`time.perf_counter()` when training started"""
 
     def progress(self, step: int) -> float:
-        """The larger of the steps and the time budget used so far (may pass 1)."""
-        return max(step / self.total_steps, (time.perf_counter() - self.t0) / self.budget_s)
+        """The fraction of the training steps done: the schedule never reads the clock."""
+        return step / self.total_steps
 
-    def over_budget(self) -> bool:
-        """Whether the run has used up its wall time."""
-        return time.perf_counter() - self.t0 > self.budget_s
+    def over_cap(self) -> bool:
+        """Whether the opt-in wall-time cap (`TrainSettings.max_minutes`) is used up."""
+        cap_s = 60.0 * self.settings.max_minutes
+        return cap_s > 0 and time.perf_counter() - self.t0 > cap_s
 
 
 def _training_batch(run: _Run, b: npt.NDArray[np.int64]) -> tuple[Tensor, Tensor, Tensor]:
@@ -286,7 +290,6 @@ def train(
         crop_size=_crop_size(cfg, settings),
         steps_per_epoch=steps_per_epoch,
         total_steps=settings.epochs * steps_per_epoch,
-        budget_s=60.0 * settings.max_minutes,
         t0=time.perf_counter(),
     )
     log.info(
@@ -312,11 +315,13 @@ def train(
         score = val.get("ccr_mean", -sums.get("dice", 0.0))
         if score > best[0]:
             best = (score, copy.deepcopy(model.state_dict()))
-        if run.over_budget():
+        if run.over_cap():
             log.warning(
-                "segmenter: time budget of %.1f min reached after epoch %d",
+                "segmenter: the time cap of %.1f min stopped training after epoch %d of %d: "
+                "the network now depends on this machine's speed and load",
                 settings.max_minutes,
                 epoch + 1,
+                settings.epochs,
             )
             break
     model.load_state_dict(best[1])
