@@ -1,4 +1,4 @@
-"""Suite-wide collection rules.
+"""Suite-wide collection rules and environment.
 
 The gateway environment (`make gateway-test`) installs only the base package: no torch, no
 pybullet, no scipy. Test folders that need the trainer's or the simulator's libraries are not
@@ -8,8 +8,14 @@ collected there; everything that is collected and marked `gateway` must pass wit
 from __future__ import annotations
 
 import importlib.util
+import os
 
 import pytest
+
+# As `trainer/__init__.py` sets it for `nerfoot train`: a test module that imports torch
+# before any trainer module would otherwise get libgomp's spinning threads, which on 2
+# shared cores (load 3) made a 2-thread field step 1.8 s of CPU instead of 0.15-0.17.
+os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
 
 _NEEDS = {"trainer/*": "torch", "sim/*": "pybullet", "site/*": "pybullet"}
 

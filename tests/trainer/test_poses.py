@@ -226,7 +226,6 @@ SMALL = PosesStage.profiles["quick"].model_copy(
             density_res=32,
             feature_res=16,
             iterations=150,
-            max_seconds=0,
             batch_rays=512,
             hull_views=12,
             test_pose_iterations=10,
