@@ -66,9 +66,9 @@ class SegmenterSettings(Settings):
 INPUT = ModelConfig(width=256, height=192)
 """Both profiles' network input."""
 EPOCHS = TrainSettings(epochs=80)
-"""Both profiles' training: 80 epochs, 7-13 minutes of `make demo` on 2 CPU cores (80 gave
-the evaluation set's CCR 0.935 against 40's 0.931, docs/segmenter.md); 80 epochs always
-came within the 14 minutes that capped them before (docs/lab/2026-12-24-budgets.md)."""
+"""Both profiles' training: 80 epochs (80 gave the evaluation set's CCR 0.935 against 40's
+0.931, docs/segmenter.md), 7-13 minutes of `make demo` on 2 CPU cores, the 14 minutes
+that capped them before on a loaded one (docs/lab/2026-12-24-budgets.md)."""
 PROFILES = {
     "quick": SegmenterSettings(model=INPUT, train=EPOCHS),
     "full": SegmenterSettings(model=INPUT, train=EPOCHS),
