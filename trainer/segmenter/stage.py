@@ -72,20 +72,20 @@ class SegmenterSettings(Settings):
 
 INPUT = ModelConfig(width=256, height=192)
 """Both profiles' network input."""
+EPOCHS = TrainSettings(epochs=80)
+"""Both profiles' training: 80 epochs (80 gave the evaluation set's CCR 0.935 against 40's
+0.931, docs/segmenter.md), 7-13 minutes of `make demo` on 2 CPU cores, the 14 minutes
+that capped them before on a loaded one (docs/lab/2026-12-24-budgets.md)."""
 CROP_EPOCHS = 24
-"""The quick profile's crop model epochs."""
+"""The quick profile's crop model epochs (139 s on 2 cores for 900 crops)."""
 CROPS_SUBDIR = "crops"
 """The crop model's folder inside DIR/segmenter."""
 PROFILES = {
     "quick": SegmenterSettings(
-        model=INPUT,
-        train=TrainSettings(epochs=80, max_minutes=14.0),
-        crops=TrainSettings(epochs=CROP_EPOCHS, crop=1.0, max_minutes=0.0),
+        model=INPUT, train=EPOCHS, crops=TrainSettings(epochs=CROP_EPOCHS, crop=1.0)
     ),
     "full": SegmenterSettings(
-        model=INPUT,
-        train=TrainSettings(epochs=80, max_minutes=60.0),
-        crops=TrainSettings(epochs=2 * CROP_EPOCHS, crop=1.0, max_minutes=0.0),
+        model=INPUT, train=EPOCHS, crops=TrainSettings(epochs=2 * CROP_EPOCHS, crop=1.0)
     ),
 }
 """Stage segmenter's settings per `nerfoot train --profile`."""
@@ -97,7 +97,7 @@ class SegmenterStage(Stage[SegmenterSettings]):
     name = "segmenter"
     needs = ("dataset",)
     outputs = ("segmenter",)
-    version = 2
+    version = 3
     settings_model = SegmenterSettings
     profiles = PROFILES
 
