@@ -208,7 +208,7 @@ def test_the_pipeline_crops_a_tracked_robot_and_checks_the_full_frame(
         model=model,
         trackers={"r": tracker},
         pool=ThreadPoolExecutor(1),
-        crops=CropsConfig(full_frame_every=5),
+        crops=CropsConfig(enabled=True, full_frame_every=5),
     )
     windowed = []
     for k in range(15):
