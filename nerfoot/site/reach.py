@@ -67,7 +67,7 @@ from nerfoot.sim.robots import robot_model
 from nerfoot.sim.world import SimWorld
 from nerfoot.site.frames import through_the_image, true_calibration
 from nerfoot.site.grid import PoseGrid, pose_grid
-from nerfoot.site.loop import TRUTH_SLACK_M, RouteResult
+from nerfoot.site.loop import RouteResult
 from nerfoot.site.reach_loop import ClosedLoopResult, LoopSettings, run_closed_loop
 
 log = logging.getLogger(__name__)
@@ -346,24 +346,20 @@ def _drive(
         goal_ok=lambda pose: bool(
             footprint_admits(judged.true_footprint, judged.true_floor, _one(pose), margin)[0]
         ),
-        wall_ok=lambda pose: _admitted_short_of(judged, pose),
+        wall_ok=lambda pose: bool(
+            footprint_admits(
+                judged.bundle.footprint,
+                judged.floor,
+                through_the_image(_one(pose), judged.true_calib, judged.calib),
+                margin,
+            )[0]
+        ),
     )
     for c in CONTROLLERS:
         drove = closed.summary["controllers"][c]
         summary["controllers"][c].update({k: drove[k] for k in CLOSED_LOOP_KEYS})
     summary["closed_loop"] = closed.summary
     return closed
-
-
-def _admitted_short_of(judged: _Judged, goal: Pose2D) -> bool:
-    """Whether the bundle's footprint is admitted at rest at `goal` or on its way in no
-    more than `TRUTH_SLACK_M` short of it (where a drive still counts as there)."""
-    c, s = math.cos(goal.yaw), math.sin(goal.yaw)
-    back = np.arange(0.0, TRUTH_SLACK_M + 1e-9, 0.01)
-    poses = np.column_stack([goal.x - back * c, goal.y - back * s, np.full(len(back), goal.yaw)])
-    seen = through_the_image(poses, judged.true_calib, judged.calib)
-    admitted = footprint_admits(judged.bundle.footprint, judged.floor, seen, judged.margin_m)
-    return bool(admitted.any())
 
 
 MEASURED_MARGIN_M = 0.04

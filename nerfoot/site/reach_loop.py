@@ -83,7 +83,7 @@ def draw_routes(
     `wall_ok` does). The Fig. 1 goal is drawn whatever the margin: its 5 cm are the
     collision shapes', and the planner keeps its margin from the footprint, so a perfect
     footprint (`goal_ok`) is never admitted there under a margin of 4 cm or more;
-    `wall_ok` says where the controller's own footprint is, or a little short of it."""
+    `wall_ok` says where the controller's own footprint is."""
     rules = GoalRules().for_margin(margin_m)
     with SimWorld(load_world_config(world_path), seed=seed) as world:
         wall = near_wall_routes(
@@ -128,8 +128,7 @@ def run_closed_loop(
     starts driving, with its live view's address when `settings.http_port` is set. Routes
     start where `start_ok` holds (every controller admits the robot there at rest) and end
     where `goal_ok` does (a perfect footprint is admitted there at rest); the Fig. 1 goal
-    where `wall_ok` does (the bundle's footprint is admitted at rest there, or short of it
-    by no more than a drive may stop and count as there)."""
+    where `wall_ok` does (the bundle's footprint is admitted there at rest)."""
     settings = settings or LoopSettings()
     wall, rest = draw_routes(
         world_path,
