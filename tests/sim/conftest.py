@@ -8,6 +8,8 @@ import cv2
 import numpy as np
 import pytest
 
+from nerfoot.sim.capture import Placement, generate_capture
+
 BOX_URDF = """<?xml version="1.0"?>
 <robot name="boxbot">
   <link name="base">
@@ -49,6 +51,20 @@ PAINTED_URDF = """<?xml version="1.0"?>
 </robot>
 """
 """A box robot painted with random discs (the features SfM needs), under a plain box."""
+
+
+def painted_capture(folder: Path) -> Path:
+    """A 40-frame capture of the painted box (`write_painted_box`), close enough for SfM:
+    the robot with features enough to register in COLMAP; the capture's folder."""
+    capture = folder / "painted"
+    generate_capture(
+        capture,
+        robot=str(write_painted_box(folder)),
+        frames=40,
+        seed=2,
+        placement=Placement(distance_m=1.6, height_m=1.5),
+    )
+    return capture
 
 
 def write_painted_box(folder: Path) -> Path:

@@ -26,7 +26,7 @@ import torch
 from nerfoot.formats.capture import load_capture, load_truth
 from nerfoot.geometry import Footprint
 from nerfoot.sim.capture import Placement, generate_capture
-from tests.sim.conftest import write_painted_box
+from tests.sim.conftest import painted_capture
 from tests.trainer.nerf_scene import make_scene
 from trainer.dataset.store import LoadedDataset
 from trainer.nerf.config import NerfSettings
@@ -193,14 +193,7 @@ def _metrics(summary: RunSummary) -> dict[str, Any]:
 def test_sfm_reconstructs_the_same_model_on_two_threads(tmp_path: Path) -> None:
     """COLMAP numbers the images as its extraction threads finish them, and the mapper's
     choices follow the numbers: the frames are imported in order first."""
-    capture = tmp_path / "painted"
-    generate_capture(
-        capture,
-        robot=str(write_painted_box(tmp_path)),
-        frames=40,
-        seed=2,
-        placement=Placement(distance_m=1.6, height_m=1.5),
-    )
+    capture = painted_capture(tmp_path)
     cap = load_capture(capture)
     frames = cap.load_frames()
     masks = read_masks(load_truth(capture).root / "masks", cap.camera, cap.frame_count)

@@ -16,7 +16,7 @@ from nerfoot.errors import InputError
 from nerfoot.formats.capture import load_capture, load_truth
 from nerfoot.geometry import Camera, invert, look_at, make_transform, rotvec_to_matrix
 from nerfoot.sim.capture import Placement, generate_capture
-from tests.sim.conftest import write_painted_box
+from tests.sim.conftest import painted_capture
 from trainer.nerf.config import NerfSettings
 from trainer.nerf.floor import height_per_row
 from trainer.nerfstudio import transform_matrix, transforms
@@ -282,14 +282,7 @@ def test_poses_come_from_sfm_on_a_painted_robot(
 ) -> None:
     """A robot with features enough registers in COLMAP, and the circle through its cameras
     gives the poses: the path a textured real robot takes."""
-    capture = tmp_path / "painted"
-    generate_capture(
-        capture,
-        robot=str(write_painted_box(tmp_path)),
-        frames=40,
-        seed=2,
-        placement=Placement(distance_m=1.6, height_m=1.5),
-    )
+    capture = painted_capture(tmp_path)
     monkeypatch.setattr(PosesStage, "profiles", {"quick": SMALL, "full": SMALL})
     poses = run_pipeline(capture, tmp_path / "work", until="poses").stages[1]
     assert poses.metrics["path"] == "sfm", poses.notes
