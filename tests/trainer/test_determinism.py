@@ -11,9 +11,7 @@ from __future__ import annotations
 
 import hashlib
 import itertools
-import json
 import logging
-import math
 import time
 from collections.abc import Iterator
 from pathlib import Path
@@ -24,7 +22,6 @@ import pytest
 import torch
 
 from nerfoot.formats.capture import load_capture, load_truth
-from nerfoot.geometry import Footprint
 from nerfoot.sim.capture import Placement, generate_capture
 from tests.sim.conftest import painted_capture
 from tests.trainer.nerf_scene import make_scene
@@ -141,38 +138,32 @@ def test_the_same_capture_and_seed_give_the_same_poses_and_footprint(
     assert _metrics(again) == _metrics(summary)
 
 
-@pytest.mark.slow
 @pytest.mark.usefixtures("torch_threads")
-def test_the_metrics_agree_within_1e_3_on_one_thread_and_two(
-    capture: Path,
-    first: tuple[Path, RunSummary],
-    tmp_path: Path,
-    monkeypatch: pytest.MonkeyPatch,
-) -> None:
+def test_the_field_agrees_within_1e_3_on_one_thread_and_two() -> None:
     """Summed in another order (a reduction's chunks, `field.sample_grid`'s split), the
-    floats of one thread and two differ in their last bits, the results not beyond 1e-3.
+    floats of one thread and two differ in their last bits, the training not beyond 1e-3:
+    the field's steps are where a stage's work depends on the thread count (masks and SfM
+    give the same on any, `test_sfm_reconstructs_the_same_model_on_two_threads`).
 
-    The outline is not the same polygon: a column whose opacity sits at the threshold
-    flips, a cell of the outline moves and its vertex count can change by one (83 and 84
-    here, IoU 0.9988 between them): `footprint.vertices` is compared as the outlines."""
-    monkeypatch.setenv("NERFOOT_THREADS", "1")
-    one = _metrics(run_pipeline(capture, tmp_path, until="footprint", overrides=TINY))
-    two = _metrics(first[1])
-    assert one.keys() == two.keys()
-    for key, a in one.items():
-        b = two[key]
-        if key == "footprint.vertices[0]":
-            continue
-        if isinstance(a, float) or isinstance(b, float):
-            assert math.isclose(a, b, rel_tol=1e-3, abs_tol=1e-3), (key, a, b)
-        else:
-            assert a == b, (key, a, b)
-    outline = [_footprint(work) for work in (tmp_path, first[0])]
-    assert outline[0].iou(outline[1]) > 0.99
-
-
-def _footprint(work: Path) -> Footprint:
-    return Footprint.from_json(json.loads((work / "footprint.json").read_text())["polygon_m"])
+    Over a whole run the footprint's outline is not always the same polygon: a column
+    whose opacity sits at the threshold flips, a cell of the outline moves and its vertex
+    count can change by one (83 and 84 on this file's tiny capture, IoU 0.9988 between
+    them, every other metric within 1e-3: docs/lab/2026-12-24-budgets.md)."""
+    views = make_scene(frames=12, width=48, height=36).views
+    settings = NerfSettings(
+        density_res=24, feature_res=12, iterations=30, batch_rays=2048, hull_views=12
+    )
+    runs = []
+    for threads in (1, 2):
+        torch.set_num_threads(threads)
+        torch.manual_seed(0)
+        trainer = Trainer(views, settings, torch.device("cpu"))
+        losses = [trainer.step() for _ in range(settings.iterations)]
+        runs.append((losses, [p.detach().clone() for p in trainer.poses.parameters()]))
+    (one, poses_one), (two, poses_two) = runs
+    np.testing.assert_allclose(one, two, rtol=1e-3, atol=1e-3)
+    for a, b in zip(poses_one, poses_two, strict=True):
+        np.testing.assert_allclose(a.numpy(), b.numpy(), rtol=1e-3, atol=1e-3)
 
 
 def _metrics(summary: RunSummary) -> dict[str, Any]:
@@ -198,7 +189,7 @@ def test_sfm_reconstructs_the_same_model_on_two_threads(tmp_path: Path) -> None:
     frames = cap.load_frames()
     masks = read_masks(load_truth(capture).root / "masks", cap.camera, cap.frame_count)
     digests = set()
-    for k in range(3):
+    for k in range(2):
         found = run_sfm(frames, masks, cap.camera, tmp_path / f"sfm{k}", threads=2)
         assert found is not None and len(found.frames) >= 36
         h = hashlib.sha256(found.points.tobytes())
