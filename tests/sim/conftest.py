@@ -8,8 +8,6 @@ import cv2
 import numpy as np
 import pytest
 
-from nerfoot.sim.capture import Placement, generate_capture
-
 BOX_URDF = """<?xml version="1.0"?>
 <robot name="boxbot">
   <link name="base">
@@ -56,6 +54,9 @@ PAINTED_URDF = """<?xml version="1.0"?>
 def painted_capture(folder: Path) -> Path:
     """A 40-frame capture of the painted box (`write_painted_box`), close enough for SfM:
     the robot with features enough to register in COLMAP; the capture's folder."""
+    # imported here: the gateway's environment (no pybullet) collects this conftest too
+    from nerfoot.sim.capture import Placement, generate_capture
+
     capture = folder / "painted"
     generate_capture(
         capture,
