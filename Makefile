@@ -9,7 +9,7 @@ PYTEST_ARGS ?=
 # the gateway's dependencies at the versions deploy/install.sh installs (make constraints)
 CONSTRAINTS := deploy/gateway-constraints.txt
 
-.PHONY: setup demo test lint typecheck pytest gateway-test gateway-fuzz clean chromium faketime \
+.PHONY: setup demo test lint typecheck pytest gateway-test gateway-fuzz clockless clean chromium faketime \
 	systemd-tools rtsp-server constraints
 
 # The full developer environment: gateway, trainer, simulator and dev tools.
@@ -52,7 +52,13 @@ typecheck: setup
 # Every test runs once: here all but the gateway's quick and process tests, which run in
 # the torch-free gateway environment below (the stricter place for them).
 pytest: setup chromium faketime systemd-tools rtsp-server
-	$(BIN)/pytest -m "not gateway or (slow and not process)" $(PYTEST_ARGS)
+	$(BIN)/pytest -m "(not gateway or (slow and not process)) and not clockless" $(PYTEST_ARGS)
+
+# The tests that prove a result indifferent to the clock and the machine's load (the
+# trainer's determinism): pure CPU, so `make test` runs them beside the main suite at the
+# lowest priority, as the gateway's fuzz targets, on the core that suite leaves idle.
+clockless: setup
+	nice -n 19 $(BIN)/pytest -m "clockless" $(PYTEST_ARGS)
 
 # Headless Chromium for the edge live-view test (Debian package; the test skips without it).
 chromium:
@@ -97,7 +103,7 @@ gateway-fuzz: $(GATEWAY_VENV)/.installed
 # Installs first, one at a time (apt takes one lock), then the two suites side by side.
 test: lint typecheck
 	$(MAKE) --no-print-directory chromium faketime systemd-tools rtsp-server $(GATEWAY_VENV)/.installed
-	$(MAKE) --no-print-directory --output-sync=target -j2 pytest gateway-fuzz
+	$(MAKE) --no-print-directory --output-sync=target -j3 pytest gateway-fuzz clockless
 	$(MAKE) --no-print-directory gateway-test
 
 clean:

@@ -36,6 +36,8 @@ from trainer.poses.stage import read_masks
 from trainer.segmenter.model import ModelConfig
 from trainer.segmenter.train import TrainSettings, train
 
+pytestmark = pytest.mark.clockless
+
 HOUR = 3600.0
 TIME_CAPS = ("max_seconds", "max_minutes")
 """The settings that cap a training by wall time (opt-in: 0 is no cap)."""
