@@ -16,13 +16,13 @@ from nerfoot.formats.bundle import load_bundle
 from nerfoot.formats.capture import Capture
 from nerfoot.formats.evalset import EvalSetWriter
 from nerfoot.geometry import Camera, look_at
+from nerfoot.geometry.window import prism_corners
 from trainer.bundle.stage import BundleSettings, BundleStage
 from trainer.dataset.backgrounds import TextureBank, procedural_scene
 from trainer.dataset.build import DatasetSettings, build_dataset
 from trainer.dataset.compose import Augment, Scene, compose, render_at
 from trainer.dataset.crops import CROPS_DIR, CropSettings, build_crops
 from trainer.dataset.pybullet_renderer import PybulletRenderer
-from trainer.dataset.renderer import robot_box_corners
 from trainer.dataset.sampling import sample_pose
 from trainer.dataset.store import DatasetWriter
 from trainer.pipeline.settings import Settings
@@ -67,7 +67,7 @@ def _ctx(work: Path, stage: str, settings: S) -> StageContext[S]:
 def _evalset(root: Path, renderer: PybulletRenderer, n: int) -> None:
     rng = np.random.default_rng(99)
     bank = TextureBank(rng, count=4, size=128)
-    corners = robot_box_corners(renderer.footprint, renderer.height_m)
+    corners = prism_corners(renderer.footprint, renderer.height_m)
     writer = EvalSetWriter(root, CAMERA, T_CAM_FLOOR)
     for _ in range(n):
         pose = sample_pose(rng, CAMERA, T_CAM_FLOOR, corners, min_box_px=25.0)

@@ -6,11 +6,12 @@ import pytest
 
 from nerfoot.geometry import Camera, Pose2D, heading_in_camera, look_at
 from nerfoot.geometry.polygon import footprint_mask
+from nerfoot.geometry.window import prism_corners
 from trainer.dataset.backgrounds import TextureBank, background_plate, procedural_scene
 from trainer.dataset.build import DatasetSettings, build_dataset
 from trainer.dataset.compose import Augment, Scene, capture_sample, compose, render_at
 from trainer.dataset.pybullet_renderer import PybulletRenderer
-from trainer.dataset.renderer import render_cropped, robot_box_corners
+from trainer.dataset.renderer import render_cropped
 from trainer.dataset.sampling import robot_transform
 from trainer.dataset.store import DatasetWriter, load_dataset
 
@@ -33,7 +34,7 @@ def test_cropped_render_equals_full_render(renderer: PybulletRenderer) -> None:
     T = T_CAM_FLOOR @ robot_transform(Pose2D(0.3, -0.2, 0.7))
     _, full = renderer(CAMERA, T)
     _, crop = render_cropped(
-        renderer, CAMERA, T, robot_box_corners(renderer.footprint, renderer.height_m)
+        renderer, CAMERA, T, prism_corners(renderer.footprint, renderer.height_m)
     )
     assert full.sum() > 500
     np.testing.assert_array_equal(full, crop)

@@ -10,9 +10,10 @@ import numpy as np
 from pydantic import Field
 
 from nerfoot.geometry import Camera
+from nerfoot.geometry.window import prism_corners
 from trainer.dataset.backgrounds import Image, TextureBank, procedural_scene
 from trainer.dataset.compose import Augment, Sample, Scene, compose, render_at
-from trainer.dataset.renderer import Renderer, robot_box_corners
+from trainer.dataset.renderer import Renderer
 from trainer.dataset.sampling import ViewJitter, jitter_view, sample_pose
 from trainer.dataset.store import DatasetWriter
 from trainer.pipeline.settings import Settings
@@ -83,7 +84,7 @@ def build_dataset(
     the capture camera at the dataset's size."""
     camera, T_cam_floor = scene.camera, scene.T_cam_floor
     rng = np.random.default_rng(settings.seed)
-    corners = robot_box_corners(scene.footprint, scene.height_m)
+    corners = prism_corners(scene.footprint, scene.height_m)
     bank = TextureBank(rng)
     t0 = time.perf_counter()
     n_val = round(settings.count * settings.val_fraction)

@@ -13,6 +13,7 @@ from pydantic import Field
 from nerfoot.geometry import Camera, Footprint, Pose2D, heading_in_camera
 from nerfoot.geometry.polygon import footprint_mask
 from nerfoot.geometry.types import Mat4
+from nerfoot.geometry.window import prism_corners
 from trainer.dataset import augment
 from trainer.dataset.backgrounds import Image, TextureBank
 from trainer.dataset.renderer import (
@@ -21,7 +22,6 @@ from trainer.dataset.renderer import (
     Renderer,
     image_box,
     render_cropped,
-    robot_box_corners,
 )
 from trainer.dataset.sampling import robot_transform
 from trainer.pipeline.settings import Settings
@@ -61,7 +61,7 @@ class Sample:
 def render_at(renderer: Renderer, scene: Scene, pose: Pose2D) -> tuple[RGB, Alpha]:
     """The robot standing at `pose`, rendered for the scene's camera (its box only)."""
     T_cam_robot = scene.T_cam_floor @ robot_transform(pose)
-    corners = robot_box_corners(scene.footprint, scene.height_m)
+    corners = prism_corners(scene.footprint, scene.height_m)
     return render_cropped(renderer, scene.camera, T_cam_robot, corners)
 
 
@@ -79,7 +79,7 @@ def compose(
     camera) with a shadow, occlusion, lighting and degradation, and label it."""
     camera, T_cam_floor, footprint = scene.camera, scene.T_cam_floor, scene.footprint
     T_cam_robot = T_cam_floor @ robot_transform(pose)
-    corners = robot_box_corners(footprint, scene.height_m)
+    corners = prism_corners(footprint, scene.height_m)
     rgb, alpha = rendered
     label = footprint_mask(footprint, pose, camera, T_cam_floor)
     bg = background.astype(np.float32)

@@ -18,8 +18,9 @@ import numpy as np
 import numpy.typing as npt
 
 from nerfoot.errors import InputError
-from nerfoot.geometry import Camera, Footprint
+from nerfoot.geometry import Camera, Pose2D
 from nerfoot.geometry.types import Mat4, Points3
+from nerfoot.geometry.window import prism_box
 
 log = logging.getLogger(__name__)
 
@@ -55,26 +56,19 @@ def make_renderer(name: str, work: Path) -> Renderer:
     return renderer
 
 
-def robot_box_corners(footprint: Footprint, height_m: float) -> Points3:
-    """The 8 corners (8, 3) of the robot's box in the robot frame: footprint box x height."""
-    (x0, y0), (x1, y1) = footprint.points.min(axis=0), footprint.points.max(axis=0)
-    return np.array(
-        [[x, y, z] for x in (x0, x1) for y in (y0, y1) for z in (0.0, height_m)], dtype=np.float64
-    )
-
-
 def image_box(
     camera: Camera, T_cam_robot: Mat4, corners: Points3, margin: int = 0
 ) -> tuple[int, int, int, int] | None:
-    """The pixel box (x0, y0, x1, y1), exclusive end, of `corners` clipped to the image;
-    None when the box is behind the camera or outside the image."""
-    px = camera.project_from(T_cam_robot, corners)
-    if not np.all(np.isfinite(px)):
+    """The pixel box (x0, y0, x1, y1), exclusive end, of `corners` (robot frame) clipped to
+    the image and rounded out to whole pixels; None when the box is behind the camera or
+    outside the image."""
+    box = prism_box(camera, T_cam_robot, corners, [Pose2D(0.0, 0.0, 0.0)])
+    if box is None:
         return None
-    x0 = max(0, int(np.floor(px[:, 0].min())) - margin)
-    y0 = max(0, int(np.floor(px[:, 1].min())) - margin)
-    x1 = min(camera.width, int(np.ceil(px[:, 0].max())) + 1 + margin)
-    y1 = min(camera.height, int(np.ceil(px[:, 1].max())) + 1 + margin)
+    x0 = max(0, int(np.floor(box[0])) - margin)
+    y0 = max(0, int(np.floor(box[1])) - margin)
+    x1 = min(camera.width, int(np.ceil(box[2])) + margin)
+    y1 = min(camera.height, int(np.ceil(box[3])) + margin)
     if x1 <= x0 or y1 <= y0:
         return None
     return x0, y0, x1, y1

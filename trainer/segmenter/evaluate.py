@@ -23,7 +23,7 @@ from nerfoot.formats.evalset import EvalSet
 from nerfoot.geometry import Pose2D, ccr, has_footprint, heading_in_camera, mask_iou
 from nerfoot.geometry.polygon import rasterize
 from nerfoot.geometry.window import prism_corners
-from trainer.dataset.renderer import image_box, robot_box_corners
+from trainer.dataset.renderer import image_box
 from trainer.dataset.sampling import robot_transform
 from trainer.segmenter.infer import DEFAULT_THREADS, InputContract, OnnxSegmenter
 
@@ -48,7 +48,7 @@ def segmenters(
 def box_mask(bundle: Bundle, evalset: EvalSet, pose: Pose2D) -> np.ndarray[Any, Any]:
     """The robot's image bounding box (its projected 3D box) filled as a mask."""
     cam = evalset.camera
-    corners = robot_box_corners(bundle.footprint, bundle.spec.robot.height_m)
+    corners = prism_corners(bundle.footprint, bundle.spec.robot.height_m)
     box = image_box(cam, evalset.T_cam_world @ robot_transform(pose), corners)
     if box is None:
         return np.zeros((cam.height, cam.width), np.uint8)
