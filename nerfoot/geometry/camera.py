@@ -71,15 +71,29 @@ class Camera:
 
     def resized(self, width: int, height: int) -> Camera:
         """The same camera for the image resized to `width` x `height` (pixel centres kept)."""
-        sx, sy = width / self.width, height / self.height
+        return self.crop(0.0, 0.0, width, height, (width / self.width, height / self.height))
+
+    def crop(
+        self,
+        u0: float,
+        v0: float,
+        width: int,
+        height: int,
+        scale: tuple[float, float] = (1.0, 1.0),
+    ) -> Camera:
+        """The camera whose `width` x `height` image is this one's from pixel (u0, v0) on,
+        enlarged by `scale` (its pixels per this camera's pixel; pixel centres kept, as
+        `cv2.resize` and `cv2.warpAffine` align them): a crop, a zoom, or both."""
+        sx, sy = scale
         return replace(
             self,
             width=width,
             height=height,
             fx=self.fx * sx,
             fy=self.fy * sy,
-            cx=(self.cx + 0.5) * sx - 0.5,
-            cy=(self.cy + 0.5) * sy - 0.5,
+            # (c + 0.5 - u0) * s - 0.5, written so that a plain crop (s = 1) is exact
+            cx=(self.cx - u0) * sx + 0.5 * (sx - 1.0),
+            cy=(self.cy - v0) * sy + 0.5 * (sy - 1.0),
         )
 
     def distort(self, xy: npt.ArrayLike) -> npt.NDArray[np.float64]:

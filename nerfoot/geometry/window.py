@@ -10,7 +10,7 @@ black, in the gateway and in the dataset alike.
 
 from __future__ import annotations
 
-from dataclasses import dataclass, replace
+from dataclasses import dataclass
 
 import cv2
 import numpy as np
@@ -54,15 +54,7 @@ class Window:
         """The camera whose `size` x `size` image is this window of `camera`'s (a crop and
         a zoom: the same lens, the principal point moved, the focal length scaled)."""
         s = self.scale(size)
-        return replace(
-            camera,
-            width=size,
-            height=size,
-            fx=camera.fx * s,
-            fy=camera.fy * s,
-            cx=(camera.cx + 0.5 - self.u0) * s - 0.5,
-            cy=(camera.cy + 0.5 - self.v0) * s - 0.5,
-        )
+        return camera.crop(self.u0, self.v0, size, size, (s, s))
 
     def cut(self, image: npt.NDArray[np.uint8], size: int) -> npt.NDArray[np.uint8]:
         """The window of `image` at `size` x `size`, bilinear, black where it leaves the

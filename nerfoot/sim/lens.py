@@ -47,9 +47,7 @@ class LensWarp:
         lo = np.maximum(lo, centre - _MAX_GROWTH * size / 2.0)
         hi = np.minimum(hi, centre + _MAX_GROWTH * size / 2.0)
         width, height = int(hi[0] - lo[0]) + 1, int(hi[1] - lo[1]) + 1
-        render_camera = replace(
-            pinhole, width=width, height=height, cx=camera.cx - lo[0], cy=camera.cy - lo[1]
-        )
+        render_camera = pinhole.crop(float(lo[0]), float(lo[1]), width, height)
         shifted = (ideal - lo).astype(np.float32)
         map_x = shifted[:, 0].reshape(camera.height, camera.width)
         map_y = shifted[:, 1].reshape(camera.height, camera.width)

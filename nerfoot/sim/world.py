@@ -475,9 +475,7 @@ class SimWorld(Closing):
         u0, v0, u1, v1 = self._robot_window(camera, T_cam_world, light)
         if u1 > u0 and v1 > v0:
             # Everything a robot changes (its pixels, its shadow) lies in this window.
-            window = replace(
-                camera, width=u1 - u0, height=v1 - v0, cx=camera.cx - u0, cy=camera.cy - v0
-            )
+            window = camera.crop(u0, v0, u1 - u0, v1 - v0)
             sub = (slice(v0, v1), slice(u0, u1))
             region = out[sub].astype(np.float32)
             if self.config.lighting.shadows > 0:

@@ -10,7 +10,6 @@ from __future__ import annotations
 
 import importlib
 import logging
-from dataclasses import replace
 from pathlib import Path
 from typing import Protocol
 
@@ -85,7 +84,7 @@ def render_cropped(
     if box is None:
         return rgb, alpha
     x0, y0, x1, y1 = box
-    crop = replace(camera, width=x1 - x0, height=y1 - y0, cx=camera.cx - x0, cy=camera.cy - y0)
+    crop = camera.crop(x0, y0, x1 - x0, y1 - y0)
     c_rgb, c_alpha = renderer(crop, T_cam_robot)
     rgb[y0:y1, x0:x1] = c_rgb
     alpha[y0:y1, x0:x1] = c_alpha
