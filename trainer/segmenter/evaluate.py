@@ -11,9 +11,11 @@ from __future__ import annotations
 
 import logging
 from collections.abc import Callable, Iterable, Sequence
+from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
+import numpy.typing as npt
 
 from edge_runtime.config import CropsConfig
 from edge_runtime.perception.crops import robot_window_at
@@ -60,19 +62,49 @@ def box_mask(bundle: Bundle, evalset: EvalSet, pose: Pose2D) -> np.ndarray[Any, 
     )
 
 
-def _summary(
-    ccrs: list[float], ious: list[float], fails: int, ms: list[float], herr: list[float]
-) -> dict[str, Any]:
-    return {
-        "ccr_mean": float(np.mean(ccrs)) if ccrs else 0.0,
-        "ccr_min": float(np.min(ccrs)) if ccrs else 0.0,
-        "iou_mean": float(np.mean(ious)) if ious else 0.0,
-        "failures": fails,
-        "ms_median": float(np.median(ms)) if ms else 0.0,
-        "ms_p99": float(np.percentile(ms, 99)) if ms else 0.0,
-        "ms_p10": float(np.percentile(ms, 10)) if ms else 0.0,
-        "heading_err_deg_median": float(np.median(herr)) if herr else 0.0,
-    }
+@dataclass
+class _Scores:
+    """One model's per-image figures on an evaluation set, and their summary."""
+
+    ccr: list[float] = field(default_factory=list)
+    iou: list[float] = field(default_factory=list)
+    failures: int = 0
+    ms: list[float] = field(default_factory=list)
+    heading_err_deg: list[float] = field(default_factory=list)
+
+    def add(
+        self,
+        pred: npt.NDArray[np.bool_],
+        truth: npt.NDArray[np.bool_],
+        *,
+        heading: float,
+        true_heading: float,
+        ms: float,
+    ) -> float:
+        """Score one prediction; its CCR (0 where no footprint was found: a failure)."""
+        found = has_footprint(pred)
+        c = ccr(pred, truth) if found else 0.0
+        self.ccr.append(c)
+        self.iou.append(mask_iou(pred, truth))
+        self.failures += int(not found)
+        self.ms.append(ms)
+        d = heading - true_heading
+        self.heading_err_deg.append(abs(np.degrees(np.arctan2(np.sin(d), np.cos(d)))))
+        return c
+
+    def summary(self) -> dict[str, Any]:
+        """SPEC's per-model figures."""
+        ccrs, ms, herr = self.ccr, self.ms, self.heading_err_deg
+        return {
+            "ccr_mean": float(np.mean(ccrs)) if ccrs else 0.0,
+            "ccr_min": float(np.min(ccrs)) if ccrs else 0.0,
+            "iou_mean": float(np.mean(self.iou)) if self.iou else 0.0,
+            "failures": self.failures,
+            "ms_median": float(np.median(ms)) if ms else 0.0,
+            "ms_p99": float(np.percentile(ms, 99)) if ms else 0.0,
+            "ms_p10": float(np.percentile(ms, 10)) if ms else 0.0,
+            "heading_err_deg_median": float(np.median(herr)) if herr else 0.0,
+        }
 
 
 def crop_quality(
@@ -91,9 +123,9 @@ def crop_quality(
     prism = prism_corners(bundle.footprint, bundle.spec.robot.height_m)
     slack = CropsConfig().slack_m
     models = {p: Segmenter(bundle, p, threads) for p in precisions}
-    acc: dict[str, dict[str, Any]] = {
-        p: {"ccr": [], "iou": [], "fail": 0, "ms": [], "herr": []} for p in models
-    }
+    for m in models.values():
+        m.warm_up()
+    scores = {p: _Scores() for p in models}
     for i in track(range(len(evalset))):
         item = evalset.items[i]
         bgr = np.ascontiguousarray(evalset.image(i))
@@ -104,21 +136,18 @@ def crop_quality(
         )
         true_heading = heading_in_camera(evalset.T_cam_world, item.yaw_rad)
         for p, m in models.items():
-            a = acc[p]
             if window is None:
-                a["fail"] += 1
+                scores[p].failures += 1
                 continue
             seg = m.infer_window(bgr, window)
-            pred = seg.full_mask()
-            found = has_footprint(pred)
-            a["ccr"].append(ccr(pred, truth) if found else 0.0)
-            a["iou"].append(mask_iou(pred, truth))
-            a["fail"] += int(not found)
-            a["ms"].append(1e3 * seg.seconds)
-            d = seg.heading - true_heading
-            a["herr"].append(abs(np.degrees(np.arctan2(np.sin(d), np.cos(d)))))
-    out = {p: _summary(a["ccr"], a["iou"], a["fail"], a["ms"], a["herr"]) for p, a in acc.items()}
-    return {**out, "slack_m": slack}
+            scores[p].add(
+                seg.full_mask(),
+                truth,
+                heading=seg.heading,
+                true_heading=true_heading,
+                ms=1e3 * seg.seconds,
+            )
+    return {**{p: a.summary() for p, a in scores.items()}, "slack_m": slack}
 
 
 def evaluate_bundle(
@@ -139,9 +168,7 @@ def evaluate_bundle(
     for m in models.values():  # warm-up: first runs allocate and are not representative
         for _ in range(warmup):
             m.predict(np.ascontiguousarray(first))
-    acc: dict[str, dict[str, Any]] = {
-        p: {"ccr": [], "iou": [], "fail": 0, "ms": [], "herr": []} for p in models
-    }
+    scores = {p: _Scores() for p in models}
     box_ccr, box_iou, per_image, kept = [], [], [], []
     for i in track(range(len(evalset))):
         item = evalset.items[i]
@@ -152,16 +179,7 @@ def evaluate_bundle(
         row: dict[str, Any] = {"image": item.image}
         for p, m in models.items():
             pred, heading, ms = m.predict(rgb)
-            found = has_footprint(pred)
-            c = ccr(pred, truth) if found else 0.0
-            a = acc[p]
-            a["ccr"].append(c)
-            a["iou"].append(mask_iou(pred, truth))
-            a["fail"] += int(not found)
-            a["ms"].append(ms)
-            d = heading - true_heading
-            a["herr"].append(abs(np.degrees(np.arctan2(np.sin(d), np.cos(d)))))
-            row[p] = c
+            row[p] = scores[p].add(pred, truth, heading=heading, true_heading=true_heading, ms=ms)
             if i < keep and p == precisions[-1]:
                 kept.append((rgb, truth, pred))
         box = box_mask(bundle, evalset, pose) > 0
@@ -169,8 +187,7 @@ def evaluate_bundle(
         box_iou.append(mask_iou(box, truth))
         per_image.append(row)
     out: dict[str, Any] = {"n": len(evalset)}
-    for p, a in acc.items():
-        out[p] = _summary(a["ccr"], a["iou"], a["fail"], a["ms"], a["herr"])
+    out.update({p: a.summary() for p, a in scores.items()})
     out["box_baseline"] = {"ccr_mean": float(np.mean(box_ccr)), "iou_mean": float(np.mean(box_iou))}
     if bundle.spec.model.roi is not None:
         out["crops"] = crop_quality(bundle, evalset, precisions, threads=threads, track=track)
