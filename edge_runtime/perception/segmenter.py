@@ -205,16 +205,15 @@ class Segmenter:
             bundle.model_bytes(precision), spec, threads, bundle.model_path(precision)
         )
         self._crop: _Model | None = None
-        self.roi: RoiSpec | None = spec.roi
-        if spec.roi is not None and precision in bundle.roi_models:
+        if spec.roi is not None:  # a bundle with a crop model loads it with the other
             self._crop = _Model.open(
                 bundle.model_bytes(precision, roi=True),
                 spec.roi,
                 threads,
                 bundle.root / spec.roi.model_file(precision),
             )
-        else:
-            self.roi = None
+        self.roi: RoiSpec | None = spec.roi
+        """the crop model's window rule (None: the bundle has none)"""
         self.precision = precision
         self.ready = False
 
