@@ -96,7 +96,7 @@ class DatasetStage(Stage[DatasetStageSettings]):
     needs = ("masks", "poses", "nerf", "footprint")
     capture_inputs = ("camera", "video")
     outputs = ("dataset",)
-    version = 3
+    version = 4
     settings_model = DatasetStageSettings
     profiles = PROFILES
 
@@ -114,7 +114,17 @@ class DatasetStage(Stage[DatasetStageSettings]):
         size = dataset_size(camera, ds.width)
         small = camera.resized(*size)
         frames = list(self._frames(ctx))
-        plate = background_plate(((img, m) for _, img, m in frames), *size)
+        T_floor = floor_pose(poses, fp_obj)
+        # one plate: at the camera's own resolution where the crops need it, shrunk for the
+        # full-frame images
+        crops = ds.crops.count > 0
+        plate_size = (camera.width, camera.height) if crops else size
+        native = background_plate(((img, m) for _, img, m in frames), *plate_size)
+        plate: Image = (
+            np.asarray(cv2.resize(native, size, interpolation=cv2.INTER_AREA), np.uint8)
+            if crops
+            else native
+        )
         # the frames between the training ones are the only real images with labels that
         # no network saw: held out, they set the bundle's threshold (docs/segmenter.md)
         held = frames[capture_every // 2 :: capture_every] if capture_every > 1 else []
@@ -124,7 +134,7 @@ class DatasetStage(Stage[DatasetStageSettings]):
             metrics = build_dataset(
                 writer,
                 renderer,
-                Scene(small, floor_pose(poses, fp_obj), footprint, height_m),
+                Scene(small, T_floor, footprint, height_m),
                 plate=plate,
                 capture=_labelled(frames[::capture_every], labels, camera, footprint, size),
                 capture_val=_labelled(held, labels, camera, footprint, size),
@@ -132,13 +142,14 @@ class DatasetStage(Stage[DatasetStageSettings]):
                 track=lambda r: ctx.progress.track(r, total=len(r), description="rendering"),
             )
             writer.finish({"camera": small.to_dict()})
-            if ds.crops.count > 0:
+            if crops:
                 metrics.update(
                     self._crops(
                         ctx,
                         tmp / CROPS_DIR,
                         renderer,
-                        Scene(camera, floor_pose(poses, fp_obj), footprint, height_m),
+                        Scene(camera, T_floor, footprint, height_m),
+                        plate=native,
                         frames=frames,
                         held=held,
                         labels=labels,
@@ -154,19 +165,19 @@ class DatasetStage(Stage[DatasetStageSettings]):
         renderer: Renderer,
         scene: Scene,
         *,
+        plate: Image,
         frames: list[Frame],
         held: list[Frame],
         labels: dict[int, Mat4],
         scale: float,
     ) -> dict[str, float | int]:
-        """The crop dataset in `root`: rendered crops, then the capture frames' crops
-        (those `held` out for validation), at the capture camera's own resolution;
-        `scale` is camera pixels per full-frame dataset pixel."""
+        """The crop dataset in `root`: rendered crops over `plate` (the background at the
+        capture camera's own resolution) and others, then the capture frames' crops (those
+        `held` out for validation); `scale` is camera pixels per full-frame dataset pixel."""
         ds = ctx.settings
         crops = ds.crops
         camera = scene.camera
         writer = DatasetWriter(root, crops.size, crops.size)
-        plate = background_plate(((img, m) for _, img, m in frames), camera.width, camera.height)
         metrics = build_crops(
             writer,
             renderer,
