@@ -34,10 +34,10 @@ def _copy(src: Path, dst: Path) -> Path:
     return dst
 
 
-def _edit(root: Path, change: dict[str, object]) -> None:
+def _edit(root: Path, change: dict[tuple[str, ...], object]) -> None:
+    """Set bundle.json's value at each key path (a path's parts may hold dots: file names)."""
     meta = json.loads((root / "bundle.json").read_text())
-    for dotted, value in change.items():
-        *parents, last = dotted.split(".")
+    for (*parents, last), value in change.items():
         node = meta
         for p in parents:
             node = node[p]
@@ -57,29 +57,33 @@ def test_written_bundle_loads_with_geometry(bundle_dir: Path) -> None:
 
 
 @pytest.mark.parametrize(
-    ("change", "field"),
+    ("bundle", "change", "field"),
     [
-        ({"format": "nerfoot-bundle/0"}, "format"),
-        ({"robot.footprint_m": [[0, 0], [1, 1]]}, "robot.footprint_m"),
-        ({"cameras.cam0.K": [[1, 0], [0, 1]]}, "cameras.cam0.K"),
-        ({"model.outputs.heading": "yaw"}, "model.outputs.heading"),
-        ({"model.input.width": 99}, "model.input"),
-        ({"files.model.onnx": "0" * 64}, "files.model.onnx"),
+        ("plain", {("format",): "nerfoot-bundle/0"}, "format"),
+        ("plain", {("robot", "footprint_m"): [[0, 0], [1, 1]]}, "robot.footprint_m"),
+        ("plain", {("cameras", "cam0", "K"): [[1, 0], [0, 1]]}, "cameras.cam0.K"),
+        ("plain", {("model", "outputs", "heading"): "yaw"}, "model.outputs.heading"),
+        ("plain", {("model", "input", "width"): 99}, "model.input"),
+        ("plain", {("files", "model.onnx"): "0" * 64}, "files.model.onnx"),
+        ("crops", {("format",): "nerfoot-bundle/1"}, "model.roi"),
+        ("crops", {("model", "roi", "input", "width"): 80}, "model.roi.input"),
+        ("crops", {("model", "roi", "margin"): -0.1}, "model.roi.margin"),
+        ("crops", {("files", "model.roi.int8.onnx"): "0" * 64}, "files.model.roi.int8.onnx"),
     ],
 )
 def test_bad_bundle_names_field(
-    bundle_dir: Path, tmp_path: Path, change: dict[str, object], field: str
+    bundle: str,
+    change: dict[tuple[str, ...], object],
+    field: str,
+    tmp_path: Path,
+    request: pytest.FixtureRequest,
 ) -> None:
-    root = _copy(bundle_dir, tmp_path / "b")
-    if "files.model.onnx" in change:
-        meta = json.loads((root / "bundle.json").read_text())
-        meta["files"]["model.onnx"] = "0" * 64
-        (root / "bundle.json").write_text(json.dumps(meta))
-    else:
-        _edit(root, change)
+    source = request.getfixturevalue("bundle_dir" if bundle == "plain" else "crop_bundle_dir")
+    root = _copy(source, tmp_path / "b")
+    _edit(root, change)
     with pytest.raises(InputError) as err:
         load_bundle(root)
-    assert f"bundle.json: {field}" in str(err.value)
+    assert f"bundle.json: {field}" in str(err.value) and err.value.field == field
 
 
 def test_tampered_model_and_wrong_shape(bundle_dir: Path, tmp_path: Path) -> None:
@@ -191,29 +195,5 @@ def test_a_crop_model_is_verified_and_kept_as_hashed(crop_bundle_dir: Path) -> N
 
 def test_format_1_still_reads(tmp_path: Path, bundle_dir: Path) -> None:
     root = _copy(bundle_dir, tmp_path / "old")
-    _edit(root, {"format": "nerfoot-bundle/1"})
+    _edit(root, {("format",): "nerfoot-bundle/1"})
     assert load_bundle(root).spec.model.roi is None
-
-
-@pytest.mark.parametrize(
-    ("change", "field"),
-    [
-        ({"format": "nerfoot-bundle/1"}, "model.roi"),
-        ({"model.roi.input.width": 80}, "model.roi.input"),
-        ({"model.roi.margin": -0.1}, "model.roi.margin"),
-        ({"files.model.roi.int8.onnx": "0" * 64}, "files.model.roi.int8.onnx"),
-    ],
-)
-def test_a_bad_crop_model_is_refused_naming_its_field(
-    tmp_path: Path, crop_bundle_dir: Path, change: dict[str, object], field: str
-) -> None:
-    root = _copy(crop_bundle_dir, tmp_path / "bad")
-    if "files.model.roi.int8.onnx" in change:
-        meta = json.loads((root / "bundle.json").read_text())
-        meta["files"]["model.roi.int8.onnx"] = "0" * 64
-        (root / "bundle.json").write_text(json.dumps(meta))
-    else:
-        _edit(root, change)
-    with pytest.raises(InputError) as err:
-        load_bundle(root)
-    assert err.value.field == field
