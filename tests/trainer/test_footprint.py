@@ -14,7 +14,7 @@ from nerfoot.cli import main
 from nerfoot.geometry import Footprint, look_at
 from nerfoot.geometry.polygon import close_gaps
 from nerfoot.geometry.transforms import make_transform, rot_z
-from trainer.footprint.evaluate import best_heading
+from trainer.footprint.evaluate import best_heading, closed_recesses, excess_m
 
 pytestmark = pytest.mark.gateway
 
@@ -111,6 +111,22 @@ def _truth(root: Path, footprint: Footprint, T_cam_floor: np.ndarray, facing: bo
     (root / "capture.json").write_text(json.dumps(capture))
 
 
+def test_excess_ignores_a_recess_no_camera_sees_into() -> None:
+    # A robot whose two wheels leave a 4 cm slot between them, 10 cm deep.
+    body = Footprint.rectangle(-0.5, 0.5, -0.3, 0.3).shapely()
+    slot = Footprint.rectangle(0.4, 0.5, -0.02, 0.02).shapely()
+    truth = Footprint(np.asarray(body.difference(slot).exterior.coords)[:-1])
+    spanning = Footprint.rectangle(-0.5, 0.5, -0.3, 0.3)
+    assert excess_m(spanning, truth) == pytest.approx(0.0, abs=1e-6)
+    wide = Footprint(
+        np.asarray(
+            body.difference(Footprint.rectangle(0.4, 0.5, -0.04, 0.04).shapely()).exterior.coords
+        )[:-1]
+    )
+    assert excess_m(spanning, wide) == pytest.approx(0.04, abs=1e-3)  # an 8 cm notch counts
+    assert closed_recesses(truth).area == pytest.approx(body.area, rel=1e-6)
+
+
 def test_eval_footprint_cli(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     truth_fp = Footprint.rectangle(-0.5, 0.5, -0.35, 0.35)
     T_cf = look_at([2.4, 0.0, 2.5], [0.0, 0.0, 0.2])
@@ -132,6 +148,8 @@ def test_eval_footprint_cli(tmp_path: Path, capsys: pytest.CaptureFixture[str]) 
     assert out["hausdorff_m"] == pytest.approx(0.01 * np.sqrt(2), abs=1e-9)  # at a corner
     assert out["area_error_pct"] > 0 and out["covers_truth_pct"] == pytest.approx(100.0)
     assert out["truth_outside_max_m"] == pytest.approx(0.0, abs=1e-9)
+    assert out["excess_m"] == pytest.approx(0.01 * np.sqrt(2), abs=1e-6)  # the corner again
+    assert out["uncovered_truth_pct"] == pytest.approx(0.0, abs=1e-9)
     assert out["height_error_m"] == pytest.approx(0.01)
     assert abs(out["camera_height_error_m"]) > 0.01
     assert abs(out["camera_tilt_error_deg"]) < 1e-6

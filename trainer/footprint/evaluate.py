@@ -27,6 +27,13 @@ FOOTPRINT_JSON = "footprint.json"
 BUNDLE_JSON = "bundle.json"
 REFINED_POSES = Path("field") / "poses.json"
 POSES = "poses.json"
+RECESS_M = 0.05
+"""Recesses of the truth narrower than this are closed before `excess_m` is measured (the
+SPEC's rule): no camera sees into a slot between two wheels or under a bumper mount, so a
+footprint that spans one is not fat there."""
+EXCESS_STEP_M = 0.002
+"""The footprint's outline is sampled this finely for `excess_m`: a fifth of a pixel of the
+gateway's floor grid, far below the targets it is compared with (2 cm)."""
 
 
 @dataclass(frozen=True)
@@ -104,6 +111,22 @@ def best_heading(est: Footprint, truth: Footprint) -> tuple[Footprint, float]:
     return Footprint(np.asarray(turned.exterior.coords)[:-1]), float(fine)
 
 
+def closed_recesses(footprint: Footprint, width_m: float = RECESS_M) -> shapely.Polygon:
+    """`footprint` with every recess narrower than `width_m` filled: a morphological closing
+    (grow then shrink by half the width, mitred so that convex corners stay sharp)."""
+    half = width_m / 2.0
+    grown = footprint.shapely().buffer(half, join_style="mitre", mitre_limit=10.0)
+    closed = grown.buffer(-half, join_style="mitre", mitre_limit=10.0)
+    return closed.union(footprint.shapely())
+
+
+def excess_m(footprint: Footprint, truth: Footprint) -> float:
+    """The SPEC's `excess_m`: the largest distance from the footprint's outline to outside
+    the truth (its recesses narrower than RECESS_M closed); 0 when it lies within it."""
+    points = shapely.points(footprint.densified(EXCESS_STEP_M))
+    return float(shapely.distance(closed_recesses(truth), points).max())
+
+
 def truth_T_cam_floor(truth: CaptureTruth) -> Mat4:
     """The true camera over the capture's floor frame (fitted to the truth poses if absent)."""
     if truth.T_cam_floor is not None:
@@ -142,6 +165,8 @@ def evaluate_footprint(folder: Path, truth_folder: Path) -> dict[str, Any]:
             "vertices": len(fp.points),
         }
     )
+    out["uncovered_truth_pct"] = max(0.0, 100.0 - out["covers_truth_pct"])
+    out["excess_m"] = excess_m(fp, truth.footprint)
     truth_height = _read_json(truth.root / FOOTPRINT_JSON).get("height_m")
     if est.height_m is not None and truth_height is not None:
         out["height_m"] = est.height_m
