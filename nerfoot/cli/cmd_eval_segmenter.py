@@ -57,6 +57,10 @@ def _eval(args: argparse.Namespace) -> int:
             f"{p}: CCR {r['ccr_mean']:.4f}  IoU {r['iou_mean']:.4f}  failures {r['failures']}"
             f"/{result['n']}  {r['ms_median']:.2f} ms median ({args.threads} threads)"
         )
+        buckets = "  ".join(
+            f"{name} px: {b['ccr_mean']:.3f} (n {b['n']})" for name, b in r["by_size"].items()
+        )
+        print(f"  area ratio {r['area_ratio_median']:.3f} median; CCR by size: {buckets}")
     for p in precisions if "crops" in result else ():
         r = result["crops"][p]
         print(

@@ -5,7 +5,7 @@ import json
 import logging
 import shutil
 from pathlib import Path
-from typing import TypeVar
+from typing import Any, TypeVar
 
 import numpy as np
 import pytest
@@ -80,6 +80,13 @@ def _evalset(root: Path, renderer: PybulletRenderer, n: int) -> None:
     writer.close()
 
 
+def _check_size_figures(scores: dict[str, Any], n: int) -> None:
+    """The SPEC's area ratio and size buckets, every image in one bucket."""
+    assert scores["area_ratio_median"] > 0.3
+    assert set(scores["by_size"]) <= {"<2000", "2000-5000", "5000-10000", ">10000"}
+    assert sum(b["n"] for b in scores["by_size"].values()) == n
+
+
 def test_tiny_training_to_bundle_and_eval(
     tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
@@ -136,6 +143,7 @@ def test_tiny_training_to_bundle_and_eval(
     for p in ("fp32", "int8"):
         assert set(out[p]) >= {"ccr_mean", "iou_mean", "failures", "ms_median"}
         assert out[p]["ccr_mean"] > 0.3
+        _check_size_figures(out[p], 6)
     assert 0.0 < out["box_baseline"]["ccr_mean"] < 1.0
     assert out["crops"]["int8"]["ccr_mean"] > 0.3 and out["crops"]["slack_m"] > 0
 

@@ -31,6 +31,15 @@ from trainer.segmenter.infer import DEFAULT_THREADS, InputContract, OnnxSegmente
 
 log = logging.getLogger(__name__)
 
+SIZE_BUCKETS_PX: tuple[tuple[str, float, float], ...] = (
+    ("<2000", 0.0, 2000.0),
+    ("2000-5000", 2000.0, 5000.0),
+    ("5000-10000", 5000.0, 10000.0),
+    (">10000", 10000.0, float("inf")),
+)
+"""The SPEC's footprint-size buckets, in camera pixels of the true footprint: small robots
+far away are where a segmenter's outline is guessed more than seen."""
+
 
 def segmenters(
     bundle: Bundle, precisions: Sequence[Precision], threads: int
@@ -71,6 +80,9 @@ class _Scores:
     failures: int = 0
     ms: list[float] = field(default_factory=list)
     heading_err_deg: list[float] = field(default_factory=list)
+    truth_px: list[int] = field(default_factory=list)
+    area_ratio: list[float] = field(default_factory=list)
+    """predicted / true footprint area per image (the fat bias when above 1)"""
 
     def add(
         self,
@@ -88,6 +100,10 @@ class _Scores:
         self.iou.append(mask_iou(pred, truth))
         self.failures += int(not found)
         self.ms.append(ms)
+        truth_px = int(np.count_nonzero(truth))
+        self.truth_px.append(truth_px)
+        if truth_px:
+            self.area_ratio.append(float(np.count_nonzero(pred)) / truth_px)
         d = heading - true_heading
         self.heading_err_deg.append(abs(np.degrees(np.arctan2(np.sin(d), np.cos(d)))))
         return c
@@ -104,7 +120,24 @@ class _Scores:
             "ms_p99": float(np.percentile(ms, 99)) if ms else 0.0,
             "ms_p10": float(np.percentile(ms, 10)) if ms else 0.0,
             "heading_err_deg_median": float(np.median(herr)) if herr else 0.0,
+            "area_ratio_median": float(np.median(self.area_ratio)) if self.area_ratio else 0.0,
+            "by_size": self._by_size(),
         }
+
+    def _by_size(self) -> dict[str, dict[str, float | int]]:
+        """CCR and IoU per SIZE_BUCKETS_PX bucket (only the buckets that hold an image)."""
+        px = np.asarray(self.truth_px, dtype=np.float64)
+        ccrs, ious = np.asarray(self.ccr), np.asarray(self.iou)
+        out: dict[str, dict[str, float | int]] = {}
+        for name, lo, hi in SIZE_BUCKETS_PX:
+            inside = (px >= lo) & (px < hi)
+            if inside.any():
+                out[name] = {
+                    "n": int(inside.sum()),
+                    "ccr_mean": float(ccrs[inside].mean()),
+                    "iou_mean": float(ious[inside].mean()),
+                }
+        return out
 
 
 def crop_quality(
