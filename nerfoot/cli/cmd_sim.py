@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 import logging
 
-from nerfoot.cli.tree import CommandTree, emit_json, resolution
+from nerfoot.cli.tree import CommandTree, emit_json, resolution, seed_number
 from nerfoot.errors import InputError
 
 log = logging.getLogger(__name__)
@@ -22,20 +22,12 @@ def _dist(text: str) -> tuple[float, float, float, float, float]:
     return (values[0], values[1], values[2], values[3], values[4])
 
 
-def _seed(text: str) -> int:
-    try:
-        seed = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError("expected a whole number") from None
-    if seed < 0:
-        raise argparse.ArgumentTypeError("must be >= 0 (numpy's generators take no negatives)")
-    return seed
-
-
 def _common(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--robot", default="husky", help="'husky' or a path to your robot's URDF")
     parser.add_argument("--out", required=True, help="folder to write (replaced if it exists)")
-    parser.add_argument("--seed", type=_seed, default=0, help="random seed: same seed, same output")
+    parser.add_argument(
+        "--seed", type=seed_number, default=0, help="random seed: same seed, same output"
+    )
     parser.add_argument("--world", default=None, help="world TOML file (default: the shipped room)")
     parser.add_argument("--camera", default=None, help="camera of the world (default: its first)")
     parser.add_argument("--json", action="store_true", help="print a JSON summary on stdout")

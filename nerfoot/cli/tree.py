@@ -69,6 +69,17 @@ def resolution(text: str) -> tuple[int, int]:
     return w, h
 
 
+def seed_number(text: str) -> int:
+    """An argparse type: a random seed, a whole number >= 0."""
+    try:
+        seed = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError("expected a whole number") from None
+    if seed < 0:
+        raise argparse.ArgumentTypeError("must be >= 0 (numpy's generators take no negatives)")
+    return seed
+
+
 def emit_json(obj: Any) -> None:
     """Print one JSON object on stdout: the `--json` output contract of SPEC."""
     sys.stdout.write(json.dumps(obj, default=_jsonable) + "\n")

@@ -43,7 +43,7 @@ POSES_JSON = "poses.json"
 REFINED_POSES_JSON = "field/poses.json"
 
 
-def _mask_scores(work: Path, truth_masks: Path) -> tuple[npt.NDArray[np.float64], dict[str, float]]:
+def mask_scores(work: Path, truth_masks: Path) -> tuple[npt.NDArray[np.float64], dict[str, float]]:
     """Per-frame mask IoU, and the false and missed pixels (percent of the true area) in
     and off the 1-px band around the true outline."""
     ious = []
@@ -75,7 +75,7 @@ def evaluate_poses(work: Path, truth_dir: Path) -> dict[str, Any]:
     """The `nerfoot eval poses --json` object: stage masks and poses, plus (as `refined`)
     the field's refined poses of stage nerf when the work folder has them."""
     truth = load_truth(truth_dir)
-    ious, mask_errors = _mask_scores(work, truth.root / "masks")
+    ious, mask_errors = mask_scores(work, truth.root / "masks")
     out: dict[str, Any] = {
         "frames": len(truth.poses),
         "mask_iou_mean": round(float(ious.mean()), 4),
