@@ -9,7 +9,7 @@ PYTEST_ARGS ?=
 # the gateway's dependencies at the versions deploy/install.sh installs (make constraints)
 CONSTRAINTS := deploy/gateway-constraints.txt
 
-.PHONY: setup demo test lint typecheck pytest gateway-test gateway-fuzz clockless clean chromium faketime \
+.PHONY: setup demo test test-deps lint typecheck pytest gateway-test gateway-fuzz clockless clean chromium faketime \
 	systemd-tools rtsp-server constraints
 
 # The full developer environment: gateway, trainer, simulator and dev tools.
@@ -100,11 +100,15 @@ gateway-test: $(GATEWAY_VENV)/.installed systemd-tools
 gateway-fuzz: $(GATEWAY_VENV)/.installed
 	nice -n 19 $(GBIN)/pytest -m "gateway and fuzz" $(PYTEST_ARGS)
 
-# Installs first, one at a time (apt takes one lock), then the two suites side by side.
-test: lint typecheck
-	$(MAKE) --no-print-directory chromium faketime systemd-tools rtsp-server $(GATEWAY_VENV)/.installed
+# The type check beside the installs (mypy is CPU, they wait on disk and the registries),
+# the installs one at a time (apt takes one lock); then the suites side by side.
+test: lint
+	$(MAKE) --no-print-directory --output-sync=target -j2 typecheck test-deps
 	$(MAKE) --no-print-directory --output-sync=target -j3 pytest gateway-fuzz clockless
 	$(MAKE) --no-print-directory gateway-test
+
+test-deps:
+	$(MAKE) --no-print-directory chromium faketime systemd-tools rtsp-server $(GATEWAY_VENV)/.installed
 
 clean:
 	rm -rf $(VENV) $(GATEWAY_VENV) $(DEMO_DIR) .mypy_cache .ruff_cache .pytest_cache
