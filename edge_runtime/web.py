@@ -13,6 +13,7 @@ the path without its query, so a token never reaches a log.
 from __future__ import annotations
 
 import asyncio
+import functools
 import hmac
 import html
 import logging
@@ -25,6 +26,7 @@ from prometheus_client import CONTENT_TYPE_LATEST, generate_latest
 
 from drivers import DriverError, load_key
 from edge_runtime.daemon import EdgeDaemon
+from edge_runtime.mjpeg import stream_jpegs
 from edge_runtime.overlay import render_jpeg
 from nerfoot.errors import InputError
 
@@ -144,24 +146,8 @@ async def _stream(request: web.Request) -> web.StreamResponse:
 
 
 async def _stream_frames(request: web.Request, daemon: EdgeDaemon, cam: str) -> web.StreamResponse:
-    response = web.StreamResponse(
-        headers={
-            "Content-Type": "multipart/x-mixed-replace; boundary=frame",
-            "Cache-Control": "no-cache",
-        }
-    )
-    await response.prepare(request)
     period = 1.0 / daemon.config.http.live_fps
-    loop = asyncio.get_running_loop()
-    try:
-        while True:
-            jpeg = await loop.run_in_executor(None, render_jpeg, daemon, cam)
-            head = f"--frame\r\nContent-Type: image/jpeg\r\nContent-Length: {len(jpeg)}\r\n\r\n"
-            await response.write(head.encode() + jpeg + b"\r\n")
-            await asyncio.sleep(period)
-    except ConnectionResetError:
-        log.debug("live view client of %s went away", cam)
-    return response
+    return await stream_jpegs(request, functools.partial(render_jpeg, daemon, cam), period)
 
 
 @web.middleware

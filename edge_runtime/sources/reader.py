@@ -44,6 +44,39 @@ def image_digest(image: Image) -> bytes:
     return h.digest()
 
 
+def stream_reading(stream_ms: float | None) -> float | None:
+    """A source's `stream_ms` as a clock reading: None where it has none (None, not finite,
+    or <= 0, as `CameraSource.stream_ms` says)."""
+    if stream_ms is None or not math.isfinite(stream_ms) or stream_ms <= 0.0:
+        return None
+    return stream_ms
+
+
+class RepeatCheck:
+    """Tells a repeated picture from a new one: the same content digest as the previous
+    image, or a stream timestamp (where the source has one) that did not advance."""
+
+    def __init__(self) -> None:
+        self._last_digest: bytes | None = None
+        self._last_stream_ms: float | None = None
+
+    def restart(self) -> None:
+        """Forget the stream timestamp: a reopened stream restarts its clock."""
+        self._last_stream_ms = None
+
+    def repeated(self, image: Image, stream_ms: float | None) -> bool:
+        """Whether `image` (read at `stream_ms`) repeats the previous one; remembers it."""
+        stuck = False
+        reading = stream_reading(stream_ms)
+        if reading is not None:
+            stuck = self._last_stream_ms is not None and reading <= self._last_stream_ms
+            self._last_stream_ms = reading
+        digest = image_digest(image)
+        same = digest == self._last_digest
+        self._last_digest = digest
+        return stuck or same
+
+
 @dataclass
 class ReaderCounters:
     """What a camera reader has seen (exported as metrics and in /status)."""
@@ -85,8 +118,7 @@ class CameraReader:
         self._thread = threading.Thread(target=self._run, name=f"camera-{name}", daemon=True)
         self._last_frame_t = time.monotonic()
         self._stalled = False
-        self._last_digest: bytes | None = None
-        self._last_stream_ms: float | None = None
+        self._repeats = RepeatCheck()
         self.connected = False
         self.finished = False
         self._beat_t = time.monotonic()
@@ -160,26 +192,13 @@ class CameraReader:
         if self._notify is not None:
             self._notify()
 
-    def _repeated(self, image: Image) -> bool:
-        """Whether `image` repeats the previous one (same content, or a stream timestamp
-        that did not advance); remembers it for the next call."""
-        stuck = False
-        stream_ms = self.source.stream_ms()
-        if stream_ms is not None and math.isfinite(stream_ms) and stream_ms > 0.0:
-            stuck = self._last_stream_ms is not None and stream_ms <= self._last_stream_ms
-            self._last_stream_ms = stream_ms
-        digest = image_digest(image)
-        same = digest == self._last_digest
-        self._last_digest = digest
-        return stuck or same
-
     def _open(self) -> bool:
         backoff = self.config.backoff_min_s
         while not self._stop.is_set():
             self._beat_t = time.monotonic()
             try:
                 self.source.open()
-                self._last_stream_ms = None  # a reopened stream restarts its timestamps
+                self._repeats.restart()
                 self.connected = True
                 self._reopen.clear()
                 return True
@@ -226,7 +245,7 @@ class CameraReader:
                 continue
             if not self.source.paced and now < next_t:
                 continue  # live stream faster than the fps cap: skip, never queue
-            if self._repeated(image):
+            if self._repeats.repeated(image, self.source.stream_ms()):
                 self._count_repeat()
             else:
                 self._publish(Frame(self.name, image, now, seq))
