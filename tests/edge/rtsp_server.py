@@ -1,5 +1,7 @@
 """A real RTSP server for the camera tests: GStreamer's RTSP server (Debian's
-gir1.2-gst-rtsp-server-1.0) serving a live H.264 test pattern on 127.0.0.1.
+gir1.2-gst-rtsp-server-1.0) serving H.264 on 127.0.0.1: a live test pattern, or with
+`--file VIDEO` a video file played once at its own rate from the first client's connect
+(any container and codec Debian's base and good plugins decode, e.g. MJPEG in AVI).
 
 Run with the system Python, which has Debian's GObject bindings (`python3-gi`), not the
 project's virtual environment:
@@ -23,13 +25,18 @@ gi.require_version("GstRtspServer", "1.0")
 from gi.repository import GLib, Gst, GstRtspServer  # noqa: E402
 
 
-def pipeline(width: int, height: int, fps: int) -> str:
-    """The media's launch line: a moving test pattern, encoded for low latency, a key
-    frame every second so a client that joins late decodes within a second."""
+def pipeline(width: int, height: int, fps: int, file: str | None = None) -> str:
+    """The media's launch line: a moving test pattern (or `file`, decoded), encoded for low
+    latency, a key frame every second so a client that joins late decodes within a second."""
+    source = (
+        f"filesrc location={file} ! decodebin ! videoconvert"
+        if file is not None
+        else f"videotestsrc is-live=true pattern=ball ! video/x-raw,width={width},"
+        f"height={height},framerate={fps}/1"
+    )
     return (
-        f"( videotestsrc is-live=true pattern=ball ! video/x-raw,width={width},"
-        f"height={height},framerate={fps}/1 ! x264enc tune=zerolatency "
-        f"speed-preset=ultrafast key-int-max={fps} ! rtph264pay name=pay0 pt=96 )"
+        f"( {source} ! x264enc tune=zerolatency speed-preset=ultrafast key-int-max={fps} "
+        "! rtph264pay name=pay0 pt=96 )"
     )
 
 
@@ -40,6 +47,7 @@ def main() -> int:
     parser.add_argument("--path", default="/cam")
     parser.add_argument("--size", default="640x480")
     parser.add_argument("--fps", type=int, default=15)
+    parser.add_argument("--file", help="serve this video file once instead of the pattern")
     args = parser.parse_args()
     width, height = (int(v) for v in args.size.split("x"))
     Gst.init(None)
@@ -47,7 +55,7 @@ def main() -> int:
     server.set_address("127.0.0.1")
     server.set_service(str(args.port))
     factory = GstRtspServer.RTSPMediaFactory()
-    factory.set_launch(pipeline(width, height, args.fps))
+    factory.set_launch(pipeline(width, height, args.fps, args.file))
     factory.set_shared(True)
     server.get_mount_points().add_factory(args.path, factory)
     if server.attach(None) == 0:
