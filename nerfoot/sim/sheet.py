@@ -33,7 +33,8 @@ def _outline(img: Image, mask: Image, color: tuple[int, int, int]) -> None:
     cv2.drawContours(img, contours, -1, color, 1, cv2.LINE_AA)
 
 
-def _label(img: Image, text: str) -> Image:
+def label_tile(img: Image, text: str) -> Image:
+    """`img` shrunk to a sheet tile (`TILE`) with `text` written at its top left."""
     tile = np.asarray(cv2.resize(img, TILE, interpolation=cv2.INTER_AREA), dtype=np.uint8)
     cv2.putText(tile, text, (6, 18), cv2.FONT_HERSHEY_SIMPLEX, 0.5, (0, 0, 0), 3, cv2.LINE_AA)
     cv2.putText(tile, text, (6, 18), cv2.FONT_HERSHEY_SIMPLEX, 0.5, (255, 255, 255), 1, cv2.LINE_AA)
@@ -59,7 +60,7 @@ def capture_tiles(folder: Path, count: int) -> list[Image]:
             p1 = (round(box.x1), round(box.y1))
             p2 = (round(box.x2), round(box.y2))
             cv2.rectangle(out, p1, p2, (0, 255, 0), 1)
-        tiles.append(_label(out, f"capture frame {i}" + ("" if box else " (no box)")))
+        tiles.append(label_tile(out, f"capture frame {i}" + ("" if box else " (no box)")))
     return tiles
 
 
@@ -70,19 +71,30 @@ def evalset_tiles(folder: Path, count: int) -> list[Image]:
     for k in range(min(count, len(ev))):
         out = ev.image(k)
         _outline(out, ev.mask(k), (0, 0, 255))
-        tiles.append(_label(out, f"evalset {ev.items[k].image}"))
+        tiles.append(label_tile(out, f"evalset {ev.items[k].image}"))
     return tiles
+
+
+def grid(tiles: list[Image]) -> Image:
+    """Tiles in rows of `COLUMNS`, the last row padded with black tiles."""
+    tiles = list(tiles)
+    while len(tiles) % COLUMNS:
+        tiles.append(np.zeros((TILE[1], TILE[0], 3), np.uint8))
+    rows = [np.hstack(tiles[r : r + COLUMNS]) for r in range(0, len(tiles), COLUMNS)]
+    return np.vstack(rows)
+
+
+def write_png(out: Path, img: Image) -> None:
+    """Write `img` as a PNG at `out`, atomically."""
+    ok, png = cv2.imencode(".png", img)
+    if not ok:
+        raise RuntimeError("PNG encoding failed")
+    write_bytes(out, png.tobytes())
 
 
 def contact_sheet(capture: Path, evalset: Path, out: Path, per_part: int = 8) -> Path:
     """Write a PNG grid of capture frames and evaluation images; returns its path."""
     tiles = capture_tiles(capture, per_part) + evalset_tiles(evalset, per_part)
-    while len(tiles) % COLUMNS:
-        tiles.append(np.zeros((TILE[1], TILE[0], 3), np.uint8))
-    rows = [np.hstack(tiles[r : r + COLUMNS]) for r in range(0, len(tiles), COLUMNS)]
-    ok, png = cv2.imencode(".png", np.vstack(rows))
-    if not ok:
-        raise RuntimeError("PNG encoding failed")
-    write_bytes(out, png.tobytes())
+    write_png(out, grid(tiles))
     log.info("contact sheet %s: %d tiles", out, len(tiles))
     return out
