@@ -8,8 +8,8 @@ a camera that `nerfoot edge run` can read can be recorded. Frames are stored as 
 JPEGs at quality 95 (`FRAMES_PATTERN`) rather than an H.264 video: each frame is on disk
 the moment it is read, so a recording stopped any way (Ctrl-C, SIGTERM, the camera going
 away) keeps every frame so far with no container left to finalise; it needs no encoder
-beyond OpenCV's, so the gateway's install records too; and JPEG at 95 costs a few
-milliseconds a frame where libx264 at a low CRF takes most of a small box's core.
+beyond OpenCV's, so the gateway's install records too (PyAV's libx264 is only in the
+`bench` and `dev` extras); and JPEG at 95 encodes a 1080p frame in about 6 ms.
 """
 
 from __future__ import annotations
