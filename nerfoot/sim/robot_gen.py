@@ -322,9 +322,11 @@ def urdf_text(design: RobotDesign, textures: dict[str, str]) -> str:
     ]
     for name, (rgb, _) in design.materials.items():
         tex = f'<texture filename="{textures[name]}"/>' if name in textures else ""
+        # pybullet multiplies a texture by its material's colour: a texture carries the
+        # colour itself (it was tinted when made), so its material is white.
+        r, g, b = (1.0, 1.0, 1.0) if tex else rgb
         lines.append(
-            f'  <material name="{name}"><color rgba="{rgb[0]:.3f} {rgb[1]:.3f} {rgb[2]:.3f} 1"/>'
-            f"{tex}</material>"
+            f'  <material name="{name}"><color rgba="{r:.3f} {g:.3f} {b:.3f} 1"/>{tex}</material>'
         )
     lines.append('  <link name="base">')
     lines.append("".join(_visual_and_collision(p) for p in design.parts).rstrip("\n"))

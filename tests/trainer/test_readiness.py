@@ -18,13 +18,13 @@ from trainer.capture.readiness import MAX_SHAKE_PX, MIN_TURNS
 
 SMALL = Placement(width=320, height=240)
 FRAMES = 80
-"""At 1.25 turns 5.6 deg a frame: fine enough for the turn estimate (docs/capture-record.md)."""
+"""At one turn 4.5 deg a frame: fine enough for the turn estimate (docs/capture-record.md)."""
 
 
 @pytest.fixture(scope="module")
 def captures(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Path]:
     root = tmp_path_factory.mktemp("readiness")
-    generate_capture(root / "good", frames=FRAMES, spins=1.25, seed=4, placement=SMALL)
+    generate_capture(root / "good", frames=FRAMES, spins=1.0, seed=4, placement=SMALL)
     generate_capture(root / "half", frames=FRAMES // 2, spins=0.5, seed=4, placement=SMALL)
     return {"good": root / "good", "half": root / "half", "root": root}
 
@@ -44,7 +44,8 @@ def test_a_good_spin_passes_and_writes_its_sheet(
     assert status == 0, summary["verdicts"]
     assert summary["ok"] is True and summary["frames"] == FRAMES  # the old keys stay
     turns = summary["verdicts"]["turns"]
-    assert turns["threshold"] == MIN_TURNS and turns["value"] == pytest.approx(1.25, abs=0.08)
+    # exactly one turn, as `sim capture` makes by default: its end steps onto its start
+    assert turns["threshold"] == MIN_TURNS and turns["value"] == pytest.approx(1 - 1 / FRAMES)
     assert set(summary["verdicts"]) == {
         "turns", "blur", "exposure", "robot_size_px", "box_jumps", "missing_boxes",
         "camera_shake_px", "scale",

@@ -17,10 +17,12 @@ from nerfoot.formats.capture import Capture
 from trainer.capture.measures import FrameMeasures, measure, robot_size_px
 from trainer.capture.turn import estimate_turns
 
-MIN_TURNS = 1.0
+MIN_TURNS = 0.95
 """The poses stage needs a full turn: its fallback finds the spin's period as the lag at
-which the silhouettes repeat, and SfM's circle fit needs frames over 270 deg and does not
-extrapolate the headings (trainer/poses/stage.py MIN_ARC_DEG, docs/poses.md)."""
+which the silhouettes repeat (or takes the whole clip as one turn), and SfM's circle fit
+needs frames over 270 deg and does not extrapolate the headings (trainer/poses/stage.py
+MIN_ARC_DEG, docs/poses.md). A clip of exactly one turn ends a frame step before its start
+and reads 1 - 1/frames (0.99 at 80 frames): the bound leaves it that step."""
 BLUR_RATIO = 0.5
 """A frame whose sharpness inside the box is under half the clip's median is blurred (a
 fast part of the spin, the focus hunting)."""

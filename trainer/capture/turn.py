@@ -73,6 +73,22 @@ def _return_lag(d: Floats, ref: int, limit: float) -> float | None:
     return None
 
 
+WRAP_RATIO = 1.4
+"""A clip closes into a loop when its last frame and its first sit next to each other as
+frames in the clip do: each lies within 1.4 residuals of the path through the other and
+its own neighbour. Measured on simulated Husky captures (cam1 and cam2, 80 and 150
+frames; docs/capture-record.md): clips of one turn 0.94-1.23, clips
+ending 2 to 15 frames short of it or at the half-turn look-alike 1.49-3.6."""
+
+
+def _closes_loop(d: Floats, residual: float) -> bool:
+    """Whether the clip is one whole turn: its end steps onto its start like any frame
+    onto the next (the sequence wraps around without a seam)."""
+    end_side = _segment_distance(d[-1], d[-2], d[0])
+    start_side = _segment_distance(d[0], d[-1], d[1])
+    return max(end_side, start_side) < WRAP_RATIO * residual
+
+
 def describe(window: npt.NDArray[np.float32]) -> Floats:
     """A frame's descriptor from its grey window (already smoothed): zero mean, unit RMS."""
     v = window.astype(np.float64).ravel()
@@ -92,6 +108,8 @@ def estimate_turns(descriptors: Floats) -> TurnEstimate:
     refs = range(max(1, round(REFERENCES * n)))
     lags = [lag for r in refs if (lag := _return_lag(d, r, RETURN_RATIO * residual)) is not None]
     if not lags:
+        if _closes_loop(d, residual):  # one turn: the return is the step past the end
+            return TurnEstimate((n - 1) / n, float(n), len(refs), 1)
         return TurnEstimate(None, None, len(refs), 0)
     period = float(np.median(lags))
     return TurnEstimate((n - 1) / period, period, len(refs), len(lags))
