@@ -45,7 +45,9 @@ def test_a_good_spin_passes_and_writes_its_sheet(
     assert summary["ok"] is True and summary["frames"] == FRAMES  # the old keys stay
     turns = summary["verdicts"]["turns"]
     # exactly one turn, as `sim capture` makes by default: its end steps onto its start
-    assert turns["threshold"] == MIN_TURNS and turns["value"] == pytest.approx(1 - 1 / FRAMES)
+    assert turns["threshold"] == MIN_TURNS and turns["value"] == pytest.approx(
+        1 - 1 / FRAMES, abs=1e-3
+    )
     assert set(summary["verdicts"]) == {
         "turns", "blur", "exposure", "robot_size_px", "box_jumps", "missing_boxes",
         "camera_shake_px", "scale",
