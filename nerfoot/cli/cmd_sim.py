@@ -65,6 +65,7 @@ def _capture(args: argparse.Namespace) -> int:
         seed=args.seed,
         placement=placement,
         scale=args.scale,
+        walkers=args.walker,
     )
     _report(args, summary, f"capture: {summary['frames']} frames, {summary['boxes']} boxes")
     return 0
@@ -119,6 +120,12 @@ def register(tree: CommandTree) -> None:
         "--dist",
         type=_dist,
         help="lens distortion k1,k2,p1,p2,k3 (OpenCV model); negatives as --dist=-0.2,0.05",
+    )
+    cap.add_argument(
+        "--walker",
+        type=int,
+        default=0,
+        help="people who walk through the view during parts of the clip (truth/walkers.json)",
     )
     cap.add_argument(
         "--scale",

@@ -11,6 +11,7 @@ from __future__ import annotations
 import logging
 import math
 import time
+from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -28,6 +29,7 @@ from nerfoot.geometry.types import Mat4
 from nerfoot.sim.config import CameraSpec, WorldConfig, load_world_config
 from nerfoot.sim.noise import DetectorNoise, SensorNoise, smooth_noise
 from nerfoot.sim.outputs import check_replaceable
+from nerfoot.sim.walkers import WALKER_LABEL, Walk, plan_walks
 from nerfoot.sim.world import SimWorld, camera_from_spec, pose_matrix
 
 log = logging.getLogger(__name__)
@@ -39,6 +41,9 @@ RATE_VARIATION = 0.35
 """Peak relative variation of the spin rate."""
 VIDEO_NAME = "video.mp4"
 FRAMES_PATTERN = "frames/%06d.jpg"
+WALKER_STREAM = 0x57A1C
+"""Second key of the walkers' generator (`default_rng([seed, WALKER_STREAM])`): their
+draws never shift the capture's own."""
 _PLACEMENT_FLAGS = {
     "width": "--resolution",
     "height": "--resolution",
@@ -180,6 +185,8 @@ class _Recorded:
     poses: list[dict[str, Any]]
     boxes: dict[int, Box]
     video: bool
+    walkers: list[dict[str, int]]
+    """per frame: walker pixels in view, robot pixels they hide (empty without walkers)"""
 
 
 def _record(
@@ -191,10 +198,12 @@ def _record(
     T_floor_world: Mat4,
     noise: tuple[np.random.Generator, SensorNoise, DetectorNoise],
     flicker_amplitude: float,
+    walks: Sequence[Walk] = (),
 ) -> _Recorded:
     """Render every frame of `spin` into `folder` (frames, truth masks) with the lighting's
     flicker and drift, the sensor's noise and the detector's boxes, all drawn from the
-    capture's generator in frame order; the truth poses in the capture's floor frame."""
+    capture's generator in frame order; the truth poses in the capture's floor frame.
+    `walks` (added to `sim` as `walker<k>`) cross the view; the truth counts per frame."""
     rng, sensor, detector = noise
     frames = len(spin.yaw)
     flicker = flicker_amplitude * smooth_noise(rng, frames, 5)[:, 0]
@@ -202,16 +211,26 @@ def _record(
     body = sim.robot_body(ROBOT)
     (folder / "truth" / "masks").mkdir(parents=True)
     sink = _Frames(folder, view.spec.fps, view.cam)
-    recorded = _Recorded([], {}, video=sink.video)
+    recorded = _Recorded([], {}, video=sink.video, walkers=[])
     cut = 0
     try:
         for i in range(frames):
             pose = spin.pose(i)
             sim.set_robot_pose(ROBOT, pose)
+            for k, walk in enumerate(walks):
+                sim.set_walker_pose(f"walker{k}", walk.pose(i))
             nudge = (float(drift[i, 0]), float(drift[i, 1]), float(drift[i, 2]))
             light = sim.lit(1.0 + float(flicker[i]), nudge)
             frame = sim.render_frame(view.spec.name, light)
             mask = frame.segmentation == body
+            if frame.hidden is not None:
+                recorded.walkers.append(
+                    {
+                        "frame": i,
+                        "walker_px": int((frame.segmentation == WALKER_LABEL).sum()),
+                        "robot_hidden_px": int((frame.hidden & ~mask).sum()),
+                    }
+                )
             cut += int(mask[0].any() or mask[-1].any() or mask[:, 0].any() or mask[:, -1].any())
             cv2.imwrite(
                 str(folder / "truth" / "masks" / f"{i:06d}.png"), mask.astype(np.uint8) * 255
@@ -285,8 +304,14 @@ def generate_capture(
     scale: str = "camera_height",
     sensor: SensorNoise | None = None,
     detector: DetectorNoise | None = None,
+    walkers: int = 0,
 ) -> dict[str, Any]:
-    """Write a simulated `nerfoot-capture/1` folder with `truth/`; returns a summary."""
+    """Write a simulated `nerfoot-capture/1` folder with `truth/`; returns a summary.
+
+    `walkers` people cross the view during parts of the clip (`nerfoot.sim.walkers`),
+    drawn from a generator of their own, so the rest of the capture is the same as
+    without them; `truth/walkers.json` then says per frame how visible they are.
+    """
     started = time.perf_counter()
     out = Path(out)
     check_replaceable(out, "capture.json")
@@ -294,6 +319,8 @@ def generate_capture(
         raise InputError("need at least 2 frames", field="--frames")
     if spins <= 0:
         raise InputError("must be positive", field="--spins")
+    if walkers < 0:
+        raise InputError("must be >= 0", field="--walker")
     config = world if isinstance(world, WorldConfig) else load_world_config(world)
     spec = config.camera(camera) if camera is not None else config.cameras[0]
     if placement is not None:
@@ -305,8 +332,19 @@ def generate_capture(
     start = Pose2D(spot.x, spot.y, math.radians(spot.yaw_deg))
     spin = Spin.make(rng, frames, spins, start)
     T_world_floor = pose_matrix(start)
+    walks = plan_walks(
+        np.random.default_rng([seed, WALKER_STREAM]),
+        walkers,
+        frames=frames,
+        fps=spec.fps,
+        camera_xy=spec.position_m[:2],
+        spot_xy=(spot.x, spot.y),
+        hfov_deg=spec.hfov_deg,
+    )
     with SimWorld(config, robots={ROBOT: robot}, seed=seed) as sim, atomic_path(out) as tmp:
         sim.set_camera(spec.name, cam, T_cam_world)
+        for k, walk in enumerate(walks):
+            sim.add_walker(f"walker{k}", walk)
         view = _View(spec, cam, T_cam_world)
         recorded = _record(
             sim,
@@ -316,7 +354,10 @@ def generate_capture(
             T_floor_world=np.asarray(np.linalg.inv(T_world_floor), dtype=np.float64),
             noise=noise,
             flicker_amplitude=config.lighting.flicker,
+            walks=walks,
         )
+        if walks:
+            write_json(tmp / "truth" / "walkers.json", recorded.walkers)
         boxes = recorded.boxes
         write_boxes(tmp / "boxes.csv", boxes)
         facing = _facing_frame(spin, T_cam_world)
@@ -347,6 +388,7 @@ def generate_capture(
         "video": VIDEO_NAME if recorded.video else FRAMES_PATTERN,
         "facing_camera_frame": facing,
         "camera_height_m": cam_height,
+        **({"walker_frames": sum(w["walker_px"] > 0 for w in recorded.walkers)} if walks else {}),
         "seconds": time.perf_counter() - started,
     }
     log.info(

@@ -54,6 +54,8 @@ class Frame:
     bgr: npt.NDArray[np.uint8]
     segmentation: npt.NDArray[np.int32]
     depth: npt.NDArray[np.float32]
+    hidden: npt.NDArray[np.bool_] | None = None
+    """Robot pixels a walker hides (`SimWorld.render_frame`); None where none was drawn."""
 
 
 def view_matrix(T_cam_world: Mat4) -> list[float]:

@@ -28,16 +28,26 @@ from shapely.geometry.base import BaseGeometry
 
 from drivers.closing import Closing
 from nerfoot.errors import InputError
-from nerfoot.geometry import Camera, Footprint, Pose2D, invert, look_at, make_transform, rot_z
+from nerfoot.geometry import (
+    Camera,
+    Footprint,
+    Pose2D,
+    apply,
+    invert,
+    look_at,
+    make_transform,
+    rot_z,
+)
 from nerfoot.geometry.floor import image_to_floor, pixel_rays
 from nerfoot.geometry.polygon import rasterize
 from nerfoot.geometry.types import Mat4
 from nerfoot.sim.bullet import p
 from nerfoot.sim.config import CameraSpec, Furniture, Surface, WorldConfig, load_world_config
 from nerfoot.sim.lens import LensWarp
-from nerfoot.sim.render import Frame, Light, render
+from nerfoot.sim.render import NEAR_M, Frame, Light, render
 from nerfoot.sim.robots import RobotModel, load_body, place_body, robot_model
 from nerfoot.sim.textures import write_texture
+from nerfoot.sim.walkers import HEIGHT_M, WALKER_LABEL, WIDTH_M, Walk
 
 log = logging.getLogger(__name__)
 
@@ -46,6 +56,8 @@ _BORDER_SAMPLES = 48
 _WINDOW_MARGIN_PX = 16  # > 3 sigma of the shadow blur: no seam at the window edge
 _SHADOW_BLUR_PX = 4.0
 _MIN_LIGHT_Z = 0.2
+_AWAY_M = -100.0
+"""Height a walker out of view is parked at: under the floor, behind the camera's near plane."""
 
 
 @dataclass
@@ -160,6 +172,9 @@ class SimWorld(Closing):
         self._cameras: dict[str, tuple[Camera, Mat4]] = {}
         self._warps: dict[str, LensWarp] = {}
         self._robots: dict[str, _Robot] = {}
+        self._walkers_client = -1
+        """pybullet client of the walkers, connected with the first (composited like robots)"""
+        self._walkers: dict[str, tuple[int, Pose2D | None]] = {}
         try:
             self._build_room()
             for spec in config.cameras:
@@ -406,6 +421,32 @@ class SimWorld(Closing):
         """The robot frame (on the floor under its spin axis) in the world frame."""
         return pose_matrix(self._robot(name).pose)
 
+    # ------------------------------------------------------------------ walkers
+    def add_walker(self, name: str, walk: Walk) -> None:
+        """Add a walker (people crossing a capture), its look from `walk`; out of the
+        room until `set_walker_pose` places it."""
+        if self._walkers_client < 0:
+            self._walkers_client = int(p.connect(p.DIRECT))
+        parts = walk.boxes()
+        shape = p.createVisualShapeArray(
+            shapeTypes=[p.GEOM_BOX] * len(parts),
+            halfExtents=[list(h) for _, h, _ in parts],
+            visualFramePositions=[list(c) for c, _, _ in parts],
+            rgbaColors=[[*rgb, 1.0] for _, _, rgb in parts],
+            physicsClientId=self._walkers_client,
+        )
+        body = int(p.createMultiBody(0, -1, shape, physicsClientId=self._walkers_client))
+        self._walkers[name] = (body, None)
+        self.set_walker_pose(name, None)
+
+    def set_walker_pose(self, name: str, pose: Pose2D | None) -> None:
+        """Stand walker `name` at `pose` (world frame), or take it out of view (None)."""
+        body, _ = self._walkers[name]
+        where = (pose.x, pose.y, 0.0) if pose is not None else (0.0, 0.0, _AWAY_M)
+        quat = p.getQuaternionFromEuler((0.0, 0.0, pose.yaw if pose is not None else 0.0))
+        p.resetBasePositionAndOrientation(body, where, quat, physicsClientId=self._walkers_client)
+        self._walkers[name] = (body, pose)
+
     # ------------------------------------------------------------------ rendering
     def _background(self, camera_name: str) -> Frame:
         if camera_name not in self._backgrounds:
@@ -462,7 +503,9 @@ class SimWorld(Closing):
     def render_frame(self, camera_name: str, light: Light | None = None) -> Frame:
         """Colour image, segmentation and depth of a camera, lens distortion applied.
 
-        Robots' pixels in `segmentation` hold `robot_body(name)`; everything else is -1.
+        Robots' pixels in `segmentation` hold `robot_body(name)`, walkers' `WALKER_LABEL`;
+        everything else is -1. With walkers in the world, `hidden` marks the robot pixels
+        they hide.
         """
         light = light or self.light
         _, T_cam_world = self._camera(camera_name)
@@ -480,15 +523,69 @@ class SimWorld(Closing):
             region = out[sub].astype(np.float32)
             if self.config.lighting.shadows > 0:
                 region *= self._shadow(window, T_cam_world, light)[:, :, None]
-            fg = render(self._actors, window, T_cam_world, light)
-            near = (fg.segmentation >= 0) & (fg.depth < depth[sub])
-            region[near] = fg.bgr[near]
+            _overlay(render(self._actors, window, T_cam_world, light), region, seg[sub], depth[sub])
             out[sub] = np.clip(region + 0.5, 0, 255).astype(np.uint8)
-            seg[sub][near] = fg.segmentation[near]
-            depth[sub][near] = fg.depth[near]
+        hidden = self._walk_over(camera, T_cam_world, light, out=out, seg=seg, depth=depth)
         if light.gain != 1.0:
             out = np.asarray(cv2.convertScaleAbs(out, alpha=light.gain), dtype=np.uint8)
-        return Frame(bgr=warp.image(out), segmentation=warp.labels(seg), depth=warp.depth(depth))
+        return Frame(
+            bgr=warp.image(out),
+            segmentation=warp.labels(seg),
+            depth=warp.depth(depth),
+            hidden=None if hidden is None else warp.labels(hidden.astype(np.int32)) > 0,
+        )
+
+    def _walk_over(
+        self,
+        camera: Camera,
+        T_cam_world: Mat4,
+        light: Light,
+        *,
+        out: npt.NDArray[np.uint8],
+        seg: npt.NDArray[np.int32],
+        depth: npt.NDArray[np.float32],
+    ) -> npt.NDArray[np.bool_] | None:
+        """Composite the walkers over a rendered view (in place, by depth, no shadows);
+        the robot pixels they hide, or None when the world has none."""
+        if not self._walkers:
+            return None
+        hidden = np.zeros(seg.shape, bool)
+        u0, v0, u1, v1 = self._walker_window(camera, T_cam_world)
+        if u1 > u0 and v1 > v0:
+            window = camera.crop(u0, v0, u1 - u0, v1 - v0)
+            sub = (slice(v0, v1), slice(u0, u1))
+            robot = seg[sub] >= 0
+            fg = render(self._walkers_client, window, T_cam_world, light)
+            near = _overlay(fg, out[sub], seg[sub], depth[sub], label=WALKER_LABEL)
+            hidden[sub] = near & robot
+        return hidden
+
+    def _walker_window(self, camera: Camera, T_cam_world: Mat4) -> tuple[int, int, int, int]:
+        """Pixel window (u0, v0, u1, v1) holding every walker in view; all if unsure."""
+        pts = []
+        for _, pose in self._walkers.values():
+            if pose is None:
+                continue
+            box = Footprint.rectangle(-WIDTH_M, WIDTH_M, -WIDTH_M, WIDTH_M).at(pose)
+            for z in (0.0, HEIGHT_M):
+                pts.append(np.column_stack([box, np.full(len(box), z)]))
+        if not pts:
+            return (0, 0, 0, 0)
+        corners = np.concatenate(pts)
+        in_front = apply(T_cam_world, corners)[:, 2] > NEAR_M
+        if not in_front.any():
+            return (0, 0, 0, 0)
+        px = camera.project_from(T_cam_world, corners)
+        if not in_front.all() or not np.all(np.isfinite(px)):
+            return (0, 0, camera.width, camera.height)
+        u0, v0 = np.floor(px.min(axis=0)).astype(int) - 1
+        u1, v1 = np.ceil(px.max(axis=0)).astype(int) + 2
+        return (
+            int(np.clip(u0, 0, camera.width)),
+            int(np.clip(v0, 0, camera.height)),
+            int(np.clip(u1, 0, camera.width)),
+            int(np.clip(v1, 0, camera.height)),
+        )
 
     def render(self, camera_name: str, light: Light | None = None) -> npt.NDArray[np.uint8]:
         """What camera `camera_name` sees now, BGR uint8 (noise-free)."""
@@ -502,11 +599,27 @@ class SimWorld(Closing):
     # ------------------------------------------------------------------ lifetime
     def close(self) -> None:
         """Disconnect pybullet and remove the texture files (idempotent)."""
-        for client in (self._client, self._actors):
+        for client in (self._client, self._actors, self._walkers_client):
             if client >= 0:
                 p.disconnect(client)
-        self._client = self._actors = -1
+        self._client = self._actors = self._walkers_client = -1
         shutil.rmtree(self._texture_dir, ignore_errors=True)
+
+
+def _overlay(
+    fg: Frame,
+    region: npt.NDArray[np.float32] | npt.NDArray[np.uint8],
+    seg: npt.NDArray[np.int32],
+    depth: npt.NDArray[np.float32],
+    label: int | None = None,
+) -> npt.NDArray[np.bool_]:
+    """Paste a window's render over the view's window where it is nearer (in place);
+    `label` marks its pixels in `seg` instead of its own ids. Returns where it was pasted."""
+    near: npt.NDArray[np.bool_] = (fg.segmentation >= 0) & (fg.depth < depth)
+    region[near] = fg.bgr[near]
+    seg[near] = fg.segmentation[near] if label is None else label
+    depth[near] = fg.depth[near]
+    return near
 
 
 def _pose_of(T: Mat4) -> Pose2D:
