@@ -69,6 +69,28 @@ class Box:
         """`[x1, y1, x2, y2]`."""
         return np.array([self.x1, self.y1, self.x2, self.y2])
 
+    def iou(self, other: Box) -> float:
+        """Intersection over union of the two boxes' areas (0 when they do not overlap)."""
+        w = max(0.0, min(self.x2, other.x2) - max(self.x1, other.x1))
+        h = max(0.0, min(self.y2, other.y2) - max(self.y1, other.y1))
+        inter = w * h
+        union = self.width * self.height + other.width * other.height - inter
+        return inter / union if union > 0 else 0.0
+
+    @classmethod
+    def of_mask(cls, mask: npt.NDArray[np.bool_]) -> Box | None:
+        """The box around a mask's pixels, their outer edges (a pixel spans its centre
+        ± 0.5), or None for an empty mask."""
+        ys, xs = np.nonzero(mask)
+        if len(xs) == 0:
+            return None
+        return cls(
+            float(xs.min()) - 0.5,
+            float(ys.min()) - 0.5,
+            float(xs.max()) + 0.5,
+            float(ys.max()) + 0.5,
+        )
+
 
 class _CameraModel(BaseModel):
     model_config = ConfigDict(extra="forbid")
@@ -125,6 +147,8 @@ class Capture:
     facing_camera_frame: int | None
     video: Path | None
     frames_pattern: str | None
+    boxes_file: str = "boxes.csv"
+    """boxes.csv's name in the folder, as capture.json's `boxes` gives it."""
 
     def read_frames(self) -> Iterator[tuple[int, Image]]:
         """Every frame in order as `(index, BGR uint8 image)`."""
@@ -352,8 +376,12 @@ def _check_inside(lo: float, hi: float, size: int, path: Path, field: str) -> No
         )
 
 
-def load_capture(folder: str | Path) -> Capture:
-    """Load and validate a `nerfoot-capture/1` folder; `InputError` names the file and field."""
+def load_capture(folder: str | Path, *, boxes: bool = True) -> Capture:
+    """Load and validate a `nerfoot-capture/1` folder; `InputError` names the file and field.
+
+    `boxes=False` leaves boxes.csv unread (it may be missing or empty) and the capture's
+    `boxes` empty: for `nerfoot boxes`, which finds them from the frames.
+    """
     root = Path(folder)
     if not root.is_dir():
         raise InputError("capture folder is missing", path=root)
@@ -372,20 +400,21 @@ def load_capture(folder: str | Path) -> Capture:
             path=json_path,
             field="facing_camera_frame",
         )
-    boxes = _parse_boxes(root / model.boxes, camera, frame_count)
-    log.debug("capture %s: %d frames, %d boxes", root, frame_count, len(boxes))
+    table = _parse_boxes(root / model.boxes, camera, frame_count) if boxes else {}
+    log.debug("capture %s: %d frames, %d boxes", root, frame_count, len(table))
     return Capture(
         root=root,
         name=root.resolve().name,
         camera=camera,
         fps=model.fps,
         frame_count=frame_count,
-        boxes=boxes,
+        boxes=table,
         camera_height_m=model.scale.camera_height_m,
         robot_length_m=model.scale.robot_length_m,
         facing_camera_frame=model.facing_camera_frame,
         video=video,
         frames_pattern=model.frames,
+        boxes_file=model.boxes,
     )
 
 
