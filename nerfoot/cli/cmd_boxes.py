@@ -4,12 +4,11 @@ from __future__ import annotations
 
 import argparse
 import logging
+from pathlib import Path
 
 from nerfoot.cli.tree import CommandTree, emit_json
 
 log = logging.getLogger(__name__)
-
-BOXES_JSON = "boxes.json"
 
 
 def _box(text: str) -> tuple[float, float, float, float]:
@@ -24,26 +23,18 @@ def _box(text: str) -> tuple[float, float, float, float]:
 
 def _boxes(args: argparse.Namespace) -> int:
     # imported here: the command tree stays import-light (no pydantic models of the trainer)
-    from nerfoot.atomic import write_json  # noqa: PLC0415
-    from nerfoot.formats.capture import Box, load_capture, write_boxes  # noqa: PLC0415
-    from trainer.capture.boxes import find_boxes  # noqa: PLC0415
+    from nerfoot.formats.capture import Box  # noqa: PLC0415
+    from trainer.capture.boxes import box_capture  # noqa: PLC0415
 
-    capture = load_capture(args.capture, boxes=False)
     first = Box(*args.box) if args.box is not None else None
-    result = find_boxes(capture, method=args.method, first_box=first)
-    summary = {"capture": str(capture.root), **result.summary()}
-    write_json(capture.root / BOXES_JSON, summary)
-    if not result.boxes:
-        log.error("no frame got a box; %s left as it was", capture.boxes_file)
-        status = 1
-    else:
-        write_boxes(capture.root / capture.boxes_file, result.boxes)
-        status = 0
+    result = box_capture(Path(args.capture), method=args.method, first_box=first)
+    summary = {"capture": str(args.capture), **result.summary()}
+    status = 0 if result.boxes else 1
     if args.json:
         emit_json(summary)
     else:
         print(
-            f"{capture.root}: {summary['frames_boxed']} of {summary['frames']} frames boxed "
+            f"{args.capture}: {summary['frames_boxed']} of {summary['frames']} frames boxed "
             f"({result.method}), {summary['frames_flagged']} flagged {summary['reasons']}"
         )
     return status

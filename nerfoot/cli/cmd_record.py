@@ -104,7 +104,8 @@ def _record(args: argparse.Namespace) -> int:
             f"{result.out}: {result.frames} frames, {result.fps:.2f} fps ({result.clock} clock), "
             f"{result.duplicates} duplicates, {summary['drops']} drops "
             f"({summary['missing_frames']} frames missing); stopped: {result.stopped}\n"
-            f"next: nerfoot boxes {result.out}, then nerfoot check-capture {result.out}"
+            f"{summary['boxes']} boxed ({summary['boxes_flagged']} frames flagged)\n"
+            f"next: nerfoot check-capture {result.out}"
         )
     if not result.complete:
         print(f"nerfoot: record: {result.stopped}; kept {result.frames} frames", file=sys.stderr)

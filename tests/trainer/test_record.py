@@ -19,7 +19,7 @@ import cv2
 import numpy as np
 import pytest
 
-from nerfoot.formats.capture import load_capture, write_boxes
+from nerfoot.formats.capture import load_capture
 from nerfoot.net import free_port
 from nerfoot.sim.capture import Placement, generate_capture
 from tests.edge.test_rtsp import SERVER, SYSTEM_PYTHON, needs_gstreamer
@@ -62,16 +62,15 @@ def _run(*args: str) -> subprocess.CompletedProcess[str]:
     )
 
 
-def _check_capture(out: Path, sim: Path, fps: float) -> None:
-    """A valid capture once the simulator's boxes are added: frames, timestamps, fps, scale."""
+def _check_capture(out: Path, fps: float) -> None:
+    """A valid capture, its boxes found: frames, timestamps, fps, scale."""
     stamps = (out / "timestamps.csv").read_text().splitlines()
     assert stamps[0] == "frame,t_s"
-    assert (out / "boxes.csv").read_text().strip() == "frame,x1,y1,x2,y2"
     times = [float(line.split(",")[1]) for line in stamps[1:]]
     assert times[0] == 0.0 and all(b > a for a, b in itertools.pairwise(times))
-    boxes = load_capture(sim).boxes
-    write_boxes(out / "boxes.csv", {f: b for f, b in boxes.items() if f < len(times)})
     cap = load_capture(out)
+    assert len(cap.boxes) >= 0.8 * cap.frame_count
+    assert json.loads((out / "boxes.json").read_text())["frames_boxed"] == len(cap.boxes)
     assert cap.frame_count == len(times)
     assert cap.fps == pytest.approx(fps, rel=0.05)
     assert cap.camera_height_m == 2.5 and cap.robot_length_m is None
@@ -92,8 +91,8 @@ def test_record_from_a_video_file(spin: Path, tmp_path: Path) -> None:
     assert summary["clock"] == "stream" and summary["stopped"] == "seconds"
     assert summary["duplicates"] == 0 and summary["drops"] == 0
     assert summary["seconds"] == pytest.approx(2.0, abs=0.11)
-    assert summary["next"] == f"nerfoot boxes {out}"
-    _check_capture(out, spin / "sim", FPS)
+    assert summary["next"] == f"nerfoot check-capture {out}" and summary["boxes"] > 0
+    _check_capture(out, FPS)
     assert load_capture(out).camera == load_capture(spin / "sim").camera
     assert not [p for p in tmp_path.iterdir() if p.name.startswith(".cap.")]  # no temporaries
 
@@ -168,7 +167,7 @@ def test_record_an_rtsp_stream_of_a_spin(served_spin: str, spin: Path, tmp_path:
     assert summary["drops"] == 0 and summary["duplicates"] <= 1
     assert summary["frames"] >= 3 * FPS - 1
     assert "pinhole guessed from --hfov" in done.stderr
-    _check_capture(out, spin / "sim", FPS)
+    _check_capture(out, FPS)
 
 
 def _one_jpeg_part(port: int, timeout_s: float = 30.0) -> bytes:
@@ -225,4 +224,4 @@ def test_sigint_keeps_a_valid_capture_and_the_preview_serves_jpegs(
     assert proc.returncode == 0, stderr
     summary = json.loads(stdout)
     assert summary["stopped"] == "signal" and summary["frames"] >= 5
-    _check_capture(out, spin / "sim", FPS)
+    _check_capture(out, FPS)

@@ -17,14 +17,16 @@ from __future__ import annotations
 import logging
 from collections.abc import Iterable
 from dataclasses import dataclass
+from pathlib import Path
 from typing import Any
 
 import cv2
 import numpy as np
 import numpy.typing as npt
 
+from nerfoot.atomic import write_json
 from nerfoot.errors import InputError
-from nerfoot.formats.capture import Box, Capture
+from nerfoot.formats.capture import Box, Capture, load_capture, write_boxes
 from trainer.capture.floor import robot_masks
 from trainer.capture.motion import Method, moving
 from trainer.capture.options import BoxesOptions
@@ -181,3 +183,23 @@ def find_boxes(
     boxes, flagged = _flag(masks, motion, tracked, opts)
     log.info("%s: %d of %d frames boxed, %d flagged", name, len(boxes), len(stack), len(flagged))
     return BoxesResult(name, len(stack), boxes, flagged)
+
+
+BOXES_JSON = "boxes.json"
+"""Beside boxes.csv: the method, the frames boxed and the frames flagged with why."""
+
+
+def box_capture(
+    root: Path, *, method: Method | None = None, first_box: Box | None = None
+) -> BoxesResult:
+    """Find the boxes of the capture in `root` and write them: boxes.json always, boxes.csv
+    (atomically) where a frame got a box, else left as it was. `nerfoot boxes` and
+    `nerfoot record` both end here."""
+    capture = load_capture(root, boxes=False)
+    result = find_boxes(capture, method=method, first_box=first_box)
+    write_json(capture.root / BOXES_JSON, {"capture": str(capture.root), **result.summary()})
+    if result.boxes:
+        write_boxes(capture.root / capture.boxes_file, result.boxes)
+    else:
+        log.error("no frame got a box; %s left as it was", capture.root / capture.boxes_file)
+    return result

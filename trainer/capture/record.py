@@ -1,6 +1,7 @@
 """`nerfoot record`: the robot's spin from a real camera, straight into a `nerfoot-capture/1`
 folder (SPEC), written atomically: the frames go to a temporary folder beside the target,
-which is renamed into place only once capture.json and its files are complete.
+which is renamed into place only once capture.json and its files are complete, the robot's
+boxes found in the recorded frames (`trainer.capture.boxes`, as `nerfoot boxes` does).
 
 The stream is read through the gateway's own camera source (`edge_runtime.sources`, the
 `opencv` backend: files, RTSP/HTTP URLs, /dev/videoN, with its open and read timeouts), so
@@ -31,9 +32,10 @@ from edge_runtime.sources.reader import RepeatCheck, stream_reading
 from nerfoot.atomic import atomic_path, write_json
 from nerfoot.errors import InputError
 from nerfoot.formats.camera_file import load_camera_json, pinhole_from_hfov
-from nerfoot.formats.capture import Box, write_boxes, write_capture_json
+from nerfoot.formats.capture import write_boxes, write_capture_json
 from nerfoot.geometry import Camera
 from nerfoot.sim.outputs import check_replaceable
+from trainer.capture.boxes import box_capture
 from trainer.capture.timing import (
     TIMESTAMPS,
     Reading,
@@ -177,12 +179,6 @@ def _camera(settings: RecordSettings, image: Image) -> Camera:
     return pinhole_from_hfov(w, h, settings.hfov_deg)
 
 
-def _boxes(folder: Path) -> dict[int, Box]:
-    """The robot's boxes in the recorded frames: none yet; `nerfoot boxes DIR` finds them
-    (trainer/capture/boxes.py `find_boxes` is the call that belongs here)."""
-    return {}
-
-
 class _Clock:
     """The recording's running time for `--seconds` and the fps cap: the stream's own
     clock once it gives readings, else the arrival time."""
@@ -288,11 +284,12 @@ def record(
     finally:
         source.close()
     log.info(
-        "recorded %d frames at %.2f fps into %s (%s); boxes: run nerfoot boxes %s",
+        "recorded %d frames at %.2f fps into %s (%s), %d boxed; next: nerfoot check-capture %s",
         result.frames,
         result.fps,
         settings.out,
         result.stopped,
+        result.report["boxes"],
         settings.out,
     )
     return result
@@ -313,7 +310,7 @@ def _finish(
         raise RecordError(f"the frames' times do not advance ({clock} clock)")
     lost = gaps(every)
     write_timestamps(folder / TIMESTAMPS, times)
-    write_boxes(folder / "boxes.csv", _boxes(folder))
+    write_boxes(folder / "boxes.csv", {})  # the capture is whole before its boxes are found
     write_capture_json(
         folder,
         sink.camera,
@@ -322,6 +319,7 @@ def _finish(
         camera_height_m=settings.camera_height_m,
         robot_length_m=settings.robot_length_m,
     )
+    boxes = box_capture(folder)
     result = RecordResult(
         out=settings.out,
         frames=len(take.kept),
@@ -338,8 +336,9 @@ def _finish(
             "median_interval_s": round(lost.median_interval_s, 6),
             "longest_gap_s": round(lost.longest_gap_s, 6),
             "camera": str(settings.camera_file) if settings.camera_file else "hfov",
-            "boxes": 0,
-            "next": f"nerfoot boxes {settings.out}",
+            "boxes": len(boxes.boxes),
+            "boxes_flagged": len(boxes.flagged),
+            "next": f"nerfoot check-capture {settings.out}",
         },
     )
     write_json(folder / RECORD_JSON, result.summary())
