@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field, replace
 from typing import Any
 
@@ -55,6 +56,13 @@ class Camera:
             dist=(d5[0], d5[1], d5[2], d5[3], d5[4]),
             model="opencv" if any(d5) else "pinhole",
         )
+
+    @classmethod
+    def from_hfov(cls, width: int, height: int, hfov_deg: float) -> Camera:
+        """The pinhole whose image spans `hfov_deg` horizontally: square pixels, principal
+        point at the image centre (where pixel centres put it, (w - 1) / 2)."""
+        f = (width / 2.0) / math.tan(math.radians(hfov_deg) / 2.0)
+        return cls(width, height, f, f, (width - 1) / 2.0, (height - 1) / 2.0)
 
     def to_dict(self) -> dict[str, Any]:
         """The capture.json `camera` object."""

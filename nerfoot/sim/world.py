@@ -57,14 +57,8 @@ class _Robot:
 
 def camera_from_spec(spec: CameraSpec) -> tuple[Camera, Mat4]:
     """Intrinsics (square pixels, centred principal point) and `T_cam_world` of a camera."""
-    fx = (spec.width / 2.0) / math.tan(math.radians(spec.hfov_deg) / 2.0)
-    camera = Camera(
-        width=spec.width,
-        height=spec.height,
-        fx=fx,
-        fy=fx,
-        cx=(spec.width - 1) / 2.0,
-        cy=(spec.height - 1) / 2.0,
+    camera = replace(
+        Camera.from_hfov(spec.width, spec.height, spec.hfov_deg),
         dist=spec.dist,
         model="opencv" if any(spec.dist) else "pinhole",
     )
