@@ -16,7 +16,7 @@ import re
 from collections.abc import Iterator, Mapping
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Literal
+from typing import Any, Literal, TypeVar
 
 import cv2
 import numpy as np
@@ -39,6 +39,7 @@ BOX_SLACK_PX = 1.0
 _PATTERN = re.compile(r"%0?\d*d")
 
 Image = npt.NDArray[np.uint8]
+_M = TypeVar("_M", bound=BaseModel)
 
 
 @dataclass(frozen=True)
@@ -175,18 +176,24 @@ def read_json(path: Path) -> Any:
         raise InputError(f"not valid JSON ({exc})", path=path) from None
 
 
-def _parse_capture_json(path: Path) -> _CaptureModel:
+def parse_format_json(path: Path, fmt: str, model: type[_M]) -> _M:
+    """A JSON object file of format `fmt` (its `format` field), validated by `model`;
+    InputError names the file and the first field at fault."""
     obj = read_json(path)
     if not isinstance(obj, dict):
         raise InputError("must be a JSON object", path=path)
-    if obj.get("format") != FORMAT:
+    if obj.get("format") != fmt:
         raise InputError(
-            f"unknown format {obj.get('format')!r}, expected {FORMAT!r}", path=path, field="format"
+            f"unknown format {obj.get('format')!r}, expected {fmt!r}", path=path, field="format"
         )
     try:
-        model = _CaptureModel.model_validate(obj)
+        return model.model_validate(obj)
     except ValidationError as exc:
         raise InputError.from_validation(exc, path=path) from None
+
+
+def _parse_capture_json(path: Path) -> _CaptureModel:
+    model = parse_format_json(path, FORMAT, _CaptureModel)
     _check_pinhole(model.camera, path, "camera")
     if (model.video is None) == (model.frames is None):
         raise InputError("give exactly one of 'video' or 'frames'", path=path, field="video")
