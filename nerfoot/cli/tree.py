@@ -57,6 +57,7 @@ GROUP_HELP = {
     "bundle": "model bundles: signing keys, signatures",
     "experiment": "the paper's experiments (Table I, Table II, Fig. 1 reach)",
     "bench": "performance benchmarks (--json for machine-readable numbers)",
+    "lens": "camera intrinsics (K, distortion) for capture.json: chessboard calibration",
 }
 
 
@@ -67,6 +68,19 @@ def resolution(text: str) -> tuple[int, int]:
     except ValueError:
         raise argparse.ArgumentTypeError("expected WIDTHxHEIGHT, e.g. 640x480") from None
     return w, h
+
+
+def board_corners(text: str) -> tuple[int, int]:
+    """An argparse type: a chessboard's `COLSxROWS` inner corners, each at least 2."""
+    try:
+        cols, rows = (int(x) for x in text.lower().split("x"))
+    except ValueError:
+        raise argparse.ArgumentTypeError(
+            "expected COLSxROWS inner corners, e.g. 9x6 (a board of 10 x 7 squares)"
+        ) from None
+    if cols < 2 or rows < 2:
+        raise argparse.ArgumentTypeError("a board needs at least 2x2 inner corners")
+    return cols, rows
 
 
 def emit_json(obj: Any) -> None:

@@ -98,6 +98,16 @@ class Placement:
             raise InputError(err["msg"], field=_PLACEMENT_FLAGS.get(key, key)) from None
 
 
+def world_camera(
+    world: str | Path | WorldConfig | None, camera: str | None, placement: Placement | None
+) -> tuple[WorldConfig, CameraSpec]:
+    """The world and the camera of it a simulated recording uses: `camera` (its first by
+    default), moved or changed by `placement`."""
+    config = world if isinstance(world, WorldConfig) else load_world_config(world)
+    spec = config.camera(camera) if camera is not None else config.cameras[0]
+    return config, spec if placement is None else placement.apply(spec)
+
+
 @dataclass(frozen=True)
 class Spin:
     """The robot's trajectory over the capture, world frame."""
@@ -294,10 +304,7 @@ def generate_capture(
         raise InputError("need at least 2 frames", field="--frames")
     if spins <= 0:
         raise InputError("must be positive", field="--spins")
-    config = world if isinstance(world, WorldConfig) else load_world_config(world)
-    spec = config.camera(camera) if camera is not None else config.cameras[0]
-    if placement is not None:
-        spec = placement.apply(spec)
+    config, spec = world_camera(world, camera, placement)
     cam, T_cam_world = camera_from_spec(spec)
     rng = np.random.default_rng(seed)
     noise = (rng, sensor or SensorNoise(), detector or DetectorNoise())
