@@ -100,7 +100,9 @@ def register(tree: CommandTree) -> None:
         "cannot fix the lens (the reason says what to film again), 2 for bad input.",
         group="lens",
     )
-    cal.add_argument("source", nargs="?", help="video file, URL, /dev/videoN or image folder")
+    cal.add_argument(
+        "source", nargs="?", metavar="SOURCE", help="video file, URL, /dev/videoN or image folder"
+    )
     cal.add_argument("--board", type=board_corners, help="inner corners COLSxROWS, e.g. 9x6")
     cal.add_argument("--square-mm", type=float, help="side of a printed square, mm (measure it)")
     cal.add_argument("--out", type=Path, required=True, help="camera.json to write")
@@ -117,6 +119,8 @@ def register(tree: CommandTree) -> None:
         help="pixel gap between two camera.json models of one camera (e.g. against a truth)",
         group="lens",
     )
-    cmp.add_argument("camera", type=Path, help="camera.json to judge")
-    cmp.add_argument("truth", type=Path, help="camera.json taken as right (e.g. truth/camera.json)")
+    cmp.add_argument("camera", type=Path, metavar="CAMERA", help="camera.json to judge")
+    cmp.add_argument(
+        "truth", type=Path, metavar="TRUTH", help="camera.json taken as right (truth/camera.json)"
+    )
     cmp.add_argument("--json", action="store_true", help="print one JSON object")
