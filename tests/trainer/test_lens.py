@@ -160,6 +160,8 @@ def test_hfov_writes_the_centred_pinhole(
         (["src", "--square-mm", "30"], "--board"),
         (["src", "--board", "9x6", "--square-mm", "-3"], "--square-mm"),
         (["--hfov", "80"], "--size"),
+        (["--hfov", "80", "--size", "0x480"], "--size"),
+        (["--hfov", "180", "--size", "640x480"], "--hfov"),
         (["nowhere.mp4", "--board", "9x6", "--square-mm", "30"], "SOURCE"),
     ],
 )

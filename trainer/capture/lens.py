@@ -221,6 +221,8 @@ def fov_camera(width: int, height: int, hfov_deg: float) -> LensCalibration:
     """The explicit fallback: a pinhole spanning `hfov_deg`, centred, with no distortion."""
     if not 1.0 <= hfov_deg < 180.0:
         raise InputError("must be between 1 and 180 degrees", field="--hfov")
+    if width < 1 or height < 1:
+        raise InputError("must be at least 1x1", field="--size")
     camera = Camera.from_hfov(width, height, hfov_deg)
     log.warning(
         "a pinhole from the field of view, not a calibration: the lens's distortion is "

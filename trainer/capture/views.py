@@ -41,8 +41,8 @@ def find_corners(image: npt.NDArray[np.uint8], board: ChessBoard) -> Pixels | No
     """The inner corners of the whole board in a BGR image, or None where it is not found.
 
     `findChessboardCornersSB` finds the board robustly (blur, noise, uneven light), but its
-    corners alone biased the focal length by +0.8 % on simulated views (docs/capture-lens.md);
-    `cornerSubPix`'s gradient refinement of them took that to 0.02 %.
+    corners alone biased the focal length by +0.8 % on simulated views; `cornerSubPix`'s
+    gradient refinement of them took that to 0.02 % (docs/lab/2026-12-24-lens-calibration.md).
     """
     gray = cv2.cvtColor(image, cv2.COLOR_BGR2GRAY)
     found, corners = cv2.findChessboardCornersSB(
