@@ -1,32 +1,59 @@
-"""A camera file, `camera.json`: `{"camera": {...capture.json camera object...},
-"calibration": {...}}`, as `nerfoot lens calibrate` writes it; and the pinhole guess from a
-horizontal field of view where there is no such file."""
+"""The camera file `nerfoot-camera/1`: one camera's intrinsics, as `nerfoot lens calibrate`
+writes them and `nerfoot record --camera` reads them.
+
+```json
+{"format": "nerfoot-camera/1",
+ "camera": {...exactly capture.json's `camera` object...},
+ "calibration": {...how it was obtained: rms_px, views, coverage, or the hfov fallback...}}
+```
+
+The `camera` object is the one capture.json takes, so a recording copies it verbatim; the
+`calibration` report is for people and is never needed to use the camera.
+"""
 
 from __future__ import annotations
 
-import math
+import logging
 from pathlib import Path
+from typing import Any
 
-from nerfoot.errors import InputError
-from nerfoot.formats.capture import parse_camera, read_json
+from pydantic import BaseModel, ConfigDict, Field
+
+from nerfoot.atomic import write_json
+from nerfoot.formats.capture import parse_camera, parse_format_json
 from nerfoot.geometry import Camera
+
+log = logging.getLogger(__name__)
+
+FORMAT = "nerfoot-camera/1"
+
+
+class _CameraFileModel(BaseModel):
+    model_config = ConfigDict(extra="forbid")
+
+    format: str = Field(description=f"always {FORMAT!r}")
+    camera: dict[str, Any] = Field(description="capture.json's `camera` object")
+    calibration: dict[str, Any] | None = Field(
+        default=None, description="how the camera was obtained (figures for people)"
+    )
 
 
 def load_camera_json(path: str | Path) -> Camera:
-    """The camera of a camera file; InputError names the file and the field at fault."""
+    """The camera of a `nerfoot-camera/1` file, validated as capture.json's `camera` is;
+    InputError names the file and the field at fault."""
     path = Path(path)
-    obj = read_json(path)
-    if not isinstance(obj, dict) or "camera" not in obj:
-        raise InputError("must be a JSON object with a 'camera' object", path=path, field="camera")
-    return parse_camera(obj["camera"], path, "camera")
+    model = parse_format_json(path, FORMAT, _CameraFileModel)
+    return parse_camera(model.camera, path, "camera")
 
 
-def pinhole_from_hfov(width: int, height: int, hfov_deg: float) -> Camera:
-    """A distortion-free camera of square pixels whose image spans `hfov_deg` horizontally,
-    its principal point at the image centre (pixel centres at integers, SPEC)."""
-    if not 0.0 < hfov_deg < 180.0:
-        raise InputError(f"{hfov_deg:g} is not between 0 and 180 degrees", field="--hfov")
-    f = (width / 2.0) / math.tan(math.radians(hfov_deg) / 2.0)
-    return Camera(
-        width=width, height=height, fx=f, fy=f, cx=(width - 1) / 2.0, cy=(height - 1) / 2.0
-    )
+def write_camera_json(
+    path: str | Path, camera: Camera, calibration: dict[str, Any] | None = None
+) -> dict[str, Any]:
+    """Write `camera` (and how it was obtained) as a `nerfoot-camera/1` file, atomically;
+    returns the object written."""
+    obj: dict[str, Any] = {"format": FORMAT, "camera": camera.to_dict()}
+    if calibration is not None:
+        obj["calibration"] = calibration
+    write_json(path, obj)
+    log.debug("wrote camera %s", path)
+    return obj

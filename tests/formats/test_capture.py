@@ -242,10 +242,13 @@ def test_missing_frames_pattern_files(tmp_path: Path) -> None:
         load_capture(root)
 
 
-def test_missing_folder_and_check_ok(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+def test_missing_folder_and_a_valid_capture(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
     assert main(["check-capture", str(tmp_path / "nowhere")]) == 2
     assert "capture folder is missing" in capsys.readouterr().err
     root = make_capture(tmp_path / "cap")
-    assert main(["check-capture", str(root), "--json"]) == 0
+    # a valid capture (not exit 2), though 8 frames of noise are no spin to train on (exit 1)
+    assert main(["check-capture", str(root), "--json"]) == 1
     summary = json.loads(capsys.readouterr().out)
-    assert summary["frames"] == N and summary["boxes"] == 2
+    assert summary["frames"] == N and summary["boxes"] == 2 and summary["ok"] is False

@@ -19,6 +19,7 @@ import cv2
 import numpy as np
 import pytest
 
+from nerfoot.formats.camera_file import write_camera_json
 from nerfoot.formats.capture import load_capture
 from nerfoot.net import free_port
 from nerfoot.sim.capture import Placement, generate_capture
@@ -62,14 +63,15 @@ def _run(*args: str) -> subprocess.CompletedProcess[str]:
     )
 
 
-def _check_capture(out: Path, fps: float) -> None:
-    """A valid capture, its boxes found: frames, timestamps, fps, scale."""
+def _check_capture(out: Path, fps: float, *, robot: bool = True) -> None:
+    """A valid capture: frames, timestamps, fps, scale; a spinning `robot`'s boxes found (a
+    test pattern's ball gets boxes too, but no promise on how many)."""
     stamps = (out / "timestamps.csv").read_text().splitlines()
     assert stamps[0] == "frame,t_s"
     times = [float(line.split(",")[1]) for line in stamps[1:]]
     assert times[0] == 0.0 and all(b > a for a, b in itertools.pairwise(times))
     cap = load_capture(out)
-    assert len(cap.boxes) >= 0.8 * cap.frame_count
+    assert len(cap.boxes) >= (0.8 * cap.frame_count if robot else 1)
     assert json.loads((out / "boxes.json").read_text())["frames_boxed"] == len(cap.boxes)
     assert cap.frame_count == len(times)
     assert cap.fps == pytest.approx(fps, rel=0.05)
@@ -78,9 +80,7 @@ def _check_capture(out: Path, fps: float) -> None:
 
 
 def test_record_from_a_video_file(spin: Path, tmp_path: Path) -> None:
-    (tmp_path / "camera.json").write_text(
-        json.dumps({"camera": load_capture(spin / "sim").camera.to_dict(), "calibration": {}})
-    )
+    write_camera_json(tmp_path / "camera.json", load_capture(spin / "sim").camera)
     out = tmp_path / "cap"
     done = _run(
         "record", str(spin / "clip.avi"), "--out", str(out), "--seconds", "2",
@@ -103,7 +103,9 @@ def test_record_refuses_a_bad_source_and_a_bad_camera_file(spin: Path, tmp_path:
         "--robot-length", "0.9", "--hfov", "60",
     )  # fmt: skip
     assert done.returncode == 2 and "none.avi" in done.stderr and "SOURCE" in done.stderr
-    (tmp_path / "camera.json").write_text(json.dumps({"camera": {"model": "pinhole"}}))
+    (tmp_path / "camera.json").write_text(
+        json.dumps({"format": "nerfoot-camera/1", "camera": {"model": "pinhole"}})
+    )
     done = _run(
         "record", str(spin / "clip.avi"), "--out", str(tmp_path / "b"), "--seconds", "1",
         "--robot-length", "0.9", "--camera", str(tmp_path / "camera.json"),
@@ -224,4 +226,4 @@ def test_sigint_keeps_a_valid_capture_and_the_preview_serves_jpegs(
     assert proc.returncode == 0, stderr
     summary = json.loads(stdout)
     assert summary["stopped"] == "signal" and summary["frames"] >= 5
-    _check_capture(out, FPS)
+    _check_capture(out, FPS, robot=False)

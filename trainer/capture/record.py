@@ -31,7 +31,7 @@ from edge_runtime.sources.base import CameraSource, Image, SourceError, create_s
 from edge_runtime.sources.reader import RepeatCheck, stream_reading
 from nerfoot.atomic import atomic_path, write_json
 from nerfoot.errors import InputError
-from nerfoot.formats.camera_file import load_camera_json, pinhole_from_hfov
+from nerfoot.formats.camera_file import load_camera_json
 from nerfoot.formats.capture import write_boxes, write_capture_json
 from nerfoot.geometry import Camera
 from nerfoot.sim.outputs import check_replaceable
@@ -176,7 +176,7 @@ def _camera(settings: RecordSettings, image: Image) -> Camera:
         "nominal field of view) costs footprint accuracy; calibrate the lens and pass --camera",
         settings.hfov_deg,
     )
-    return pinhole_from_hfov(w, h, settings.hfov_deg)
+    return Camera.from_hfov(w, h, settings.hfov_deg)
 
 
 class _Clock:
