@@ -9,7 +9,7 @@ PYTEST_ARGS ?=
 # the gateway's dependencies at the versions deploy/install.sh installs (make constraints)
 CONSTRAINTS := deploy/gateway-constraints.txt
 
-.PHONY: setup demo test test-deps lint typecheck pytest gateway-test gateway-fuzz clockless clean chromium faketime \
+.PHONY: setup demo test test-deps lint typecheck pytest gateway-test gateway-fuzz cpu-tests clean chromium faketime \
 	systemd-tools rtsp-server constraints
 
 # The full developer environment: gateway, trainer, simulator and dev tools.
@@ -52,13 +52,15 @@ typecheck: setup
 # Every test runs once: here all but the gateway's quick and process tests, which run in
 # the torch-free gateway environment below (the stricter place for them).
 pytest: setup chromium faketime systemd-tools rtsp-server
-	$(BIN)/pytest -m "(not gateway or (slow and not process)) and not clockless" $(PYTEST_ARGS)
+	$(BIN)/pytest -m "(not gateway or (slow and not process)) and not clockless and not cpu" $(PYTEST_ARGS)
 
-# The tests that prove a result indifferent to the clock and the machine's load (the
-# trainer's determinism): pure CPU, so `make test` runs them beside the main suite at the
-# lowest priority, as the gateway's fuzz targets, on the core that suite leaves idle.
-clockless: setup
-	nice -n 19 $(BIN)/pytest -m "clockless" $(PYTEST_ARGS)
+# The tests that are pure CPU and time nothing: those that prove a result indifferent to
+# the clock and the machine's load (`clockless`: the trainer's determinism) and the other
+# CPU-bound ones (`cpu`: the capture tools, generated robots). `make test` runs them beside
+# the main suite at the lowest priority, as the gateway's fuzz targets, on the core that
+# suite leaves idle while it waits on real time.
+cpu-tests: setup
+	nice -n 19 $(BIN)/pytest -m "clockless or cpu" $(PYTEST_ARGS)
 
 # Headless Chromium for the edge live-view test (Debian package; the test skips without it).
 chromium:
@@ -104,7 +106,7 @@ gateway-fuzz: $(GATEWAY_VENV)/.installed
 # the installs one at a time (apt takes one lock); then the suites side by side.
 test: lint
 	$(MAKE) --no-print-directory --output-sync=target -j2 typecheck test-deps
-	$(MAKE) --no-print-directory --output-sync=target -j3 pytest gateway-fuzz clockless
+	$(MAKE) --no-print-directory --output-sync=target -j3 pytest gateway-fuzz cpu-tests
 	$(MAKE) --no-print-directory gateway-test
 
 test-deps:

@@ -20,6 +20,8 @@ from nerfoot.sim.noise import SensorNoise
 from nerfoot.sim.world import camera_from_spec
 from trainer.capture.views import find_corners
 
+pytestmark = pytest.mark.cpu
+
 BOARD = ChessBoard(9, 6, 0.03)
 
 

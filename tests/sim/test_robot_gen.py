@@ -13,6 +13,8 @@ from nerfoot.cli import main
 from nerfoot.sim.robot_gen import HEIGHT_M, LENGTH_M, design_robot, generate_robot
 from nerfoot.sim.robots import robot_model
 
+pytestmark = pytest.mark.cpu
+
 SEEDS = range(60)
 
 

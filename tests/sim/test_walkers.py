@@ -12,6 +12,8 @@ import pytest
 from nerfoot.sim.capture import Placement, generate_capture
 from nerfoot.sim.walkers import HEIGHT_M, plan_walks
 
+pytestmark = pytest.mark.cpu
+
 SMALL = Placement(width=160, height=120)
 FRAMES = 40
 

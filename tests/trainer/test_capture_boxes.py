@@ -16,6 +16,8 @@ from nerfoot.formats.capture import Box, load_capture, load_truth
 from nerfoot.sim.capture import Placement, generate_capture
 from trainer.capture.boxes import BoxesResult, find_boxes
 
+pytestmark = pytest.mark.cpu
+
 SMALL = Placement(width=320, height=240)
 FRAMES = 60
 

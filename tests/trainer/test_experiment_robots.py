@@ -11,7 +11,7 @@ import pytest
 from nerfoot.cli import main
 from trainer.experiments.robots import HELD_OUT_FROM, TARGETS, placement_for
 
-pytestmark = pytest.mark.slow
+pytestmark = [pytest.mark.slow, pytest.mark.cpu]
 
 
 def test_rows_per_robot_with_the_held_out_seed_apart(

@@ -22,6 +22,8 @@ from nerfoot.sim.chessboard import ChessboardViews, generate_chessboard
 from trainer.capture.compare import camera_gap
 from trainer.capture.lens import MIN_VIEWS
 
+pytestmark = pytest.mark.cpu
+
 BOARD = ["--board", "9x6", "--square-mm", "30"]
 
 

@@ -16,6 +16,8 @@ from nerfoot.formats.capture import load_capture, write_capture_json
 from nerfoot.sim.capture import Placement, generate_capture
 from trainer.capture.readiness import MAX_SHAKE_PX, MIN_TURNS
 
+pytestmark = pytest.mark.cpu
+
 SMALL = Placement(width=320, height=240)
 FRAMES = 80
 """At one turn 4.5 deg a frame: fine enough for the turn estimate (docs/capture-record.md)."""
