@@ -87,10 +87,12 @@ class BoxesOptions(Settings):
         "it is something else moving.",
     )
     min_blob_frac: float = Field(
-        default=0.02,
+        default=0.002,
         gt=0,
         description="Motion outside the spin zone flags a frame when its largest blob has "
-        "this share of the robot's median area.",
+        "this share of the robot's median area: any blob that survives the motion mask's "
+        "opening (none did on 134 walker-free frames of two simulated 640x480 captures; "
+        "walkers entering at the image edge left blobs of 50-170 px, 0.4-1.3 %).",
     )
     track_agreement: float = Field(
         default=0.3,
