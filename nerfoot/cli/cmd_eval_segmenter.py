@@ -61,6 +61,12 @@ def _eval(args: argparse.Namespace) -> int:
             f"{name} px: {b['ccr_mean']:.3f} (n {b['n']})" for name, b in r["by_size"].items()
         )
         print(f"  area ratio {r['area_ratio_median']:.3f} median; CCR by size: {buckets}")
+        if "by_visibility" in r:
+            seen = "  ".join(
+                f"{name}: {b['ccr_mean']:.3f} (n {b['n']})"
+                for name, b in r["by_visibility"].items()
+            )
+            print(f"  CCR by visible fraction of the robot: {seen}")
     for p in precisions if "crops" in result else ():
         r = result["crops"][p]
         print(

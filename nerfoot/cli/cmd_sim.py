@@ -91,6 +91,7 @@ def _evalset(args: argparse.Namespace) -> int:
         camera=args.camera,
         count=args.count,
         seed=args.seed,
+        occluders=args.occluders,
     )
     _report(args, summary, f"evalset: {summary['count']} images")
     return 0
@@ -186,3 +187,10 @@ def register(tree: CommandTree) -> None:
     )
     _common(ev)
     ev.add_argument("--count", type=int, default=200, help="number of images")
+    ev.add_argument(
+        "--occluders",
+        type=int,
+        default=0,
+        help="up to this many people stand in front of the robot in half the images "
+        "(items then carry visible_fraction)",
+    )

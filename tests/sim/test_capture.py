@@ -204,6 +204,19 @@ def test_evalset_masks_are_the_projected_footprint(box_urdf: Path, tmp_path: Pat
         assert (mask > 0).sum() > 100
 
 
+def test_evalset_occluders_hide_the_robot_not_its_label(box_urdf: Path, tmp_path: Path) -> None:
+    generate_evalset(tmp_path / "plain", robot=str(box_urdf), count=6, seed=2)
+    generate_evalset(tmp_path / "occ", robot=str(box_urdf), count=6, seed=2, occluders=2)
+    plain, occ = load_evalset(tmp_path / "plain"), load_evalset(tmp_path / "occ")
+    visible = [item.extra["visible_fraction"] for item in occ.items]
+    assert all(0.0 <= v <= 1.0 for v in visible) and min(visible) < 0.9  # someone in front
+    assert max(visible) == 1.0  # and images with nobody
+    assert "visible_fraction" not in plain.items[0].extra
+    for (a, _, mask_a), (b, _, mask_b) in zip(plain, occ, strict=True):
+        assert (a.x, a.y, a.yaw_rad) == (b.x, b.y, b.yaw_rad)  # the same draws as without
+        np.testing.assert_array_equal(mask_a, mask_b)  # the whole footprint, hidden or not
+
+
 @pytest.mark.slow
 def test_full_capture_under_a_minute(husky_capture: tuple[Path, float]) -> None:
     out, seconds = husky_capture

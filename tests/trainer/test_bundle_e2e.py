@@ -76,7 +76,8 @@ def _evalset(root: Path, renderer: PybulletRenderer, n: int) -> None:
         scene = _scene(renderer)
         rendered = render_at(renderer, scene, pose)
         s = compose(rng, rendered, scene, pose, background=bg, aug=Augment(), bank=bank)
-        writer.add(s.image[..., ::-1], s.mask, pose.x, pose.y, pose.yaw)
+        visible = float(rng.choice([1.0, 0.6, 0.3]))  # what an occluded set's items carry
+        writer.add(s.image[..., ::-1], s.mask, pose.x, pose.y, pose.yaw, visible_fraction=visible)
     writer.close()
 
 
@@ -85,6 +86,8 @@ def _check_size_figures(scores: dict[str, Any], n: int) -> None:
     assert scores["area_ratio_median"] > 0.3
     assert set(scores["by_size"]) <= {"<2000", "2000-5000", "5000-10000", ">10000"}
     assert sum(b["n"] for b in scores["by_size"].values()) == n
+    assert set(scores["by_visibility"]) <= {"<0.5", "0.5-0.75", "0.75-0.99", ">=0.99"}
+    assert sum(b["n"] for b in scores["by_visibility"].values()) == n
 
 
 def test_tiny_training_to_bundle_and_eval(

@@ -39,6 +39,14 @@ SIZE_BUCKETS_PX: tuple[tuple[str, float, float], ...] = (
 )
 """The SPEC's footprint-size buckets, in camera pixels of the true footprint: small robots
 far away are where a segmenter's outline is guessed more than seen."""
+VISIBILITY_BUCKETS: tuple[tuple[str, float, float], ...] = (
+    ("<0.5", 0.0, 0.5),
+    ("0.5-0.75", 0.5, 0.75),
+    ("0.75-0.99", 0.75, 0.99),
+    (">=0.99", 0.99, float("inf")),
+)
+"""Buckets of an item's `visible_fraction` (of the robot's silhouette no occluder hides),
+where the evaluation set gives one: the label is the whole footprint either way."""
 
 
 def segmenters(
@@ -81,6 +89,8 @@ class _Scores:
     ms: list[float] = field(default_factory=list)
     heading_err_deg: list[float] = field(default_factory=list)
     truth_px: list[int] = field(default_factory=list)
+    visible: list[float] = field(default_factory=list)
+    """each image's visible fraction (NaN where the set gives none)"""
     area_ratio: list[float] = field(default_factory=list)
     """predicted / true footprint area per image (the fat bias when above 1)"""
 
@@ -92,6 +102,7 @@ class _Scores:
         heading: float,
         true_heading: float,
         ms: float,
+        visible: float | None = None,
     ) -> float:
         """Score one prediction; its CCR (0 where no footprint was found: a failure)."""
         found = has_footprint(pred)
@@ -102,6 +113,7 @@ class _Scores:
         self.ms.append(ms)
         truth_px = int(np.count_nonzero(truth))
         self.truth_px.append(truth_px)
+        self.visible.append(float("nan") if visible is None else visible)
         if truth_px:
             self.area_ratio.append(float(np.count_nonzero(pred)) / truth_px)
         d = heading - true_heading
@@ -121,15 +133,22 @@ class _Scores:
             "ms_p10": float(np.percentile(ms, 10)) if ms else 0.0,
             "heading_err_deg_median": float(np.median(herr)) if herr else 0.0,
             "area_ratio_median": float(np.median(self.area_ratio)) if self.area_ratio else 0.0,
-            "by_size": self._by_size(),
+            "by_size": self._by(self.truth_px, SIZE_BUCKETS_PX),
+            **(
+                {"by_visibility": self._by(self.visible, VISIBILITY_BUCKETS)}
+                if not np.all(np.isnan(self.visible))
+                else {}
+            ),
         }
 
-    def _by_size(self) -> dict[str, dict[str, float | int]]:
-        """CCR and IoU per SIZE_BUCKETS_PX bucket (only the buckets that hold an image)."""
-        px = np.asarray(self.truth_px, dtype=np.float64)
+    def _by(
+        self, values: list[float] | list[int], buckets: tuple[tuple[str, float, float], ...]
+    ) -> dict[str, dict[str, float | int]]:
+        """CCR and IoU per bucket of `values` (only the buckets that hold an image)."""
+        px = np.asarray(values, dtype=np.float64)
         ccrs, ious = np.asarray(self.ccr), np.asarray(self.iou)
         out: dict[str, dict[str, float | int]] = {}
-        for name, lo, hi in SIZE_BUCKETS_PX:
+        for name, lo, hi in buckets:
             inside = (px >= lo) & (px < hi)
             if inside.any():
                 out[name] = {
@@ -179,6 +198,7 @@ def crop_quality(
                 heading=seg.heading,
                 true_heading=true_heading,
                 ms=1e3 * seg.seconds,
+                visible=item.extra.get("visible_fraction"),
             )
     return {**{p: a.summary() for p, a in scores.items()}, "slack_m": slack}
 
@@ -212,7 +232,14 @@ def evaluate_bundle(
         row: dict[str, Any] = {"image": item.image}
         for p, m in models.items():
             pred, heading, ms = m.predict(rgb)
-            row[p] = scores[p].add(pred, truth, heading=heading, true_heading=true_heading, ms=ms)
+            row[p] = scores[p].add(
+                pred,
+                truth,
+                heading=heading,
+                true_heading=true_heading,
+                ms=ms,
+                visible=item.extra.get("visible_fraction"),
+            )
             if i < keep and p == precisions[-1]:
                 kept.append((rgb, truth, pred))
         box = box_mask(bundle, evalset, pose) > 0
