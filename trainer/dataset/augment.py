@@ -76,6 +76,51 @@ def occlude(
     return out
 
 
+PERSON_HEIGHT_M = 1.7
+"""A standing person, for the occluders that the site puts in front of a robot."""
+PERSON_WIDTH_M = 0.45
+PERSON_NEARER = (1.0, 1.6)
+"""How much nearer the camera than the robot a person stands, as the growth of their image
+(1: beside the robot; 1.6: well in front of it)."""
+
+
+def occlude_by_person(
+    rng: np.random.Generator,
+    bank: TextureBank,
+    img: FloatImage,
+    box: tuple[int, int, int, int],
+    robot_height_m: float,
+) -> FloatImage:
+    """Stand a person in front of the robot: legs, torso and head in textured clothing,
+    sized from the robot's image box and height (a person is PERSON_HEIGHT_M tall) and
+    placed anywhere from beside the box to across it, so from none to all of the robot is
+    hidden. The label stays the whole footprint: the gateway needs the footprint of a
+    robot someone walks past (`sim evalset --occluders` measures it)."""
+    x0, y0, x1, y1 = box
+    bw, bh = x1 - x0, y1 - y0
+    if bw < 4 or bh < 4:
+        return img
+    h, w = img.shape[:2]
+    px_per_m = bh / max(robot_height_m, 0.05) * float(rng.uniform(*PERSON_NEARER))
+    tall, wide = PERSON_HEIGHT_M * px_per_m, PERSON_WIDTH_M * px_per_m
+    cx = float(rng.uniform(x0 - wide / 2, x1 + wide / 2))
+    feet = float(rng.uniform(y1, y1 + 0.5 * bh))  # nearer the camera: lower in the image
+    shape = np.zeros((h, w), np.uint8)
+    parts = ((0.0, 0.5, 0.8), (0.5, 0.85, 1.0), (0.85, 1.0, 0.45))  # legs, torso, head
+    colours = [cv2.resize(bank.pick(rng), (w, h)).astype(np.float32) for _ in parts]
+    out = img.copy()
+    for (lo, hi, width), tex in zip(parts, colours, strict=True):
+        part = np.zeros_like(shape)
+        half = wide * width / 2
+        top, bottom = feet - hi * tall, feet - lo * tall
+        cv2.rectangle(
+            part, (int(cx - half), int(top)), (int(cx + half), int(bottom)), 1, thickness=-1
+        )
+        m = part.astype(np.float32)[..., None]
+        out = out * (1 - m) + tex * m
+    return out
+
+
 def degrade(rng: np.random.Generator, img: FloatImage, amount: float = 1.0) -> Image:
     """Camera-like degradation: defocus or motion blur, sensor noise, JPEG compression."""
     x = img

@@ -32,6 +32,13 @@ class Augment(Settings):
 
     shadow: float = Field(default=0.7, description="probability of a cast shadow on the background")
     occlusion: float = Field(default=0.2, description="probability of an occluder over the robot")
+    person: float = Field(
+        default=0.15,
+        ge=0,
+        le=1,
+        description="probability of a person standing in front of the robot (hiding none "
+        "to all of it; the label is still the whole footprint)",
+    )
     lighting: float = Field(default=1.0, description="strength of the lighting changes")
     degrade: float = Field(
         default=1.0, description="strength of the camera degradations (blur, noise)"
@@ -91,6 +98,8 @@ def compose(
     box = image_box(camera, T_cam_robot, corners)
     if box is not None and rng.random() < aug.occlusion:
         img = augment.occlude(rng, bank, img, box)
+    if box is not None and aug.person > 0 and rng.random() < aug.person:
+        img = augment.occlude_by_person(rng, bank, img, box, scene.height_m)
     img = augment.lighting(rng, img, 0.6 * aug.lighting)
     out = augment.degrade(rng, img, aug.degrade)
     return Sample(out, label, heading_in_camera(T_cam_floor, pose.yaw))
