@@ -7,6 +7,7 @@ import pytest
 from nerfoot.geometry import Camera, Pose2D, heading_in_camera, look_at
 from nerfoot.geometry.polygon import footprint_mask
 from nerfoot.geometry.window import prism_corners
+from trainer.dataset import augment
 from trainer.dataset.backgrounds import TextureBank, background_plate, procedural_scene
 from trainer.dataset.build import DatasetSettings, build_dataset
 from trainer.dataset.compose import Augment, Scene, capture_sample, compose, render_at
@@ -57,6 +58,26 @@ def test_sample_is_labelled_with_the_projected_footprint_and_heading(
     # the robot's pixels are where the footprint is (the body stands on it)
     _, alpha = renderer(CAMERA, T_CAM_FLOOR @ robot_transform(pose))
     assert (alpha[s.mask > 0] > 0).mean() > 0.5
+
+
+def test_a_person_in_front_hides_the_robot_not_its_label(renderer: PybulletRenderer) -> None:
+    pose = Pose2D(0.5, 0.4, 2.0)
+    scene = _scene(renderer)
+    rendered = render_at(renderer, scene, pose)
+    expected = footprint_mask(renderer.footprint, pose, CAMERA, T_CAM_FLOOR)
+    rng = np.random.default_rng(0)
+    bank = TextureBank(rng, count=3, size=64)
+    bg = procedural_scene(rng, bank, CAMERA, T_CAM_FLOOR)
+    always = Augment(person=1.0)
+    s = compose(rng, rendered, scene, pose, background=bg, aug=always, bank=bank)
+    np.testing.assert_array_equal(s.mask, expected)  # the whole footprint, hidden or not
+    box = (100, 80, 160, 130)
+    hidden = []
+    for seed in range(12):
+        blank = np.full((240, 320, 3), -1.0, np.float32)  # no texture is negative
+        out = augment.occlude_by_person(np.random.default_rng(seed), bank, blank, box, 0.4)
+        hidden.append(float(np.mean(out[80:130, 100:160, 0] >= 0)))
+    assert min(hidden) < 0.2 and max(hidden) > 0.8  # from little of the robot to all of it
 
 
 def test_capture_frame_variant_labels_from_the_pose(renderer: PybulletRenderer) -> None:
