@@ -197,7 +197,7 @@ def box_capture(
     `nerfoot record` both end here."""
     capture = load_capture(root, boxes=False)
     result = find_boxes(capture, method=method, first_box=first_box)
-    write_json(capture.root / BOXES_JSON, {"capture": str(capture.root), **result.summary()})
+    write_json(capture.root / BOXES_JSON, result.summary())  # no path: it may be a temporary
     if result.boxes:
         write_boxes(capture.root / capture.boxes_file, result.boxes)
     else:
