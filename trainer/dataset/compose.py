@@ -33,11 +33,13 @@ class Augment(Settings):
     shadow: float = Field(default=0.7, description="probability of a cast shadow on the background")
     occlusion: float = Field(default=0.2, description="probability of an occluder over the robot")
     person: float = Field(
-        default=0.15,
+        default=0.0,
         ge=0,
         le=1,
         description="probability of a person standing in front of the robot (hiding none "
-        "to all of it; the label is still the whole footprint)",
+        "to all of it; the label is still the whole footprint). Off by default: at 0.15 it "
+        "raised the Husky's CCR where people hid over half of it from 0.35 to 0.49 but "
+        "lowered it on clear views from 0.942 to 0.929 (docs/segmenter.md)",
     )
     lighting: float = Field(default=1.0, description="strength of the lighting changes")
     degrade: float = Field(
