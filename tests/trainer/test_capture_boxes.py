@@ -105,7 +105,7 @@ def test_nerfoot_boxes_writes_boxes_the_loader_accepts(
     assert main(["boxes", str(folder), "--json"]) == 0
     printed = json.loads(capsys.readouterr().out)
     written = json.loads((folder / "boxes.json").read_text())
-    assert printed == written
+    assert printed == {"capture": str(folder), **written}  # the file holds no path
     assert written["method"] == "mog2" and written["frames"] == FRAMES
     cap = load_capture(folder)
     assert len(cap.boxes) == written["frames_boxed"] >= 0.95 * FRAMES
