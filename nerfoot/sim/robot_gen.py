@@ -70,7 +70,6 @@ class RobotDesign:
     body: Literal["box", "cylinder"]
     layout: str
     """wheel arrangement: `2+1`, `2+2` (driven wheels + casters), `4` or `6`"""
-    casters: int
     wheels_outboard: bool
     """whether the wheels stand outside the body (wider than it) or under it"""
     parts: tuple[Part, ...]
@@ -96,6 +95,10 @@ class RobotDesign:
             top = max(top, 2 * w.radius)
         return float(lo[0]), float(hi[0]), float(lo[1]), float(hi[1]), top
 
+    def casters(self) -> int:
+        """How many casters the layout has (`2+N`: N)."""
+        return int(self.layout.partition("+")[2] or 0)
+
     def summary(self) -> dict[str, Any]:
         """A JSON-ready description (the `sim robot --json` object)."""
         x0, x1, y0, y1, top = self.extent()
@@ -106,7 +109,7 @@ class RobotDesign:
             "width_m": round(y1 - y0, 4),
             "height_m": round(top, 4),
             "layout": self.layout,
-            "wheels_and_casters": len(self.wheels) + self.casters,
+            "wheels_and_casters": len(self.wheels) + self.casters(),
             "wheels_outboard": self.wheels_outboard,
             "extras": list(self.extras),
             "materials": {
@@ -233,9 +236,7 @@ def design_robot(seed: int, floor: Colour | None = None) -> RobotDesign:
         "accent": (_colour(rng, floor), None),
         "wheels": (_colour(rng, (0.1, 0.1, 0.1)), None),
     }
-    return RobotDesign(
-        seed, shape, layout, len(casters), outboard, tuple(parts), wheels, materials, extras
-    )
+    return RobotDesign(seed, shape, layout, outboard, tuple(parts), wheels, materials, extras)
 
 
 MAST_MIN_HEIGHT_M = 0.35

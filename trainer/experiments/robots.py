@@ -80,13 +80,14 @@ def placement_for(seed: int) -> Placement:
 def _figures(work: Path, capture: Path) -> dict[str, float | None]:
     """The figures a row is judged on, as far as the stages that ran give them."""
     out: dict[str, float | None] = {t.figure: None for t in TARGETS}
-    if (work / "masks").is_dir():
-        ious, _ = mask_scores(work, capture / "truth" / "masks")
-        out["mask_iou_mean"] = round(float(ious.mean()), 4)
     if (work / "poses.json").exists():
-        poses = evaluate_poses(work, capture)
+        poses = evaluate_poses(work, capture)  # its masks' scores too
+        out["mask_iou_mean"] = poses["mask_iou_mean"]
         out["spin_angle_rms_deg"] = poses["spin_angle_rms_deg"]
         out["camera_tilt_error_deg"] = poses["camera_tilt_error_deg"]
+    elif (work / "masks").is_dir():
+        ious, _ = mask_scores(work, capture / "truth" / "masks")
+        out["mask_iou_mean"] = round(float(ious.mean()), 4)
     if (work / "footprint.json").exists():
         fp = evaluate_footprint(work, capture)
         out["footprint_iou"] = fp["iou"]
