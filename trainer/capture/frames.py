@@ -1,14 +1,14 @@
 """The frames of a calibration recording: a folder of images, a video file, a stream or a
-camera device, sampled at a steady rate.
+camera device, sampled at a steady rate of the recording's own clock.
 
-The gateway's camera sources (edge_runtime.sources) take a whole gateway camera section
-(floor, robots, bundle calibration), none of which a lens calibration has; this reader is
-the part of them it needs: OpenCV's VideoCapture with open and read timeouts.
+Streams, files and devices are read through the gateway's own source
+(`trainer.capture.stream`), so a camera the gateway reads can be calibrated.
 """
 
 from __future__ import annotations
 
 import logging
+import time
 from collections.abc import Iterator
 from pathlib import Path
 
@@ -17,6 +17,7 @@ import numpy as np
 import numpy.typing as npt
 
 from nerfoot.errors import InputError
+from trainer.capture.stream import open_stream
 
 log = logging.getLogger(__name__)
 
@@ -29,11 +30,6 @@ READ_TIMEOUT_S = 5.0
 """How long a stream may go without a frame before the recording counts as ended."""
 
 
-def is_live(source: str) -> bool:
-    """Whether `source` is a stream or a device (it never ends by itself), not a file."""
-    return "://" in source or source.startswith("/dev/") or source.isdigit()
-
-
 def read_frames(
     source: str, sample_hz: float, max_frames: int | None = None
 ) -> Iterator[tuple[int, Image]]:
@@ -42,36 +38,32 @@ def read_frames(
     if Path(source).is_dir():
         yield from _folder(Path(source), max_frames)
         return
-    if not is_live(source) and not Path(source).is_file():
-        raise InputError("no such file, folder, stream or device", path=source, field="SOURCE")
-    if is_live(source) and max_frames is None:
-        raise InputError("a live stream never ends: give --max-frames", field="--max-frames")
-    params = [
-        cv2.CAP_PROP_OPEN_TIMEOUT_MSEC,
-        int(OPEN_TIMEOUT_S * 1000),
-        cv2.CAP_PROP_READ_TIMEOUT_MSEC,
-        int(READ_TIMEOUT_S * 1000),
-    ]
-    cap = cv2.VideoCapture(int(source) if source.isdigit() else source, cv2.CAP_ANY, params)
+    stream = open_stream(source, open_timeout_s=OPEN_TIMEOUT_S, read_timeout_s=READ_TIMEOUT_S)
     try:
-        if not cap.isOpened():
-            raise InputError("OpenCV cannot open it", path=source, field="SOURCE")
-        fps = float(cap.get(cv2.CAP_PROP_FPS))
-        step = max(1, round(fps / sample_hz)) if fps > 0 else 1
-        log.info("%s: %.1f fps, one frame in %d examined", source, fps, step)
+        if stream.live and max_frames is None:
+            raise InputError("a live stream never ends: give --max-frames", field="--max-frames")
+        started = time.monotonic()
+        period = 1.0 / sample_hz
+        due: float | None = None
+        previous = 0.0
         index = 0
         while max_frames is None or index < max_frames:
-            if index % step:
-                if not cap.grab():
-                    break
-            else:
-                ok, image = cap.read()
-                if not ok:
-                    break
-                yield index, np.asarray(image, dtype=np.uint8)
+            image = stream.read()
+            if image is None:
+                break
+            # the recording's clock: the stream's own time, else the arrival time
+            ms = stream.stream_ms()
+            t = ms / 1000.0 if ms is not None and ms > 0 else time.monotonic() - started
+            slack = (t - previous) / 2.0  # half a frame: the frame nearest each due time
+            previous = t
+            if due is None or t + slack >= due:
+                due = (t if due is None else due) + period
+                while due <= t + slack:  # frames lost: back onto the grid
+                    due += period
+                yield index, image
             index += 1
     finally:
-        cap.release()
+        stream.close()
 
 
 def _folder(root: Path, max_frames: int | None) -> Iterator[tuple[int, Image]]:

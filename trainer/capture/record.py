@@ -26,8 +26,7 @@ from typing import Any
 import cv2
 from pydantic import BaseModel, ConfigDict, Field, model_validator
 
-from edge_runtime.config import CameraConfig, FloorConfig
-from edge_runtime.sources.base import CameraSource, Image, SourceError, create_source
+from edge_runtime.sources.base import CameraSource, Image, SourceError
 from edge_runtime.sources.reader import RepeatCheck, stream_reading
 from nerfoot.atomic import atomic_path, write_json
 from nerfoot.errors import InputError
@@ -36,6 +35,7 @@ from nerfoot.formats.capture import write_boxes, write_capture_json
 from nerfoot.geometry import Camera
 from nerfoot.sim.outputs import check_replaceable
 from trainer.capture.boxes import box_capture
+from trainer.capture.stream import open_stream
 from trainer.capture.timing import (
     TIMESTAMPS,
     Reading,
@@ -51,9 +51,6 @@ FRAMES_PATTERN = "frames/%06d.jpg"
 JPEG_QUALITY = 95
 """High enough that the trainer's masks and features see the sensor, not the codec."""
 RECORD_JSON = "record.json"
-_TOKEN_FLOOR = FloorConfig(polygons=[[(0.0, 0.0), (1.0, 0.0), (1.0, 1.0)]])
-"""A recording watches no floor: the camera config's floor, calibration and robot are
-placeholders the `opencv` backend never reads."""
 
 
 class RecordError(Exception):
@@ -141,20 +138,11 @@ class _Take:
 
 
 def _open(settings: RecordSettings) -> CameraSource:
-    config = CameraConfig(
-        source=settings.source,
-        calibration="record",
-        floor=_TOKEN_FLOOR,
-        robots=["record"],
+    return open_stream(
+        settings.source,
         open_timeout_s=settings.open_timeout_s,
         read_timeout_s=settings.read_timeout_s,
     )
-    source = create_source(config)
-    try:
-        source.open()
-    except SourceError as exc:
-        raise InputError(str(exc), path=settings.source, field="SOURCE") from None
-    return source
 
 
 def _camera(settings: RecordSettings, image: Image) -> Camera:
