@@ -24,6 +24,8 @@ REPLAY = "replay"
 STALE = "stale"
 UNSYNCED = "unsynced"
 INTERNAL = "internal"  # the receiver failed on a message (a bug); it stopped the robot
+NOT_HOLDER = "not_holder"  # a velocity command from a session that does not hold the lease
+LEASE_HELD = "lease_held"  # a claim while another session's lease is live
 
 
 @dataclass(frozen=True)

@@ -23,6 +23,12 @@ from drivers.transport import Role, Transport, check_robot_id, transport_class
 log = logging.getLogger(__name__)
 
 DEFAULT_VALIDITY_MS = 200
+CLAIM_RETRY_S = 0.1
+"""How often a velocity is preceded by a claim while the robot's status does not show this
+link holding the lease: the receiver's status period, so a lost claim costs one period."""
+HELD_STATUS_S = 0.5
+"""How recent a status must be to vouch that this link holds the lease: five status
+periods; an older one (a robot restarted, a status lost) is no proof, and a claim follows."""
 _SENT_KEPT = 1024  # (seq, send time) pairs kept to match acknowledgements: > 10 s at 100 Hz
 
 
@@ -43,6 +49,11 @@ class CommandLink(Closing):
     The public send methods do everything once (validate, clamp to `limits`, number, sign,
     log) and return the command actually sent; the transport only moves the bytes. A context
     manager; `close` is idempotent.
+
+    Only the robot's lease holder moves it (docs/protocol.md, "Lease"): `send_velocity`
+    claims the lease first whenever the robot's latest status does not show this link
+    holding it (at most every CLAIM_RETRY_S), so a sole gateway never thinks of leases;
+    `release` hands it over.
     """
 
     def __init__(
@@ -64,6 +75,8 @@ class CommandLink(Closing):
         self._sent: deque[tuple[int, float]] = deque(maxlen=_SENT_KEPT)
         self._acked_index = -1  # position in _sent of the newest frame the robot acknowledged
         self._acked_any = False
+        self._claim_t = -CLAIM_RETRY_S
+        self._release_t = -1.0
         self._send_lock = threading.Lock()
         self._closed = False
         try:
@@ -78,7 +91,48 @@ class CommandLink(Closing):
         if (cv, cw) != (v, w):
             self.stats.clamped += 1
             log.debug("clamped v=%.3f w=%.3f to v=%.3f w=%.3f", v, w, cv, cw)
+        now = time.monotonic()
+        if not self.holds_lease and now - self._claim_t >= CLAIM_RETRY_S:
+            self.claim(validity_ms)
         return self._send(Kind.VELOCITY, cv, cw, validity_ms)
+
+    def claim(self, validity_ms: int = DEFAULT_VALIDITY_MS) -> Command:
+        """Ask for the robot's lease (granted when it is free, released or expired; a
+        holder's claim renews it)."""
+        self._claim_t = time.monotonic()
+        return self._send(Kind.CLAIM, 0.0, 0.0, validity_ms)
+
+    def release(self, validity_ms: int = DEFAULT_VALIDITY_MS) -> Command:
+        """Give the lease back, so another gateway's claim is granted at once (a handover).
+        The robot keeps the last setpoint only until its window or watchdog ends it."""
+        self._release_t = time.monotonic()
+        return self._send(Kind.RELEASE, 0.0, 0.0, validity_ms)
+
+    @property
+    def holder(self) -> int | None:
+        """The session holding the robot's lease per its latest status (0: none; None: no
+        status yet, or an encoding that does not report it, CAN)."""
+        status = self.status
+        return None if status is None else status.holder
+
+    @property
+    def session(self) -> int:
+        """This link's own session id (what the robot's status names as the holder)."""
+        return self._counter.session
+
+    @property
+    def holds_lease(self) -> bool:
+        """Whether the robot's latest status, received after this link's last release and
+        within HELD_STATUS_S, names this link's session as the lease holder."""
+        with self._status_lock:
+            status, t = self._status, self._status_t
+        return (
+            status is not None
+            and t is not None
+            and t > self._release_t
+            and time.monotonic() - t <= HELD_STATUS_S
+            and status.holder == self._counter.session
+        )
 
     def send_stop(self, validity_ms: int = DEFAULT_VALIDITY_MS) -> Command:
         """Ask the robot to stop. A latched emergency stop stays latched: only `send_reset`
@@ -141,9 +195,16 @@ class CommandLink(Closing):
             return max(0.0, now - self._sent[first][1])
 
     def close(self) -> None:
-        """Close the transport; safe to call more than once."""
+        """Release the lease if this link ever claimed it (a clean shutdown hands over at
+        once; a crash waits for the robot's lease to expire), then close the transport; safe
+        to call more than once."""
         if self._closed:
             return
+        if self._claim_t >= 0.0:
+            try:
+                self.release()
+            except TransportError as exc:
+                log.debug("lease of %s not released on close: %s", self.robot_id, exc)
         self._closed = True
         self._transport.close()
         log.debug("link to %s closed", self.robot_id)

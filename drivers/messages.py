@@ -19,9 +19,23 @@ class Kind(enum.IntEnum):
     STATUS = 5
     RESET = 6
     """releases a latched emergency stop and moves nothing (ISO 13850)"""
+    CLAIM = 7
+    """asks for the robot's lease: only the holder's velocity commands move it"""
+    RELEASE = 8
+    """gives the lease back (a handover), so another gateway's claim is granted at once"""
 
 
-COMMAND_KINDS = frozenset({Kind.VELOCITY, Kind.STOP, Kind.ESTOP, Kind.HEARTBEAT, Kind.RESET})
+COMMAND_KINDS = frozenset(
+    {
+        Kind.VELOCITY,
+        Kind.STOP,
+        Kind.ESTOP,
+        Kind.HEARTBEAT,
+        Kind.RESET,
+        Kind.CLAIM,
+        Kind.RELEASE,
+    }
+)
 
 
 @dataclass(frozen=True)
@@ -30,7 +44,7 @@ class Command:
 
     `seq` is the link's freshness counter, `t` the gateway's monotonic clock in seconds,
     `validity_ms` how long after `t` the command may be acted on. Stop, estop, reset and
-    heartbeat carry v = w = 0.
+    heartbeat, claim and release carry v = w = 0.
     """
 
     kind: Kind
@@ -52,7 +66,12 @@ class RobotState(enum.IntEnum):
 
 @dataclass(frozen=True)
 class RobotStatus:
-    """A robot-to-gateway status reply: its state, the setpoint it applies, what it rejected."""
+    """A robot-to-gateway status reply: its state, the setpoint it applies, what it rejected.
+
+    `last_seq` is the last counter it accepted from the lease holder (from anyone, when
+    there is none); `holder` the session that holds its lease (0: none; None: this
+    encoding does not carry it, CAN).
+    """
 
     state: RobotState
     v: float
@@ -62,6 +81,7 @@ class RobotStatus:
     seq: int
     t: float
     session: int = 0
+    holder: int | None = None
 
 
 @dataclass(frozen=True)

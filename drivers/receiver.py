@@ -19,7 +19,7 @@ from pathlib import Path
 from typing import Any, Self
 
 from drivers.closing import Closing
-from drivers.codec import INTERNAL, MALFORMED, Authentic, Rejection
+from drivers.codec import INTERNAL, LEASE_HELD, MALFORMED, NOT_HOLDER, Authentic, Rejection
 from drivers.counter import SendCounter
 from drivers.errors import ConfigError, TransportError
 from drivers.freshness import Freshness
@@ -42,8 +42,8 @@ REPLAY_MARGIN_US = 2 * PERSIST_PERIOD_US
 class Setpoint:
     """What the receiver told the actuators: velocities, when (robot monotonic s) and why.
 
-    `reason` is command, watchdog, estop, stop or reset; `seq` the command's counter (0 if
-    none).
+    `reason` is command, watchdog, estop, stop or reset; `seq` the command's counter and
+    `session` its sender's session (0 if none: a stop of the receiver's own).
     """
 
     t: float
@@ -51,6 +51,7 @@ class Setpoint:
     w: float
     reason: str
     seq: int = 0
+    session: int = 0
 
 
 @dataclass(frozen=True)
@@ -93,6 +94,9 @@ class ReceiverStats:
     accepted: int = 0
     applied: int = 0
     watchdog_stops: int = 0
+    lease_grants: int = 0
+    lease_releases: int = 0
+    lease_expiries: int = 0
     ignored_estopped: int = 0
     status_sent: int = 0
     failures: int = 0
@@ -110,6 +114,13 @@ class Receiver(Closing):
     counted, a stop leaves the latch as it is, and only a reset releases it; a reset moves
     nothing (the robot stays stopped until a new velocity command). Commands are clamped to
     `limits`. Status replies go back every `status_period_s`.
+
+    Only the lease holder moves the robot (docs/protocol.md, "Lease"): a signed claim is
+    granted when no session holds the lease, when the holder released it, or when the
+    holder sent no valid frame for `lease_s`; velocity commands of any other session are
+    refused (`not_holder`). Stops, e-stops, resets and heartbeats are taken from every
+    authentic session: stopping is always allowed. So several gateways may watch one robot
+    and exactly one commands it, whatever they believe of each other.
 
     With `state_path`, the replay counter and the latch survive a crash or reboot
     (drivers/receiver_state.py; docs/protocol.md, "Receiver state"): a corrupt or unreadable
@@ -132,6 +143,7 @@ class Receiver(Closing):
         status_period_s: float = 0.1,
         max_clock_skew_s: float | None = None,
         state_path: Path | None = None,
+        lease_s: float = 1.0,
     ) -> None:
         check_robot_id(robot_id)
         if len(key) != KEY_SIZE:
@@ -140,6 +152,8 @@ class Receiver(Closing):
             raise ConfigError(f"timeout_s: must be in (0, 10], got {timeout_s}")
         if not 0.0 < status_period_s <= 10.0:
             raise ConfigError(f"status_period_s: must be in (0, 10], got {status_period_s}")
+        if not 0.0 < lease_s <= 60.0:
+            raise ConfigError(f"lease_s: must be in (0, 60], got {lease_s}")
         if max_clock_skew_s is not None and not max_clock_skew_s > 0.0:
             raise ConfigError(f"max_clock_skew_s: must be > 0, got {max_clock_skew_s}")
         stored = ReceiverState()
@@ -154,6 +168,7 @@ class Receiver(Closing):
         self.robot_id = robot_id
         self.limits = limits or Limits()
         self.timeout_s = timeout_s
+        self.lease_s = lease_s
         self.stats = ReceiverStats()
         self._estopped = stored.estopped
         self.setpoint = Setpoint(time.monotonic(), 0.0, 0.0, "estop" if self._estopped else "stop")
@@ -170,7 +185,9 @@ class Receiver(Closing):
         self._latch_unsaved = False
         self._output_failed = False
         floor = 0 if stored.last_seq is None else stored.last_seq + REPLAY_MARGIN_US
-        self._freshness = Freshness(max_clock_skew_s, floor=floor)
+        self._freshness = Freshness(max_clock_skew_s, floor=floor, per_session=True)
+        self._holder: int | None = None
+        self._holder_t = 0.0  # when the holder's last valid frame arrived (monotonic s)
         self._transport = transport_class(transport)(robot_id, Role.ROBOT, options or {})
         self._codec = self._transport.codec(key)
         self._counter = SendCounter()
@@ -206,6 +223,12 @@ class Receiver(Closing):
     def estopped(self) -> bool:
         """Whether the emergency stop is latched."""
         return self._estopped
+
+    @property
+    def holder(self) -> int | None:
+        """The session that holds the lease (None: nobody; an expired lease counts as none
+        from the next message or tick on)."""
+        return self._holder
 
     def close(self) -> None:
         """Stop the worker, apply a final stop and close the transport; idempotent."""
@@ -296,49 +319,87 @@ class Receiver(Closing):
             self._store_counter(verdict.session, verdict.seq)
         self._freshness.commit(verdict)
         self.stats.accepted += 1
+        if verdict.session == self._lease_holder(now):
+            self._holder_t = now  # every valid frame of the holder renews its lease
         self._dispatch(command, validity, verdict.age_s, now)
         if not stored_first:
             self._store_counter(verdict.session, verdict.seq)
 
     def _dispatch(self, command: Command, validity: int, age_s: float, now: float) -> None:
         if command.kind is Kind.VELOCITY:
+            if command.session != self._holder:
+                self._reject(now, NOT_HOLDER, f"session {command.session:08x}")
+                return
             if self._estopped:
                 self.stats.ignored_estopped += 1
                 return
             v, w = self.limits.clamp(command.v, command.w)
             self._expiry = min(now + self.timeout_s, now + validity / 1000.0 - age_s)
-            self._apply(now, v, w, "command", command.seq)
+            self._apply(now, v, w, "command", command.seq, session=command.session)
         elif command.kind is Kind.STOP:
             self._expiry = None  # a latched e-stop stays latched: only a reset releases it
-            self._apply(now, 0.0, 0.0, "stop", command.seq)
+            self._apply(now, 0.0, 0.0, "stop", command.seq, session=command.session)
         elif command.kind is Kind.ESTOP:
-            self._latch(now, command.seq)
+            self._latch(now, command)
         elif command.kind is Kind.RESET:
-            self._reset(now, command.seq)
+            self._reset(now, command)
+        elif command.kind is Kind.CLAIM:
+            self._claim(now, command.session)
+        elif command.kind is Kind.RELEASE and command.session == self._holder:
+            self._holder = None
+            self.stats.lease_releases += 1
+            self._next_status = now  # the others learn at once that it is free
+            log.info("%s: lease released by %08x", self.robot_id, command.session)
 
-    def _latch(self, now: float, seq: int) -> None:
+    def _lease_holder(self, now: float) -> int | None:
+        """The lease holder now, after expiring a lease whose holder fell silent."""
+        if self._holder is not None and now - self._holder_t > self.lease_s:
+            log.warning(
+                "%s: lease of %08x expired (no valid frame for %.0f ms)",
+                self.robot_id,
+                self._holder,
+                (now - self._holder_t) * 1000.0,
+            )
+            self._holder = None
+            self.stats.lease_expiries += 1
+            self._next_status = now
+        return self._holder
+
+    def _claim(self, now: float, session: int) -> None:
+        holder = self._holder
+        if holder is not None and holder != session:
+            self._reject(now, LEASE_HELD, f"session {session:08x}, held by {holder:08x}")
+            return
+        if holder is None:
+            self._holder, self._holder_t = session, now
+            self.stats.lease_grants += 1
+            self._next_status = now
+            log.info("%s: lease granted to %08x", self.robot_id, session)
+
+    def _latch(self, now: float, command: Command) -> None:
         self._expiry = None
         self._next_status = now  # tell the gateway at once
         if not self._estopped:
             self._estopped = self._latch_unsaved = True
         try:
-            self._apply(now, 0.0, 0.0, "estop", seq)
+            self._apply(now, 0.0, 0.0, "estop", command.seq, session=command.session)
         finally:
             self._save_latch()
 
-    def _reset(self, now: float, seq: int) -> None:
+    def _reset(self, now: float, command: Command) -> None:
         if self._estopped:
             # stored released before it is released: a failed write leaves the robot latched
-            self._save(seq, estopped=False)
+            self._save(command.seq, estopped=False)
             self._estopped = self._latch_unsaved = False
             log.info("%s: emergency stop released by a signed reset", self.robot_id)
         self._expiry = None
         self._next_status = now
-        self._apply(now, 0.0, 0.0, "reset", seq)
+        self._apply(now, 0.0, 0.0, "reset", command.seq, session=command.session)
 
     def _tick(self, now: float) -> None:
         if self._output_failed:
             self._fail_safe(now, "watchdog")
+        self._lease_holder(now)
         if self._expiry is not None and now >= self._expiry:
             self._expiry = None
             self.stats.watchdog_stops += 1
@@ -361,8 +422,10 @@ class Receiver(Closing):
         except Exception:
             log.exception("actuator output of %s failed to stop", self.robot_id)
 
-    def _apply(self, now: float, v: float, w: float, reason: str, seq: int) -> None:
-        self.setpoint = Setpoint(now, v, w, reason, seq)
+    def _apply(
+        self, now: float, v: float, w: float, reason: str, seq: int, *, session: int = 0
+    ) -> None:
+        self.setpoint = Setpoint(now, v, w, reason, seq, session)
         self.stats.applied += 1
         if self._output is not None:
             self._output_failed = True
@@ -410,15 +473,18 @@ class Receiver(Closing):
             if (self.setpoint.v or self.setpoint.w)
             else RobotState.STOPPED
         )
+        holder = self._holder
+        acked = self._freshness.last_seq if holder is None else self._freshness.last_of(holder)
         status = RobotStatus(
             state,
             self.setpoint.v,
             self.setpoint.w,
-            self._freshness.last_seq or 0,
+            acked or 0,
             sum(self.stats.rejected.values()) + self.stats.dropped_junk,
             self._counter.next(),
             now,
             self._counter.session,
+            holder or 0,
         )
         try:
             self._transport.write(self._codec.encode(status))

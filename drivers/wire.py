@@ -3,7 +3,7 @@
     version u8 | kind u8 | id_len u8 | robot id | session u32 | seq u64 | t_us u64 |
     validity_ms u16 | payload (by kind) | tag: HMAC-SHA256 truncated to 128 bits
 
-Little-endian. The tag covers every byte before it, prefixed by the domain `nerfoot/wire/1`.
+Little-endian. The tag covers every byte before it, prefixed by the domain `nerfoot/wire/2`.
 """
 
 from __future__ import annotations
@@ -25,8 +25,8 @@ from drivers.codec import (
 from drivers.freshness import Freshness
 from drivers.messages import Command, Kind, RobotState, RobotStatus
 
-VERSION = 1
-DOMAIN = b"nerfoot/wire/1"
+VERSION = 2  # 2: claim and release, the lease holder in the status
+DOMAIN = b"nerfoot/wire/2"
 TAG_SIZE = 16
 ID_MAX = 32
 STATUS_VALIDITY_MS = 1000  # how late a status reply may arrive and still be believed
@@ -34,7 +34,7 @@ U32_MAX = (1 << 32) - 1  # the status's rejected count saturates here
 _LEAD = struct.Struct("<BBB")
 _FIXED = struct.Struct("<IQQH")
 _VELOCITY = struct.Struct("<ff")
-_STATUS = struct.Struct("<BffQI")
+_STATUS = struct.Struct("<BffQII")
 PAYLOAD = {
     Kind.VELOCITY: _VELOCITY.size,
     Kind.STOP: 0,
@@ -42,6 +42,8 @@ PAYLOAD = {
     Kind.HEARTBEAT: 0,
     Kind.STATUS: _STATUS.size,
     Kind.RESET: 0,
+    Kind.CLAIM: 0,
+    Kind.RELEASE: 0,
 }
 MIN_FRAME = _LEAD.size + 1 + _FIXED.size + TAG_SIZE
 MAX_FRAME = _LEAD.size + ID_MAX + _FIXED.size + max(PAYLOAD.values()) + TAG_SIZE
@@ -68,6 +70,7 @@ class WireCodec(Codec[bytes]):
                 message.w,
                 message.last_seq,
                 min(message.rejected, U32_MAX),
+                message.holder or 0,
             )
         body = (
             _LEAD.pack(VERSION, kind, len(self._robot))
@@ -100,10 +103,10 @@ class WireCodec(Codec[bytes]):
         t = t_us / 1e6
         message: Message
         if kind is Kind.STATUS:
-            state, v, w, acked, rejected = _STATUS.unpack_from(unit, offset)
+            state, v, w, acked, rejected, holder = _STATUS.unpack_from(unit, offset)
             if state not in RobotState.__members__.values():
                 return Rejection(MALFORMED, f"state {state}")
-            message = RobotStatus(RobotState(state), v, w, acked, rejected, seq, t, session)
+            message = RobotStatus(RobotState(state), v, w, acked, rejected, seq, t, session, holder)
         else:
             v, w = _VELOCITY.unpack_from(unit, offset) if kind is Kind.VELOCITY else (0.0, 0.0)
             message = Command(kind, v, w, seq, t, validity, session)

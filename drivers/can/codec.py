@@ -38,6 +38,7 @@ DOMAIN = b"nerfoot/can/1"
 CLASSIC_TAG = 6
 FD_TAG = 16
 SYNC_PERIOD_S = 0.5
+_SYNCED_KINDS = frozenset({Kind.HEARTBEAT, Kind.CLAIM})
 VELOCITY_MAX = 32.767  # what a signed 16-bit signal in mm/s can hold
 _MAC_INPUT = struct.Struct("<HQI")
 LOW32 = 0xFFFFFFFF
@@ -119,7 +120,8 @@ class CanCodec(Codec[CanFrame]):
     # -- encoding
 
     def encode(self, message: Message) -> Sequence[CanFrame]:
-        """FD: one frame. Classic: [SYNC], data, AUTH; a SYNC every SYNC_PERIOD_S or heartbeat."""
+        """FD: one frame. Classic: [SYNC], data, AUTH; a SYNC every SYNC_PERIOD_S, before
+        every heartbeat and claim, and after a claim (often a session's first frame)."""
         fields = self._fields(message)
         if self.fd:
             return [self._encode_fd(message, fields)]
@@ -129,11 +131,16 @@ class CanCodec(Codec[CanFrame]):
         if (
             self._last_sync is None
             or now - self._last_sync >= SYNC_PERIOD_S
-            or (isinstance(message, Command) and message.kind is Kind.HEARTBEAT)
+            or (isinstance(message, Command) and message.kind in _SYNCED_KINDS)
         ):
             sync = self._out.sync.encode({"SeqHigh": message.seq >> 32, "Session": message.session})
             frames.append(CanFrame(self._out.sync.frame_id, sync))
             self._last_sync = now
+        if isinstance(message, Command) and message.kind is Kind.CLAIM:
+            # the next frame carries a SYNC too: a claim that starts a session is committed on
+            # the receiver's worker while its transport thread may already rebuild the next
+            # frame's counter, which without a SYNC would find none yet (`unsynced`)
+            self._last_sync = None
         fields["SeqMid"] = (message.seq >> 16) & 0xFFFF
         data = self._out.data.encode(fields)
         mac_input = self._mac_input(

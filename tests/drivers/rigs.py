@@ -75,6 +75,19 @@ class Rig:
     def counts(self) -> tuple[int, int]:
         return len(self.setpoints), len(self.rejected)
 
+    def claim(self) -> None:
+        """Take the receiver's lease for this rig's session (re-sent until granted: the
+        first put on a fresh zenoh session may be lost), so its velocity commands act."""
+
+        def granted() -> bool:
+            if self.receiver.holder == self.counter.session:
+                return True
+            self.send(self.encode(self.command(kind=Kind.CLAIM)))
+            time.sleep(0.05)
+            return False
+
+        wait_for(granted, 10, "the lease")
+
 
 def flip_last(unit: Any) -> Any:
     """The unit with its last byte changed (inside the tag)."""
@@ -127,7 +140,9 @@ def rig(
         raw.open(lambda unit: None)
         if transport == "zenoh":
             wait_for(lambda: raw.connected, 10, "zenoh to connect")
-        yield Rig(transport, key, receiver, raw, setpoints, rejected)
+        r = Rig(transport, key, receiver, raw, setpoints, rejected)
+        r.claim()
+        yield r
     finally:
         raw.close()
         receiver.close()

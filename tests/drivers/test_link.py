@@ -131,7 +131,7 @@ def test_heartbeat_does_not_extend_motion(key: bytes, tmp_path: Path) -> None:
         wait_for(lambda: len(applied) >= 2, 5, "the stop")
         assert applied[1].reason == "watchdog"
         assert applied[1].t - applied[0].t <= 0.35
-        assert rx.stats.accepted == 9
+        assert rx.stats.accepted == 10  # the claim before the velocity, the velocity, 8 beats
 
 
 def test_receiver_clamps_to_its_own_limits(key: bytes, tmp_path: Path) -> None:

@@ -122,4 +122,5 @@ def test_a_delay_from_the_start_of_a_new_session_is_stale(
         assert outcomes == ["stale"] * 10
         r.counter = SendCounter()  # a gateway restarted normally
         r._can_codecs.clear()
+        r.claim()  # once the old session's lease has expired
         assert send(r, r.encode(r.command(0.3))) == "command"

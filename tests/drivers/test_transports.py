@@ -130,23 +130,24 @@ def test_can_frames_match_the_dbc(key: bytes, fd: bool) -> None:
         sniffer.shutdown()
     check_watchdog([{"t": s.t, "reason": s.reason} for s in setpoints])
     commands = [f for f in frames if f.arbitration_id in (0x120, 0x140)]
-    assert len(commands) == 5
+    assert len(commands) == 6  # the link's claim, then five velocity commands
     for msg in frames:
         spec = db.get_message_by_frame_id(msg.arbitration_id)
         assert len(msg.data) == spec.length and bool(msg.is_fd) == spec.is_fd
         fields = spec.decode(msg.data)
-        if spec.name in ("NERFOOT_CMD", "NERFOOT_CMD_FD"):
+        if spec.name in ("NERFOOT_CMD", "NERFOOT_CMD_FD") and fields["Kind"] != "CLAIM":
             assert fields["Kind"] == "VELOCITY"
             assert fields["V"] == pytest.approx(0.25) and fields["W"] == pytest.approx(-0.5)
             assert fields["ValidityMs"] == 1000
         if spec.name == "NERFOOT_CMD_FD":
             assert fields["Session"] == sent.session
     if fd:
-        first = db.decode_message(commands[0].arbitration_id, commands[0].data)
+        first = db.decode_message(commands[1].arbitration_id, commands[1].data)
         assert first["Seq"] == sent.seq
     else:
         cmd = [f for f in frames if f.arbitration_id in (0x120, 0x121, 0x122)]
         names = [db.get_message_by_frame_id(f.arbitration_id).name for f in cmd]
-        assert names[:3] == ["NERFOOT_CMD_SYNC", "NERFOOT_CMD", "NERFOOT_CMD_AUTH"]
-        sync = db.decode_message(0x122, cmd[0].data)
+        # the claim and the first velocity command after it, each with a SYNC
+        assert names[:6] == ["NERFOOT_CMD_SYNC", "NERFOOT_CMD", "NERFOOT_CMD_AUTH"] * 2
+        sync = db.decode_message(0x122, cmd[3].data)
         assert sync["SeqHigh"] == sent.seq >> 32 and sync["Session"] == sent.session
