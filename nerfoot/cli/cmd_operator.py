@@ -21,8 +21,9 @@ import time
 from pathlib import Path
 from typing import Any
 
-from nerfoot.cli.cmd_robot import add_zenoh_group, load_key_arg
+from nerfoot.cli.cmd_robot import load_key_arg
 from nerfoot.cli.tree import CommandTree, emit_json
+from nerfoot.cli.zenoh_args import add_zenoh_group
 from nerfoot.errors import InputError
 
 log = logging.getLogger(__name__)

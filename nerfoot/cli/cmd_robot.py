@@ -10,7 +10,6 @@ from __future__ import annotations
 
 import argparse
 import logging
-import queue
 import signal
 import sys
 import threading
@@ -18,7 +17,9 @@ import time
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
+from nerfoot.cli.robot_outputs import Printer, add_output_options, build_output
 from nerfoot.cli.tree import CommandTree, emit_json
+from nerfoot.cli.zenoh_args import add_zenoh_group, zenoh_options
 from nerfoot.errors import InputError
 
 if TYPE_CHECKING:
@@ -27,19 +28,6 @@ if TYPE_CHECKING:
 log = logging.getLogger(__name__)
 
 EXIT_FAILURE = 1
-
-
-def add_zenoh_group(parser: argparse.ArgumentParser) -> None:
-    """How to reach zenoh peers: mode, endpoints, a JSON5 config, scouting (every command
-    that opens a zenoh session takes the same options)."""
-    zenoh = parser.add_argument_group("zenoh")
-    zenoh.add_argument("--mode", choices=("peer", "client"), default="peer")
-    zenoh.add_argument("--connect", action="append", default=[], help="endpoint, repeatable")
-    zenoh.add_argument(
-        "--listen", action="append", default=None, help="endpoint, repeatable (default loopback)"
-    )
-    zenoh.add_argument("--zenoh-config", type=Path, help="zenoh JSON5 config (TLS, ACL)")
-    zenoh.add_argument("--multicast-scouting", action="store_true", help="discover by multicast")
 
 
 def add_transport_options(parser: argparse.ArgumentParser) -> None:
@@ -68,21 +56,12 @@ def add_transport_options(parser: argparse.ArgumentParser) -> None:
 def transport_options(args: argparse.Namespace) -> dict[str, Any]:
     """The `options` mapping for the chosen transport, from the parsed command line."""
     if args.transport == "zenoh":
-        opts: dict[str, Any] = {
-            "mode": args.mode,
-            "connect": args.connect,
-            "multicast_scouting": args.multicast_scouting,
-        }
-        if args.listen is not None:
-            opts["listen"] = args.listen
-        if args.zenoh_config is not None:
-            opts["config"] = args.zenoh_config
-        return opts
+        return zenoh_options(args)
     if args.transport == "serial":
         if not args.port:
             raise InputError("--port is required with --transport serial", field="--port")
         return {"port": args.port, "baudrate": args.baudrate}
-    opts = {"interface": args.interface, "channel": args.channel, "fd": args.fd}
+    opts: dict[str, Any] = {"interface": args.interface, "channel": args.channel, "fd": args.fd}
     if args.bitrate is not None:
         opts["bitrate"] = args.bitrate
     return opts
@@ -114,7 +93,7 @@ def register(tree: CommandTree) -> None:
         "listen",
         run_listen,
         group="robot",
-        help="robot-side receiver: verify commands, enforce the watchdog, print setpoints",
+        help="robot-side receiver: verify commands, enforce the watchdog, drive outputs",
     )
     add_transport_options(listen)
     listen.add_argument("--timeout", type=float, default=0.3, help="watchdog timeout (s)")
@@ -126,6 +105,7 @@ def register(tree: CommandTree) -> None:
         help="with NTP-synced clocks: refuse commands whose counter is this far (s) from now",
     )
     listen.add_argument("--json", action="store_true", help="one JSON line per setpoint/rejection")
+    add_output_options(listen)
     add_state_option(listen)
 
     send = tree.command(
@@ -203,53 +183,18 @@ def _stop_on_sigterm() -> threading.Event:
     return stop
 
 
-class _Printer:
-    """Prints events from the receiver's thread on a thread of its own, so a slow stdout
-    never delays the watchdog."""
-
-    def __init__(self, as_json: bool) -> None:
-        self._json = as_json
-        self._queue: queue.SimpleQueue[dict[str, Any] | None] = queue.SimpleQueue()
-        self._thread = threading.Thread(target=self._run, daemon=True)
-        self._thread.start()
-
-    def put(self, event: dict[str, Any]) -> None:
-        self._queue.put(event)
-
-    def close(self) -> None:
-        self._queue.put(None)
-        self._thread.join(timeout=2.0)
-
-    def _run(self) -> None:
-        while (event := self._queue.get()) is not None:
-            if self._json:
-                emit_json(event)
-            else:
-                print(" ".join(f"{k}={v}" for k, v in event.items()), flush=True)
-
-
 def run_listen(args: argparse.Namespace) -> int:
-    """Run the receiver until interrupted (or --duration)."""
+    """Run the receiver until interrupted (or --duration), driving the --output outputs."""
     import drivers  # noqa: PLC0415 (import-light registration)
 
     key = load_key_arg(args.key)
-    printer = _Printer(args.json)
-
-    def on_setpoint(sp: drivers.Setpoint) -> None:
-        printer.put(
-            {
-                "t": round(sp.t, 6),
-                "v": round(sp.v, 6),
-                "w": round(sp.w, 6),
-                "reason": sp.reason,
-                "seq": sp.seq,
-            }
-        )
+    printer = Printer(args.json)
 
     def on_reject(r: drivers.Rejected) -> None:
         printer.put({"t": round(r.t, 6), "rejected": r.reason})
 
     try:
+        output = build_output(args, printer)
         receiver = drivers.Receiver(
             transport=args.transport,
             robot_id=args.robot,
@@ -258,7 +203,7 @@ def run_listen(args: argparse.Namespace) -> int:
             limits=limits_arg(args),
             timeout_s=args.timeout,
             max_clock_skew_s=args.max_clock_skew,
-            output=on_setpoint,
+            output=output,
             on_reject=on_reject,
             state_path=state_path_arg(args),
         )
@@ -270,15 +215,19 @@ def run_listen(args: argparse.Namespace) -> int:
         return _failure(exc)
     stop = _stop_on_sigterm()
     try:
+        output.open()  # before the receiver starts: every setpoint it applies goes out
         receiver.start()
         log.info("listening for %s on %s", args.robot, args.transport)
         stop.wait(args.duration)
+    except drivers.ConfigError as exc:  # a zenoh config file zenoh refuses, found on open
+        raise InputError(" ".join(str(exc).split())) from None  # zenoh's message spans lines
     except drivers.TransportError as exc:
         return _failure(exc)
     except KeyboardInterrupt:
         log.info("interrupted")
     finally:
-        receiver.close()
+        receiver.close()  # applies its final stop through the outputs, so they close after
+        output.close()
         printer.close()
     log.info("receiver stats: %s", receiver.stats)
     return 0
