@@ -60,6 +60,7 @@ class Ros2Output(ManagedOutput):
         self.published = 0
         self._session: zenoh.Session | None = None
         self._publisher: zenoh.Publisher | None = None
+        self._matching: Any = None  # the publisher's matching listener
 
     def open(self) -> None:
         """Open the session and declare the publisher (a failed open holds nothing)."""
@@ -74,10 +75,19 @@ class Ros2Output(ManagedOutput):
                 congestion_control=zenoh.CongestionControl.DROP,
                 reliability=zenoh.Reliability.RELIABLE,
             )
+            self._matching = self._publisher.declare_matching_listener(self._on_matching)
         except zenoh.ZError as exc:
             self.close()
             raise TransportError(f"ros2 output: cannot open zenoh session: {exc}") from None
         log.info("ros2 output: %s on zenoh key %s (%s)", self.name, self.key, self.options.keys)
+
+    def _on_matching(self, status: zenoh.MatchingStatus) -> None:
+        # the operator's view of the link to the base: the bridge subscribes once a ROS 2
+        # node subscribes to the topic, and unsubscribes when the node or the bridge goes
+        if status.matching:
+            log.info("ros2 output: %s has a subscriber", self.key)
+        else:
+            log.warning("ros2 output: %s has no subscriber: Twists reach no base", self.key)
 
     @property
     def connected(self) -> bool:
@@ -103,8 +113,10 @@ class Ros2Output(ManagedOutput):
 
     def close(self) -> None:
         """Undeclare the publisher and close the session; idempotent."""
-        session, publisher = self._session, self._publisher
-        self._session = self._publisher = None
+        session, publisher, matching = self._session, self._publisher, self._matching
+        self._session = self._publisher = self._matching = None
+        if matching is not None:
+            matching.undeclare()
         if publisher is not None:
             publisher.undeclare()  # type: ignore[no-untyped-call]
         if session is not None:
