@@ -57,7 +57,6 @@ class Ros2Output(ManagedOutput):
         self.name = ros2_name(self.options.namespace, self.options.topic)
         self._keys = KEY_FORMATS[self.options.keys](domain=self.options.domain)
         self.key = self._keys.key(self.name, TWIST)
-        self.published = 0
         self._session: zenoh.Session | None = None
         self._publisher: zenoh.Publisher | None = None
         self._matching: Any = None  # the publisher's matching listener
@@ -109,7 +108,6 @@ class Ros2Output(ManagedOutput):
             publisher.put(encode_twist(setpoint.v, setpoint.w), attachment=self._keys.attachment())
         except zenoh.ZError as exc:
             raise TransportError(f"ros2 output: put failed: {exc}") from None
-        self.published += 1
 
     def close(self) -> None:
         """Undeclare the publisher and close the session; idempotent."""

@@ -16,6 +16,7 @@ from typing import TYPE_CHECKING, Any
 
 from nerfoot.cli.tree import emit_json
 from nerfoot.cli.zenoh_args import zenoh_options
+from nerfoot.errors import InputError
 
 if TYPE_CHECKING:
     from drivers import ActuatorOutput, Setpoint
@@ -82,6 +83,14 @@ def ros2_output(args: argparse.Namespace, printer: Printer) -> ActuatorOutput:
     session["connect"] += args.ros2_connect
     if args.transport == "zenoh" and args.mode == "peer":
         session["listen"] = [LOOPBACK]
+    reachable = session["connect"] or session.get("listen") not in (None, [LOOPBACK])
+    if not (reachable or args.multicast_scouting or args.zenoh_config):
+        # a session on a random loopback port that connects nowhere is found by nobody
+        raise InputError(
+            "--output ros2 reaches no bridge: give its endpoint (e.g. tcp/127.0.0.1:7447), "
+            "or --connect, --multicast-scouting or --zenoh-config",
+            field="--ros2-connect",
+        )
     return Ros2Output(
         {
             "topic": args.ros2_topic,

@@ -157,12 +157,16 @@ def test_listen_refuses_a_bad_topic_or_zenoh_config_in_one_line(
 
     args = ["robot", "listen", "--transport", "can", "--robot", ROBOT, "--key", str(key_file)]
     args += ["--state", str(tmp_path / "state.json"), "--duration", "0"]
-    assert main([*args, "--output", "ros2", "--ros2-topic", "cmd vel"]) == 2
+    assert main([*args, "--output", "ros2"]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "--ros2-connect: --output ros2 reaches no bridge" in err
+    ros2 = ["--output", "ros2", "--ros2-connect", f"tcp/127.0.0.1:{free_port()}"]
+    assert main([*args, *ros2, "--ros2-topic", "cmd vel"]) == 2
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and "ros2 topic: 'cmd vel'" in err
     bad = tmp_path / "bad.json5"
     bad.write_text("{mode: ")
-    assert main([*args, "--output", "ros2", "--zenoh-config", str(bad)]) == 2
+    assert main([*args, *ros2, "--zenoh-config", str(bad)]) == 2
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and f"{bad}: not a valid zenoh config" in err
 
