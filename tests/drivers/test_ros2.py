@@ -124,8 +124,7 @@ def test_rmw_zenoh_keys_carry_the_type_hash_and_an_attachment(key: bytes) -> Non
         # then std::array<uint8_t, 16> (a length, then that many uint8)
         layout = tuple[Int64, Int64, list[UInt8]]
         attachments.append(z_deserialize(layout, zenoh.ZBytes(sample.attachment)))  # type: ignore[arg-type]
-    seqs = [a[0] for a in attachments]
-    assert seqs[0] >= 1 and seqs == list(range(seqs[0], seqs[0] + len(seqs)))
+    assert [a[0] for a in attachments] == list(range(1, len(samples) + 1))  # as rmw_zenoh counts
     assert {len(a[2]) for a in attachments} == {16} and len({tuple(a[2]) for a in attachments}) == 1
     assert all(abs(a[1] / 1e9 - time.time()) < 60 for a in attachments)
 
