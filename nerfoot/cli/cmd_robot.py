@@ -97,6 +97,12 @@ def register(tree: CommandTree) -> None:
     )
     add_transport_options(listen)
     listen.add_argument("--timeout", type=float, default=0.3, help="watchdog timeout (s)")
+    listen.add_argument(
+        "--lease-ms",
+        type=int,
+        default=1000,
+        help="a gateway that sent no valid frame this long loses the lease (docs/protocol.md)",
+    )
     listen.add_argument("--duration", type=float, help="exit after this many seconds")
     listen.add_argument(
         "--max-clock-skew",
@@ -202,6 +208,7 @@ def run_listen(args: argparse.Namespace) -> int:
             options=transport_options(args),
             limits=limits_arg(args),
             timeout_s=args.timeout,
+            lease_s=args.lease_ms / 1000.0,
             max_clock_skew_s=args.max_clock_skew,
             output=output,
             on_reject=on_reject,

@@ -62,11 +62,13 @@ def _setpoint_event(sp: Setpoint) -> dict[str, Any]:
         "w": round(sp.w, 6),
         "reason": sp.reason,
         "seq": sp.seq,
+        "session": f"{sp.session:08x}",
     }
 
 
 def print_output(args: argparse.Namespace, printer: Printer) -> ActuatorOutput:
-    """Each setpoint printed: `t v w reason seq`, or one JSON line with --json."""
+    """Each setpoint printed: `t v w reason seq session`, or one JSON line with --json (the
+    session, in hex, names the gateway that commanded it: 00000000 for the robot's own)."""
     from drivers.receiver import CallbackOutput  # noqa: PLC0415 (import-light registration)
 
     return CallbackOutput(lambda sp: printer.put(_setpoint_event(sp)))
