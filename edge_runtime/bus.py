@@ -9,6 +9,8 @@ drivers' signed wire protocol):
 - `nerfoot/<robot>/estop`: anything that is not a verified clear latches an e-stop (plain
   `stop`, a signed estop frame, junk: stopping is always allowed); only a verified, fresh
   clear frame signed after the latest e-stop arrived releases it;
+- `nerfoot/<robot>/view/<gateway_id>` and the token `nerfoot/gateway/<gateway_id>/alive`:
+  the gateways' views of each robot, for the lease (edge_runtime/peers.py);
 - `nerfoot/gateway/<gateway_id>/reload`: a queryable; a query carrying a reload frame signed
   under the operator key for this gateway's id loads, verifies and swaps in the bundle at
   `bundle.path` (as SIGHUP does) and is answered with JSON `{"result": "ok" | "refused" |
@@ -54,6 +56,7 @@ from drivers.operator import (
 from drivers.state import default_state_dir
 from edge_runtime.config import ZenohConfig
 from edge_runtime.metrics import EdgeMetrics
+from edge_runtime.peers import PeerViews, alive_key, view_key
 from nerfoot.errors import InputError
 
 log = logging.getLogger(__name__)
@@ -410,8 +413,22 @@ class EdgeBus:
             raise InputError(f"cannot open the zenoh session: {exc}", field="zenoh") from None
         self._declared: list[Any] = []
         self._publishers: dict[str, Any] = {}
+        self._view_publishers: dict[str, Any] = {}
+        self.peers = PeerViews(config.gateway_id)
+        """the other gateways' views of our robots (edge_runtime.lease)"""
+        liveliness = self._session.liveliness()
+        self._declared.append(liveliness.declare_token(alive_key(config.gateway_id)))
+        self._declared.append(
+            liveliness.declare_subscriber(alive_key("*"), self.peers.on_alive, history=True)
+        )
         for rid in robots:
             self._publishers[rid] = self._session.declare_publisher(f"nerfoot/{rid}/edge/status")
+            self._view_publishers[rid] = self._session.declare_publisher(
+                view_key(rid, config.gateway_id)
+            )
+            self._declared.append(
+                self._session.declare_subscriber(view_key(rid, "*"), self.peers.on_view)
+            )
             for suffix, cb in (
                 ("goal", self.inbox.goal_callback(rid)),
                 ("estop", self.inbox.estop_callback(rid)),
@@ -435,11 +452,15 @@ class EdgeBus:
         """Put one robot's state (non-blocking)."""
         self._publishers[rid].put(json.dumps(state))
 
+    def publish_view(self, rid: str, score: float) -> None:
+        """Put this gateway's view score of one robot (non-blocking)."""
+        self._view_publishers[rid].put(json.dumps({"score": score}))
+
     def close(self) -> None:
         """Undeclare everything, close the session, stop the inbox."""
         for d in self._declared:
             d.undeclare()
-        for p in self._publishers.values():
+        for p in (*self._publishers.values(), *self._view_publishers.values()):
             p.undeclare()
         self._session.close()  # type: ignore[no-untyped-call]
         self.inbox.close()

@@ -324,6 +324,42 @@ class ZenohConfig(_Section):
     )
 
 
+class LeaseConfig(_Section):
+    """Which of several gateways that see a robot commands it (docs/site.md, "Several
+    gateways"). The robot's lease makes sure at most one does; these settings decide which
+    one should, from the views the gateways publish on zenoh."""
+
+    hysteresis: float = Field(
+        default=1.3,
+        ge=1.0,
+        description="the holder hands the robot over when another gateway's view score "
+        "(mask confidence x footprint pixels, as between one gateway's cameras) is this many "
+        "times its own: the cameras' own handover rule, so control does not flap",
+    )
+    hold_ms: float = Field(
+        default=300.0,
+        ge=0,
+        description="... for this long in a row before the holder releases (three frames "
+        "at 10 fps: one good frame of the other camera is no reason); also how long a "
+        "gateway that released waits before it claims again",
+    )
+    view_timeout_ms: float = Field(
+        default=500.0,
+        gt=0,
+        description="a peer's published view older than this counts as none (the track "
+        "loss time: a gateway that stopped publishing has stopped seeing)",
+    )
+    publish_ms: float = Field(
+        default=100.0, gt=0, description="how often this gateway publishes its views"
+    )
+    heartbeat_ms: float = Field(
+        default=100.0,
+        gt=0,
+        description="a gateway on standby sends the robot a signed heartbeat this often, so "
+        "its link is acknowledged and it can take over without a stop first",
+    )
+
+
 class HttpConfig(_Section):
     """Metrics, /status and the live view."""
 
@@ -356,6 +392,9 @@ class EdgeConfig(_Section):
     safety: SafetyConfig = Field(default_factory=SafetyConfig, description="safety supervisor")
     zenoh: ZenohConfig = Field(default_factory=ZenohConfig, description="zenoh session")
     http: HttpConfig = Field(default_factory=HttpConfig, description="HTTP server")
+    lease: LeaseConfig = Field(
+        default_factory=LeaseConfig, description="several gateways seeing one robot"
+    )
     crops: CropsConfig = Field(
         default_factory=CropsConfig, description="the crop model around tracked robots"
     )

@@ -29,6 +29,7 @@ from typing import TYPE_CHECKING, Any
 from edge_runtime.acks import AckMonitor, AckVerdict
 from edge_runtime.config import EdgeConfig, RobotConfig, SafetyConfig
 from edge_runtime.estop import EstopLatches, estop_path
+from edge_runtime.lease import LeaseArbiter, LeaseRole
 from edge_runtime.loaded import LoadedBundle, load
 from edge_runtime.metrics import EdgeMetrics
 from edge_runtime.motion import MotionCheck
@@ -116,6 +117,12 @@ class EdgeDaemon:
             for rid, rc in config.robots.items()
         }
         self.handover = {rid: Handover(rid) for rid in config.robots}
+        self.leases = {
+            rid: LeaseArbiter(rid, config.zenoh.gateway_id, config.lease) for rid in config.robots
+        }
+        self._own_view: dict[str, tuple[float, float]] = {}
+        """robot id -> (this gateway's view score, when): what it publishes to its peers"""
+        self._next_view = 0.0
         self.views: dict[str, dict[str, CameraView]] = {rid: {} for rid in config.robots}
         self.latches = EstopLatches(estop_path(config.state_dir), config.robots)
         for rid, ch in self.channels.items():
@@ -472,7 +479,35 @@ class EdgeDaemon:
         cam = self.handover[rid].choose(trackers, scores, now)
         if self.handover[rid].handovers != before:
             self.metrics.handovers.labels(rid).inc()
+        drivable = cam is not None and trackers[cam].alive(now) and trackers[cam].confirmed()
+        self._own_view[rid] = (scores.get(cam, 0.0) if drivable and cam else 0.0, now)
         return cam
+
+    def _lease_role(self, rid: str, now: float) -> LeaseRole:
+        """Whether this gateway commands `rid` now (edge_runtime.lease), from its own view,
+        its peers' and the robot's signed status; on taking over, the robot's reported
+        motion becomes the channel's last command."""
+        ch = self.channels[rid]
+        link = ch.link
+        arbiter = self.leases[rid]
+        before = arbiter.role
+        role = arbiter.decide(
+            self.own_view(rid, now),
+            self.bus.peers.of(rid) if self.bus is not None else {},
+            holds=link is not None and link.holds_lease,
+            holder=None if link is None else link.holder,
+            session=0 if link is None else link.session,
+            now=now,
+        )
+        status = None if link is None else link.status
+        if role is LeaseRole.DRIVE and before is not LeaseRole.DRIVE and status is not None:
+            ch.adopt(status.v, status.w)
+        return role
+
+    def own_view(self, rid: str, now: float) -> float:
+        """This gateway's view score of `rid` now (0: it cannot drive it)."""
+        score, seen_t = self._own_view.get(rid, (0.0, -math.inf))
+        return score if now - seen_t <= self.config.safety.track_loss_s else 0.0
 
     def facts(self, rid: str, now: float) -> Facts:
         """Everything the safety supervisor needs about robot `rid` now."""
@@ -503,6 +538,11 @@ class EdgeDaemon:
 
     async def _control(self, rid: str, pipe: CameraPipeline, per: Perception, now: float) -> None:
         ch = self.channels[rid]
+        role = self._lease_role(rid, now)
+        if role is not LeaseRole.DRIVE:  # another gateway commands it: the tick stands by
+            if role is LeaseRole.RELEASE:
+                await ch.release()
+            return
         reason = self.supervisor.check(self.facts(rid, now))
         track = pipe.trackers[rid].track
         if reason is None and track is not None and self.planning is not None:
@@ -555,6 +595,10 @@ class EdgeDaemon:
         for rid, ch in self.channels.items():
             await ch.ensure_link(now)
             self._check_acks(rid, time.monotonic())
+            role = self._lease_role(rid, now)
+            if role is not LeaseRole.DRIVE:
+                await self._stand_by(rid, role)
+                continue
             reason = self.supervisor.check(self.facts(rid, now))
             if reason is StopReason.STALE_FRAME:
                 self._suspend_track(rid)
@@ -563,10 +607,27 @@ class EdgeDaemon:
             elif ch.stop_reason is not None:
                 await ch.stop(ch.stop_reason)  # keep a planner stop going out: never silence
             await ch.retry_reset(self.acks[rid].state == "estopped")
+        if self.bus is not None and now >= self._next_view:
+            self._next_view = now + self.config.lease.publish_ms / 1e3
+            for rid in self.channels:
+                self.bus.publish_view(rid, self.own_view(rid, now))
         if self.bus is not None and now >= self._next_status:
             self._next_status = now + _STATUS_PERIOD_S
             for rid in self.channels:
                 self.bus.publish(rid, self.robot_status(rid, now))
+
+    async def _stand_by(self, rid: str, role: LeaseRole) -> None:
+        """Another gateway commands `rid`: send nothing of this gateway's own but its
+        heartbeats (its link stays acknowledged, ready to take over) and the operator's
+        e-stops and resets (stopping is always allowed)."""
+        ch = self.channels[rid]
+        if role is LeaseRole.RELEASE:
+            await ch.release()
+        if self.latches.latched(rid):
+            await ch.stop(StopReason.ESTOP, estop=True)
+        else:
+            await ch.heartbeat(self.config.lease.heartbeat_ms / 1e3)
+        await ch.retry_reset(self.acks[rid].state == "estopped")
 
     def _suspend_track(self, rid: str) -> None:
         """The controlling camera went stale and the robot is being stopped: its track must
@@ -666,7 +727,24 @@ class EdgeDaemon:
             "operator_rejected": dict(self.bus.rejected.get(rid, {})) if self.bus else {},
             "link_connected": bool(ch.link is not None and ch.link.connected),
             "handovers": self.handover[rid].handovers,
+            "gateway": self.config.zenoh.gateway_id,
+            "lease": self._lease_status(rid, now),
             "goal": self.planning.goal_json(rid, cam) if self.planning and cam else None,
+        }
+
+    def _lease_status(self, rid: str, now: float) -> dict[str, Any]:
+        """Who holds `rid`'s lease by its signed status, and this gateway's part in it."""
+        link = self.channels[rid].link
+        holder = None if link is None else link.holder
+        held = link is not None and link.holds_lease
+        role = self.leases[rid].role
+        state = "held" if held else "claiming" if role is LeaseRole.DRIVE else "standby"
+        return {
+            "holder": f"{holder:08x}" if holder else None,
+            "held": held,
+            "state": state,
+            "session": None if link is None else f"{link.session:08x}",
+            "view": self.own_view(rid, now),
         }
 
     def status(self) -> dict[str, Any]:

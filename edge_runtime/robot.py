@@ -65,6 +65,7 @@ class RobotChannel:
         """set while the robot's e-stop is latched: from then on only e-stops go out"""
         self._reset_until = 0.0
         self._reset_sent_t = 0.0
+        self._beat_t = 0.0
         self.on_motion: Callable[[float, float, float], None] | None = None
         """told (send time, v, w) of every command that went out (0, 0 for stops)"""
 
@@ -104,7 +105,7 @@ class RobotChannel:
         link = self.link
         if link is None or not (self.transport_ok or force):
             return False
-        if self.estopped and fn_name != "send_estop":
+        if self.estopped and fn_name not in ("send_estop", "release"):
             log.error("robot %s: %s refused while e-stopped", self.rid, fn_name, extra=self._fields)
             return False
         try:
@@ -172,6 +173,28 @@ class RobotChannel:
             self._moved(now, 0.0, 0.0)
         self.last, self._last_t = (0.0, 0.0), now
         return sent
+
+    async def release(self) -> bool:
+        """Hand the robot's lease over (a signed release; it moves nothing, so it goes out
+        also while e-stopped). Returns whether it went out."""
+        sent = await self._send("release", self.config.validity_ms, force=True)
+        if sent:
+            log.info("robot %s: lease released", self.rid, extra=self._fields)
+        return sent
+
+    async def heartbeat(self, period_s: float) -> None:
+        """A signed heartbeat at most every `period_s`: what a gateway on standby sends, so
+        the robot acknowledges its link before it ever takes over."""
+        now = time.monotonic()
+        if now - self._beat_t >= period_s and await self._send(
+            "send_heartbeat", self.config.validity_ms, force=True
+        ):
+            self._beat_t = now
+
+    def adopt(self, v: float, w: float) -> None:
+        """Take (v, w), what the robot reports applying, as the last command: on taking
+        over from another gateway, whose commands the limiter and planner never saw."""
+        self.last, self._last_t = (v, w), time.monotonic()
 
     async def release_estop(self, then: StopReason) -> bool:
         """After an operator cleared the e-stop: a signed reset, the only command that
