@@ -12,7 +12,11 @@ drivers' signed wire protocol):
 - `nerfoot/gateway/<gateway_id>/reload`: a queryable; a query carrying a reload frame signed
   under the operator key for this gateway's id loads, verifies and swaps in the bundle at
   `bundle.path` (as SIGHUP does) and is answered with JSON `{"result": "ok" | "refused" |
-  "rejected", ...}` once that is done (`rejected`: the frame itself was refused).
+  "rejected", ...}` once that is done (`rejected`: the frame itself was refused);
+- `nerfoot/gateway/<gateway_id>/status`: a queryable answering the daemon's /status JSON,
+  built on the loop, and `nerfoot/gateway/<gateway_id>`, a liveliness token alive while
+  the session is open: what `nerfoot fleet status` reads (edge_runtime/fleet.py). Anyone
+  who may query it sees what /status shows: with an ACL, allow it to operators only.
 
 Without `zenoh.operator_key_file` every goal, clear and reload is refused. Refusals are counted per
 robot and reason (`EdgeBus.rejected`, metric `nerfoot_edge_operator_rejected_total`); the
@@ -53,6 +57,7 @@ from drivers.operator import (
 )
 from drivers.state import default_state_dir
 from edge_runtime.config import ZenohConfig
+from edge_runtime.fleet import gateway_token_key, status_key_expr
 from edge_runtime.metrics import EdgeMetrics
 from nerfoot.errors import InputError
 
@@ -102,19 +107,20 @@ class Query(Protocol):
 
 
 Reply = Callable[[dict[str, Any]], None]
-"""answers a reload query once, with a JSON object"""
+"""answers a reload or status query once, with a JSON object"""
 
 
-def replier(query: Query) -> Reply:
-    """Answer `query` with a JSON object, then finalise it, which ends the getter's wait."""
+def replier(query: Query, key_expr: str | None = None) -> Reply:
+    """Answer `query` with a JSON object on `key_expr` (default: the query's own, which may
+    hold wildcards), then finalise it, which ends the getter's wait (from any thread)."""
 
     def reply(answer: dict[str, Any]) -> None:
         import zenoh  # noqa: PLC0415  (only where a query came)
 
         try:
-            query.reply(query.key_expr, json.dumps(answer))
+            query.reply(key_expr or query.key_expr, json.dumps(answer))
         except zenoh.ZError as exc:  # the session closing: the asker sees no answer
-            log.warning("reload answer not sent: %s", exc)
+            log.warning("answer to %s not sent: %s", query.key_expr, exc)
         finally:
             query.drop()
 
@@ -353,9 +359,28 @@ class OperatorInbox:
         )
 
 
+def status_callback(
+    gateway_id: str, loop: asyncio.AbstractEventLoop, on_status: Callable[[Reply], None]
+) -> Callable[[Query], None]:
+    """The zenoh queryable callback of `nerfoot/gateway/<gateway_id>/status` (runs on a
+    zenoh thread, never blocks): `on_status(reply)` runs on `loop`, where the state it
+    reads lives, and answers on the gateway's own key, which names it to a wildcard query.
+    A closed loop leaves the query unanswered: the asker's wait ends at its timeout."""
+    key_expr = status_key_expr(gateway_id)
+
+    def cb(query: Query) -> None:
+        try:
+            loop.call_soon_threadsafe(on_status, replier(query, key_expr))
+        except RuntimeError:  # the loop is closed: the daemon is shutting down
+            query.drop()
+
+    return cb
+
+
 class EdgeBus:
     """The daemon's zenoh session: publishes robot state, subscribes to goals and e-stops,
-    answers reload queries (callbacks as OperatorInbox's)."""
+    answers reload and status queries (callbacks as OperatorInbox's; `on_status(reply)`
+    answers a status query with the /status document), holds the gateway's token."""
 
     def __init__(
         self,
@@ -366,6 +391,7 @@ class EdgeBus:
         on_estop: Callable[[str, bool], None],
         *,
         on_reload: Callable[[Reply], None],
+        on_status: Callable[[Reply], None],
         state_dir: Path | None = None,
         metrics: EdgeMetrics | None = None,
     ) -> None:
@@ -423,6 +449,15 @@ class EdgeBus:
             self._session.declare_queryable(
                 reload_key_expr(config.gateway_id), self.inbox.reload_callback()
             )
+        )
+        self._declared.append(
+            self._session.declare_queryable(
+                status_key_expr(config.gateway_id),
+                status_callback(config.gateway_id, loop, on_status),
+            )
+        )
+        self._declared.append(
+            self._session.liveliness().declare_token(gateway_token_key(config.gateway_id))
         )
 
     @property

@@ -26,6 +26,8 @@ from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any
 
+import numpy as np
+
 from edge_runtime.acks import AckMonitor, AckVerdict
 from edge_runtime.config import EdgeConfig, RobotConfig, SafetyConfig
 from edge_runtime.estop import EstopLatches, estop_path
@@ -54,6 +56,9 @@ log = logging.getLogger(__name__)
 
 _STATUS_PERIOD_S = 0.2
 _SAMPLES = 20000
+LATENCY_WINDOW = 256
+"""Frame-to-command times kept per robot for /status's `frame_to_command_ms`: about 17 s
+at 15 fps, recent enough for a live view, enough for a p99 that is not just the maximum."""
 
 
 def open_robot_link(rid: str, config: RobotConfig) -> CommandLink:
@@ -144,6 +149,10 @@ class EdgeDaemon:
         self.samples: dict[str, collections.deque[float]] = collections.defaultdict(
             lambda: collections.deque(maxlen=_SAMPLES)
         )
+        self.latency = {
+            rid: collections.deque[float](maxlen=LATENCY_WINDOW) for rid in config.robots
+        }
+        """robot id -> its latest frame-to-command times (s)"""
         self.bus: EdgeBus | None = None
         self.http_port = 0
         self._stopped = asyncio.Event()
@@ -184,6 +193,7 @@ class EdgeDaemon:
                 self._on_goal,
                 self._on_estop,
                 on_reload=self._on_reload,
+                on_status=self._on_status,
                 state_dir=self.config.state_dir,
                 metrics=self.metrics,
             )
@@ -336,6 +346,10 @@ class EdgeDaemon:
             reply({**(self.reload_state or {}), "bundle": bundle})
 
         self._background(reload_and_answer())
+
+    def _on_status(self, reply: Reply) -> None:
+        """A status query over zenoh (`nerfoot fleet status`): answered with /status."""
+        reply(self.status())
 
     def _on_estop(self, rid: str, active: bool) -> None:
         """`active`: latch robot `rid`'s e-stop (any request, authenticated or not);
@@ -531,10 +545,15 @@ class EdgeDaemon:
                 else:
                     done = time.monotonic()
                     self._observe("send", done - t1)
-                    self._observe("frame_to_command", done - per.frame.t)
+                    self._commanded(rid, done - per.frame.t)
                     return
         if await ch.stop(reason or StopReason.LOST_TRACK):
-            self._observe("frame_to_command", time.monotonic() - per.frame.t)
+            self._commanded(rid, time.monotonic() - per.frame.t)
+
+    def _commanded(self, rid: str, seconds: float) -> None:
+        """A command went out `seconds` after its frame was captured."""
+        self._observe("frame_to_command", seconds)
+        self.latency[rid].append(seconds)
 
     # ---- the supervisor's own clock -------------------------------------------------------
 
@@ -667,6 +686,12 @@ class EdgeDaemon:
             "link_connected": bool(ch.link is not None and ch.link.connected),
             "handovers": self.handover[rid].handovers,
             "goal": self.planning.goal_json(rid, cam) if self.planning and cam else None,
+            "camera_fps": self.pipelines[cam].fps(now) if cam in self.pipelines else None,
+            "frame_to_command_ms": _quantiles_ms(self.latency[rid]),
+            "recent_stops": [
+                {"reason": reason.value, "age_s": now - t}
+                for t, reason in reversed(ch.recent_stops)
+            ],
         }
 
     def status(self) -> dict[str, Any]:
@@ -689,6 +714,7 @@ class EdgeDaemon:
                 "last_frame_age_ms": None if last is None else (now - last) * 1e3,
             }
         return {
+            "gateway": self.config.zenoh.gateway_id,
             "ready": self.ready,
             "uptime_s": now - self._started_t,
             "bundle": {
@@ -705,6 +731,14 @@ class EdgeDaemon:
             "cameras": cameras,
             "robots": {rid: self.robot_status(rid, now) for rid in self.channels},
         }
+
+
+def _quantiles_ms(seconds: collections.deque[float]) -> dict[str, float] | None:
+    """p50 and p99 (ms) of `seconds` with their count; None when there are none."""
+    if not seconds:
+        return None
+    p50, p99 = np.percentile(np.asarray(seconds) * 1e3, [50, 99])
+    return {"p50": float(p50), "p99": float(p99), "n": len(seconds)}
 
 
 def _finite_or_zero(confidence: float) -> float:

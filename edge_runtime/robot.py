@@ -11,6 +11,7 @@ nothing but e-stops, whatever it is asked to send (ISO 13850: only a reset relea
 from __future__ import annotations
 
 import asyncio
+import collections
 import logging
 import time
 from collections.abc import Callable
@@ -26,6 +27,9 @@ log = logging.getLogger(__name__)
 
 LinkFactory = Callable[[str, RobotConfig], CommandLink]
 _STOP_RESEND_S = 0.1
+STOPS_KEPT = 5
+"""Recent stops kept for /status (`recent_stops`): enough to show what stopped a robot
+that drives again, and what came just before; the metric counts all of them."""
 RESET_RETRY_S = 5.0
 """How long after an operator's clear a reset is re-sent while the robot's signed status
 still says e-stopped: a lost frame, or a rebooted receiver that refuses counters up to 2 s
@@ -55,6 +59,10 @@ class RobotChannel:
         self.last = (0.0, 0.0)
         self._last_t = time.monotonic()
         self.stop_reason: StopReason | None = StopReason.NOT_READY
+        self.recent_stops: collections.deque[tuple[float, StopReason]] = collections.deque(
+            maxlen=STOPS_KEPT
+        )
+        """(monotonic time, reason) of the latest stops started, oldest first"""
         self._stop_sent_t = 0.0
         self._retry_t = 0.0
         self._backoff = 0.5
@@ -160,6 +168,7 @@ class RobotChannel:
             )
             self.metrics.stops.labels(self.rid, reason.value).inc()
             self.stop_reason = reason
+            self.recent_stops.append((now, reason))
         elif now - self._stop_sent_t < _STOP_RESEND_S:
             return False  # sent moments ago and still valid
         # after a transport error the stop is still tried on the link that failed: a transient

@@ -129,7 +129,7 @@ def run_reload(args: argparse.Namespace) -> int:
     gateway = _id_arg(args.gateway, "--gateway")
     key = load_key_arg(args.key)
     try:
-        with zenoh.open(_session_config(args)) as session:
+        with zenoh.open(zenoh_session_config(args)) as session:
             answer = request_reload(session, key, gateway, args.timeout)
     except zenoh.ZError as exc:
         log.error("zenoh: %s", exc)
@@ -162,7 +162,7 @@ def _id_arg(value: str, field: str) -> str:
         raise InputError(str(exc), field=field) from None
 
 
-def _session_config(args: argparse.Namespace) -> Any:
+def zenoh_session_config(args: argparse.Namespace) -> Any:
     """The zenoh session config the zenoh options ask for."""
     from drivers.errors import ConfigError  # noqa: PLC0415
     from drivers.zenoh.transport import ZenohOptions, session_config  # noqa: PLC0415
@@ -196,7 +196,7 @@ def _put(args: argparse.Namespace, suffix: str, payload: bytes, kind: str) -> in
     import zenoh  # noqa: PLC0415
 
     key_expr = f"nerfoot/{_robot_arg(args.robot)}/{suffix}"
-    config = _session_config(args)
+    config = zenoh_session_config(args)
     try:
         with zenoh.open(config) as session:
             # BLOCK: one put, then the session closes; under DROP a congested queue

@@ -54,6 +54,7 @@ GROUP_HELP = {
     "eval": "evaluate masks, poses, footprints and segmenters against ground truth",
     "robot": "robot side of drive-by-wire: receiver and bring-up sender",
     "edge": "the gateway daemon",
+    "fleet": "every gateway, camera and robot on the zenoh network",
     "bundle": "model bundles: signing keys, signatures",
     "experiment": "the paper's experiments (Table I, Table II, Fig. 1 reach)",
     "bench": "performance benchmarks (--json for machine-readable numbers)",

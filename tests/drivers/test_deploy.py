@@ -15,6 +15,7 @@ import pytest
 import zenoh
 
 from drivers import Receiver, Setpoint, open_link
+from edge_runtime.fleet import gateway_token_key, gather, status_key_expr
 from tests.drivers.conftest import ROBOT, free_port, wait_for
 
 pytestmark = pytest.mark.gateway
@@ -148,8 +149,13 @@ def test_edge_acl_lets_only_the_operator_certificate_request(tmp_path: Path) -> 
         def asked(query: zenoh.Query) -> None:
             query.reply(query.key_expr, b"reloaded")
 
+        def told(query: zenoh.Query) -> None:  # a status answer names its gateway
+            query.reply(status_key_expr("gw"), b"{}")
+
         subs = [daemon.declare_subscriber(f"nerfoot/r1/{key}", heard) for key in ("estop", "goal")]
         subs.append(daemon.declare_queryable(RELOAD_KEY, asked))
+        subs.append(daemon.declare_queryable(status_key_expr("gw"), told))
+        subs.append(daemon.liveliness().declare_token(gateway_token_key("gw")))
         # a certificate from the same CA under another name connects, and is not heard
         with _console(tmp_path, "intruder", port) as intruder:
             wait_for(lambda: list(daemon.info.peers_zid()), 10, "the intruder connected")
@@ -157,6 +163,8 @@ def test_edge_acl_lets_only_the_operator_certificate_request(tmp_path: Path) -> 
                 intruder.put("nerfoot/r1/estop", b"clear")
                 intruder.put("nerfoot/r1/goal", b"{}")
                 assert list(intruder.get(RELOAD_KEY, timeout=0.05)) == []
+                look = gather(intruder, 0.05)
+                assert (look.tokens, look.answers) == ([], [])
             assert list(intruder.get(RELOAD_KEY, timeout=1.0)) == []  # refused, not slow
         with _console(tmp_path, "nerfoot-operator", port) as operator:
 
@@ -172,6 +180,9 @@ def test_edge_acl_lets_only_the_operator_certificate_request(tmp_path: Path) -> 
 
             wait_for(arrived, 10, "the operator's e-stop request")
             wait_for(answered, 10, "the answer to the operator's reload")
+            look = gather(operator, 5.0)  # `nerfoot fleet status`
+            assert look.tokens == [gateway_token_key("gw")]
+            assert [key for key, _ in look.answers] == [status_key_expr("gw")]
         assert set(requests) == {b"stop"}
         for sub in subs:
             sub.undeclare()

@@ -60,6 +60,8 @@ pytestmark = pytest.mark.gateway
 
 ROBOT = "r1"
 RELOAD_KEY = "nerfoot/gateway/gateway/reload"  # zenoh.gateway_id's default
+STATUS = {"gateway": "gateway", "ready": True, "robots": {ROBOT: {"robot": ROBOT}}}
+"""what the test loop answers a status query with"""
 BIG = 2_400_000  # bytes: the goal that blocked the loop for 0.3 s (finding 11)
 LOOP_GAP_S = 0.1  # the longest loop pause allowed while big payloads arrive: a third of 0.3 s
 
@@ -116,6 +118,10 @@ class LoopThread:
         self.reloads += 1
         reply({"result": "ok", "error": None, "bundle": {"sha256": "00" * 32}})
 
+    def on_status(self, reply: Reply) -> None:
+        """EdgeBus's status callback: answered with a status document of one robot."""
+        reply(STATUS)
+
     def close(self) -> None:
         """Stop and close the loop."""
         self._ticker.cancel()
@@ -164,6 +170,7 @@ class Rig:
             self.loop.on_goal,
             self.loop.on_estop,
             on_reload=self.loop.on_reload,
+            on_status=self.loop.on_status,
             state_dir=self.state_dir,
             metrics=self.metrics,
         )
