@@ -53,6 +53,10 @@ NTP keeps hosts on one site within well under 0.1 s of each other (RFC 5905); 5 
 room for a slow operator laptop and zenoh delivering after a short reconnect, and bounds
 how long a message someone withheld stays usable."""
 
+PLAIN_ESTOP = b"stop"
+"""What tools put on `nerfoot/<robot>/estop` to stop a robot without a key: any payload
+that is not a verified clear latches (stopping is always allowed)."""
+
 TOO_LARGE = "too_large"
 NOT_FINITE = "not_finite"
 

@@ -47,6 +47,7 @@ from drivers import ConfigError, KeyFileError, load_key
 from drivers.codec import INTERNAL, MALFORMED, Rejection
 from drivers.operator import (
     MAX_FRAME,
+    PLAIN_ESTOP,
     TOO_LARGE,
     OperatorCounters,
     OperatorKind,
@@ -235,6 +236,17 @@ class OperatorInbox:
                 self._enqueue(item._replace(frame=payload.to_bytes()))
 
         return cb
+
+    def submit(self, rid: str, frame: bytes) -> OperatorKind | None:
+        """A frame that came another way than zenoh (the operator page signs in the
+        browser): a goal or a clear is queued for verification exactly as if it had come on
+        `nerfoot/<rid>/goal` or `/estop` (a refused clear latches); anything else is not
+        queued. The kind it claims, or None when not queued (any thread, never blocks)."""
+        kind = peek_kind(frame) if len(frame) <= MAX_FRAME else None
+        if kind is None or kind not in (OperatorKind.GOAL, OperatorKind.CLEAR):
+            return None
+        self._enqueue(_Pending(rid, kind, frame))
+        return kind
 
     def drain(self, timeout: float = 5.0) -> bool:
         """Wait until every queued message has been handled; False on timeout (tests)."""
@@ -469,6 +481,24 @@ class EdgeBus:
     def publish(self, rid: str, state: dict[str, Any]) -> None:
         """Put one robot's state (non-blocking)."""
         self._publishers[rid].put(json.dumps(state))
+
+    def spread_estop(self, rid: str) -> None:
+        """Put a plain e-stop request on `nerfoot/<rid>/estop` for the other gateways that
+        drive robot `rid` (this one latched already: the put is not delivered to it)."""
+        import zenoh  # noqa: PLC0415
+
+        try:
+            self._session.put(
+                f"nerfoot/{rid}/estop",
+                PLAIN_ESTOP,
+                express=True,
+                priority=zenoh.Priority.INTERACTIVE_HIGH,
+                # DROP: this runs on the loop, which must never wait on the network
+                congestion_control=zenoh.CongestionControl.DROP,
+                allowed_destination=zenoh.Locality.REMOTE,
+            )
+        except zenoh.ZError as exc:  # the session closing: this gateway latched anyway
+            log.error("robot %s: e-stop request not spread to other gateways: %s", rid, exc)
 
     def close(self) -> None:
         """Undeclare everything, close the session, stop the inbox."""

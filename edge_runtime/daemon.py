@@ -347,6 +347,15 @@ class EdgeDaemon:
 
         self._background(reload_and_answer())
 
+    def request_estop(self, rid: str) -> None:
+        """An e-stop request that came another way than zenoh (the operator page's button):
+        latch robot `rid` here, and spread the request on zenoh so that every gateway that
+        drives the robot latches too. Call on the loop."""
+        log.warning("robot %s: e-stop requested on the operator page", rid)
+        self._on_estop(rid, True)
+        if self.bus is not None:
+            self.bus.spread_estop(rid)
+
     def _on_status(self, reply: Reply) -> None:
         """A status query over zenoh (`nerfoot fleet status`): answered with /status."""
         reply(self.status())

@@ -1,12 +1,25 @@
-"""HTTP: Prometheus `/metrics`, `/status` JSON and a live view page per camera (MJPEG).
+"""HTTP: the operator page at `/`, Prometheus `/metrics`, `/status` JSON, a live view per
+camera (MJPEG), an e-stop button's `POST /robots/<robot>/estop`, and for the operator
+page's signed messages `POST /robots/<robot>/operator` and `/live/<camera>/floor`.
+
+The operator page is plain files in `edge_runtime/operator_page/` (no build step, nothing
+fetched from elsewhere, so it works offline on the gateway), served under `/ui/`: every
+camera's live view, each robot's state polled from /status, and an e-stop per robot. With
+the operator key typed in, the browser signs e-stop releases and goals itself (WebCrypto's
+HMAC, drivers/operator.py's frame): the key never leaves the browser, and the daemon
+verifies the frame exactly as one that came on zenoh (`OperatorInbox.submit`). A goal is
+clicked on a camera's view: `/live/<camera>/floor?u=&v=` turns the pixel into that
+camera's floor frame.
 
 Overlays are drawn and JPEG-encoded on a worker thread only while someone watches, at
 `http.live_fps`, so the live view costs nothing on the control path; at most
 `http.max_live_clients` watch at once. With `http.token_file` every page needs the token:
 `Authorization: Bearer <token>` (Prometheus' `bearer_token_file`), or the `nerfoot_token`
 cookie, which a browser gets by opening any page once with `?token=<token>` (redirected to
-the same page without it, so the token stays out of history and referrers). No route takes
-a request body: one is refused with 413 and the connection closed unread. Access logs name
+the same page without it, so the token stays out of history and referrers), except the
+e-stop: stopping is always allowed, as on zenoh, so anyone who reaches the port may stop a
+robot. No route but the operator frames' takes a request body: one is refused with 413 and
+the connection closed unread, and a frame over REQUEST_BODY_MAX as well. Access logs name
 the path without its query, so a token never reaches a log.
 """
 
@@ -17,8 +30,10 @@ import functools
 import hmac
 import html
 import logging
+import math
 from collections.abc import Awaitable, Callable
 from pathlib import Path
+from typing import Final
 
 from aiohttp import web
 from aiohttp.abc import AbstractAccessLogger
@@ -29,6 +44,7 @@ from edge_runtime.daemon import EdgeDaemon
 from edge_runtime.mjpeg import stream_jpegs
 from edge_runtime.overlay import render_jpeg
 from nerfoot.errors import InputError
+from nerfoot.geometry import image_to_floor
 
 log = logging.getLogger(__name__)
 
@@ -37,7 +53,20 @@ TOKEN = web.AppKey("token", str)
 TOKEN_COOKIE = "nerfoot_token"
 TOKEN_QUERY = "token"
 REQUEST_BODY_MAX = 1024
-"""aiohttp's client_max_size: no route reads a body (they are all GET), so any is refused"""
+"""aiohttp's client_max_size: the largest operator frame the page may post (a clear is 45
+to 75 bytes with the robot id, the page's one-waypoint goal under 200); every other route
+refuses any body"""
+OPERATOR_ROUTE = "operator"
+"""the one route that reads a body: a signed operator frame"""
+PAGE_DIR: Final = Path(__file__).parent / "operator_page"
+"""the operator page's files, served under /ui/"""
+ESTOP_ROUTE = "estop"
+"""the one route open without the token: stopping is always allowed"""
+PAGE_POLICY = (
+    "default-src 'none'; script-src 'self'; style-src 'self'; img-src 'self'; "
+    "connect-src 'self'; base-uri 'none'; form-action 'none'; frame-ancestors 'none'"
+)
+"""the operator page's Content-Security-Policy: its own files only, nothing inline"""
 
 Handler = Callable[[web.Request], Awaitable[web.StreamResponse]]
 
@@ -66,15 +95,49 @@ poll();
 """
 
 
-async def _index(request: web.Request) -> web.Response:
-    daemon = request.app[DAEMON]
-    links = "".join(
-        f'<li><a href="/live/{html.escape(c)}">{html.escape(c)}</a></li>'
-        for c in daemon.config.cameras
+async def _index(request: web.Request) -> web.FileResponse:
+    return web.FileResponse(
+        PAGE_DIR / "index.html", headers={"Content-Security-Policy": PAGE_POLICY}
     )
-    body = f"<!doctype html><title>NeRFoot gateway</title><h1>cameras</h1><ul>{links}</ul>"
-    body += '<p><a href="/status">/status</a> <a href="/metrics">/metrics</a></p>'
-    return web.Response(text=body, content_type="text/html")
+
+
+async def _operator(request: web.Request) -> web.Response:
+    """A signed goal or e-stop release from the operator page, queued for the same
+    verification as one from zenoh; 202 once queued (/status shows what it did)."""
+    daemon, rid = request.app[DAEMON], _robot(request)
+    frame = await request.read()  # 413 past REQUEST_BODY_MAX
+    if daemon.bus is None:
+        raise web.HTTPServiceUnavailable(text="operator messages need zenoh (zenoh.enabled)")
+    kind = daemon.bus.inbox.submit(rid, frame)
+    if kind is None:
+        raise web.HTTPBadRequest(text="not a signed goal or e-stop release")
+    return web.json_response({"robot": rid, "queued": kind.name.lower()}, status=202)
+
+
+async def _floor(request: web.Request) -> web.Response:
+    """The floor point (camera's floor frame, metres) under image pixel `u`, `v` of a
+    camera's live view; 422 for a pixel above the horizon."""
+    daemon, cam = request.app[DAEMON], _camera(request)
+    try:
+        uv = [float(request.query["u"]), float(request.query["v"])]
+    except (KeyError, ValueError):
+        raise web.HTTPBadRequest(text="u and v: pixel coordinates") from None
+    pipe = daemon.pipelines.get(cam)
+    if pipe is None or not all(math.isfinite(c) for c in uv):
+        raise web.HTTPBadRequest(text="no camera model, or a pixel that is not finite")
+    calibration = pipe.model.calibration
+    x, y = image_to_floor(calibration.camera, calibration.T_cam_floor, [uv])[0]
+    if not (math.isfinite(x) and math.isfinite(y)):
+        raise web.HTTPUnprocessableEntity(text="that pixel is above the horizon")
+    return web.json_response({"camera": cam, "x": float(x), "y": float(y)})
+
+
+async def _estop(request: web.Request) -> web.Response:
+    """Latch a robot's e-stop (the operator page's button); no token, no body, no release."""
+    daemon, rid = request.app[DAEMON], _robot(request)
+    log.info("http: e-stop of robot %s requested from %s", rid, request.remote)
+    daemon.request_estop(rid)
+    return web.json_response({"robot": rid, "estop": True})
 
 
 async def _status(request: web.Request) -> web.Response:
@@ -91,6 +154,13 @@ def _camera(request: web.Request) -> str:
     if cam not in request.app[DAEMON].config.cameras:
         raise web.HTTPNotFound(text=f"no camera {cam!r}")
     return cam
+
+
+def _robot(request: web.Request) -> str:
+    rid = request.match_info["robot"]
+    if rid not in request.app[DAEMON].channels:
+        raise web.HTTPNotFound(text=f"no robot {rid!r}")
+    return rid
 
 
 async def _live(request: web.Request) -> web.Response:
@@ -153,8 +223,8 @@ async def _stream_frames(request: web.Request, daemon: EdgeDaemon, cam: str) -> 
 @web.middleware
 async def _no_body(request: web.Request, handler: Handler) -> web.StreamResponse:
     """413 for any request body, without reading it (with `lingering_time=0` the server
-    closes the connection instead of draining the body): every route is a GET."""
-    if request.body_exists:
+    closes the connection instead of draining the body), but on the operator route."""
+    if request.body_exists and request.match_info.route.name != OPERATOR_ROUTE:
         response = web.Response(status=413, text="these routes take no request body")
         response.force_close()
         return response
@@ -177,7 +247,7 @@ async def _auth(request: web.Request, handler: Handler) -> web.StreamResponse:
     """With a token configured: 401 unless the request presents it (constant-time compare).
     A token in the query sets the cookie and redirects to the page without it."""
     token = request.app[TOKEN]
-    if not token:
+    if not token or request.match_info.route.name == ESTOP_ROUTE:
         return await handler(request)
     presented, in_query = _presented_token(request)
     if not hmac.compare_digest(presented.lower().encode(), token.encode()):
@@ -242,6 +312,10 @@ def make_app(daemon: EdgeDaemon) -> web.Application:
     app.router.add_get("/live/{camera}", _live)
     app.router.add_get("/live/{camera}/frame.jpg", _frame)
     app.router.add_get("/live/{camera}/stream.mjpg", _stream)
+    app.router.add_post("/robots/{robot}/estop", _estop, name=ESTOP_ROUTE)
+    app.router.add_post("/robots/{robot}/operator", _operator, name=OPERATOR_ROUTE)
+    app.router.add_get("/live/{camera}/floor", _floor)
+    app.router.add_static("/ui/", PAGE_DIR)
     return app
 
 

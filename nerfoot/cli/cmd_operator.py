@@ -21,6 +21,7 @@ import time
 from pathlib import Path
 from typing import Any
 
+from drivers.operator import PLAIN_ESTOP
 from nerfoot.cli.cmd_robot import add_zenoh_group, load_key_arg
 from nerfoot.cli.tree import CommandTree, emit_json
 from nerfoot.errors import InputError
@@ -28,7 +29,6 @@ from nerfoot.errors import InputError
 log = logging.getLogger(__name__)
 
 EXIT_FAILURE = 1
-PLAIN_ESTOP = b"stop"
 
 
 def add_zenoh_options(parser: argparse.ArgumentParser) -> None:

@@ -669,3 +669,19 @@ def test_fuzz_goal_json_is_finite_and_parses_or_is_refused(payload: bytes) -> No
     with contextlib.suppress(InputError):
         goal = Goal.from_json(obj)
         assert all(math.isfinite(c) for p in goal.waypoints for c in p)
+
+
+def test_frames_from_the_operator_page_are_verified_as_from_zenoh(rig: Rig) -> None:
+    bus = rig.open_bus()
+    signer = OperatorSigner(rig.key, ROBOT)
+    goal = {"camera": "cam0", "waypoints": [[1.0, 0.0]]}
+    assert bus.inbox.submit(ROBOT, b"junk") is None
+    assert bus.inbox.submit(ROBOT, signer.sign(OperatorKind.ESTOP)) is None  # a POST of its own
+    assert bus.inbox.submit(ROBOT, signer.sign_goal(goal)) is OperatorKind.GOAL
+    forged = OperatorSigner(generate_key(), ROBOT).sign(OperatorKind.CLEAR)
+    assert bus.inbox.submit(ROBOT, forged) is OperatorKind.CLEAR
+    assert bus.inbox.drain()
+    wait(lambda: rig.loop.goals and rig.loop.estops, "the goal and the latch on the loop")
+    assert rig.loop.goals == [goal]
+    assert rig.loop.estops == [True]  # a refused clear latches, as on zenoh
+    assert rig.rejected("bad_tag") == 1

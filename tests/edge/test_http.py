@@ -8,6 +8,7 @@ from __future__ import annotations
 import http.client
 import json
 import logging
+import math
 import os
 import shutil
 import socket
@@ -31,7 +32,7 @@ from tests.edge.harness import config, link_options, wait
 pytestmark = pytest.mark.gateway
 
 TOKEN = "ab" * 32
-GUARDED = ["/", "/status", "/metrics", "/live/cam0", "/live/cam0/frame.jpg"]
+GUARDED = ["/", "/ui/operator.js", "/status", "/metrics", "/live/cam0", "/live/cam0/frame.jpg"]
 
 
 def _daemon(
@@ -160,6 +161,33 @@ def test_request_body_is_refused_unread(served: int) -> None:
             b"100000\r\n" + b"x" * 1000
         )
         assert sock.recv(4096).startswith(b"HTTP/1.1 413")
+
+
+def _post(port: int, path: str, body: bytes, headers: dict[str, str]) -> int:
+    conn = http.client.HTTPConnection("127.0.0.1", port, timeout=10)
+    try:
+        conn.request("POST", path, body=body, headers=headers)
+        return conn.getresponse().status
+    finally:
+        conn.close()
+
+
+def test_the_operator_page_routes(served: int) -> None:
+    # the signed-frame route: the token, a small body, and the daemon's zenoh inbox
+    frame = "/robots/r1/operator"
+    assert _post(served, frame, b"x", {}) == 401
+    assert _post(served, frame, b"x" * 2000, _bearer()) == 413  # over REQUEST_BODY_MAX
+    assert _post(served, frame, b"x", _bearer()) == 503  # zenoh disabled: no inbox
+    assert _post(served, "/robots/nobody/operator", b"x", _bearer()) == 404
+    # a pixel of the live view to the camera's floor frame
+    status, _, body = _request(served, "/live/cam0/floor?u=320&v=400", _bearer())
+    point = json.loads(body)
+    assert status == 200 and point["camera"] == "cam0" and math.isfinite(point["x"])
+    assert _request(served, "/live/cam0/floor?u=320&v=-100000", _bearer())[0] == 422  # sky
+    for query in ("u=320", "u=nan&v=1", "u=a&v=1"):
+        assert _request(served, f"/live/cam0/floor?{query}", _bearer())[0] == 400, query
+    # the e-stop: no token, no body
+    assert _post(served, "/robots/r1/estop", b"", {}) == 200
 
 
 def _broken_bundles(bundle: Bundle, tmp: Path) -> dict[str, Path]:
