@@ -36,7 +36,7 @@ function robotCard(rid) {
   title.append(badge);
   const dl = el("dl");
   const fields = {};
-  for (const name of ["stopped", "lease", "camera", "fps", "frame→cmd", "unacked", "robot"]) {
+  for (const name of ["stopped", "lease", "goal", "camera", "fps", "frame→cmd", "unacked", "robot"]) {
     fields[name] = field(dl, name);
   }
   const stops = el("ol", { class: "stops" });
@@ -73,6 +73,8 @@ function showRobot(rid, r) {
   badge.textContent = state;
   fields.stopped.textContent = r.stopped || "-";
   fields.lease.textContent = leaseText(r.lease);
+  const last = r.goal?.waypoints?.at(-1);
+  fields.goal.textContent = last ? `(${last[0].toFixed(2)}, ${last[1].toFixed(2)}) on ${r.goal.camera}` : "none";
   fields.camera.textContent = r.camera || "-";
   fields.fps.textContent = number(r.camera_fps, 1, "");
   const f2c = r.frame_to_command_ms;

@@ -94,6 +94,9 @@ async def _drive_the_page(
         await page.click(f"{CARD} button.goal")
         await page.click(f"{frame} img", at=goal_at)
         await page.wait_for(f"{NOTE}.startsWith('goal (')")
+        goal = f"document.querySelector('{CARD} [data-field=goal]').textContent"
+        shown = await page.wait_for(goal + r".match(/^\((.+), (.+)\) on cam0$/)")
+        assert abs(float(shown[1]) - GOAL[0]) < 0.02 and abs(float(shown[2]) - GOAL[1]) < 0.02
         if SHOT:  # driving to the clicked goal, a few polls later
             polled = int(await page.evaluate("document.body.dataset.polled"))
             await page.wait_for(f"Number(document.body.dataset.polled) >= {polled + 4}")
