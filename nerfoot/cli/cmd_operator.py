@@ -21,7 +21,6 @@ import time
 from pathlib import Path
 from typing import Any
 
-from drivers.operator import PLAIN_ESTOP
 from nerfoot.cli.cmd_robot import add_zenoh_group, load_key_arg
 from nerfoot.cli.tree import CommandTree, emit_json
 from nerfoot.errors import InputError
@@ -84,7 +83,7 @@ def register(tree: CommandTree) -> None:
 
 def run_estop(args: argparse.Namespace) -> int:
     """Put an e-stop (or a signed clear) on `nerfoot/<robot>/estop`."""
-    from drivers.operator import OperatorKind, OperatorSigner  # noqa: PLC0415
+    from drivers.operator import PLAIN_ESTOP, OperatorKind, OperatorSigner  # noqa: PLC0415
 
     if args.clear and args.key is None:
         raise InputError("releasing an e-stop needs the operator key", field="--key")
@@ -194,6 +193,8 @@ def _point(text: str) -> list[float]:
 def _put(args: argparse.Namespace, suffix: str, payload: bytes, kind: str) -> int:
     """Open a session, wait for the gateway's subscriber, put `payload` once."""
     import zenoh  # noqa: PLC0415
+
+    from drivers.operator import PLAIN_ESTOP  # noqa: PLC0415
 
     key_expr = f"nerfoot/{_robot_arg(args.robot)}/{suffix}"
     config = zenoh_session_config(args)
