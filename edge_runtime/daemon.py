@@ -153,6 +153,9 @@ class EdgeDaemon:
             rid: collections.deque[float](maxlen=LATENCY_WINDOW) for rid in config.robots
         }
         """robot id -> its latest frame-to-command times (s)"""
+        self.camera_fps: dict[str, float] = {}
+        """camera -> its processed frames per second at the latest tick (robot_status reads
+        it: the live view's render thread calls that, and `fps` belongs to the loop)"""
         self.bus: EdgeBus | None = None
         self.http_port = 0
         self._stopped = asyncio.Event()
@@ -579,7 +582,8 @@ class EdgeDaemon:
         self._ticked_t = now
         for pipe in self.pipelines.values():
             pipe.reader.check_stall(now)
-            self.metrics.fps.labels(pipe.name).set(pipe.fps(now))
+            self.camera_fps[pipe.name] = fps = pipe.fps(now)
+            self.metrics.fps.labels(pipe.name).set(fps)
         for rid, ch in self.channels.items():
             await ch.ensure_link(now)
             self._check_acks(rid, time.monotonic())
@@ -695,7 +699,7 @@ class EdgeDaemon:
             "link_connected": bool(ch.link is not None and ch.link.connected),
             "handovers": self.handover[rid].handovers,
             "goal": self.planning.goal_json(rid, cam) if self.planning and cam else None,
-            "camera_fps": self.pipelines[cam].fps(now) if cam in self.pipelines else None,
+            "camera_fps": self.camera_fps.get(cam) if cam else None,
             "frame_to_command_ms": _quantiles_ms(self.latency[rid]),
             "recent_stops": [
                 {"reason": reason.value, "age_s": now - t}
@@ -746,7 +750,8 @@ def _quantiles_ms(seconds: collections.deque[float]) -> dict[str, float] | None:
     """p50 and p99 (ms) of `seconds` with their count; None when there are none."""
     if not seconds:
         return None
-    p50, p99 = np.percentile(np.asarray(seconds) * 1e3, [50, 99])
+    # a copy first: the live view's render thread reads while the loop appends
+    p50, p99 = np.percentile(np.asarray(list(seconds)) * 1e3, [50, 99])
     return {"p50": float(p50), "p99": float(p99), "n": len(seconds)}
 
 
