@@ -1,4 +1,4 @@
-"""The live view's overlay: drivable floor, footprint, candidate arcs, robot state."""
+"""The live view's overlay: drivable floor, footprint, candidate arcs, goals, robot state."""
 
 from __future__ import annotations
 
@@ -17,6 +17,7 @@ if TYPE_CHECKING:
 
 _GREEN, _CYAN, _MAGENTA = (0, 200, 0), (230, 230, 0), (230, 0, 230)
 _GREY, _RED, _BLUE = (170, 170, 170), (0, 0, 230), (255, 80, 0)
+_YELLOW = (0, 220, 255)
 
 
 def _poly(
@@ -58,6 +59,13 @@ def draw(daemon: EdgeDaemon, camera: str) -> npt.NDArray[np.uint8]:
         if tracker.track is not None and daemon.bundle is not None:
             px = footprint_pixels(daemon.bundle.footprint, tracker.track.pose, cam, T, 0.02)
             _poly(img, px, _MAGENTA, True, 2)
+        goal = daemon.planning.goal_json(rid, camera) if daemon.planning else None
+        if goal is not None:  # the waypoints, the last one ringed
+            px = floor_to_image(cam, T, np.asarray(goal["waypoints"], float))
+            _poly(img, px, _YELLOW, False, 1)
+            if np.all(np.isfinite(px[-1])):
+                centre = np.clip(np.round(px[-1]), -1e5, 1e5).astype(int)
+                cv2.circle(img, (int(centre[0]), int(centre[1])), 6, _YELLOW, 2, cv2.LINE_AA)
         plan = pipe.plans.get(rid)
         if plan is not None and daemon.planning is not None:
             for path, safe, chosen in daemon.planning.arcs(plan):

@@ -78,7 +78,7 @@ pre{{background:#222;padding:8px}}</style></head>
 <img id="frame" alt="live view of {cam}" src="/live/{cam}/stream.mjpg"
  onload="document.body.dataset.frame = this.naturalWidth + 'x' + this.naturalHeight">
 <p>green: drivable floor; cyan: segmented footprint; magenta: fitted footprint;
-grey/red: safe/unsafe candidate arcs; blue: chosen arc</p>
+grey/red: safe/unsafe candidate arcs; blue: chosen arc; yellow: goal</p>
 <pre id="state">loading...</pre>
 <script>
 async function poll() {{

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import asyncio
 import json
+import math
 import os
 import time
 import urllib.error
@@ -26,7 +27,7 @@ from edge_runtime.config import EdgeConfig
 from edge_runtime.daemon import EdgeDaemon
 from edge_runtime.daemon_thread import DaemonThread
 from edge_runtime.synthetic.world import SyntheticWorld
-from nerfoot.geometry import floor_to_image
+from nerfoot.geometry import floor_metres_per_pixel, floor_to_image
 from nerfoot.net import free_port
 from tests.edge.browser import browser_page, chromium
 from tests.edge.harness import Robot, receiver, wait
@@ -34,8 +35,11 @@ from tests.edge.harness import Robot, receiver, wait
 pytestmark = [pytest.mark.gateway, pytest.mark.slow]
 
 SHOT = os.environ.get("NERFOOT_OPERATOR_SCREENSHOT")
-GOAL = (1.8, 0.3)
+GOAL = (2.6, -0.7)
 """the floor point (cam0's floor frame, m) the test clicks as a goal"""
+CLICK_PX = 3.0
+"""image pixels a click may land from where it was aimed: the view is scaled to the page
+(about 1.5 image pixels a CSS pixel here) and the mouse lands on whole CSS pixels"""
 
 
 @contextmanager
@@ -63,7 +67,13 @@ NOTE = f"document.querySelector('{CARD} .note[role=status]').textContent"
 
 
 async def _drive_the_page(
-    url: str, profile: Path, robot: Robot, key: str, goal_at: tuple[float, float]
+    url: str,
+    profile: Path,
+    robot: Robot,
+    key: str,
+    *,
+    goal_at: tuple[float, float],
+    tolerance_m: float,
 ) -> float:
     """Open the page, check it, press E-STOP, type the key, release, click a goal; when
     the release was clicked."""
@@ -96,10 +106,11 @@ async def _drive_the_page(
         await page.wait_for(f"{NOTE}.startsWith('goal (')")
         goal = f"document.querySelector('{CARD} [data-field=goal]').textContent"
         shown = await page.wait_for(goal + r".match(/^\((.+), (.+)\) on cam0$/)")
-        assert abs(float(shown[1]) - GOAL[0]) < 0.02 and abs(float(shown[2]) - GOAL[1]) < 0.02
+        # where the click lands: within a pixel or two of the goal's, rounded to cm as shown
+        assert math.dist((float(shown[1]), float(shown[2])), GOAL) < tolerance_m
         if SHOT:  # driving to the clicked goal, a few polls later
             polled = int(await page.evaluate("document.body.dataset.polled"))
-            await page.wait_for(f"Number(document.body.dataset.polled) >= {polled + 4}")
+            await page.wait_for(f"Number(document.body.dataset.polled) >= {polled + 2}")
             await page.screenshot(Path(SHOT))
         return t_release
 
@@ -136,13 +147,19 @@ def test_the_page_shows_frames_stops_releases_and_sends_a_goal(
         calibration = d.daemon.pipelines["cam0"].model.calibration
         u, v = floor_to_image(calibration.camera, calibration.T_cam_floor, [GOAL])[0]
         at = (u / calibration.camera.width, v / calibration.camera.height)
+        metres_per_px = floor_metres_per_pixel(calibration.camera, calibration.T_cam_floor, [GOAL])
+        tolerance_m = CLICK_PX * float(metres_per_px[0]) + 0.01
         key = operator.read_text().strip()
-        t_release = asyncio.run(_drive_the_page(url, tmp_path / "profile", robot, key, at))
+        t_release = asyncio.run(
+            _drive_the_page(
+                url, tmp_path / "profile", robot, key, goal_at=at, tolerance_m=tolerance_m
+            )
+        )
         wait(lambda: spread == [b"stop"], what="the e-stop request spread on zenoh")
         assert robot.first({"reset"}, t_release) is not None  # the signed release: a reset
         assert not d.daemon.latches.latched("r1")
         wait(lambda: robot.driving(t_release), what="the robot driving to the clicked goal")
         goal = d.daemon.status()["robots"]["r1"]["goal"]
-        assert goal is not None and abs(goal["waypoints"][-1][0] - GOAL[0]) < 0.01, goal
+        assert goal is not None and math.dist(goal["waypoints"][-1], GOAL) < tolerance_m, goal
         assert d.daemon.bus is not None and d.daemon.bus.rejected["r1"].total() == 0
         assert _post(f"{base}/robots/r1/estop") == 200  # again, without the token
