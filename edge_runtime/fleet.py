@@ -83,7 +83,6 @@ class Latency(_Answer):
 
 
 class _RobotAnswer(_Answer):
-    robot: str
     gateway: str | None = None
     camera: str | None = None
     stopped: str | None = None
