@@ -74,6 +74,14 @@ class RecentStop(_Answer):
     age_s: float = pydantic.Field(description="seconds since the stop started")
 
 
+class Pose(_Answer):
+    """Where a gateway's camera in control sees the robot."""
+
+    x: float = pydantic.Field(description="metres, in the frame of the robot status")
+    y: float = pydantic.Field(description="metres")
+    yaw: float = pydantic.Field(description="radians")
+
+
 class Latency(_Answer):
     """Frame-to-command times of a robot's latest commands."""
 
@@ -85,6 +93,7 @@ class Latency(_Answer):
 class _RobotAnswer(_Answer):
     gateway: str | None = None
     camera: str | None = None
+    pose: Pose | None = None
     stopped: str | None = None
     estop: bool = False
     robot_state: str | None = None
@@ -163,6 +172,7 @@ class RobotView(pydantic.BaseModel):
     last_stop: RecentStop | None = pydantic.Field(description="the latest stop started")
     lease: Lease | None = pydantic.Field(description="the lease; null: the daemon has none")
     camera: str | None = pydantic.Field(description="the camera in control")
+    pose: Pose | None = pydantic.Field(description="the tracked pose (null: none)")
     fps: float | None = pydantic.Field(description="that camera's frames per second")
     frame_to_command_ms: Latency | None = pydantic.Field(description="latest commands")
     unacked_ms: float | None = pydantic.Field(description="oldest unacknowledged frame")
@@ -265,6 +275,7 @@ def _robot_view(gateway: str, robot: _RobotAnswer) -> RobotView:
         last_stop=robot.recent_stops[0] if robot.recent_stops else None,
         lease=robot.lease,
         camera=robot.camera,
+        pose=robot.pose,
         fps=robot.camera_fps,
         frame_to_command_ms=robot.frame_to_command_ms,
         unacked_ms=robot.unacked_ms,

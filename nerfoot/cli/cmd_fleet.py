@@ -111,8 +111,8 @@ def tables(view: FleetView) -> list[Table]:
             str(c.drops),
         )
     robots = Table(title="robots", title_justify="left")
-    columns = ("robot", "gateway", "state", "lease", "holder", "last stop", "camera", "fps")
-    for column in (*columns, "frame->cmd p50/p99", "unacked", "links"):
+    columns = ["robot", "gateway", "state", "lease", "holder", "last stop", "camera", "pose"]
+    for column in (*columns, "fps", "frame->cmd p50/p99", "unacked", "links"):
         robots.add_column(column)
     for r in view.robots:
         holder = r.lease_holder or (f"session {r.lease_session}" if r.lease_session else "-")
@@ -131,7 +131,7 @@ def tables(view: FleetView) -> list[Table]:
 def _robot_cells(v: RobotView | None, holder: str) -> list[str]:
     """The cells of one gateway's view of a robot, from gateway to unacked."""
     if v is None:  # only a link token: no gateway answered for it
-        return ["-", "no answer", "-", holder, "-", "-", "-", "-", "-"]
+        return ["-", "no answer", "-", holder, "-", "-", "-", "-", "-", "-"]
     state = v.state if v.stopped is None or v.state == "estop" else f"stopped: {v.stopped}"
     last = "-"
     if v.last_stop is not None:
@@ -144,6 +144,7 @@ def _robot_cells(v: RobotView | None, holder: str) -> list[str]:
         holder,
         last,
         v.camera or "-",
+        "-" if v.pose is None else f"{v.pose.x:.2f}, {v.pose.y:.2f}, {v.pose.yaw:.2f}",
         _number(v.fps, "{:.1f}"),
         _latency(v.frame_to_command_ms),
         _number(v.unacked_ms, "{:.0f} ms"),

@@ -32,6 +32,7 @@ def _robot(**over: Any) -> dict[str, Any]:
     robot: dict[str, Any] = {
         "robot": "r1",
         "camera": "cam0",
+        "pose": {"x": 1.25, "y": -0.5, "yaw": 0.1},
         "stopped": None,
         "estop": False,
         "robot_state": "moving",
@@ -98,6 +99,7 @@ def test_the_view_joins_tokens_and_answers_and_reads_leases() -> None:
     held = r1.views[0]
     assert held.last_stop is not None and held.last_stop.reason == "no_goal"
     assert held.frame_to_command_ms is not None and held.frame_to_command_ms.p50 == 9.5
+    assert held.pose is not None and (held.pose.x, held.pose.y) == (1.25, -0.5)
     assert (r9.views, r9.links, r9.lease_holder) == ([], ["zid9"], None)
     assert view.errors == []
     json.dumps(view.model_dump(mode="json"))  # what --json prints
@@ -131,6 +133,7 @@ def test_older_daemons_bad_answers_duplicates_and_two_holders_are_shown_not_rais
     assert any("2 gateways say they hold the lease" in e for e in view.errors)
     text = _rendered(view)
     assert "no_answer" not in text and "estop" in text and "gw4, gw5" in text
+    assert "1.25, -0.50, 0.10" in text  # r2's pose, as gw4 and gw5 see it
 
 
 def _rendered(view: Any) -> str:
@@ -262,6 +265,7 @@ def test_fleet_status_lists_two_gateway_processes_and_their_robots(
             assert v["state"] in {"driving", "stopped"} and v["link_connected"]
             assert len(row["links"]) == 1  # the gateway's link token, through the router
             assert v["fps"] > 0 and 0 < v["frame_to_command_ms"]["p50"] < 1000
+            assert v["pose"] is not None and v["pose"]["x"] > 0  # tracked, in front of cam0
             assert v["last_stop"] is not None  # not_ready, tentative_track... at the start
 
         table = _fleet(router)
