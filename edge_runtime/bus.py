@@ -9,12 +9,16 @@ drivers' signed wire protocol):
 - `nerfoot/<robot>/estop`: anything that is not a verified clear latches an e-stop (plain
   `stop`, a signed estop frame, junk: stopping is always allowed); only a verified, fresh
   clear frame signed after the latest e-stop arrived releases it;
-- `nerfoot/<robot>/view/<gateway_id>` and the token `nerfoot/gateway/<gateway_id>/alive`:
-  the gateways' views of each robot, for the lease (edge_runtime/peers.py);
+- `nerfoot/<robot>/view/<gateway_id>`: the gateways' views of each robot, for the lease
+  (edge_runtime/peers.py);
 - `nerfoot/gateway/<gateway_id>/reload`: a queryable; a query carrying a reload frame signed
   under the operator key for this gateway's id loads, verifies and swaps in the bundle at
   `bundle.path` (as SIGHUP does) and is answered with JSON `{"result": "ok" | "refused" |
-  "rejected", ...}` once that is done (`rejected`: the frame itself was refused).
+  "rejected", ...}` once that is done (`rejected`: the frame itself was refused);
+- `nerfoot/gateway/<gateway_id>/status`: a queryable answering the daemon's /status JSON,
+  built on the loop, and `nerfoot/gateway/<gateway_id>`, a liveliness token alive while
+  the session is open: what `nerfoot fleet status` reads (edge_runtime/fleet.py). Anyone
+  who may query it sees what /status shows: with an ACL, allow it to operators only.
 
 Without `zenoh.operator_key_file` every goal, clear and reload is refused. Refusals are counted per
 robot and reason (`EdgeBus.rejected`, metric `nerfoot_edge_operator_rejected_total`); the
@@ -45,6 +49,7 @@ from drivers import ConfigError, KeyFileError, load_key
 from drivers.codec import INTERNAL, MALFORMED, Rejection
 from drivers.operator import (
     MAX_FRAME,
+    PLAIN_ESTOP,
     TOO_LARGE,
     OperatorCounters,
     OperatorKind,
@@ -55,8 +60,9 @@ from drivers.operator import (
 )
 from drivers.state import default_state_dir
 from edge_runtime.config import ZenohConfig
+from edge_runtime.fleet import gateway_token_key, status_key_expr
 from edge_runtime.metrics import EdgeMetrics
-from edge_runtime.peers import PeerViews, alive_key, view_key
+from edge_runtime.peers import GATEWAY_TOKENS, PeerViews, view_key
 from nerfoot.errors import InputError
 
 log = logging.getLogger(__name__)
@@ -105,19 +111,20 @@ class Query(Protocol):
 
 
 Reply = Callable[[dict[str, Any]], None]
-"""answers a reload query once, with a JSON object"""
+"""answers a reload or status query once, with a JSON object"""
 
 
-def replier(query: Query) -> Reply:
-    """Answer `query` with a JSON object, then finalise it, which ends the getter's wait."""
+def replier(query: Query, key_expr: str | None = None) -> Reply:
+    """Answer `query` with a JSON object on `key_expr` (default: the query's own, which may
+    hold wildcards), then finalise it, which ends the getter's wait (from any thread)."""
 
     def reply(answer: dict[str, Any]) -> None:
         import zenoh  # noqa: PLC0415  (only where a query came)
 
         try:
-            query.reply(query.key_expr, json.dumps(answer))
+            query.reply(key_expr or query.key_expr, json.dumps(answer))
         except zenoh.ZError as exc:  # the session closing: the asker sees no answer
-            log.warning("reload answer not sent: %s", exc)
+            log.warning("answer to %s not sent: %s", query.key_expr, exc)
         finally:
             query.drop()
 
@@ -232,6 +239,17 @@ class OperatorInbox:
                 self._enqueue(item._replace(frame=payload.to_bytes()))
 
         return cb
+
+    def submit(self, rid: str, frame: bytes) -> OperatorKind | None:
+        """A frame that came another way than zenoh (the operator page signs in the
+        browser): a goal or a clear is queued for verification exactly as if it had come on
+        `nerfoot/<rid>/goal` or `/estop` (a refused clear latches); anything else is not
+        queued. The kind it claims, or None when not queued (any thread, never blocks)."""
+        kind = peek_kind(frame) if len(frame) <= MAX_FRAME else None
+        if kind is None or kind not in (OperatorKind.GOAL, OperatorKind.CLEAR):
+            return None
+        self._enqueue(_Pending(rid, kind, frame))
+        return kind
 
     def drain(self, timeout: float = 5.0) -> bool:
         """Wait until every queued message has been handled; False on timeout (tests)."""
@@ -356,9 +374,28 @@ class OperatorInbox:
         )
 
 
+def status_callback(
+    gateway_id: str, loop: asyncio.AbstractEventLoop, on_status: Callable[[Reply], None]
+) -> Callable[[Query], None]:
+    """The zenoh queryable callback of `nerfoot/gateway/<gateway_id>/status` (runs on a
+    zenoh thread, never blocks): `on_status(reply)` runs on `loop`, where the state it
+    reads lives, and answers on the gateway's own key, which names it to a wildcard query.
+    A closed loop leaves the query unanswered: the asker's wait ends at its timeout."""
+    key_expr = status_key_expr(gateway_id)
+
+    def cb(query: Query) -> None:
+        try:
+            loop.call_soon_threadsafe(on_status, replier(query, key_expr))
+        except RuntimeError:  # the loop is closed: the daemon is shutting down
+            query.drop()
+
+    return cb
+
+
 class EdgeBus:
     """The daemon's zenoh session: publishes robot state, subscribes to goals and e-stops,
-    answers reload queries (callbacks as OperatorInbox's)."""
+    answers reload and status queries (callbacks as OperatorInbox's; `on_status(reply)`
+    answers a status query with the /status document), holds the gateway's token."""
 
     def __init__(
         self,
@@ -369,6 +406,7 @@ class EdgeBus:
         on_estop: Callable[[str, bool], None],
         *,
         on_reload: Callable[[Reply], None],
+        on_status: Callable[[Reply], None],
         state_dir: Path | None = None,
         metrics: EdgeMetrics | None = None,
     ) -> None:
@@ -416,10 +454,10 @@ class EdgeBus:
         self._view_publishers: dict[str, Any] = {}
         self.peers = PeerViews(config.gateway_id)
         """the other gateways' views of our robots (edge_runtime.lease)"""
-        liveliness = self._session.liveliness()
-        self._declared.append(liveliness.declare_token(alive_key(config.gateway_id)))
         self._declared.append(
-            liveliness.declare_subscriber(alive_key("*"), self.peers.on_alive, history=True)
+            self._session.liveliness().declare_subscriber(
+                GATEWAY_TOKENS, self.peers.on_alive, history=True
+            )
         )
         for rid in robots:
             self._publishers[rid] = self._session.declare_publisher(f"nerfoot/{rid}/edge/status")
@@ -441,6 +479,15 @@ class EdgeBus:
                 reload_key_expr(config.gateway_id), self.inbox.reload_callback()
             )
         )
+        self._declared.append(
+            self._session.declare_queryable(
+                status_key_expr(config.gateway_id),
+                status_callback(config.gateway_id, loop, on_status),
+            )
+        )
+        self._declared.append(
+            self._session.liveliness().declare_token(gateway_token_key(config.gateway_id))
+        )
 
     @property
     def rejected(self) -> dict[str, Counter[str]]:
@@ -455,6 +502,24 @@ class EdgeBus:
     def publish_view(self, rid: str, score: float) -> None:
         """Put this gateway's view score of one robot (non-blocking)."""
         self._view_publishers[rid].put(json.dumps({"score": score}))
+
+    def spread_estop(self, rid: str) -> None:
+        """Put a plain e-stop request on `nerfoot/<rid>/estop` for the other gateways that
+        drive robot `rid` (this one latched already: the put is not delivered to it)."""
+        import zenoh  # noqa: PLC0415
+
+        try:
+            self._session.put(
+                f"nerfoot/{rid}/estop",
+                PLAIN_ESTOP,
+                express=True,
+                priority=zenoh.Priority.INTERACTIVE_HIGH,
+                # DROP: this runs on the loop, which must never wait on the network
+                congestion_control=zenoh.CongestionControl.DROP,
+                allowed_destination=zenoh.Locality.REMOTE,
+            )
+        except zenoh.ZError as exc:  # the session closing: this gateway latched anyway
+            log.error("robot %s: e-stop request not spread to other gateways: %s", rid, exc)
 
     def close(self) -> None:
         """Undeclare everything, close the session, stop the inbox."""

@@ -3,9 +3,9 @@
 Key expressions:
 - `nerfoot/<robot>/view/<gateway_id>`: JSON `{"score": s}`, a gateway's view score of the
   robot (0: it does not see it well enough to drive it), put every `lease.publish_ms`;
-- `nerfoot/gateway/<gateway_id>/alive`: a liveliness token per gateway: when it goes (the
-  gateway's session ended, or its process was killed and zenoh saw the link drop), that
-  gateway's views are forgotten at once rather than when they time out.
+- `nerfoot/gateway/<gateway_id>`: each gateway's liveliness token (edge_runtime/fleet.py):
+  when it goes (the gateway's session ended, or its process was killed and zenoh saw the
+  link drop), that gateway's views are forgotten at once rather than when they time out.
 
 Zenoh callbacks only store; the daemon's loop reads a copy (`of`).
 """
@@ -29,9 +29,8 @@ def view_key(robot: str, gateway: str) -> str:
     return f"nerfoot/{robot}/view/{gateway}"
 
 
-def alive_key(gateway: str) -> str:
-    """The liveliness token of `gateway`."""
-    return f"nerfoot/gateway/{gateway}/alive"
+GATEWAY_TOKENS = "nerfoot/gateway/*"
+"""Every gateway's liveliness token (`edge_runtime.fleet.gateway_token_key`)."""
 
 
 class PeerViews:
@@ -75,7 +74,7 @@ class PeerViews:
         self.put(parts[1], parts[3], score, time.monotonic())
 
     def on_alive(self, sample: Any) -> None:
-        """zenoh liveliness subscriber callback on `nerfoot/gateway/*/alive`."""
+        """zenoh liveliness subscriber callback on GATEWAY_TOKENS."""
         gateway = str(sample.key_expr).split("/")[2]
         if str(sample.kind).endswith("DELETE") and gateway != self.gateway:
             log.info("gateway %s is gone: its views are forgotten", gateway)

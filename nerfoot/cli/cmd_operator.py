@@ -23,13 +23,12 @@ from typing import Any
 
 from nerfoot.cli.cmd_robot import load_key_arg
 from nerfoot.cli.tree import CommandTree, emit_json
-from nerfoot.cli.zenoh_args import add_zenoh_group
+from nerfoot.cli.zenoh_args import add_zenoh_group, zenoh_session_config
 from nerfoot.errors import InputError
 
 log = logging.getLogger(__name__)
 
 EXIT_FAILURE = 1
-PLAIN_ESTOP = b"stop"
 
 
 def add_zenoh_options(parser: argparse.ArgumentParser) -> None:
@@ -85,7 +84,7 @@ def register(tree: CommandTree) -> None:
 
 def run_estop(args: argparse.Namespace) -> int:
     """Put an e-stop (or a signed clear) on `nerfoot/<robot>/estop`."""
-    from drivers.operator import OperatorKind, OperatorSigner  # noqa: PLC0415
+    from drivers.operator import PLAIN_ESTOP, OperatorKind, OperatorSigner  # noqa: PLC0415
 
     if args.clear and args.key is None:
         raise InputError("releasing an e-stop needs the operator key", field="--key")
@@ -130,7 +129,7 @@ def run_reload(args: argparse.Namespace) -> int:
     gateway = _id_arg(args.gateway, "--gateway")
     key = load_key_arg(args.key)
     try:
-        with zenoh.open(_session_config(args)) as session:
+        with zenoh.open(zenoh_session_config(args)) as session:
             answer = request_reload(session, key, gateway, args.timeout)
     except zenoh.ZError as exc:
         log.error("zenoh: %s", exc)
@@ -163,24 +162,6 @@ def _id_arg(value: str, field: str) -> str:
         raise InputError(str(exc), field=field) from None
 
 
-def _session_config(args: argparse.Namespace) -> Any:
-    """The zenoh session config the zenoh options ask for."""
-    from drivers.errors import ConfigError  # noqa: PLC0415
-    from drivers.zenoh.transport import ZenohOptions, session_config  # noqa: PLC0415
-
-    options = ZenohOptions(
-        mode=args.mode,
-        connect=args.connect,
-        listen=args.listen,
-        config=args.zenoh_config,
-        multicast_scouting=args.multicast_scouting,
-    )
-    try:
-        return session_config(options)
-    except ConfigError as exc:
-        raise InputError(str(exc), field="--zenoh-config") from None
-
-
 def _point(text: str) -> list[float]:
     parts = text.split(",")
     try:
@@ -196,8 +177,10 @@ def _put(args: argparse.Namespace, suffix: str, payload: bytes, kind: str) -> in
     """Open a session, wait for the gateway's subscriber, put `payload` once."""
     import zenoh  # noqa: PLC0415
 
+    from drivers.operator import PLAIN_ESTOP  # noqa: PLC0415
+
     key_expr = f"nerfoot/{_robot_arg(args.robot)}/{suffix}"
-    config = _session_config(args)
+    config = zenoh_session_config(args)
     try:
         with zenoh.open(config) as session:
             # BLOCK: one put, then the session closes; under DROP a congested queue

@@ -6,6 +6,8 @@ import argparse
 from pathlib import Path
 from typing import Any
 
+from nerfoot.errors import InputError
+
 
 def add_zenoh_group(parser: argparse.ArgumentParser) -> None:
     """How to reach zenoh peers: mode, endpoints, a JSON5 config, scouting (every command
@@ -32,3 +34,15 @@ def zenoh_options(args: argparse.Namespace) -> dict[str, Any]:
     if args.zenoh_config is not None:
         opts["config"] = args.zenoh_config
     return opts
+
+
+def zenoh_session_config(args: argparse.Namespace) -> Any:
+    """The zenoh session config the zenoh group asks for (a bad --zenoh-config is bad
+    input)."""
+    from drivers.errors import ConfigError  # noqa: PLC0415
+    from drivers.zenoh.transport import ZenohOptions, session_config  # noqa: PLC0415
+
+    try:
+        return session_config(ZenohOptions(**zenoh_options(args)))
+    except ConfigError as exc:
+        raise InputError(str(exc), field="--zenoh-config") from None

@@ -60,6 +60,8 @@ pytestmark = pytest.mark.gateway
 
 ROBOT = "r1"
 RELOAD_KEY = "nerfoot/gateway/gateway/reload"  # zenoh.gateway_id's default
+STATUS = {"gateway": "gateway", "ready": True, "robots": {ROBOT: {"robot": ROBOT}}}
+"""what the test loop answers a status query with"""
 BIG = 2_400_000  # bytes: the goal that blocked the loop for 0.3 s (finding 11)
 LOOP_GAP_S = 0.1  # the longest loop pause allowed while big payloads arrive: a third of 0.3 s
 
@@ -116,6 +118,10 @@ class LoopThread:
         self.reloads += 1
         reply({"result": "ok", "error": None, "bundle": {"sha256": "00" * 32}})
 
+    def on_status(self, reply: Reply) -> None:
+        """EdgeBus's status callback: answered with a status document of one robot."""
+        reply(STATUS)
+
     def close(self) -> None:
         """Stop and close the loop."""
         self._ticker.cancel()
@@ -164,6 +170,7 @@ class Rig:
             self.loop.on_goal,
             self.loop.on_estop,
             on_reload=self.loop.on_reload,
+            on_status=self.loop.on_status,
             state_dir=self.state_dir,
             metrics=self.metrics,
         )
@@ -662,3 +669,19 @@ def test_fuzz_goal_json_is_finite_and_parses_or_is_refused(payload: bytes) -> No
     with contextlib.suppress(InputError):
         goal = Goal.from_json(obj)
         assert all(math.isfinite(c) for p in goal.waypoints for c in p)
+
+
+def test_frames_from_the_operator_page_are_verified_as_from_zenoh(rig: Rig) -> None:
+    bus = rig.open_bus()
+    signer = OperatorSigner(rig.key, ROBOT)
+    goal = {"camera": "cam0", "waypoints": [[1.0, 0.0]]}
+    assert bus.inbox.submit(ROBOT, b"junk") is None
+    assert bus.inbox.submit(ROBOT, signer.sign(OperatorKind.ESTOP)) is None  # a POST of its own
+    assert bus.inbox.submit(ROBOT, signer.sign_goal(goal)) is OperatorKind.GOAL
+    forged = OperatorSigner(generate_key(), ROBOT).sign(OperatorKind.CLEAR)
+    assert bus.inbox.submit(ROBOT, forged) is OperatorKind.CLEAR
+    assert bus.inbox.drain()
+    wait(lambda: rig.loop.goals and rig.loop.estops, "the goal and the latch on the loop")
+    assert rig.loop.goals == [goal]
+    assert rig.loop.estops == [True]  # a refused clear latches, as on zenoh
+    assert rig.rejected("bad_tag") == 1
