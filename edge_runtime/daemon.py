@@ -126,6 +126,8 @@ class EdgeDaemon:
             rid: LeaseArbiter(rid, config.zenoh.gateway_id, config.lease) for rid in config.robots
         }
         self._own_view: dict[str, tuple[float, float]] = {}
+        self._others_seen: dict[str, float] = {}
+        """robot id -> arrival of the last robot status `_watch_others` took"""
         """robot id -> (this gateway's view score, when): what it publishes to its peers"""
         self._next_view = 0.0
         self.views: dict[str, dict[str, CameraView]] = {rid: {} for rid in config.robots}
@@ -655,11 +657,25 @@ class EdgeDaemon:
         ch = self.channels[rid]
         if role is LeaseRole.RELEASE:
             await ch.release()
+        self._watch_others(rid)
         if self.latches.latched(rid):
             await ch.stop(StopReason.ESTOP, estop=True)
         else:
             await ch.heartbeat(self.config.lease.heartbeat_ms / 1e3)
         await ch.retry_reset(self.acks[rid].state == "estopped")
+
+    def _watch_others(self, rid: str) -> None:
+        """While another gateway commands `rid`, its motion check takes the speeds the
+        robot's signed status says it applies as the commands: the footprint moves by
+        another's orders, and must not look like a robot driving on its own when this
+        gateway takes over."""
+        link = self.channels[rid].link
+        status, at = (None, None) if link is None else (link.status, link.status_t)
+        check = self.motion.get(rid)
+        if check is None or status is None or at is None or self._others_seen.get(rid) == at:
+            return
+        self._others_seen[rid] = at
+        check.command(at, status.v, status.w)
 
     def _suspend_track(self, rid: str) -> None:
         """The controlling camera went stale and the robot is being stopped: its track must

@@ -73,10 +73,13 @@ def site_config(
     *,
     http_port: int = 0,
     extra: Mapping[str, Any] | None = None,
+    key_files: Mapping[str, Path] | None = None,
 ) -> dict[str, Any]:
     """The daemon config (a dict `EdgeConfig.model_validate` takes) for `world` on `bundle`,
     its keys and floor masks written into `folder`. `links`: robot id -> zenoh options of
-    its link (where the gateway reaches it). `extra`: further top-level sections."""
+    its link (where the gateway reaches it). `extra`: further top-level sections.
+    `key_files`: robot id -> an existing key file to use (another gateway's of the same
+    site); a new key is written for each robot not in it."""
     folder.mkdir(parents=True, exist_ok=True)
     watched = {cam for cams in plan.robots.values() for cam in cams}
     known = set(camera_names(bundle, world, plan.calibrations))
@@ -101,8 +104,9 @@ def site_config(
         }
     robots = {}
     for rid in plan.robots:
-        key = folder / f"{rid}.key"
-        write_key(key, generate_key())
+        key = (key_files or {}).get(rid) or folder / f"{rid}.key"
+        if key_files is None or rid not in key_files:
+            write_key(key, generate_key())
         robots[rid] = {
             "transport": "zenoh",
             "key_file": str(key),

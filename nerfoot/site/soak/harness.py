@@ -47,6 +47,7 @@ from nerfoot.site.soak.processes import (
     tracebacks,
 )
 from nerfoot.site.soak.reloads import TAMPERED, ReloadRecord, ReloadTally, SoakBundles
+from nerfoot.site.soak.router import client_session, put_goals
 from nerfoot.site.soak.world import WorldSpec
 
 log = logging.getLogger(__name__)
@@ -256,28 +257,10 @@ class SoakStack:
 
     # -- the patrol
 
-    def _session(self) -> Any:
-        """A zenoh client session on the router (a context manager)."""
-        import zenoh  # noqa: PLC0415
-
-        from drivers.zenoh.transport import ZenohOptions, session_config  # noqa: PLC0415
-
-        options = ZenohOptions.model_validate({"mode": "client", "connect": [self.router.endpoint]})
-        return zenoh.open(session_config(options))
-
     def _send_goal(self, leg: int) -> None:
         """The leg's goal, operator-signed, put on the router as `nerfoot goal` does."""
-        import zenoh  # noqa: PLC0415
-
-        try:
-            with self._session() as session:
-                publisher: Any = session.declare_publisher(f"nerfoot/{ROBOT}/goal", express=True)
-                end = time.monotonic() + 2.0
-                while not publisher.matching_status.matching and time.monotonic() < end:
-                    time.sleep(0.01)
-                publisher.put(self.signer.sign_goal(self.routes[leg % len(self.routes)]))
-        except zenoh.ZError as exc:  # the router is down (a link cut): sent again later
-            log.info("goal not sent: %s", exc)
+        goal = self.signer.sign_goal(self.routes[leg % len(self.routes)])
+        put_goals(self.router.endpoint, ROBOT, [goal])
 
     def _patrol(self) -> None:
         """Drive the legs in turn (the first from its start, where the robot is carried);
@@ -431,7 +414,7 @@ class SoakStack:
         import zenoh  # noqa: PLC0415
 
         try:
-            with self._session() as session:
+            with client_session(self.router.endpoint) as session:
                 return request_reload(
                     session, self.operator_key, self.config.zenoh.gateway_id, _RELOAD_S
                 )

@@ -1,11 +1,13 @@
 """The simulated room as a process of its own: `python -m nerfoot.site.soak.world SPEC`.
 
-It loads the world with one robot, writes the gateway's config (`site_config`, every camera
-an MJPEG stream of this process), and runs a `SimSite` that follows the clock, the robot's
+It loads the world with one robot, writes the config of each gateway (`site_config`, every
+camera an MJPEG stream of this process; with several gateways, each owns some cameras and
+all share the robot's key), and runs a `SimSite` that follows the clock, the robot's
 `drivers.Receiver` as a zenoh client of the site's router (its state file in the spec's
 state dir, so a restart keeps its counter), and the camera streams. Commands come as JSON
 lines on stdin (`WorldCommand`); what happens goes out as JSON lines on stdout: every
-applied setpoint `{"sp": [t, v, w, reason]}` (monotonic seconds, one clock on one host),
+applied setpoint `{"sp": [t, v, w, reason, session]}` (monotonic seconds, one clock on one
+host; the session, in hex, of the gateway that commanded it),
 and the replies `{"reply": ...}`. The patrol's goals carry no heading (the gateway's
 default tolerance): turning to a heading in place next to a wall is the closed-loop
 experiment's work, a patrol only needs the robot to drive.
@@ -22,16 +24,18 @@ from pathlib import Path
 from typing import Any, Literal
 
 import numpy as np
-from pydantic import BaseModel, ConfigDict, Field
+from pydantic import BaseModel, ConfigDict, Field, model_validator
 
 from drivers import Receiver, Setpoint, load_key
 from edge_runtime.config import EdgeConfig
 from edge_runtime.sources.noise import DEFAULT_SIGMA, ReadNoise
-from nerfoot.formats.bundle import load_bundle
-from nerfoot.geometry import Pose2D
+from nerfoot.formats.bundle import Bundle, load_bundle
+from nerfoot.geometry import Pose2D, invert
+from nerfoot.net import free_port
 from nerfoot.sim.drive import DriveConfig, SimSite, SiteRobot
 from nerfoot.sim.world import SimWorld, transform_pose
 from nerfoot.site.config import SitePlan, site_config
+from nerfoot.site.frames import carried, true_calibration
 from nerfoot.site.loop import ROBOT, Route
 from nerfoot.site.soak.mjpeg import MjpegServer, Picture
 from nerfoot.site.soak.routes import patrol_routes
@@ -69,11 +73,34 @@ class WorldSpec(BaseModel):
     margin_m: float | None = Field(
         default=None, ge=0, description="the gateway planner's margin, m (None: its default)"
     )
+    gateways: dict[str, list[str]] = Field(
+        default_factory=dict,
+        description="gateway id -> the cameras it owns, for a site of several gateways (each "
+        "camera in `cameras`); empty: one gateway, id `gateway`, owning every camera",
+    )
+    points_m: list[tuple[float, float, float]] = Field(
+        default_factory=list,
+        description="world poses (x, y m, yaw rad) the harness sends as goals: the ready "
+        "message gives each in every camera's floor frame as the gateways see it",
+    )
+    lease_ms: int = Field(default=1000, gt=0, description="the receiver's lease (ms)")
+
+    @model_validator(mode="after")
+    def _owned_cameras_are_streamed(self) -> WorldSpec:
+        """Every camera a gateway owns is one of the streamed `cameras`."""
+        for gateway, cameras in self.gateways.items():
+            if not cameras or set(cameras) - set(self.cameras):
+                raise ValueError(f"gateways.{gateway}: cameras must be among {self.cameras}")
+        return self
+
+    def owners(self) -> dict[str, list[str]]:
+        """gateway id -> its cameras (one gateway, `gateway`, owning all where not given)."""
+        return self.gateways or {"gateway": list(self.cameras)}
 
 
 class WorldCommand(BaseModel):
-    """One stdin line: `fault` on/off on `camera`, `place` the robot at a route's start,
-    `restart` the receiver, or `truth` (the judge's report)."""
+    """One stdin line: `fault` on/off on `camera`, `place` the robot at a route's start (or
+    at the world pose `pose`), `restart` the receiver, or `truth` (the judge's report)."""
 
     model_config = ConfigDict(extra="forbid")
 
@@ -82,6 +109,9 @@ class WorldCommand(BaseModel):
     camera: str | None = Field(default=None, description="the camera of a fault")
     on: bool = Field(default=True, description="start (True) or end (False) the fault")
     route: int = Field(default=0, description="the route whose start `place` carries it to")
+    pose: tuple[float, float, float] | None = Field(
+        default=None, description="the world pose (x, y m, yaw rad) `place` carries it to"
+    )
 
 
 class WorldProcess:
@@ -99,37 +129,34 @@ class WorldProcess:
         self._garbage = np.random.default_rng(spec.seed)
         fps = {cam: self.world.config.camera(cam).fps for cam in spec.cameras}
         self.streams = MjpegServer(fps, self._picture).start()
-        plan = SitePlan(
-            {ROBOT: tuple(spec.cameras)},
-            sources={c: {"source": self.streams.url(c), "kind": "opencv"} for c in spec.cameras},
-            margin_m=spec.margin_m,
-        )
-        link = {"mode": "client", "connect": [spec.router]}
-        extra = {
-            "zenoh": {
-                "enabled": True,
-                "mode": "client",
-                "connect": [spec.router],
-                "operator_key_file": str(spec.operator_key),
-            },
-            "state_dir": str(spec.folder / "gateway-state"),
-        }
-        raw = site_config(
-            self.world,
-            load_bundle(spec.bundle),
-            plan,
-            spec.folder,
-            {ROBOT: link},
-            http_port=spec.http_port,
-            extra=extra,
-        )
-        raw["bundle"]["path"] = str(spec.bundle)  # the link itself: reloads follow it
-        if spec.bundle_public_key is not None:
-            raw["bundle"]["public_key"] = str(spec.bundle_public_key)
-        self.config_path = spec.folder / "edge.toml"
-        write_toml(self.config_path, raw)
-        self.config = EdgeConfig.model_validate(raw)
+        bundle = load_bundle(spec.bundle)
+        self.configs: dict[str, Path] = {}
+        self.http_ports: dict[str, int] = {}
+        key_files: dict[str, Path] | None = None
+        raws = []
+        for gateway, cameras in spec.owners().items():
+            port = spec.http_port if not self.configs else free_port()
+            raw = self._gateway_config(bundle, gateway, cameras, port, key_files)
+            key_files = {ROBOT: Path(raw["robots"][ROBOT]["key_file"])}
+            path = spec.folder / ("edge.toml" if not spec.gateways else f"edge-{gateway}.toml")
+            write_toml(path, raw)
+            self.configs[gateway], self.http_ports[gateway] = path, port
+            raws.append(raw)
+        self.config_path = next(iter(self.configs.values()))
+        self.config = EdgeConfig.model_validate(raws[0])
         self.robot_config = self.config.robots[ROBOT]
+        self.points = {
+            cam: [
+                carried(
+                    transform_pose(invert(self.world.T_world_floor(cam)), Pose2D(*p)),
+                    true_calibration(self.world, cam),
+                    bundle.camera(cam),
+                )
+                for p in spec.points_m
+            ]
+            for cam in spec.cameras
+        }
+        """camera -> the spec's points in that camera's floor frame, as its gateway sees it"""
         self.routes: list[Route] = patrol_routes(
             self.world, spec.cameras[0], ROBOT, spec.gap_m, spec.leg_m
         )
@@ -150,6 +177,47 @@ class WorldProcess:
         self._judge = threading.Thread(target=self._judge_floor, daemon=True)
         self._judge.start()
 
+    def _gateway_config(
+        self,
+        bundle: Bundle,
+        gateway: str,
+        cameras: list[str],
+        http_port: int,
+        key_files: dict[str, Path] | None,
+    ) -> dict[str, Any]:
+        """One gateway's config: its cameras as this process's streams, on the router."""
+        spec = self.spec
+        plan = SitePlan(
+            {ROBOT: tuple(cameras)},
+            sources={c: {"source": self.streams.url(c), "kind": "opencv"} for c in cameras},
+            margin_m=spec.margin_m,
+        )
+        link = {"mode": "client", "connect": [spec.router]}
+        extra = {
+            "zenoh": {
+                "enabled": True,
+                "mode": "client",
+                "connect": [spec.router],
+                "operator_key_file": str(spec.operator_key),
+                "gateway_id": gateway,
+            },
+            "state_dir": str(spec.folder / f"{gateway}-state"),
+        }
+        raw = site_config(
+            self.world,
+            bundle,
+            plan,
+            spec.folder,
+            {ROBOT: link},
+            http_port=http_port,
+            extra=extra,
+            key_files=key_files,
+        )
+        raw["bundle"]["path"] = str(spec.bundle)  # the link itself: reloads follow it
+        if spec.bundle_public_key is not None:
+            raw["bundle"]["public_key"] = str(spec.bundle_public_key)
+        return raw
+
     def _to_world(self, camera: str, pose: Pose2D) -> Pose2D:
         return transform_pose(self.world.T_world_floor(camera), pose)
 
@@ -161,7 +229,7 @@ class WorldProcess:
             site_output.apply(sp)
             if sp.reason == "watchdog":
                 self.watchdog_stops += 1
-            self.emit({"sp": [sp.t, sp.v, sp.w, sp.reason]})
+            self.emit({"sp": [sp.t, sp.v, sp.w, sp.reason, f"{sp.session:08x}"]})
 
         return Receiver(
             "zenoh",
@@ -169,6 +237,7 @@ class WorldProcess:
             load_key(self.robot_config.key_file),
             options={"mode": "client", "connect": [self.spec.router]},
             timeout_s=self.robot_config.watchdog_ms / 1e3,
+            lease_s=self.spec.lease_ms / 1e3,
             output=apply,
             state_path=self.spec.folder / "receiver-state.json",
         ).start()
@@ -231,6 +300,9 @@ class WorldProcess:
                 )(command.camera)
             return {"fault": command.kind, "on": command.on}
         if command.op == "place":
+            if command.pose is not None:
+                self.site.place(ROBOT, Pose2D(*command.pose))
+                return {"placed": list(command.pose)}
             route = self.routes[command.route % len(self.routes)]
             self.site.place(ROBOT, self._to_world(route.camera, route.start))
             return {"placed": command.route}
@@ -239,7 +311,9 @@ class WorldProcess:
             self.receiver = self._receiver()
             return {"restarted": time.monotonic()}
         report = self.site.report(ROBOT)
+        pose = self.site.poses()[ROBOT]
         return {
+            "pose": [pose.x, pose.y, pose.yaw],
             "collisions": len(report.collisions),
             "min_clearance_m": report.min_clearance_m,
             "max_off_floor_m2": self.max_off_floor_m2,
@@ -267,6 +341,12 @@ def main(argv: list[str]) -> int:
             {
                 "ready": {
                     "config": str(world.config_path),
+                    "configs": {g: str(path) for g, path in world.configs.items()},
+                    "http_ports": world.http_ports,
+                    "points": {
+                        cam: [[p.x, p.y, p.yaw] for p in points]
+                        for cam, points in world.points.items()
+                    },
                     "routes": [
                         {"camera": r.camera, "waypoints": [[r.goal.x, r.goal.y]]}
                         for r in world.routes
