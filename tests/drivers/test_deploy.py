@@ -16,6 +16,7 @@ import zenoh
 
 from drivers import Receiver, Setpoint, open_link
 from edge_runtime.fleet import gateway_token_key, gather, status_key_expr
+from edge_runtime.peers import view_key
 from tests.drivers.conftest import ROBOT, free_port, wait_for
 
 pytestmark = pytest.mark.gateway
@@ -153,6 +154,12 @@ def test_edge_acl_lets_only_the_operator_certificate_request(tmp_path: Path) -> 
             query.reply(status_key_expr("gw"), b"{}")
 
         subs = [daemon.declare_subscriber(f"nerfoot/r1/{key}", heard) for key in ("estop", "goal")]
+        views: list[bytes] = []
+        subs.append(
+            daemon.declare_subscriber(
+                view_key("r1", "*"), lambda sample: views.append(sample.payload.to_bytes())
+            )
+        )
         subs.append(daemon.declare_queryable(RELOAD_KEY, asked))
         subs.append(daemon.declare_queryable(status_key_expr("gw"), told))
         subs.append(daemon.liveliness().declare_token(gateway_token_key("gw")))
@@ -162,6 +169,7 @@ def test_edge_acl_lets_only_the_operator_certificate_request(tmp_path: Path) -> 
             for _ in range(10):  # as long as the operator's first request takes to arrive
                 intruder.put("nerfoot/r1/estop", b"clear")
                 intruder.put("nerfoot/r1/goal", b"{}")
+                intruder.put(view_key("r1", "intruder"), b'{"score": 1e9}')
                 assert list(intruder.get(RELOAD_KEY, timeout=0.05)) == []
                 look = gather(intruder, 0.05)
                 assert (look.tokens, look.answers) == ([], [])
@@ -183,6 +191,14 @@ def test_edge_acl_lets_only_the_operator_certificate_request(tmp_path: Path) -> 
             look = gather(operator, 5.0)  # `nerfoot fleet status`
             assert look.tokens == [gateway_token_key("gw")]
             assert [key for key, _ in look.answers] == [status_key_expr("gw")]
+        with _console(tmp_path, "nerfoot-gateway", port) as peer:  # another of the site's
+
+            def viewed() -> bool:
+                peer.put(view_key("r1", "gw2"), b'{"score": 5}')
+                return bool(views)
+
+            wait_for(viewed, 10, "the peer gateway's view")
+        assert set(views) == {b'{"score": 5}'}
         assert set(requests) == {b"stop"}
         for sub in subs:
             sub.undeclare()
