@@ -52,7 +52,13 @@ def test_the_lease_moves_both_ways_with_one_commander_at_a_time(stack: GatewaysS
     assert holders[0] == "gw1" and "gw2" in holders and holders[-1] == "gw1", holders
     gaps = handover_gaps_s(blocks)
     assert max(gaps) <= 0.3, gaps
-    assert stack.truth()["collisions"] == 0
+    truth = stack.truth()
+    assert truth["collisions"] == 0
+    # the gateways agreed: none sent a velocity command without the lease, and each
+    # handover was a release then a claim (none waited for a lease to expire)
+    receiver = truth["receiver"]
+    assert receiver["rejected"].get("not_holder", 0) == 0, receiver
+    assert receiver["lease_releases"] >= 2 and receiver["lease_expiries"] == 0, receiver
 
 
 def test_a_killed_holder_is_stopped_by_the_watchdog_and_the_other_takes_over(

@@ -318,6 +318,12 @@ class WorldProcess:
             "min_clearance_m": report.min_clearance_m,
             "max_off_floor_m2": self.max_off_floor_m2,
             "watchdog_stops": self.watchdog_stops,
+            "receiver": {
+                "lease_grants": self.receiver.stats.lease_grants,
+                "lease_releases": self.receiver.stats.lease_releases,
+                "lease_expiries": self.receiver.stats.lease_expiries,
+                "rejected": dict(self.receiver.stats.rejected),
+            },
         }
 
     def close(self) -> None:
