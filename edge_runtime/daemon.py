@@ -31,7 +31,7 @@ import numpy as np
 from edge_runtime.acks import AckMonitor, AckVerdict
 from edge_runtime.config import EdgeConfig, RobotConfig, SafetyConfig
 from edge_runtime.estop import EstopLatches, estop_path
-from edge_runtime.lease import LeaseArbiter, LeaseRole
+from edge_runtime.lease import LeaseArbiter, LeaseFacts, LeaseRole
 from edge_runtime.loaded import LoadedBundle, load
 from edge_runtime.metrics import EdgeMetrics
 from edge_runtime.motion import MotionCheck
@@ -520,12 +520,14 @@ class EdgeDaemon:
         arbiter = self.leases[rid]
         before = arbiter.role
         role = arbiter.decide(
-            self.own_view(rid, now),
-            self.bus.peers.of(rid) if self.bus is not None else {},
-            holds=link is not None and link.holds_lease,
-            holder=None if link is None else link.holder,
-            session=0 if link is None else link.session,
-            now=now,
+            LeaseFacts(
+                own=self.own_view(rid, now),
+                peers=self.bus.peers.of(rid) if self.bus is not None else {},
+                holds=link is not None and link.holds_lease,
+                holder=None if link is None else link.holder,
+                session=0 if link is None else link.session,
+                now=now,
+            )
         )
         status = None if link is None else link.status
         if role is LeaseRole.DRIVE and before is not LeaseRole.DRIVE and status is not None:

@@ -43,6 +43,23 @@ class LeaseRole(enum.StrEnum):
 
 
 @dataclass(frozen=True)
+class LeaseFacts:
+    """What a gateway knows of one robot's lease at one instant."""
+
+    own: float
+    """this gateway's view score (0: it cannot drive the robot)"""
+    peers: Mapping[str, PeerView]
+    """the other gateways' published views"""
+    holds: bool
+    """a recent signed status names this gateway's link as the holder"""
+    holder: int | None
+    """the holder that status names (0: none; None: unknown)"""
+    session: int
+    """this gateway's link session"""
+    now: float
+
+
+@dataclass(frozen=True)
 class PeerView:
     """Another gateway's view score of a robot, and when (this gateway's monotonic s) it
     arrived."""
@@ -71,45 +88,26 @@ class LeaseArbiter:
         best = max(sorted(fresh), key=lambda g: fresh[g])
         return best, fresh[best]
 
-    def decide(
-        self,
-        own: float,
-        peers: Mapping[str, PeerView],
-        *,
-        holds: bool,
-        holder: int | None,
-        session: int,
-        now: float,
-    ) -> LeaseRole:
-        """The role now. `own`: this gateway's view score (0: it cannot drive the robot);
-        `holds`: a recent signed status names this gateway's link as the holder; `holder`:
-        the holder that status names (0 none, None unknown); `session`: the link's own."""
-        role = self._decide(own, peers, holds=holds, holder=holder, session=session, now=now)
+    def decide(self, facts: LeaseFacts) -> LeaseRole:
+        """The role now, from `facts`."""
+        role = self._decide(facts)
         if role is not self.role:
             log.info(
                 "robot %s: lease role %s -> %s (own view %.0f)",
                 self.robot,
                 self.role,
                 role,
-                own,
+                facts.own,
                 extra={"robot": self.robot},
             )
         self.role = role
         return role
 
-    def _decide(
-        self,
-        own: float,
-        peers: Mapping[str, PeerView],
-        *,
-        holds: bool,
-        holder: int | None,
-        session: int,
-        now: float,
-    ) -> LeaseRole:
-        peer, best = self.best_peer(peers, now)
+    def _decide(self, facts: LeaseFacts) -> LeaseRole:
+        own, now, session, holder = facts.own, facts.now, facts.session, facts.holder
+        peer, best = self.best_peer(facts.peers, now)
         hold_s = self.config.hold_ms / 1e3
-        if holds:
+        if facts.holds:
             if best > 0.0 and best > self.config.hysteresis * own:
                 if self._beaten_since is None:
                     self._beaten_since = now

@@ -6,7 +6,7 @@ from __future__ import annotations
 import pytest
 
 from edge_runtime.config import LeaseConfig
-from edge_runtime.lease import LeaseArbiter, LeaseRole, PeerView
+from edge_runtime.lease import LeaseArbiter, LeaseFacts, LeaseRole, PeerView
 from edge_runtime.peers import PeerViews
 
 pytestmark = pytest.mark.gateway
@@ -18,20 +18,33 @@ def arbiter() -> LeaseArbiter:
     return LeaseArbiter("r1", "gw-a", LeaseConfig(hysteresis=1.3, hold_ms=300))
 
 
+def role(
+    a: LeaseArbiter,
+    own: float,
+    peers: dict[str, PeerView],
+    now: float,
+    *,
+    holds: bool = False,
+    holder: int | None = 0,
+) -> LeaseRole:
+    """The arbiter's decision for gateway gw-a, whose link session is ME."""
+    return a.decide(LeaseFacts(own, peers, holds=holds, holder=holder, session=ME, now=now))
+
+
 def test_a_sole_gateway_drives_whatever_it_sees() -> None:
     a = arbiter()
     for own in (0.0, 500.0):
-        assert a.decide(own, {}, holds=False, holder=None, session=ME, now=1.0) is LeaseRole.DRIVE
+        assert role(a, own, {}, 1.0, holder=None) is LeaseRole.DRIVE
 
 
 def test_the_better_view_claims_a_free_lease_and_ties_go_to_the_lower_id() -> None:
     a = arbiter()
     peers = {"gw-b": PeerView(800.0, 1.0)}
-    assert a.decide(500.0, peers, holds=False, holder=0, session=ME, now=1.0) is LeaseRole.STANDBY
-    assert a.decide(900.0, peers, holds=False, holder=0, session=ME, now=1.0) is LeaseRole.DRIVE
+    assert role(a, 500.0, peers, 1.0) is LeaseRole.STANDBY
+    assert role(a, 900.0, peers, 1.0) is LeaseRole.DRIVE
     tie = {"gw-b": PeerView(500.0, 1.0)}
-    assert a.decide(500.0, tie, holds=False, holder=0, session=ME, now=1.0) is LeaseRole.DRIVE
-    assert a.decide(0.0, {}, holds=False, holder=OTHER, session=ME, now=1.0) is LeaseRole.STANDBY
+    assert role(a, 500.0, tie, 1.0) is LeaseRole.DRIVE
+    assert role(a, 0.0, {}, 1.0, holder=OTHER) is LeaseRole.STANDBY
 
 
 def test_the_holder_releases_only_after_being_beaten_for_the_hold_time() -> None:
@@ -39,7 +52,7 @@ def test_the_holder_releases_only_after_being_beaten_for_the_hold_time() -> None
 
     def step(own: float, peer: float, now: float) -> LeaseRole:
         peers = {"gw-b": PeerView(peer, now)}
-        return a.decide(own, peers, holds=True, holder=ME, session=ME, now=now)
+        return role(a, own, peers, now, holds=True, holder=ME)
 
     assert step(500.0, 640.0, 0.0) is LeaseRole.DRIVE  # within the hysteresis
     assert step(500.0, 700.0, 0.1) is LeaseRole.DRIVE  # beaten, not for long
@@ -49,18 +62,18 @@ def test_the_holder_releases_only_after_being_beaten_for_the_hold_time() -> None
     assert step(500.0, 700.0, 0.61) is LeaseRole.RELEASE
     # having released, it does not claim back at once even where its view is as good
     peers = {"gw-b": PeerView(400.0, 0.7)}
-    assert a.decide(500.0, peers, holds=False, holder=0, session=ME, now=0.7) is LeaseRole.STANDBY
-    assert a.decide(500.0, peers, holds=False, holder=0, session=ME, now=0.95) is LeaseRole.DRIVE
+    assert role(a, 500.0, peers, 0.7) is LeaseRole.STANDBY
+    assert role(a, 500.0, peers, 0.95) is LeaseRole.DRIVE
 
 
 def test_a_holder_that_lost_the_robot_hands_over_and_stale_views_count_for_nothing() -> None:
     a = arbiter()
     seen = {"gw-b": PeerView(300.0, 0.0)}
-    assert a.decide(0.0, seen, holds=True, holder=ME, session=ME, now=0.0) is LeaseRole.DRIVE
-    assert a.decide(0.0, seen, holds=True, holder=ME, session=ME, now=0.31) is LeaseRole.RELEASE
+    assert role(a, 0.0, seen, 0.0, holds=True, holder=ME) is LeaseRole.DRIVE
+    assert role(a, 0.0, seen, 0.31, holds=True, holder=ME) is LeaseRole.RELEASE
     stale = {"gw-b": PeerView(900.0, 0.0)}  # published 1 s ago: that gateway stopped seeing
     assert a.best_peer(stale, now=1.0) == (None, 0.0)
-    assert a.decide(0.0, stale, holds=True, holder=ME, session=ME, now=1.0) is LeaseRole.DRIVE
+    assert role(a, 0.0, stale, 1.0, holds=True, holder=ME) is LeaseRole.DRIVE
 
 
 def test_peer_views_ignore_our_own_bad_scores_and_gone_gateways() -> None:
