@@ -33,7 +33,7 @@ from nerfoot.atomic import write_text
 from nerfoot.net import free_port
 from nerfoot.site.loop import ROBOT
 from nerfoot.site.soak import scrape
-from nerfoot.site.soak.processes import Gateway, Router, World, restart_sec
+from nerfoot.site.soak.processes import Gateway, Router, World, copy_logs, restart_sec
 from nerfoot.site.soak.router import put_goals
 from nerfoot.site.soak.world import WorldSpec
 
@@ -130,7 +130,9 @@ class GatewaysStack:
         options = self.options
         with tempfile.TemporaryDirectory(prefix="nerfoot-gateways-") as tmp, ExitStack() as stack:
             folder = Path(tmp)
-            stack.callback(self._keep_logs, folder)  # last on exit: every process ended
+            stack.callback(
+                copy_logs, folder, self.options.logs
+            )  # last on exit: every process ended
             self.router = Router(f"tcp/127.0.0.1:{free_port()}", folder / "router.log")
             self.router.start()
             stack.callback(self.router.stop)
@@ -169,13 +171,6 @@ class GatewaysStack:
                 self.gateways[name] = gateway
             self._wait_tracked(_START_S)
             yield self
-
-    def _keep_logs(self, folder: Path) -> None:
-        if self.options.logs is None:
-            return
-        self.options.logs.mkdir(parents=True, exist_ok=True)
-        for path in folder.glob("*.log"):
-            (self.options.logs / path.name).write_bytes(path.read_bytes())
 
     def status(self, gateway: str) -> dict[str, Any] | None:
         """The gateway's /status entry of the robot (None while it is down)."""

@@ -14,7 +14,6 @@ from __future__ import annotations
 import logging
 import os
 import random
-import shutil
 import signal
 import subprocess
 import sys
@@ -41,6 +40,7 @@ from nerfoot.site.soak.processes import (
     Gateway,
     Router,
     World,
+    copy_logs,
     faketime_library,
     restart_sec,
     rss_kib,
@@ -169,7 +169,9 @@ class SoakStack:
         """Everything up, the robot patrolling; all of it stopped on exit."""
         with tempfile.TemporaryDirectory(prefix="nerfoot-soak-") as tmp, ExitStack() as stack:
             folder = self._folder = Path(tmp)
-            stack.callback(self._keep_logs, folder)  # last on exit: every process ended
+            stack.callback(
+                copy_logs, folder, self.options.logs
+            )  # last on exit: every process ended
             self.port = self.options.http_port or free_port()
             self.router = Router(f"tcp/127.0.0.1:{free_port()}", folder / "router.log")
             self.router.start()
@@ -227,14 +229,6 @@ class SoakStack:
             self.wait_driving(timeout_s=120.0 + _START_S)
             self.t0 = time.monotonic()
             yield self
-
-    def _keep_logs(self, folder: Path) -> None:
-        """Copy the processes' logs into `options.logs` (where given)."""
-        if self.options.logs is None:
-            return
-        self.options.logs.mkdir(parents=True, exist_ok=True)
-        for path in folder.glob("*.log"):
-            shutil.copyfile(path, self.options.logs / path.name)
 
     def _guarded(self, target: Any) -> None:
         try:

@@ -13,6 +13,7 @@ import logging
 import os
 import queue
 import re
+import shutil
 import signal
 import subprocess
 import sys
@@ -60,6 +61,15 @@ def tracebacks(path: Path) -> int:
         return path.read_text(errors="replace").count("Traceback (most recent call last)")
     except OSError:
         return 0
+
+
+def copy_logs(folder: Path, into: Path | None) -> None:
+    """Copy the processes' logs (`*.log` of `folder`) into `into` (nothing where None)."""
+    if into is None:
+        return
+    into.mkdir(parents=True, exist_ok=True)
+    for path in folder.glob("*.log"):
+        shutil.copyfile(path, into / path.name)
 
 
 def _python(module: str, *args: str) -> list[str]:
