@@ -36,8 +36,11 @@ def test_each_robot_is_seen_by_two_gateways_each_in_a_lane_of_its_own() -> None:
     first, second = (
         next(s for s in layout.sightings(c) if s.robot == "r0") for c in layout.seen_by("r0")
     )
-    assert (first.pose(0.0).x, second.pose(0.0).x) == pytest.approx((NEAR_X, FAR_X))
-    assert layout.lap_start("cam1") == SiteLayout(3, 6, 6, seed=4).lap_start("cam1")
+    assert first.pose(0.0).x == pytest.approx(first.pose(1.0).x)  # no jump at the loop's end
+    for f in (0.0, 0.3, 0.8):  # half a lap apart: near one camera, far from the other
+        assert first.pose(f).x + second.pose(f).x == pytest.approx(NEAR_X + FAR_X)
+    assert layout.sightings("cam1") == SiteLayout(3, 6, 6, seed=4).sightings("cam1")
+    assert layout.sightings("cam1") != SiteLayout(3, 6, 6, seed=5).sightings("cam1")
     assert SiteLayout(3, 4, 4).seen_by("r3") == ["cam3", "cam1"]  # cam0 is gw0's too
 
 

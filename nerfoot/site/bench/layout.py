@@ -9,7 +9,10 @@ along the camera's axis, half a lap later in its second camera than in its first
 while it is near one camera it is far from the other, and the two views' scores (mask
 confidence times footprint pixels) cross twice a lap and the lease moves (edge_runtime.lease).
 Each of a camera's robots drives a lane of its own (a y offset), so the robots never meet
-in a picture. The recordings loop; each camera's starts at a seeded point of its lap.
+in a picture. The recordings loop; each robot starts at a seeded point of its lap. The
+half lap between a robot's two views holds from the recordings' first frames: each gateway
+opens its cameras when it has started, so their start times (a second or two apart on a
+busy box, of an 8 s lap) shift it somewhat.
 """
 
 from __future__ import annotations
@@ -45,8 +48,9 @@ class Sighting:
     robot: str
     lane_y: float
     phase: float
-    """0: at the near end when the recording starts; 0.5 (its second camera): at the far
-    end, so the two cameras' views of it are out of step and the better one changes."""
+    """Where in its lap it is when the recording starts (0: the near end): the robot's own
+    seeded start in its first camera, half a lap later in its second, so the two cameras'
+    views of it are out of step and the better one changes."""
 
     def pose(self, fraction: float) -> Pose2D:
         """Where it is `fraction` (0..1) through the recording's lap: to and fro along the
@@ -128,16 +132,20 @@ class SiteLayout:
         seen = {r: self.seen_by(r) for r in self.robot_names}
         mine = [(r, cams.index(camera)) for r, cams in seen.items() if camera in cams]
         lanes = _lanes(len(mine))
-        return [Sighting(r, y, 0.5 * role) for (r, role), y in zip(mine, lanes, strict=True)]
+        return [
+            Sighting(r, y, (self.lap_start(r) + 0.5 * role) % 1.0)
+            for (r, role), y in zip(mine, lanes, strict=True)
+        ]
 
     def robots_of(self, gateway: str) -> list[str]:
         """The robots any camera of `gateway` sees."""
         cams = set(self.cameras_of(gateway))
         return [r for r in self.robot_names if cams & set(self.seen_by(r))]
 
-    def lap_start(self, camera: str) -> float:
-        """Where (0..1) in its lap `camera`'s recording starts: seeded per camera."""
-        return random.Random(f"{self.seed}:{camera}").random()
+    def lap_start(self, robot: str) -> float:
+        """Where (0..1) in its lap `robot` is when its first camera's recording starts:
+        seeded per robot, so the robots' handovers do not all fall at once."""
+        return random.Random(f"{self.seed}:{robot}").random()
 
 
 def _lanes(count: int) -> list[float]:

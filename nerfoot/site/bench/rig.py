@@ -112,18 +112,14 @@ class SiteBench:
     # -- the pieces
 
     def _recordings(self, folder: Path) -> dict[str, Path]:
-        """Each camera's looped video: its robots driving their lanes, from its lap start."""
+        """Each camera's looped video: its robots driving their lanes."""
         camera, T = default_camera()
         scene = SyntheticScene(camera, T, [np.asarray(FLOOR)], FOOTPRINT)
         frames = _lap_frames(self.options.fps)
         paths = {}
         for cam in self.layout.camera_names:
             sightings = self.layout.sightings(cam)
-            start = self.layout.lap_start(cam)
-            laps = (
-                scene.render([s.pose((start + i / frames) % 1.0) for s in sightings])
-                for i in range(frames)
-            )
+            laps = (scene.render([s.pose(i / frames) for s in sightings]) for i in range(frames))
             paths[cam] = folder / f"{cam}.avi"
             write_recording(
                 paths[cam], laps, self.options.fps, (camera.width, camera.height), "mjpeg"
@@ -285,6 +281,7 @@ class SiteBench:
             metrics = scrape.get(gateway.http_port, "/metrics") or ""
             status = scrape.get(gateway.http_port, "/status")
             out[name] = _Scrape(
+                time.monotonic(),
                 scrape.stage_buckets(metrics, scrape.FRAME_TO_COMMAND),
                 _stops(metrics),
                 {} if status is None else _json(status),
@@ -316,7 +313,7 @@ class SiteBench:
         }
         cpu = {name: _pct(cpu0[name], cpu1[name], wall) for name in pids}
         gateways = {
-            name: _gateway_report(before[name], after[name], wall, cpu[f"gateway:{name}"])
+            name: _gateway_report(before[name], after[name], cpu[f"gateway:{name}"])
             for name in self.gateways
         }
         gateways_ = {n: {"cameras": self.layout.cameras_of(n)} | g for n, g in gateways.items()}
@@ -354,6 +351,8 @@ class SiteBench:
 class _Scrape:
     """What one gateway's /metrics and /status said at one moment."""
 
+    t: float
+    """when /status was read (monotonic s): its counters are per second of this clock"""
     buckets: dict[float, float]
     """frame_to_command's cumulative buckets"""
     stops: Counter[str]
@@ -375,9 +374,7 @@ def _stops(metrics: str) -> Counter[str]:
     return stops
 
 
-def _gateway_report(
-    before: _Scrape, after: _Scrape, seconds: float, cpu_pct: float | None
-) -> dict[str, Any]:
+def _gateway_report(before: _Scrape, after: _Scrape, cpu_pct: float | None) -> dict[str, Any]:
     """One gateway's figures over the window: frame-to-command p50/p99 from its histogram's
     growth (interpolated within buckets, as Prometheus does; above the top bucket, 100 ms,
     the quantile is that bound, and `over_top_bucket_pct` says how many lay above it),
@@ -387,6 +384,7 @@ def _gateway_report(
     p50, p99 = scrape.quantile(buckets, 0.5), scrape.quantile(buckets, 0.99)
     over = scrape.over_top_pct(buckets)
     cams0, cams1 = before.status.get("cameras", {}), after.status.get("cameras", {})
+    seconds = after.t - before.t
     fps, drops = {}, 0
     for cam, c in cams1.items():
         frames = c.get("frames", 0) - cams0.get(cam, {}).get("frames", 0)
