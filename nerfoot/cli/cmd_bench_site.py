@@ -38,8 +38,12 @@ def _bench(args: argparse.Namespace) -> int:
         field = _OPTIONS.get(str(error["loc"][0]), "--" + str(error["loc"][0]))
         raise InputError(f"{error['input']}: {error['msg']}", field=field) from None
     bench = SiteBench(options)
-    with bench.running():
-        report = bench.measure()
+    try:
+        with bench.running():
+            report = bench.measure()
+    except RuntimeError as exc:  # a process that did not start: its log's last lines
+        log.error("bench site: %s", exc)
+        return 1
     for name, gw in report["per_gateway"].items():
         f2c = gw["frame_to_command_ms"]
         log.info("%s: frame-to-command p50 %s ms p99 %s ms", name, f2c["p50"], f2c["p99"])

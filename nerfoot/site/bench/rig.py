@@ -18,6 +18,7 @@ setpoints in between.
 
 from __future__ import annotations
 
+import json
 import logging
 import os
 import shutil
@@ -36,6 +37,7 @@ import numpy as np
 from pydantic import BaseModel, ConfigDict, Field
 
 from drivers import generate_key, write_key
+from edge_runtime.config import RobotConfig
 from edge_runtime.synthetic.closedloop import FLOOR, FOOTPRINT
 from edge_runtime.synthetic.model import make_synthetic_bundle
 from edge_runtime.synthetic.recording import write_recording
@@ -168,7 +170,8 @@ class SiteBench:
             "state_dir": str(folder / gateway),
         }
 
-    def _start_gateway(self, name: str, config: Path, folder: Path) -> _Gateway:
+    def _start_gateway(self, name: str, config: Path, folder: Path, http_port: int) -> _Gateway:
+        """`nerfoot edge run --config config`, its output in `<name>.log`."""
         log_path = folder / f"{name}.log"
         with log_path.open("a") as out:
             proc = subprocess.Popen(
@@ -176,7 +179,7 @@ class SiteBench:
                 stdout=out,
                 stderr=subprocess.STDOUT,
             )
-        return _Gateway(name, proc, 0, log_path)
+        return _Gateway(name, proc, http_port, log_path)
 
     @staticmethod
     def _stop_gateway(gateway: _Gateway) -> None:
@@ -206,13 +209,13 @@ class SiteBench:
             router.start()
             self.router = router
             stack.callback(router.stop)
-            watchdog_s = self._watchdog_s()
             for rid in self.layout.robot_names:
                 listener = RobotListener(
                     rid,
                     folder / f"{rid}.key",
                     router.endpoint,
-                    timeout_s=watchdog_s,
+                    # the gateways' robots keep the default watchdog_ms: the receivers match it
+                    timeout_s=RobotConfig.model_fields["watchdog_ms"].default / 1e3,
                     state_file=folder / f"receiver-{rid}.json",
                     log_path=folder / f"{rid}.log",
                 )
@@ -224,8 +227,7 @@ class SiteBench:
                 port = free_port()
                 config = folder / f"{name}.toml"
                 write_toml(config, self._config(name, folder, router.endpoint, videos, port))
-                gateway = self._start_gateway(name, config, folder)
-                gateway.http_port = port
+                gateway = self._start_gateway(name, config, folder, port)
                 self.gateways[name] = gateway
                 stack.callback(self._stop_gateway, gateway)  # first stopped: before receivers
             self._wait_commanded()
@@ -239,12 +241,6 @@ class SiteBench:
         self.options.logs.mkdir(parents=True, exist_ok=True)
         for path in folder.glob("*.log"):
             shutil.copyfile(path, self.options.logs / path.name)
-
-    def _watchdog_s(self) -> float:
-        """The receivers' watchdog: the gateway config's default `watchdog_ms`."""
-        from edge_runtime.config import RobotConfig  # noqa: PLC0415
-
-        return float(RobotConfig.model_fields["watchdog_ms"].default) / 1e3
 
     def _wait_commanded(self) -> None:
         """Until every robot applied a command; RuntimeError naming what did not start."""
@@ -415,8 +411,6 @@ def _pct(start: float | None, end: float | None, seconds: float) -> float | None
 
 
 def _json(text: str) -> dict[str, Any]:
-    import json  # noqa: PLC0415
-
     value = json.loads(text)
     return value if isinstance(value, dict) else {}
 
