@@ -30,7 +30,7 @@ NEAR_X, FAR_X = 0.7, 2.3
 end as at the far end, more than the lease's hysteresis (1.3)."""
 LAP_S = 8.0
 """One lap, near end to far end and back, in seconds: 0.4 m/s on average, 0.63 m/s at the
-middle (a cosine), within the 0.5 m gate a tracker allows between frames at any fps."""
+middle (a cosine), within the 0.5 m gate a tracker allows between frames at 2 fps or more."""
 LANE_SPAN = (-1.0, 1.0)
 """The lanes' y range (m): inside the synthetic floor (y within 1.5 m) with the robot's
 half width (0.25 m) to spare."""
