@@ -365,6 +365,13 @@ class EdgeConfig(_Section):
         "counters); default $STATE_DIRECTORY (systemd), $NERFOOT_STATE_DIR, or the XDG state "
         "folder",
     )
+    track_log: Path | None = Field(
+        default=None,
+        description="JSON lines file the daemon appends every accepted pose fit to (t, "
+        "camera, robot, x, y, yaw, confidence: docs/site.md), for `nerfoot site register`; "
+        "unset: none written. About 100 bytes a robot a camera a frame (20 MB an hour for "
+        "one robot in two 15 fps cameras): turn it on for a registration drive",
+    )
 
     @model_validator(mode="after")
     def _cross_checks(self) -> EdgeConfig:
@@ -602,6 +609,8 @@ def resolve(config: EdgeConfig, base: Path) -> EdgeConfig:
         data["zenoh"]["operator_key_file"] = base / config.zenoh.operator_key_file
     if config.state_dir is not None:
         data["state_dir"] = base / config.state_dir
+    if config.track_log is not None:
+        data["track_log"] = base / config.track_log
     if config.http.token_file is not None:
         data["http"]["token_file"] = base / config.http.token_file
     for name, cam in config.cameras.items():

@@ -43,6 +43,7 @@ from edge_runtime.safety import Facts, SafetySupervisor, StopReason
 from edge_runtime.safety_metrics import SafetyCollector
 from edge_runtime.sources.base import Frame, create_source
 from edge_runtime.sources.reader import CameraReader
+from edge_runtime.track_log import TrackLog
 from nerfoot.errors import InputError
 from nerfoot.formats.bundle import IDENTITY_KEYS, Bundle
 
@@ -153,6 +154,8 @@ class EdgeDaemon:
         self._ticked_t: float | None = None
         """when the supervisor last began a tick (None before the first)"""
         self._pending: set[asyncio.Task[Any]] = set()
+        self.track_log = None if config.track_log is None else TrackLog(config.track_log)
+        """where accepted pose fits are logged for `nerfoot site register` (None: nowhere)"""
 
     def _readers(self) -> dict[str, CameraReader]:
         return {name: pipe.reader for name, pipe in self.pipelines.items()}
@@ -306,6 +309,8 @@ class EdgeDaemon:
         for ch in self.channels.values():
             await ch.close()
         self._state_pool.shutdown(wait=True)  # a pending latch reaches the disk
+        if self.track_log is not None:
+            self.track_log.close()
         log.info("edge daemon stopped")
 
     # ---- requests from zenoh --------------------------------------------------------------
@@ -432,6 +437,8 @@ class EdgeDaemon:
             obs = seen
             if seen is not None and not tracker.update(seen.pose, seen.t, seen.confidence):
                 obs = None
+            if obs is not None and self.track_log is not None:
+                self.track_log.record(rid, obs)
             confidence = None if seen is None else seen.confidence
             self.views[rid][pipe.name] = CameraView(
                 per.frame.t,

@@ -58,6 +58,7 @@ GROUP_HELP = {
     "experiment": "the paper's experiments (Table I, Table II, Fig. 1 reach)",
     "bench": "performance benchmarks (--json for machine-readable numbers)",
     "lens": "camera intrinsics (K, distortion) for capture.json: chessboard calibration",
+    "site": "the site: every camera's floor frame in one site frame",
 }
 
 

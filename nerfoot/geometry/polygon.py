@@ -44,6 +44,26 @@ class Pose2D:
         out: Points2 = p @ R.T + np.array([self.x, self.y])
         return out
 
+    @classmethod
+    def from_matrix(cls, M: npt.ArrayLike) -> Pose2D:
+        """The pose of a 3x3 SE(2) matrix (its rotation part taken as a rotation)."""
+        m = np.asarray(M, dtype=np.float64)
+        return cls(float(m[0, 2]), float(m[1, 2]), float(np.arctan2(m[1, 0], m[0, 0])))
+
+    def compose(self, other: Pose2D) -> Pose2D:
+        """`self * other`: with self as `T_a_b` and other as `T_b_c`, the pose `T_a_c`
+        (other's frame carried into self's), yaw wrapped to (-pi, pi]."""
+        return Pose2D.from_matrix(self.matrix() @ other.matrix())
+
+    def inverse(self) -> Pose2D:
+        """The inverse transform: `T_b_a` from `T_a_b`."""
+        c, s = np.cos(self.yaw), np.sin(self.yaw)
+        return Pose2D(
+            float(-(c * self.x + s * self.y)),
+            float(s * self.x - c * self.y),
+            float(np.arctan2(-s, c)),
+        )
+
 
 @dataclass(frozen=True, eq=False)
 class Footprint:

@@ -28,6 +28,7 @@ from drivers import Receiver, Setpoint, load_key
 from edge_runtime.config import EdgeConfig
 from edge_runtime.sources.noise import DEFAULT_SIGMA, ReadNoise
 from nerfoot.formats.bundle import load_bundle
+from nerfoot.formats.tomlfile import write_toml
 from nerfoot.geometry import Pose2D
 from nerfoot.sim.drive import DriveConfig, SimSite, SiteRobot
 from nerfoot.sim.world import SimWorld, transform_pose
@@ -35,7 +36,6 @@ from nerfoot.site.config import SitePlan, site_config
 from nerfoot.site.loop import ROBOT, Route
 from nerfoot.site.soak.mjpeg import MjpegServer, Picture
 from nerfoot.site.soak.routes import patrol_routes
-from nerfoot.site.soak.tomlfile import write_toml
 
 log = logging.getLogger(__name__)
 

@@ -1,13 +1,16 @@
-"""A config dict written as the TOML file `nerfoot edge run` reads (atomically)."""
+"""TOML files: read with a one-line error, written atomically from plain dicts (the
+gateway config the soak writes, the site file `nerfoot site register` writes)."""
 
 from __future__ import annotations
 
 import json
+import tomllib
 from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
 from nerfoot.atomic import write_text
+from nerfoot.errors import InputError
 
 
 def _value(value: Any) -> str:
@@ -35,3 +38,16 @@ def toml_text(config: Mapping[str, Any]) -> str:
 def write_toml(path: Path, config: Mapping[str, Any]) -> None:
     """Write `config` to `path` as TOML, atomically."""
     write_text(path, toml_text(config))
+
+
+def read_toml(path: Path) -> dict[str, Any]:
+    """A TOML file's top-level table; InputError naming the file when it is missing,
+    unreadable or not TOML."""
+    try:
+        return tomllib.loads(path.read_text(encoding="utf-8"))
+    except FileNotFoundError:
+        raise InputError("file is missing", path=path) from None
+    except (OSError, UnicodeDecodeError) as exc:
+        raise InputError(f"cannot read ({exc})", path=path) from None
+    except tomllib.TOMLDecodeError as exc:
+        raise InputError(f"not valid TOML ({exc})", path=path) from None
