@@ -20,7 +20,7 @@ from edge_runtime.register import tracks as track_fit
 from nerfoot.errors import InputError
 from nerfoot.formats.bundle import load_bundle
 from nerfoot.formats.markers import load_markers
-from nerfoot.formats.site import Site, SiteCamera, load_site, site_path
+from nerfoot.formats.site import Site, SiteCamera, load_site, site_path, write_site
 from nerfoot.formats.tracks import read_track_logs
 
 
@@ -35,6 +35,11 @@ class Registration:
     """camera -> why it was not registered"""
     details: dict[str, Any] = field(default_factory=dict)
     """the method's own figures (overlaps, markers found)"""
+
+    def write(self) -> None:
+        """Write the site file (atomically), where anything was registered."""
+        if self.registered:
+            write_site(self.path, self.site)
 
     def report(self) -> dict[str, Any]:
         """The `--json` object."""

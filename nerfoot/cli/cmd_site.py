@@ -69,7 +69,6 @@ def register(tree: CommandTree) -> None:
 def _register(args: argparse.Namespace) -> int:
     from edge_runtime.register import run  # noqa: PLC0415  (import-light registration)
     from nerfoot.errors import InputError  # noqa: PLC0415
-    from nerfoot.formats.site import write_site  # noqa: PLC0415
 
     if args.inlier_m is not None and not (math.isfinite(args.inlier_m) and args.inlier_m > 0):
         raise InputError("must be a positive number of metres", field="--inlier-m")
@@ -88,8 +87,7 @@ def _register(args: argparse.Namespace) -> int:
         result = run.from_markers(
             args.config, args.markers, dict(args.picture), out=args.out, **options
         )
-    if result.registered:
-        write_site(result.path, result.site)
+    result.write()
     if args.json:
         emit_json(result.report())
     else:

@@ -1,0 +1,283 @@
+"""`nerfoot site register` on the real path, judged by the simulator's truth: the robot
+carried through two cameras' overlap in the simulated room, tracked from the rendered
+frames by the gateway daemon (`EdgeDaemon` on the bundle, the world's cameras as `sim`
+sources), its poses written by the daemon's own `track_log`, registered from that log
+exactly as on a site (`edge_runtime.register.run.from_tracks` on the config file), and the
+site file compared with the truth.
+
+The robot follows a path of straight runs between random points of the overlap (the free
+floor both cameras see, shrunk by the robot's reach so all of it is in both views), at
+`SPEED_M_S`, turning in place at `TURN_RAD_S` between runs; its pose is set before each
+render, as `SimSite` sets a driven robot's, so the commands the daemon sends are received
+and do nothing. Everything from the rendered frames on (segmenter, pose fit, tracker,
+the log, registration) is the gateway's.
+
+The truth is carried through each camera's calibration (`nerfoot.site.frames`): points of
+the overlap in each bundle floor frame, as the daemon sees them, and the rigid transform
+between the two sets. For a bundle of the simulator's truth it is the world's
+`T_world_floor` of each camera exactly.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+import time
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import numpy.typing as npt
+import shapely
+from shapely.geometry import Point, Polygon
+
+from drivers import Receiver, load_key
+from edge_runtime.config import EdgeConfig
+from edge_runtime.daemon import EdgeDaemon
+from edge_runtime.daemon_thread import DaemonThread
+from edge_runtime.register.run import Registration, from_tracks
+from nerfoot.errors import InputError
+from nerfoot.formats.bundle import load_bundle
+from nerfoot.formats.tomlfile import write_toml
+from nerfoot.formats.tracks import TrackRecord, read_track_log
+from nerfoot.geometry import Pose2D, apply, invert
+from nerfoot.geometry.rigid import kabsch_2d
+from nerfoot.net import free_port
+from nerfoot.sim.world import SimWorld, transform_pose
+from nerfoot.site.config import SitePlan, site_config
+from nerfoot.site.frames import through_the_image, true_calibration
+from nerfoot.site.loop import ROBOT
+
+log = logging.getLogger(__name__)
+
+SPEED_M_S = 0.3
+"""The robot's speed along a run: a building robot near people, below the limits' 0.5."""
+TURN_RAD_S = 1.0
+_RUNS = 40
+"""Runs a path is planned with (more than any drive uses: it repeats when it ends)."""
+_TRUTH_GRID_M = 0.25
+"""Spacing of the overlap's points the truth is carried through."""
+
+
+@dataclass(frozen=True)
+class Path2D:
+    """Keyframes (times (K,), world poses (K, 3)) the robot moves between linearly."""
+
+    times: npt.NDArray[np.float64]
+    poses: npt.NDArray[np.float64]
+
+    def at(self, t: float) -> Pose2D:
+        """The pose at `t` seconds from the start (the path repeats)."""
+        t = t % float(self.times[-1])
+        x, y, yaw = (float(np.interp(t, self.times, self.poses[:, k])) for k in range(3))
+        return Pose2D(x, y, math.atan2(math.sin(yaw), math.cos(yaw)))
+
+
+def overlap_region(world: SimWorld, a: str, b: str, reach_m: float) -> Polygon:
+    """The free floor both cameras see (world frame), less `reach_m` at its edges."""
+    seen = [Polygon().union(*world.drivable_floor(c, frame="world")) for c in (a, b)]
+    region = seen[0].intersection(seen[1]).buffer(-reach_m)
+    if region.is_empty:
+        raise ValueError(f"cameras {a} and {b} share no floor the robot fits on")
+    return max(getattr(region, "geoms", [region]), key=lambda g: g.area)
+
+
+def random_path(region: Polygon, seed: int) -> Path2D:
+    """Straight runs between random points of `region` (each run inside it), turning in
+    place between them; the seed decides."""
+    rng = np.random.default_rng(seed)
+    x0, y0, x1, y1 = region.bounds
+
+    def point() -> npt.NDArray[np.float64]:
+        while True:
+            p = rng.uniform((x0, y0), (x1, y1))
+            if region.contains(Point(p)):
+                return p
+
+    here = point()
+    yaw = float(rng.uniform(-math.pi, math.pi))
+    times, poses = [0.0], [(here[0], here[1], yaw)]
+    while len(times) < 2 * _RUNS:
+        there = point()
+        run = there - here
+        if not region.contains(shapely.LineString([here, there])) or np.hypot(*run) < 0.5:
+            continue
+        heading = math.atan2(run[1], run[0])
+        turn = math.atan2(math.sin(heading - yaw), math.cos(heading - yaw))
+        yaw += turn
+        times.append(times[-1] + abs(turn) / TURN_RAD_S)
+        poses.append((here[0], here[1], yaw))
+        times.append(times[-1] + float(np.hypot(*run)) / SPEED_M_S)
+        poses.append((there[0], there[1], yaw))
+        here = there
+    return Path2D(np.asarray(times), np.asarray(poses))
+
+
+def overlap_grid(region: Polygon) -> npt.NDArray[np.float64]:
+    """Points of `region` (N, 2) every `_TRUTH_GRID_M`."""
+    x0, y0, x1, y1 = region.bounds
+    xs, ys = np.arange(x0, x1, _TRUTH_GRID_M), np.arange(y0, y1, _TRUTH_GRID_M)
+    grid = np.stack(np.meshgrid(xs, ys), axis=-1).reshape(-1, 2)
+    inside: npt.NDArray[np.float64] = grid[shapely.contains_xy(region, grid[:, 0], grid[:, 1])]
+    return inside
+
+
+def true_transform(
+    world: SimWorld, bundle_root: Path, a: str, b: str, region: Polygon
+) -> tuple[Pose2D, npt.NDArray[np.float64]]:
+    """`T_a_b` between the bundle's floor frames of cameras a and b, from the truth carried
+    through each camera's calibration (module docstring), and the overlap's points in b's
+    bundle floor frame (N, 2)."""
+    bundle = load_bundle(bundle_root, verify_models=False)
+    grid = overlap_grid(region)
+    seen = []
+    for cam in (a, b):
+        in_floor = apply(
+            invert(world.T_world_floor(cam)), np.column_stack([grid, np.zeros(len(grid))])
+        )
+        in_floor[:, 2] = 0.0  # the poses' headings: none is needed for points
+        seen.append(through_the_image(in_floor, true_calibration(world, cam), bundle.camera(cam)))
+    return kabsch_2d(seen[1][:, :2], seen[0][:, :2]), seen[1][:, :2]
+
+
+def _pose_errors(
+    world: SimWorld,
+    bundle_root: Path,
+    records: list[TrackRecord],
+    path: Path2D,
+    wall_start: float,
+) -> dict[str, dict[str, float]]:
+    """Each camera's logged positions against the truth at their capture times (in the
+    camera's bundle floor frame, carried through its calibration)."""
+    bundle = load_bundle(bundle_root, verify_models=False)
+    out = {}
+    for cam in sorted({r.camera for r in records}):
+        mine = [r for r in records if r.camera == cam]
+        true_world = [path.at(r.t - wall_start) for r in mine]
+        in_floor = [transform_pose(invert(world.T_world_floor(cam)), p) for p in true_world]
+        truth = through_the_image(
+            np.array([[p.x, p.y, p.yaw] for p in in_floor]),
+            true_calibration(world, cam),
+            bundle.camera(cam),
+        )
+        error = np.array([[r.x, r.y] for r in mine]) - truth[:, :2]
+        out[cam] = {
+            "rms_m": float(np.sqrt(np.mean(np.sum(error**2, axis=1)))),
+            "bias_m": float(np.hypot(*error.mean(axis=0))),
+        }
+    return out
+
+
+@dataclass(frozen=True)
+class DriveResult:
+    """One registration drive: what registration wrote and how far it is from the truth."""
+
+    registration: Registration
+    truth: Pose2D
+    """`T_a_b`, the b floor frame in a's (a the reference: the site frame)"""
+    error_m: float
+    """distance of the registered b origin from the true one"""
+    error_deg: float
+    """heading error of the registered b frame"""
+    overlap_error_m: float
+    """RMS over the overlap's points of how far the registration misplaces them"""
+    pose_errors: dict[str, dict[str, float]]
+    """camera -> the logged positions against the truth at their capture times: `rms_m`,
+    and `bias_m`, the length of their mean error (what no fit can average away)"""
+    records: int
+    seconds: float
+
+    def to_json(self) -> dict[str, Any]:
+        """Plain JSON: the errors, the truth and the registration's report."""
+        return {
+            "error_m": self.error_m,
+            "error_deg": self.error_deg,
+            "overlap_error_m": self.overlap_error_m,
+            "truth": {
+                "x": self.truth.x,
+                "y": self.truth.y,
+                "yaw_deg": math.degrees(self.truth.yaw),
+            },
+            "pose_errors": self.pose_errors,
+            "records": self.records,
+            "seconds": self.seconds,
+            "registration": self.registration.report(),
+        }
+
+
+def registration_drive(
+    bundle_root: Path,
+    robot: str,
+    folder: Path,
+    *,
+    cameras: tuple[str, str] = ("cam1", "cam2"),
+    seed: int = 0,
+    seconds: float = 40.0,
+    world_path: Path | None = None,
+) -> DriveResult:
+    """Drive the robot through the overlap of `cameras` for `seconds`, with the daemon
+    logging its tracks in `folder`, then register from that log (module docstring)."""
+    a, b = cameras
+    bundle = load_bundle(bundle_root)
+    if folder.exists() and any(folder.iterdir()):
+        raise InputError("is not empty: give a new folder for the drive's files", path=folder)
+    folder.mkdir(parents=True, exist_ok=True)
+    with SimWorld.load(world_path, robots={ROBOT: robot}, seed=seed) as world:
+        reach = float(np.max(np.hypot(*world.robot_footprint(ROBOT).points.T)))
+        region = overlap_region(world, a, b, reach)
+        path = random_path(region, seed)
+        track_log = folder / "tracks.jsonl"
+        port = free_port()
+        links = {ROBOT: {"connect": [f"tcp/127.0.0.1:{port}"], "listen": []}}
+        raw = site_config(
+            world,
+            bundle,
+            SitePlan({ROBOT: cameras}),
+            folder,
+            links,
+            extra={"track_log": str(track_log)},
+        )
+        config_path = folder / "gateway.toml"
+        write_toml(config_path, raw)
+        config = EdgeConfig.model_validate(raw)
+        start = time.monotonic()
+        wall_start = time.time() - (time.monotonic() - start)
+
+        def poses() -> dict[str, Pose2D]:
+            return {ROBOT: path.at(time.monotonic() - start)}
+
+        world.set_robot_pose(ROBOT, poses()[ROBOT])
+        robot_config = config.robots[ROBOT]
+        with (
+            Receiver(
+                "zenoh",
+                ROBOT,
+                load_key(robot_config.key_file),
+                options={"listen": [f"tcp/127.0.0.1:{port}"]},
+                timeout_s=robot_config.watchdog_ms / 1e3,
+            ),
+            DaemonThread(EdgeDaemon(config, context={"sim_world": world, "poses": poses})),
+        ):
+            time.sleep(seconds)
+        truth, points = true_transform(world, bundle_root, a, b, region)
+        errors = _pose_errors(world, bundle_root, read_track_log(track_log), path, wall_start)
+    registration = from_tracks(config_path, [track_log], reference=a)
+    registration.write()
+    records = int(registration.details["records"])
+    if b not in registration.registered:
+        nan = float("nan")
+        return DriveResult(registration, truth, nan, nan, nan, errors, records, seconds)
+    found = registration.registered[b].T_site_floor
+    turn = math.atan2(math.sin(found.yaw - truth.yaw), math.cos(found.yaw - truth.yaw))
+    miss = np.linalg.norm(found.apply(points) - truth.apply(points), axis=1)
+    return DriveResult(
+        registration,
+        truth,
+        error_m=math.hypot(found.x - truth.x, found.y - truth.y),
+        error_deg=abs(math.degrees(turn)),
+        overlap_error_m=float(np.sqrt(np.mean(miss**2))),
+        pose_errors=errors,
+        records=records,
+        seconds=seconds,
+    )

@@ -1,0 +1,79 @@
+"""The daemon's track log and registration from it: two synthetic cameras whose bundle
+floor frames differ by a known rigid transform, the robot driven through both views, the
+daemon logging every accepted pose fit, and `site register` recovering the transform."""
+
+from __future__ import annotations
+
+import math
+import time
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pytest
+
+from edge_runtime.daemon import EdgeDaemon
+from edge_runtime.daemon_thread import DaemonThread
+from edge_runtime.register.run import from_tracks
+from edge_runtime.synthetic.model import make_synthetic_bundle
+from edge_runtime.synthetic.scene import SyntheticScene, default_camera
+from edge_runtime.synthetic.world import SyntheticWorld
+from nerfoot.formats.tracks import read_track_log
+from nerfoot.geometry import Pose2D, look_at
+from nerfoot.net import free_port
+from tests.edge.conftest import FOOTPRINT
+from tests.edge.harness import config, link_options, receiver, wait, write_toml
+
+pytestmark = [pytest.mark.gateway, pytest.mark.slow]
+
+CORRIDOR = [[-0.5, -1.2], [5.5, -1.2], [5.5, 1.2], [-0.5, 1.2]]
+FAR_FLOOR = Pose2D(1.0, 0.5, math.radians(20.0))
+"""the far camera's bundle floor frame in the near one's (the world here)"""
+
+
+def test_the_daemon_logs_tracks_that_register_its_cameras(
+    tmp_path: Path, key_file: Path, make_config: Callable[..., dict[str, Any]]
+) -> None:
+    near, T_near = default_camera()
+    T_far = look_at(eye=(1.5, 0.0, 2.6), target=(4.5, 0.0, 0.0))
+    G = np.eye(4)
+    G[:2, :2], G[:2, 3] = FAR_FLOOR.matrix()[:2, :2], (FAR_FLOOR.x, FAR_FLOOR.y)
+    bundle = make_synthetic_bundle(
+        tmp_path / "bundle", {"near": (near, T_near), "far": (near, T_far @ G)}, FOOTPRINT
+    )
+    floor = [np.asarray(CORRIDOR, float)]
+    world = SyntheticWorld(
+        {
+            "near": SyntheticScene(near, T_near, floor, FOOTPRINT),
+            "far": SyntheticScene(near, T_far, floor, FOOTPRINT),
+        },
+        {"r1": Pose2D(1.2, -0.3, 0.1)},
+    )
+    port = free_port()
+    log = tmp_path / "tracks.jsonl"
+    raw = make_config("near", bundle__path=str(bundle.root), track_log=str(log))
+    cam = raw["cameras"].pop("cam0")
+    for name in ("near", "far"):
+        raw["cameras"][name] = {**cam, "source": name, "kind": "synthetic", "calibration": name}
+    raw["robots"]["r1"]["options"] = link_options(port)
+    raw["robots"]["r1"]["goals"] = []
+    with (
+        receiver("r1", key_file, port),  # the commands reach a robot, the test drives it
+        DaemonThread(EdgeDaemon(config(raw), context={"world": world})) as d,
+    ):
+        wait(lambda: d.daemon.handover["r1"].camera == "near", what="the robot tracked")
+        world.apply("r1", 0.6, 0.12)  # a gentle arc through both views
+        wait(lambda: world.poses()["r1"].x > 4.3, timeout=15, what="the drive through")
+        world.apply("r1", 0.0, 0.0)
+        time.sleep(0.2)
+    records = read_track_log(log)
+    assert {r.camera for r in records} == {"near", "far"} and {r.robot for r in records} == {"r1"}
+    config_path = write_toml(tmp_path / "gateway.toml", raw)
+    result = from_tracks(config_path, [log], reference="near")
+    assert result.unregistered == {}
+    found = result.registered["far"]
+    turn = math.degrees(found.T_site_floor.yaw - FAR_FLOOR.yaw)
+    assert math.hypot(found.x - FAR_FLOOR.x, found.y - FAR_FLOOR.y) < 0.03 and abs(turn) < 0.5
+    assert found.via == "near" and found.residuals is not None
+    assert found.residuals.inliers >= 20
