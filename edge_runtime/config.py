@@ -533,7 +533,22 @@ def _file_errors(config: EdgeConfig) -> list[str]:
     for name, cam in config.cameras.items():
         if cam.floor.mask is not None and not cam.floor.mask.is_file():
             errors.append(f"cameras.{name}.floor.mask: no such file {cam.floor.mask}")
+    if config.track_log is not None and (problem := _unwritable(config.track_log)):
+        errors.append(f"track_log: {problem}")
     return errors
+
+
+def _unwritable(path: Path) -> str | None:
+    """Why the daemon could not append to `path` (None: it could): a folder in its place,
+    or its nearest existing folder not writable (the daemon makes the missing ones)."""
+    if path.is_dir():
+        return f"{path} is a folder"
+    if path.exists():
+        return None if os.access(path, os.W_OK) else f"{path} is not writable"
+    folder = path.parent
+    while not folder.exists():
+        folder = folder.parent
+    return None if os.access(folder, os.W_OK | os.X_OK) else f"cannot write in {folder}"
 
 
 def _planner_errors(config: EdgeConfig) -> list[str]:

@@ -224,6 +224,10 @@ UNWORKABLE: dict[str, tuple[Callable[[dict[str, Any], Path], None], str]] = {
         lambda c, _: c["cameras"]["cam0"].update(options={"buffer": 3}),
         r"cameras\.cam0\.options\.buffer: Extra inputs are not permitted",
     ),
+    "track log where a folder is": (
+        lambda c, tmp: c.update(track_log=str(tmp)),
+        r"track_log: .* is a folder",
+    ),
     "daemon endpoint zenoh cannot parse": (
         lambda c, _: c["zenoh"].update(enabled=True, listen=["localhost"]),
         r"zenoh: zenoh refuses these settings: .*localhost",

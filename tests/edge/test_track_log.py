@@ -15,23 +15,26 @@ import pytest
 
 from edge_runtime.daemon import EdgeDaemon
 from edge_runtime.daemon_thread import DaemonThread
+from edge_runtime.perception.pose import Observation
 from edge_runtime.register.run import from_tracks
 from edge_runtime.synthetic.model import make_synthetic_bundle
 from edge_runtime.synthetic.scene import SyntheticScene, default_camera
 from edge_runtime.synthetic.world import SyntheticWorld
+from edge_runtime.track_log import TrackLog
 from nerfoot.formats.tracks import read_track_log
 from nerfoot.geometry import Pose2D, look_at
 from nerfoot.net import free_port
 from tests.edge.conftest import FOOTPRINT
 from tests.edge.harness import config, link_options, receiver, wait, write_toml
 
-pytestmark = [pytest.mark.gateway, pytest.mark.slow]
+pytestmark = pytest.mark.gateway
 
 CORRIDOR = [[-0.5, -1.2], [5.5, -1.2], [5.5, 1.2], [-0.5, 1.2]]
 FAR_FLOOR = Pose2D(1.0, 0.5, math.radians(20.0))
 """the far camera's bundle floor frame in the near one's (the world here)"""
 
 
+@pytest.mark.slow
 def test_the_daemon_logs_tracks_that_register_its_cameras(
     tmp_path: Path, key_file: Path, make_config: Callable[..., dict[str, Any]]
 ) -> None:
@@ -77,3 +80,31 @@ def test_the_daemon_logs_tracks_that_register_its_cameras(
     assert math.hypot(found.x - FAR_FLOOR.x, found.y - FAR_FLOOR.y) < 0.03 and abs(turn) < 0.5
     assert found.via == "near" and found.residuals is not None
     assert found.residuals.inliers >= 20
+
+
+def _observation(t: float) -> Observation:
+    return Observation(
+        "cam0", t, Pose2D(1.0, 2.0, 0.5), 0.9, np.zeros((0, 2)), np.zeros((0, 2)), 100
+    )
+
+
+def test_the_log_keeps_order_and_a_failed_write_stops_it_with_one_error(
+    tmp_path: Path, caplog: pytest.LogCaptureFixture
+) -> None:
+    path = tmp_path / "logs" / "tracks.jsonl"
+    log = TrackLog(path)
+    now = time.monotonic()
+    for k in range(50):
+        log.record("r1", _observation(now + 0.01 * k))
+    log.close()
+    records = read_track_log(path)
+    assert [r.t for r in records] == sorted(r.t for r in records) and len(records) == 50
+    assert abs(records[0].t - time.time()) < 5.0  # capture times on the wall clock
+    blocked = tmp_path / "file"
+    blocked.write_text("")
+    broken = TrackLog(blocked / "tracks.jsonl")  # its folder cannot be made
+    for k in range(3):
+        broken.record("r1", _observation(now + k))
+    broken.close()
+    errors = [r for r in caplog.records if r.levelname == "ERROR"]
+    assert len(errors) == 1 and "no more records are written" in errors[0].getMessage()
