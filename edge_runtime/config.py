@@ -35,6 +35,7 @@ from drivers.errors import DriverError
 from drivers.messages import Limits
 from drivers.transport import ROBOT_ID, Role, check_robot_id, parse_options, transport_class
 from nerfoot.errors import InputError
+from nerfoot.formats.site import SITE_FILE
 
 Point = tuple[float, float]
 
@@ -365,6 +366,12 @@ class EdgeConfig(_Section):
         "counters); default $STATE_DIRECTORY (systemd), $NERFOOT_STATE_DIR, or the XDG state "
         "folder",
     )
+    site: Path | None = Field(
+        default=None,
+        description="site file (nerfoot-site/1, `nerfoot site register`): goals given in the "
+        "site frame are carried into each camera's floor frame through it, and /status gives "
+        "each robot's site pose; unset: site.toml beside this file where there is one",
+    )
     track_log: Path | None = Field(
         default=None,
         description="JSON lines file the daemon appends every accepted pose fit to (t, "
@@ -535,6 +542,13 @@ def _file_errors(config: EdgeConfig) -> list[str]:
             errors.append(f"cameras.{name}.floor.mask: no such file {cam.floor.mask}")
     if config.track_log is not None and (problem := _unwritable(config.track_log)):
         errors.append(f"track_log: {problem}")
+    if config.site is not None:
+        from nerfoot.formats.site import load_site  # noqa: PLC0415  (the format's own rules)
+
+        try:
+            load_site(config.site)
+        except InputError as exc:
+            errors.append(f"site: {exc}")
     return errors
 
 
@@ -622,10 +636,11 @@ def resolve(config: EdgeConfig, base: Path) -> EdgeConfig:
         data["zenoh"]["config"] = base / config.zenoh.config
     if config.zenoh.operator_key_file is not None:
         data["zenoh"]["operator_key_file"] = base / config.zenoh.operator_key_file
-    if config.state_dir is not None:
-        data["state_dir"] = base / config.state_dir
-    if config.track_log is not None:
-        data["track_log"] = base / config.track_log
+    for key in ("state_dir", "track_log", "site"):
+        if getattr(config, key) is not None:
+            data[key] = base / getattr(config, key)
+    if config.site is None and (base / SITE_FILE).is_file():
+        data["site"] = base / SITE_FILE
     if config.http.token_file is not None:
         data["http"]["token_file"] = base / config.http.token_file
     for name, cam in config.cameras.items():

@@ -46,6 +46,7 @@ from edge_runtime.sources.reader import CameraReader
 from edge_runtime.track_log import TrackLog
 from nerfoot.errors import InputError
 from nerfoot.formats.bundle import IDENTITY_KEYS, Bundle
+from nerfoot.formats.site import Site, load_site
 
 if TYPE_CHECKING:
     from drivers import CommandLink
@@ -156,6 +157,8 @@ class EdgeDaemon:
         self._pending: set[asyncio.Task[Any]] = set()
         self.track_log = None if config.track_log is None else TrackLog(config.track_log)
         """where accepted pose fits are logged for `nerfoot site register` (None: nowhere)"""
+        self.site: Site | None = None
+        """the site file (None: none, or it failed to load): site goals and site poses"""
 
     def _readers(self) -> dict[str, CameraReader]:
         return {name: pipe.reader for name, pipe in self.pipelines.items()}
@@ -171,6 +174,11 @@ class EdgeDaemon:
         except InputError as exc:
             self.bundle_error = str(exc)
             log.error("bundle refused, robots kept stopped: %s", exc)
+        if self.config.site is not None:
+            try:
+                self.site = load_site(self.config.site)
+            except InputError as exc:
+                log.error("site file refused, goals in the site frame will be: %s", exc)
         for ch in self.channels.values():
             await ch.ensure_link(time.monotonic())
             if ch.estopped:  # latched before the restart: e-stop before anything else
@@ -324,7 +332,7 @@ class EdgeDaemon:
         if self.planning is None:
             return
         try:
-            error = self.planning.goal_from_message(rid, msg, set(self.config.cameras))
+            error = self.planning.goal_from_message(rid, msg, set(self.config.cameras), self.site)
         except Exception as exc:  # nothing a message holds may end the handler
             error = f"{type(exc).__name__}: {exc}"
         if error:
@@ -651,14 +659,18 @@ class EdgeDaemon:
         ch = self.channels[rid]
         cam = self.handover[rid].camera
         track = self.pipelines[cam].trackers[rid].track if cam in self.pipelines else None
-        pose = None
+        pose = site_pose = None
         if track is not None:
             pose = {"x": track.pose.x, "y": track.pose.y, "yaw": track.pose.yaw}
+            if self.site is not None and cam in self.site.cameras:
+                there = self.site.to_site(cam, track.pose)
+                site_pose = {"x": there.x, "y": there.y, "yaw": there.yaw}
         return {
             "robot": rid,
             "t": now,
             "camera": cam,
             "pose": pose,
+            "site_pose": site_pose,
             "confidence": track.confidence if track else 0.0,
             "tracked": bool(track and now - track.t <= self.config.safety.track_loss_s),
             "command": {"v": ch.last[0], "w": ch.last[1]},

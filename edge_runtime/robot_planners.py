@@ -19,6 +19,7 @@ from edge_runtime.planner import DrivableFloor, Goal, Planner, PlannerParams, Pl
 from edge_runtime.safety import StopReason
 from nerfoot.errors import InputError
 from nerfoot.formats.bundle import BundleCamera
+from nerfoot.formats.site import Site
 from nerfoot.geometry import Footprint, Pose2D
 from nerfoot.geometry.types import Points2
 
@@ -141,12 +142,17 @@ class Planning:
         for key in [k for k in self._goals if k[0] == rid]:
             del self._goals[key]
 
-    def goal_from_message(self, rid: str, msg: Any, cameras: set[str]) -> str | None:
-        """A goal from zenoh; returns why it was refused, or None."""
+    def goal_from_message(
+        self, rid: str, msg: Any, cameras: set[str], site: Site | None = None
+    ) -> str | None:
+        """A goal from zenoh; returns why it was refused, or None. A site-frame goal is
+        carried into the floor frame of each of the robot's cameras that `site` holds."""
         try:
             goal = Goal.from_json(msg, source=f"nerfoot/{rid}/goal")
         except InputError as exc:
             return str(exc)
+        if goal.frame == "site":
+            return self._site_goal(rid, goal, site)
         if goal.camera not in cameras:
             return f"unknown camera {goal.camera!r}"
         self.set_goal(rid, goal.camera, goal)
@@ -156,6 +162,24 @@ class Planning:
             goal.camera,
             goal.waypoints,
             extra={"robot": rid, "camera": goal.camera},
+        )
+        return None
+
+    def _site_goal(self, rid: str, goal: Goal, site: Site | None) -> str | None:
+        """Set a site-frame goal in every registered camera of `rid`; why not, or None."""
+        if site is None:
+            return "a site-frame goal needs the gateway's site file (docs/site.md)"
+        watching = sorted(cam for r, cam in self._planners if r == rid and cam in site.cameras)
+        if not watching:
+            return "none of the robot's cameras is in the site file"
+        for cam in watching:
+            self.set_goal(rid, cam, goal.carried(site.cameras[cam].T_site_floor.inverse(), cam))
+        log.info(
+            "robot %s: new site goal %s, in %s",
+            rid,
+            goal.waypoints,
+            ", ".join(watching),
+            extra={"robot": rid},
         )
         return None
 

@@ -2,7 +2,9 @@
 
 A goal arrives from the config file or as JSON on zenoh `nerfoot/<robot>/goal`:
 `{"camera": "cam0", "pose": [x, y, yaw]}` or
-`{"camera": "cam0", "waypoints": [[x, y], ...], "yaw": 1.57, "tolerance_m": 0.1}`.
+`{"camera": "cam0", "waypoints": [[x, y], ...], "yaw": 1.57, "tolerance_m": 0.1}`; with
+`"frame": "site"` and no camera, the coordinates are the site frame's (docs/site.md), and
+the gateway carries the goal into each camera's floor frame (`Goal.carried`).
 Bad input, NaN and infinity included, is an `InputError` naming the field, never another
 exception: a goal comes from the network.
 """
@@ -11,8 +13,8 @@ from __future__ import annotations
 
 import json
 import math
-from dataclasses import dataclass
-from typing import Any
+from dataclasses import dataclass, replace
+from typing import Any, Literal
 
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
 
@@ -34,6 +36,8 @@ class Goal:
     tolerance_m: float = 0.15
     yaw_tolerance_rad: float = 0.2
     camera: str | None = None
+    frame: Literal["camera", "site"] = "camera"
+    """`site`: the coordinates are the site frame's (and `camera` is None)"""
 
     def __post_init__(self) -> None:
         if not 1 <= len(self.waypoints) <= MAX_WAYPOINTS:
@@ -45,6 +49,19 @@ class Goal:
             raise ValueError("yaw must be finite")
         if self.tolerance_m <= 0.0 or self.yaw_tolerance_rad <= 0.0:
             raise ValueError("tolerances must be positive")
+
+    def carried(self, T_floor_site: Pose2D, camera: str) -> Goal:
+        """This site-frame goal in `camera`'s floor frame, `T_floor_site` taking site
+        coordinates there (waypoints moved, the heading turned)."""
+        moved = T_floor_site.apply(self.waypoints)
+        yaw = None if self.yaw is None else wrap_angle(self.yaw + T_floor_site.yaw)
+        return replace(
+            self,
+            waypoints=tuple((float(x), float(y)) for x, y in moved),
+            yaw=yaw,
+            camera=camera,
+            frame="camera",
+        )
 
     @classmethod
     def pose(cls, x: float, y: float, yaw: float | None = None, **kw: Any) -> Goal:
@@ -80,6 +97,7 @@ class Goal:
                     tolerance_m=msg.tolerance_m,
                     yaw_tolerance_rad=msg.yaw_tolerance_rad,
                     camera=msg.camera,
+                    frame=msg.frame,
                 )
             assert msg.waypoints is not None
             return cls(
@@ -88,13 +106,16 @@ class Goal:
                 tolerance_m=msg.tolerance_m,
                 yaw_tolerance_rad=msg.yaw_tolerance_rad,
                 camera=msg.camera,
+                frame=msg.frame,
             )
         except ValueError as exc:
             raise InputError(str(exc), path=source) from None
 
     def to_json(self) -> dict[str, Any]:
         """The message form (`from_json` reads it back)."""
+        frame = {"frame": "site"} if self.frame == "site" else {}
         return {
+            **frame,
             "camera": self.camera,
             "waypoints": [list(p) for p in self.waypoints],
             "yaw": self.yaw,
@@ -107,6 +128,10 @@ class _GoalMessage(BaseModel):
     model_config = ConfigDict(extra="forbid", frozen=True)
 
     camera: str | None = Field(default=None, description="camera whose floor frame is used")
+    frame: Literal["camera", "site"] = Field(
+        default="camera",
+        description="`site`: coordinates in the site frame, no camera (docs/site.md)",
+    )
     pose: tuple[float, float, float | None] | None = Field(
         default=None, description="[x, y, yaw] (yaw may be null)"
     )
@@ -123,6 +148,8 @@ class _GoalMessage(BaseModel):
     def _one_kind(self) -> _GoalMessage:
         if (self.pose is None) == (self.waypoints is None):
             raise ValueError("give exactly one of `pose` or `waypoints`")
+        if self.frame == "site" and self.camera is not None:
+            raise ValueError("a site-frame goal names no camera")
         if self.pose is not None and self.yaw is not None:
             raise ValueError("`yaw` goes with `waypoints`; a `pose` carries its own")
         values = list(self.pose or ()) + [c for p in self.waypoints or () for c in p]

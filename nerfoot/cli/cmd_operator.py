@@ -3,7 +3,8 @@ over zenoh.
 
 `estop ROBOT` latches an e-stop (signed with `--key`, plain `stop` without: the gateway
 honours both); `estop ROBOT --clear --key OPERATOR_KEY` releases it; `goal ROBOT --camera C
---waypoints X,Y ... --key OPERATOR_KEY` sends a goal. Clears and goals are signed under the
+--waypoints X,Y ... --key OPERATOR_KEY` sends a goal (`--frame site` instead of `--camera`:
+in the site frame, docs/site.md). Clears and goals are signed under the
 operator key (drivers/operator.py) and refused by the gateway otherwise. The message is put
 once the gateway's subscriber is seen (up to `--wait`); exit 1 when none was seen.
 
@@ -54,7 +55,14 @@ def register(tree: CommandTree) -> None:
 
     goal = tree.command("goal", run_goal, help="send a robot a signed goal through the gateway")
     goal.add_argument("robot", help="robot id")
-    goal.add_argument("--camera", required=True, help="camera whose floor frame the goal is in")
+    goal.add_argument("--camera", help="camera whose floor frame the goal is in")
+    goal.add_argument(
+        "--frame",
+        choices=("camera", "site"),
+        default="camera",
+        help="site: the waypoints are in the site frame (no --camera); the gateway carries "
+        "them into each camera's floor frame through its site file (docs/site.md)",
+    )
     goal.add_argument(
         "--waypoints", nargs="+", required=True, metavar="X,Y", help="floor points in metres"
     )
@@ -105,10 +113,12 @@ def run_goal(args: argparse.Namespace) -> int:
 
     if args.yaw is not None and not math.isfinite(args.yaw):
         raise InputError("must be a finite number", field="--yaw")
-    message: dict[str, Any] = {
-        "camera": args.camera,
-        "waypoints": [_point(text) for text in args.waypoints],
-    }
+    if (args.frame == "camera") != (args.camera is not None):
+        raise InputError(
+            "give --camera for a camera-frame goal, none with --frame site", field="--camera"
+        )
+    where = {"camera": args.camera} if args.frame == "camera" else {"frame": "site"}
+    message: dict[str, Any] = {**where, "waypoints": [_point(text) for text in args.waypoints]}
     if args.yaw is not None:
         message["yaw"] = args.yaw
     Goal.from_json(message, source="--waypoints")  # what the gateway would refuse, refused here

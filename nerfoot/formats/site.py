@@ -30,6 +30,8 @@ from nerfoot.geometry import Pose2D
 from nerfoot.geometry.rigid import RigidFit
 
 FORMAT = "nerfoot-site/1"
+SITE_FILE = "site.toml"
+"""The site file's name beside a gateway config (where `site` in the config is unset)."""
 
 Method = Literal["reference", "tracks", "markers", "manual"]
 
@@ -155,8 +157,8 @@ class Site(_Strict):
 
 
 def site_path(config: Path) -> Path:
-    """Where a gateway config's site file lies: `site.toml` beside it."""
-    return config.parent / "site.toml"
+    """Where a gateway config's site file lies by default: `site.toml` beside it."""
+    return config.parent / SITE_FILE
 
 
 def load_site(path: str | Path) -> Site:

@@ -418,10 +418,24 @@ def test_bad_goal_messages_are_input_errors(message: Any) -> None:
         ["goal", ROBOT, "--camera", "c", "--waypoints", *["1,2"] * 257, "--key", "KEY"],
         ["goal", "r/1", "--camera", "c", "--waypoints", "1,2", "--key", "KEY"],
         ["goal", ROBOT, "--camera", "c", "--waypoints", "1,2", "--key", "missing.key"],
+        ["goal", ROBOT, "--waypoints", "1,2", "--key", "KEY"],
+        ["goal", ROBOT, "--frame", "site", "--camera", "c", "--waypoints", "1,2", "--key", "KEY"],
         ["estop", ROBOT, "--clear"],
         ["estop", "r 1"],
     ],
-    ids=["not_xy", "three", "inf", "nan_yaw", "too_many", "robot", "no_key_file", "clear", "id"],
+    ids=[
+        "not_xy",
+        "three",
+        "inf",
+        "nan_yaw",
+        "too_many",
+        "robot",
+        "no_key_file",
+        "no_camera",
+        "site_and_camera",
+        "clear",
+        "id",
+    ],
 )
 def test_operator_cli_refuses_bad_input_with_one_line(
     args: list[str], tmp_path: Path, capsys: pytest.CaptureFixture[str]

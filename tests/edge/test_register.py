@@ -9,11 +9,15 @@ import math
 import numpy as np
 import pytest
 
+from edge_runtime.config import PlannerConfig
+from edge_runtime.planner.goals import Goal
 from edge_runtime.register.pairs import pair_poses
 from edge_runtime.register.tracks import chain, overlaps
-from nerfoot.formats.site import SiteCamera
+from edge_runtime.robot_planners import Planning
+from nerfoot.errors import InputError
+from nerfoot.formats.site import Site, SiteCamera
 from nerfoot.formats.tracks import TrackRecord
-from nerfoot.geometry import Pose2D
+from nerfoot.geometry import Footprint, Pose2D
 
 pytestmark = pytest.mark.gateway
 
@@ -106,3 +110,21 @@ def test_an_overlap_too_short_is_refused_and_reported() -> None:
     refused = found[("b", "c")].refused
     assert refused is not None and "needed" in refused
     assert "c" not in chain(list(found.values()), "a")
+
+
+def test_a_site_goal_is_carried_into_a_camera_frame_and_refused_without_a_site() -> None:
+    goal = Goal.from_json({"frame": "site", "waypoints": [[1.0, 2.0]], "yaw": 0.5})
+    assert goal.frame == "site" and goal.camera is None
+    T_site_floor = FRAMES["b"]
+    there = goal.carried(T_site_floor.inverse(), "b")
+    back = T_site_floor.compose(Pose2D(*there.waypoints[0], there.yaw or 0.0))
+    assert there.camera == "b" and there.frame == "camera"
+    assert math.isclose(back.x, 1.0) and math.isclose(back.y, 2.0) and math.isclose(back.yaw, 0.5)
+    with pytest.raises(InputError, match="a site-frame goal names no camera"):
+        Goal.from_json({"frame": "site", "camera": "b", "waypoints": [[1.0, 2.0]]})
+    planning = Planning(PlannerConfig(), Footprint.rectangle(-0.3, 0.3, -0.2, 0.2), 0.3)
+    message = {"frame": "site", "waypoints": [[1.0, 2.0]]}
+    assert "needs the gateway's site file" in str(planning.goal_from_message("r1", message, {"b"}))
+    site = Site(cameras={"b": SiteCamera.of(T_site_floor, "manual")})
+    refused = planning.goal_from_message("r1", message, {"b"}, site)
+    assert refused == "none of the robot's cameras is in the site file"

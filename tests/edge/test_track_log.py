@@ -1,6 +1,7 @@
 """The daemon's track log and registration from it: two synthetic cameras whose bundle
 floor frames differ by a known rigid transform, the robot driven through both views, the
-daemon logging every accepted pose fit, and `site register` recovering the transform."""
+daemon logging every accepted pose fit, and `site register` recovering the transform;
+then a goal given in the site frame, driven across the handover."""
 
 from __future__ import annotations
 
@@ -13,6 +14,7 @@ from typing import Any
 import numpy as np
 import pytest
 
+from edge_runtime.config import load_config
 from edge_runtime.daemon import EdgeDaemon
 from edge_runtime.daemon_thread import DaemonThread
 from edge_runtime.perception.pose import Observation
@@ -57,8 +59,15 @@ def test_the_daemon_logs_tracks_that_register_its_cameras(
     log = tmp_path / "tracks.jsonl"
     raw = make_config("near", bundle__path=str(bundle.root), track_log=str(log))
     cam = raw["cameras"].pop("cam0")
+    floors = {"near": CORRIDOR, "far": FAR_FLOOR.inverse().apply(CORRIDOR).tolist()}
     for name in ("near", "far"):
-        raw["cameras"][name] = {**cam, "source": name, "kind": "synthetic", "calibration": name}
+        raw["cameras"][name] = {
+            **cam,
+            "source": name,
+            "kind": "synthetic",
+            "calibration": name,
+            "floor": {"polygons": [floors[name]]},  # in each camera's floor frame
+        }
     raw["robots"]["r1"]["options"] = link_options(port)
     raw["robots"]["r1"]["goals"] = []
     with (
@@ -80,6 +89,45 @@ def test_the_daemon_logs_tracks_that_register_its_cameras(
     assert math.hypot(found.x - FAR_FLOOR.x, found.y - FAR_FLOOR.y) < 0.03 and abs(turn) < 0.5
     assert found.via == "near" and found.residuals is not None
     assert found.residuals.inliers >= 20
+    result.write()  # site.toml beside the config: the next daemon reads it
+    _drive_to_a_site_goal(config_path, key_file, port, scenes=world.scenes)
+
+
+def _drive_to_a_site_goal(
+    config_path: Path, key_file: Path, port: int, scenes: dict[str, SyntheticScene]
+) -> None:
+    """A goal in the site frame, from near's view into far's: set in both cameras' floor
+    frames, reached across the handover, and the robot's site pose under far the truth's.
+    (On the way the site pose jumps up to 17 cm at the handover: far takes control while
+    the robot is partly below its picture's edge, and fits what it sees of it.)"""
+    world = SyntheticWorld(scenes, {"r1": Pose2D(1.0, 0.0, 0.0)})
+    goal = (4.0, 0.2)
+    with (
+        receiver("r1", key_file, port, world),
+        DaemonThread(EdgeDaemon(load_config(config_path), context={"world": world})) as d,
+    ):
+        assert d.daemon.site is not None
+        wait(lambda: d.daemon.handover["r1"].camera == "near", what="the robot tracked")
+        d.call(d.daemon._on_goal, "r1", {"frame": "site", "waypoints": [list(goal)]})
+        planning = d.daemon.planning
+        assert planning is not None
+        far = wait(lambda: planning.goal_json("r1", "far"), what="the goal in far's frame")
+        expected = d.daemon.site.to_floor("far", Pose2D(*goal, 0.0))  # the registered frame
+        assert (
+            math.hypot(far["waypoints"][0][0] - expected.x, far["waypoints"][0][1] - expected.y)
+            < 1e-9
+        )
+
+        def reached_under_far() -> bool:
+            status = d.daemon.robot_status("r1", time.monotonic())
+            return bool(status["camera"] == "far" and status["stopped"] == "goal_reached")
+
+        wait(reached_under_far, timeout=20, what="the site goal reached under the far camera")
+        time.sleep(0.3)  # at rest: the track catches up with the truth
+        there = d.daemon.robot_status("r1", time.monotonic())["site_pose"]
+    end = world.poses()["r1"]
+    assert math.hypot(end.x - goal[0], end.y - goal[1]) < 0.2  # the goal's 0.15 m, and lag
+    assert math.hypot(there["x"] - end.x, there["y"] - end.y) < 0.03  # far's site pose: true
 
 
 def _observation(t: float) -> Observation:
