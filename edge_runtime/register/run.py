@@ -79,7 +79,7 @@ def from_tracks(
     overlap fitted, chained from `reference` (default: the config's first camera), whose
     site pose is the site file's where it has one, else the site origin."""
     config = load_config(config_path)
-    path = out or site_path(config_path)
+    path = out or config.site or site_path(config_path)
     site = _existing(path)
     cameras = list(config.cameras)
     reference = reference or cameras[0]
@@ -136,7 +136,7 @@ def from_markers(
     """Register each camera of `pictures` (camera -> a picture it took) from the markers of
     the layout it shows, through the bundle's calibration of that camera."""
     config = load_config(config_path)
-    path = out or site_path(config_path)
+    path = out or config.site or site_path(config_path)
     site = _existing(path)
     _check_cameras(list(pictures), config, config_path, "cameras")
     layout = load_markers(layout_path)

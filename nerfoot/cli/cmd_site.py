@@ -26,8 +26,8 @@ def register(tree: CommandTree) -> None:
         help="put each camera's floor frame in the site frame (site.toml beside the config)",
         description=(
             "Find where each camera's floor frame lies in the one site frame and write it "
-            "into the site file (default: site.toml beside the gateway config; entries "
-            "registered now replace those of the same cameras, the others stay). With "
+            "into the site file (default: the config's `site`, else site.toml beside it; "
+            "entries registered now replace those of the same cameras, the others stay). With "
             "--tracks: from the robot as overlapping cameras saw it at the same time "
             "(the daemon's track_log), each overlap fitted as a rigid 2D transform (RANSAC, "
             "then least squares) and every camera chained to the reference through the "
@@ -57,7 +57,11 @@ def register(tree: CommandTree) -> None:
         help="with --tracks: the camera the chain starts from; its site pose is the site "
         "file's if it has one, else the site origin (default: the config's first camera)",
     )
-    parser.add_argument("--out", type=Path, help="site file (default: site.toml beside --config)")
+    parser.add_argument(
+        "--out",
+        type=Path,
+        help="site file (default: the config's `site`, else site.toml beside it)",
+    )
     parser.add_argument(
         "--inlier-m",
         type=float,
