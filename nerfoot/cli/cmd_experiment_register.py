@@ -38,6 +38,13 @@ def register(tree: CommandTree) -> None:
         help="without --bundle: the stand-in slab's thickness (default: the tests' 0.02)",
     )
     parser.add_argument("--world", type=Path, default=None, help="world TOML (default: shipped)")
+    parser.add_argument(
+        "--handover-s",
+        type=float,
+        default=0.0,
+        help="then drive the path again this long with the daemon on the registered site, "
+        "and measure the robot's site pose across handovers (0: not)",
+    )
     parser.add_argument("--json", action="store_true", help="print the figures as JSON")
 
 
@@ -73,6 +80,7 @@ def _register(args: argparse.Namespace) -> int:
             seed=seed,
             seconds=args.seconds,
             world_path=args.world,
+            handover_s=args.handover_s,
         )
         entry = result.registration.registered.get(cameras[1])
         runs[str(seed)] = {
@@ -84,6 +92,7 @@ def _register(args: argparse.Namespace) -> int:
             if entry is None or entry.residuals is None
             else entry.residuals.model_dump(),
             "records": result.records,
+            "handover": None if result.handover is None else result.handover.to_json(),
         }
     figures = {
         "max_error_m": max(r["error_m"] for r in runs.values()),

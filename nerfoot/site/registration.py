@@ -12,6 +12,11 @@ render, as `SimSite` sets a driven robot's, so the commands the daemon sends are
 and do nothing. Everything from the rendered frames on (segmenter, pose fit, tracker,
 the log, registration) is the gateway's.
 
+With a handover drive, the path is driven again with the daemon reading the registered
+site file, and the robot's site pose (`/status`'s `site_pose`: the controlling camera's
+track through the site file) is followed against the truth: how far it jumps when control
+hands over between the cameras.
+
 The truth is carried through each camera's calibration (`nerfoot.site.frames`): points of
 the overlap in each bundle floor frame, as the daemon sees them, and the rigid transform
 between the two sets. For a bundle of the simulator's truth it is the world's
@@ -20,9 +25,11 @@ between the two sets. For a bundle of the simulator's truth it is the world's
 
 from __future__ import annotations
 
+import itertools
 import logging
 import math
 import time
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -33,7 +40,7 @@ import shapely
 from shapely.geometry import Point, Polygon
 
 from drivers import Receiver, load_key
-from edge_runtime.config import EdgeConfig
+from edge_runtime.config import EdgeConfig, load_config
 from edge_runtime.daemon import EdgeDaemon
 from edge_runtime.daemon_thread import DaemonThread
 from edge_runtime.register.run import Registration, from_tracks
@@ -46,7 +53,7 @@ from nerfoot.geometry.rigid import kabsch_2d
 from nerfoot.net import free_port
 from nerfoot.sim.world import SimWorld, transform_pose
 from nerfoot.site.config import SitePlan, site_config
-from nerfoot.site.frames import through_the_image, true_calibration
+from nerfoot.site.frames import carried, through_the_image, true_calibration
 from nerfoot.site.loop import ROBOT
 
 log = logging.getLogger(__name__)
@@ -56,6 +63,8 @@ SPEED_M_S = 0.3
 TURN_RAD_S = 1.0
 _RUNS = 40
 """Runs a path is planned with (more than any drive uses: it repeats when it ends)."""
+_WATCH_S = 0.05
+"""How often the handover drive reads the robot's status (twice a frame at 10 fps)."""
 _TRUTH_GRID_M = 0.25
 """Spacing of the overlap's points the truth is carried through."""
 
@@ -187,6 +196,8 @@ class DriveResult:
     and `bias_m`, the length of their mean error (what no fit can average away)"""
     records: int
     seconds: float
+    handover: HandoverResult | None = None
+    """the second drive's, on the registered site (None: not driven)"""
 
     def to_json(self) -> dict[str, Any]:
         """Plain JSON: the errors, the truth and the registration's report."""
@@ -202,8 +213,102 @@ class DriveResult:
             "pose_errors": self.pose_errors,
             "records": self.records,
             "seconds": self.seconds,
+            "handover": None if self.handover is None else self.handover.to_json(),
             "registration": self.registration.report(),
         }
+
+
+def _drive(
+    world: SimWorld,
+    config: EdgeConfig,
+    path: Path2D,
+    seconds: float,
+    watch: Callable[[EdgeDaemon, float], None] | None = None,
+) -> float:
+    """Run the daemon on `config` for `seconds` with the robot on `path` (its receiver
+    listening where the config's link connects); `watch(daemon, start)` is called every
+    `_WATCH_S`, `start` the monotonic time the path began at. Returns the wall-clock time
+    of the path's start."""
+    start = time.monotonic()
+    wall_start = time.time() - (time.monotonic() - start)
+
+    def poses() -> dict[str, Pose2D]:
+        return {ROBOT: path.at(time.monotonic() - start)}
+
+    world.set_robot_pose(ROBOT, poses()[ROBOT])
+    robot_config = config.robots[ROBOT]
+    listen = robot_config.options["connect"]
+    with (
+        Receiver(
+            "zenoh",
+            ROBOT,
+            load_key(robot_config.key_file),
+            options={"listen": list(listen)},
+            timeout_s=robot_config.watchdog_ms / 1e3,
+        ),
+        DaemonThread(EdgeDaemon(config, context={"sim_world": world, "poses": poses})) as run,
+    ):
+        while time.monotonic() - start < seconds:
+            if watch is not None:
+                watch(run.daemon, start)
+            time.sleep(_WATCH_S)
+    return wall_start
+
+
+@dataclass(frozen=True)
+class HandoverResult:
+    """A drive with the registered site: the robot's site pose against the truth."""
+
+    handovers: int
+    jumps_m: tuple[float, ...]
+    """at each handover, how far the site pose's error moved from the sample before it
+    (`_WATCH_S` earlier, under the other camera) to the one after"""
+    site_rms_m: float
+    """RMS of the site pose's error over the drive (the tracker's lag included)"""
+
+    def to_json(self) -> dict[str, Any]:
+        """Plain JSON."""
+        jumps = list(self.jumps_m)
+        return {
+            "handovers": self.handovers,
+            "max_jump_m": max(jumps, default=0.0),
+            "jumps_m": jumps,
+            "site_rms_m": self.site_rms_m,
+        }
+
+
+def _handover_drive(
+    world: SimWorld, config_path: Path, path: Path2D, reference: str, seconds: float
+) -> HandoverResult:
+    """Drive the path again with the daemon reading the registered site file, and follow
+    the robot's site pose (the controlling camera's track through the site file) against
+    the truth at the track's time, carried into the reference's bundle frame."""
+    config = load_config(config_path)
+    bundle = load_bundle(config.bundle.path, verify_models=False)
+    true, calibrated = true_calibration(world, reference), bundle.camera(reference)
+    to_reference = invert(world.T_world_floor(reference))
+    samples: list[tuple[str, float, float]] = []
+    """(controlling camera, error x, error y) every `_WATCH_S`"""
+
+    def watch(daemon: EdgeDaemon, start: float) -> None:
+        status = daemon.robot_status(ROBOT, time.monotonic())
+        cam, there = status["camera"], status["site_pose"]
+        track = daemon.pipelines[cam].trackers[ROBOT].track if cam in daemon.pipelines else None
+        if there is None or track is None:
+            return
+        at = path.at(track.t - start)
+        truth = carried(transform_pose(to_reference, at), true, calibrated)
+        samples.append((cam, there["x"] - truth.x, there["y"] - truth.y))
+
+    _drive(world, config, path, seconds, watch)
+    jumps = tuple(
+        float(math.hypot(x1 - x0, y1 - y0))
+        for (c0, x0, y0), (c1, x1, y1) in itertools.pairwise(samples)
+        if c0 != c1
+    )
+    errors = np.array([(x, y) for _, x, y in samples]).reshape(-1, 2)
+    rms = float(np.sqrt(np.mean(np.sum(errors**2, axis=1)))) if len(errors) else math.nan
+    return HandoverResult(len(jumps), jumps, rms)
 
 
 def registration_drive(
@@ -215,9 +320,12 @@ def registration_drive(
     seed: int = 0,
     seconds: float = 40.0,
     world_path: Path | None = None,
+    handover_s: float = 0.0,
 ) -> DriveResult:
     """Drive the robot through the overlap of `cameras` for `seconds`, with the daemon
-    logging its tracks in `folder`, then register from that log (module docstring)."""
+    logging its tracks in `folder`, then register from that log (module docstring); with
+    `handover_s`, drive the path again that long with the daemon on the registered site
+    and follow the robot's site pose across handovers."""
     a, b = cameras
     bundle = load_bundle(bundle_root)
     if folder.exists() and any(folder.iterdir()):
@@ -228,8 +336,7 @@ def registration_drive(
         region = overlap_region(world, a, b, reach)
         path = random_path(region, seed)
         track_log = folder / "tracks.jsonl"
-        port = free_port()
-        links = {ROBOT: {"connect": [f"tcp/127.0.0.1:{port}"], "listen": []}}
+        links = {ROBOT: {"connect": [f"tcp/127.0.0.1:{free_port()}"], "listen": []}}
         raw = site_config(
             world,
             bundle,
@@ -240,30 +347,14 @@ def registration_drive(
         )
         config_path = folder / "gateway.toml"
         write_toml(config_path, raw)
-        config = EdgeConfig.model_validate(raw)
-        start = time.monotonic()
-        wall_start = time.time() - (time.monotonic() - start)
-
-        def poses() -> dict[str, Pose2D]:
-            return {ROBOT: path.at(time.monotonic() - start)}
-
-        world.set_robot_pose(ROBOT, poses()[ROBOT])
-        robot_config = config.robots[ROBOT]
-        with (
-            Receiver(
-                "zenoh",
-                ROBOT,
-                load_key(robot_config.key_file),
-                options={"listen": [f"tcp/127.0.0.1:{port}"]},
-                timeout_s=robot_config.watchdog_ms / 1e3,
-            ),
-            DaemonThread(EdgeDaemon(config, context={"sim_world": world, "poses": poses})),
-        ):
-            time.sleep(seconds)
+        wall_start = _drive(world, EdgeConfig.model_validate(raw), path, seconds)
         truth, points = true_transform(world, bundle_root, a, b, region)
         errors = _pose_errors(world, bundle_root, read_track_log(track_log), path, wall_start)
-    registration = from_tracks(config_path, [track_log], reference=a)
-    registration.write()
+        registration = from_tracks(config_path, [track_log], reference=a)
+        registration.write()
+        handover = None
+        if handover_s > 0 and b in registration.registered:
+            handover = _handover_drive(world, config_path, path, a, handover_s)
     records = int(registration.details["records"])
     if b not in registration.registered:
         nan = float("nan")
@@ -280,4 +371,5 @@ def registration_drive(
         pose_errors=errors,
         records=records,
         seconds=seconds,
+        handover=handover,
     )
