@@ -166,12 +166,15 @@ class Planning:
         return None
 
     def _site_goal(self, rid: str, goal: Goal, site: Site | None) -> str | None:
-        """Set a site-frame goal in every registered camera of `rid`; why not, or None."""
+        """Set a site-frame goal in every registered camera of `rid`, in place of all its
+        goals (an older one left in an unregistered camera would drive it elsewhere after a
+        handover); why not, or None."""
         if site is None:
             return "a site-frame goal needs the gateway's site file (docs/site.md)"
         watching = sorted(cam for r, cam in self._planners if r == rid and cam in site.cameras)
         if not watching:
             return "none of the robot's cameras is in the site file"
+        self.clear_goals(rid)
         for cam in watching:
             self.set_goal(rid, cam, goal.carried(site.cameras[cam].T_site_floor.inverse(), cam))
         log.info(
