@@ -6,9 +6,7 @@ format = "nerfoot-site/1"
 
 [cameras]
 cam1 = {x = 0.0, y = 0.0, yaw_deg = 0.0, method = "reference"}
-cam2 = {x = 0.81, y = -0.4, yaw_deg = 29.9, method = "tracks", via = "cam1",
-        residuals = {rms_m = 0.011, max_m = 0.03, inliers = 180, correspondences = 186,
-                     spread_m = 0.6, yaw_rms_deg = 1.2}}
+cam2 = {x = 0.79, y = 0.2, yaw_deg = 29.99, method = "tracks", via = "cam1", residuals = {...}}
 ```
 
 Each camera's entry is `T_site_floor`: its floor frame's origin (x, y, metres) and x axis
