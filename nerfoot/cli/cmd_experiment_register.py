@@ -21,7 +21,9 @@ def register(tree: CommandTree) -> None:
             "daemon, its poses logged by the daemon's track_log, `nerfoot site register` "
             "run on that log, and the registered transform between the two cameras' floor "
             "frames compared with the truth carried through each camera's calibration. "
-            "Without --bundle, the stand-in slab and its truth bundle are written first."
+            "The same two cameras are registered from ArUco markers of a random layout drawn "
+            "into their pictures too. Without --bundle, the stand-in slab and its truth "
+            "bundle are written first."
         ),
         group="experiment",
     )
@@ -92,6 +94,7 @@ def _register(args: argparse.Namespace) -> int:
             if entry is None or entry.residuals is None
             else entry.residuals.model_dump(),
             "records": result.records,
+            "markers": result.markers,
             "handover": None if result.handover is None else result.handover.to_json(),
         }
     figures = {

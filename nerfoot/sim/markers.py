@@ -27,14 +27,21 @@ def draw_floor_markers(
     T_cam_floor: Mat4,
     T_site_floor: Pose2D,
     layout: MarkerLayout,
+    *,
+    floor_mask: npt.NDArray[np.uint8] | None = None,
 ) -> npt.NDArray[np.uint8]:
     """`image` (BGR, the camera's size) with the layout's markers on its floor; the camera
-    at `T_cam_floor` over its floor frame, which lies at `T_site_floor` in the site frame."""
+    at `T_cam_floor` over its floor frame, which lies at `T_site_floor` in the site frame.
+    With `floor_mask` (nonzero where the picture shows the floor: `SimWorld.drivable_mask`)
+    a marker is drawn only there, so furniture in front of it hides it."""
     height, width = image.shape[:2]
     vs, us = np.mgrid[0:height, 0:width]
     uv = np.column_stack([us.ravel(), vs.ravel()]).astype(np.float64)
     site = T_site_floor.apply(image_to_floor(camera, T_cam_floor, uv))
-    out = image.astype(np.float32)
+    out = image.astype(np.float64)
+    shown = np.ones((height, width, 1))
+    if floor_mask is not None:
+        shown = (np.asarray(floor_mask) > 0).astype(np.float64)[:, :, None]
     dictionary = layout.aruco_dictionary()
     cells = dictionary.markerSize + 2  # the bits and the black border
     for marker_id, marker in layout.markers.items():
@@ -52,7 +59,7 @@ def draw_floor_markers(
         map_v = (size / 2.0 - local[:, 1] * scale - 0.5).reshape(height, width).astype(np.float32)
         grey = cv2.remap(texture, map_u, map_v, cv2.INTER_LINEAR, borderValue=0)
         cover = cv2.remap(np.full_like(texture, 255), map_u, map_v, cv2.INTER_LINEAR, borderValue=0)
-        alpha = (cover.astype(np.float32) / 255.0)[:, :, None]
-        out = alpha * grey.astype(np.float32)[:, :, None] + (1.0 - alpha) * out
+        alpha = (cover.astype(np.float64) / 255.0)[:, :, None] * shown
+        out = alpha * grey.astype(np.float64)[:, :, None] + (1.0 - alpha) * out
     drawn: npt.NDArray[np.uint8] = np.clip(out + 0.5, 0, 255).astype(np.uint8)
     return drawn

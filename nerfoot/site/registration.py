@@ -34,6 +34,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+import cv2
 import numpy as np
 import numpy.typing as npt
 import shapely
@@ -43,14 +44,19 @@ from drivers import Receiver, load_key
 from edge_runtime.config import EdgeConfig, load_config
 from edge_runtime.daemon import EdgeDaemon
 from edge_runtime.daemon_thread import DaemonThread
-from edge_runtime.register.run import Registration, from_tracks
+from edge_runtime.register.run import Registration, from_markers, from_tracks
+from edge_runtime.sources.noise import DEFAULT_SIGMA, ReadNoise
 from nerfoot.errors import InputError
-from nerfoot.formats.bundle import load_bundle
+from nerfoot.formats.bundle import Bundle, load_bundle
+from nerfoot.formats.markers import FORMAT as MARKERS_FORMAT
+from nerfoot.formats.markers import MarkerLayout
 from nerfoot.formats.tomlfile import write_toml
 from nerfoot.formats.tracks import TrackRecord, read_track_log
 from nerfoot.geometry import Pose2D, apply, invert
 from nerfoot.geometry.rigid import kabsch_2d
+from nerfoot.geometry.types import Mat4
 from nerfoot.net import free_port
+from nerfoot.sim.markers import draw_floor_markers
 from nerfoot.sim.world import SimWorld, transform_pose
 from nerfoot.site.config import SitePlan, site_config
 from nerfoot.site.frames import carried, through_the_image, true_calibration
@@ -66,6 +72,13 @@ _RUNS = 40
 _WATCH_S = 0.05
 """How often the handover drive reads the robot's status (twice a frame at 10 fps)."""
 _TRUTH_GRID_M = 0.25
+MARKERS = 4
+"""Markers of a random layout: a few, as an integrator lays them for two cameras."""
+MARKER_SIDE_M = 0.3
+"""A marker's side: an A3 print's black square, 20 to 30 camera pixels at 3 to 4 m."""
+_MARKER_GAP_M = 0.8
+_AWAY = Pose2D(1e3, 1e3, 0.0)
+"""Where the robot is while the marker pictures are taken (outside every view)."""
 """Spacing of the overlap's points the truth is carried through."""
 
 
@@ -132,22 +145,113 @@ def overlap_grid(region: Polygon) -> npt.NDArray[np.float64]:
     return inside
 
 
-def true_transform(
-    world: SimWorld, bundle_root: Path, a: str, b: str, region: Polygon
-) -> tuple[Pose2D, npt.NDArray[np.float64]]:
-    """`T_a_b` between the bundle's floor frames of cameras a and b, from the truth carried
-    through each camera's calibration (module docstring), and the overlap's points in b's
-    bundle floor frame (N, 2)."""
-    bundle = load_bundle(bundle_root, verify_models=False)
+def true_site_floor(world: SimWorld, bundle: Bundle, camera: str, region: Polygon) -> Pose2D:
+    """The bundle's floor frame of `camera` in the world frame, from the truth carried
+    through the camera's calibration (module docstring): the rigid fit of the region's
+    points as the daemon sees them to where they are."""
     grid = overlap_grid(region)
-    seen = []
-    for cam in (a, b):
-        in_floor = apply(
-            invert(world.T_world_floor(cam)), np.column_stack([grid, np.zeros(len(grid))])
+    on_floor = np.column_stack([grid, np.zeros(len(grid))])
+    in_floor = apply(invert(world.T_world_floor(camera)), on_floor)
+    in_floor[:, 2] = 0.0  # the poses' headings: none is needed for points
+    seen = through_the_image(in_floor, true_calibration(world, camera), bundle.camera(camera))
+    return kabsch_2d(seen[:, :2], grid)
+
+
+def true_transform(
+    world: SimWorld, bundle: Bundle, a: str, b: str, region: Polygon
+) -> tuple[Pose2D, npt.NDArray[np.float64]]:
+    """`T_a_b` between the bundle's floor frames of cameras a and b (`true_site_floor`),
+    and the region's points in b's bundle floor frame (N, 2)."""
+    T_world_b = true_site_floor(world, bundle, b, region)
+    T_a_b = true_site_floor(world, bundle, a, region).inverse().compose(T_world_b)
+    return T_a_b, T_world_b.inverse().apply(overlap_grid(region))
+
+
+def random_layout(region: Polygon, seed: int) -> MarkerLayout:
+    """`MARKERS` markers of `MARKER_SIDE_M` at random points of `region` (world frame =
+    site frame), whole and with their white border inside it, at least `_MARKER_GAP_M`
+    apart, at random headings; the seed decides."""
+    rng = np.random.default_rng(seed)
+    inner = region.buffer(-MARKER_SIDE_M)
+    x0, y0, x1, y1 = inner.bounds
+    spots: list[npt.NDArray[np.float64]] = []
+    while len(spots) < MARKERS:
+        p = rng.uniform((x0, y0), (x1, y1))
+        if inner.contains(Point(p)) and all(np.hypot(*(p - q)) >= _MARKER_GAP_M for q in spots):
+            spots.append(p)
+    markers = {
+        i: {
+            "x": float(p[0]),
+            "y": float(p[1]),
+            "yaw_deg": float(rng.uniform(-180.0, 180.0)),
+            "side_m": MARKER_SIDE_M,
+        }
+        for i, p in enumerate(spots)
+    }
+    return MarkerLayout.model_validate({"format": MARKERS_FORMAT, "markers": markers})
+
+
+def marker_registration(
+    world: SimWorld,
+    config_path: Path,
+    folder: Path,
+    region: Polygon,
+    *,
+    cameras: tuple[str, str],
+    seed: int,
+) -> dict[str, Any]:
+    """Markers of a random layout drawn on the floor of each camera's picture (its true
+    geometry, the `sim` source's read noise), registered by `from_markers` through the
+    config's bundle, against the truth: each camera's error, and cam a to cam b's."""
+    layout = random_layout(region, seed)
+    layout_path = folder / "markers.toml"
+    markers = {str(i): m.model_dump() for i, m in layout.markers.items()}
+    write_toml(layout_path, {"format": MARKERS_FORMAT, "markers": markers})
+    world.set_robot_pose(ROBOT, _AWAY)
+    noise = ReadNoise(DEFAULT_SIGMA, seed)
+    pictures = {}
+    for cam in cameras:
+        true = true_calibration(world, cam)
+        drawn = draw_floor_markers(
+            world.render(cam),
+            true.camera,
+            true.T_cam_floor,
+            _pose(world.T_world_floor(cam)),  # the site frame is the world's
+            layout,
+            floor_mask=world.drivable_mask(cam),
         )
-        in_floor[:, 2] = 0.0  # the poses' headings: none is needed for points
-        seen.append(through_the_image(in_floor, true_calibration(world, cam), bundle.camera(cam)))
-    return kabsch_2d(seen[1][:, :2], seen[0][:, :2]), seen[1][:, :2]
+        pictures[cam] = folder / f"markers-{cam}.png"
+        if not cv2.imwrite(str(pictures[cam]), noise.apply(drawn)):
+            raise InputError("cannot write the picture", path=pictures[cam])
+    registration = from_markers(
+        config_path, layout_path, pictures, out=folder / "site-markers.toml"
+    )
+    registration.write()
+    bundle = load_bundle(load_config(config_path).bundle.path, verify_models=False)
+    truth = {cam: true_site_floor(world, bundle, cam, region) for cam in cameras}
+    out: dict[str, Any] = {"unregistered": registration.unregistered}
+    if set(cameras) <= set(registration.registered):
+        found = {cam: registration.registered[cam].T_site_floor for cam in cameras}
+        for cam in cameras:
+            out[cam] = _errors(found[cam], truth[cam])
+        a, b = cameras
+        relative = found[a].inverse().compose(found[b])
+        out["relative"] = _errors(relative, truth[a].inverse().compose(truth[b]))
+    return out
+
+
+def _errors(found: Pose2D, truth: Pose2D) -> dict[str, float]:
+    """How far a found transform is from the truth: its origin (m) and heading (deg)."""
+    turn = math.atan2(math.sin(found.yaw - truth.yaw), math.cos(found.yaw - truth.yaw))
+    return {
+        "error_m": math.hypot(found.x - truth.x, found.y - truth.y),
+        "error_deg": abs(math.degrees(turn)),
+    }
+
+
+def _pose(T: Mat4) -> Pose2D:
+    """The floor pose of a 4x4 transform about z (its x, y rows and columns)."""
+    return Pose2D.from_matrix(np.asarray(T)[np.ix_([0, 1, 3], [0, 1, 3])])
 
 
 def _pose_errors(
@@ -196,6 +300,8 @@ class DriveResult:
     and `bias_m`, the length of their mean error (what no fit can average away)"""
     records: int
     seconds: float
+    markers: dict[str, Any]
+    """the same cameras registered from floor markers (`marker_registration`)"""
     handover: HandoverResult | None = None
     """the second drive's, on the registered site (None: not driven)"""
 
@@ -213,6 +319,7 @@ class DriveResult:
             "pose_errors": self.pose_errors,
             "records": self.records,
             "seconds": self.seconds,
+            "markers": self.markers,
             "handover": None if self.handover is None else self.handover.to_json(),
             "registration": self.registration.report(),
         }
@@ -348,17 +455,20 @@ def registration_drive(
         config_path = folder / "gateway.toml"
         write_toml(config_path, raw)
         wall_start = _drive(world, EdgeConfig.model_validate(raw), path, seconds)
-        truth, points = true_transform(world, bundle_root, a, b, region)
+        truth, points = true_transform(world, bundle, a, b, region)
         errors = _pose_errors(world, bundle_root, read_track_log(track_log), path, wall_start)
         registration = from_tracks(config_path, [track_log], reference=a)
         registration.write()
+        markers = marker_registration(
+            world, config_path, folder, region, cameras=cameras, seed=seed
+        )
         handover = None
         if handover_s > 0 and b in registration.registered:
             handover = _handover_drive(world, config_path, path, a, handover_s)
     records = int(registration.details["records"])
     if b not in registration.registered:
         nan = float("nan")
-        return DriveResult(registration, truth, nan, nan, nan, errors, records, seconds)
+        return DriveResult(registration, truth, nan, nan, nan, errors, records, seconds, markers)
     found = registration.registered[b].T_site_floor
     turn = math.atan2(math.sin(found.yaw - truth.yaw), math.cos(found.yaw - truth.yaw))
     miss = np.linalg.norm(found.apply(points) - truth.apply(points), axis=1)
@@ -371,5 +481,6 @@ def registration_drive(
         pose_errors=errors,
         records=records,
         seconds=seconds,
+        markers=markers,
         handover=handover,
     )

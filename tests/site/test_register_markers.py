@@ -51,7 +51,12 @@ def pictures(world: SimWorld, folder: Path) -> dict[str, Path]:
     for cam in ("cam1", "cam2"):
         truth = true_calibration(world, cam)
         image = draw_floor_markers(
-            world.render(cam), truth.camera, truth.T_cam_floor, _floor(world, cam), LAYOUT
+            world.render(cam),
+            truth.camera,
+            truth.T_cam_floor,
+            _floor(world, cam),
+            LAYOUT,
+            floor_mask=world.drivable_mask(cam),
         )
         out[cam] = folder / f"{cam}.png"
         cv2.imwrite(str(out[cam]), image)
