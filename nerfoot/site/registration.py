@@ -77,6 +77,7 @@ MARKERS = 4
 MARKER_SIDE_M = 0.3
 """A marker's side: an A3 print's black square, 20 to 30 camera pixels at 3 to 4 m."""
 _MARKER_GAP_M = 0.8
+_LAYOUT_TRIES = 10_000
 _AWAY = Pose2D(1e3, 1e3, 0.0)
 """Where the robot is while the marker pictures are taken (outside every view)."""
 """Spacing of the overlap's points the truth is carried through."""
@@ -175,10 +176,14 @@ def random_layout(region: Polygon, seed: int) -> MarkerLayout:
     inner = region.buffer(-MARKER_SIDE_M)
     x0, y0, x1, y1 = inner.bounds
     spots: list[npt.NDArray[np.float64]] = []
-    while len(spots) < MARKERS:
+    for _ in range(_LAYOUT_TRIES):
+        if len(spots) == MARKERS:
+            break
         p = rng.uniform((x0, y0), (x1, y1))
         if inner.contains(Point(p)) and all(np.hypot(*(p - q)) >= _MARKER_GAP_M for q in spots):
             spots.append(p)
+    if len(spots) < MARKERS:
+        raise ValueError(f"the overlap holds no {MARKERS} markers {_MARKER_GAP_M} m apart")
     markers = {
         i: {
             "x": float(p[0]),
