@@ -1,6 +1,7 @@
 """Registration from floor markers: ArUco markers drawn on the simulated room's floor in
 each camera's picture through its true geometry, found, taken to its floor frame through
-the calibration and fitted; against the truth, each camera's floor frame in the world."""
+the calibration and fitted; against the truth, each camera's floor frame in the world.
+And `nerfoot site register` as a process on a gateway config of that room, both ways."""
 
 from __future__ import annotations
 
@@ -18,6 +19,7 @@ from nerfoot.formats.bundle import load_bundle
 from nerfoot.formats.markers import MarkerLayout
 from nerfoot.formats.site import load_site
 from nerfoot.formats.tomlfile import write_toml
+from nerfoot.formats.tracks import TrackRecord
 from nerfoot.geometry import Pose2D
 from nerfoot.sim.markers import draw_floor_markers
 from nerfoot.sim.world import SimWorld
@@ -170,3 +172,34 @@ def test_site_register_refuses_a_bad_layout_in_one_line(gateway: Path, tmp_path:
     assert run.returncode == 2
     assert run.stderr.strip().count("\n") == 0 and "markers.7.side_m: Field required" in run.stderr
     assert not (tmp_path / "site.toml").exists()
+
+
+@pytest.mark.process
+def test_site_register_from_tracks_exits_1_for_a_camera_it_cannot_chain(
+    gateway: Path, tmp_path: Path
+) -> None:
+    log = tmp_path / "tracks.jsonl"
+    log.write_text(
+        "".join(  # the robot seen by cam1 alone
+            TrackRecord(
+                t=1e9 + 0.1 * k,
+                camera="cam1",
+                robot="robot",
+                x=0.01 * k,
+                y=0.0,
+                yaw=0.0,
+                confidence=0.9,
+            ).line()
+            for k in range(50)
+        )
+    )
+    out = tmp_path / "site.toml"
+    run = subprocess.run(
+        [sys.executable, "-m", "nerfoot.cli", "-q", "site", "register", "--config", str(gateway),
+         "--tracks", str(log), "--out", str(out), "--json"],
+        capture_output=True, text=True, check=False,
+    )  # fmt: skip
+    assert run.returncode == 1, run.stderr
+    report = json.loads(run.stdout)
+    assert report["unregistered"] == {"cam2": "no fitted overlap chains it to the reference"}
+    assert load_site(out).camera("cam1").method == "reference"
