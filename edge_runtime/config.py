@@ -35,6 +35,7 @@ from drivers.errors import DriverError
 from drivers.messages import Limits
 from drivers.transport import ROBOT_ID, Role, check_robot_id, parse_options, transport_class
 from nerfoot.errors import InputError
+from nerfoot.formats.site import SITE_FILE
 
 Point = tuple[float, float]
 
@@ -404,6 +405,19 @@ class EdgeConfig(_Section):
         "counters); default $STATE_DIRECTORY (systemd), $NERFOOT_STATE_DIR, or the XDG state "
         "folder",
     )
+    site: Path | None = Field(
+        default=None,
+        description="site file (nerfoot-site/1, `nerfoot site register`): goals given in the "
+        "site frame are carried into each camera's floor frame through it, and /status gives "
+        "each robot's site pose; unset: site.toml beside this file where there is one",
+    )
+    track_log: Path | None = Field(
+        default=None,
+        description="JSON lines file the daemon appends every accepted pose fit to (t, "
+        "camera, robot, x, y, yaw, confidence: docs/site.md), for `nerfoot site register`; "
+        "unset: none written. About 100 bytes a robot a camera a frame (20 MB an hour for "
+        "one robot in two 15 fps cameras): turn it on for a registration drive",
+    )
 
     @model_validator(mode="after")
     def _cross_checks(self) -> EdgeConfig:
@@ -565,7 +579,29 @@ def _file_errors(config: EdgeConfig) -> list[str]:
     for name, cam in config.cameras.items():
         if cam.floor.mask is not None and not cam.floor.mask.is_file():
             errors.append(f"cameras.{name}.floor.mask: no such file {cam.floor.mask}")
+    if config.track_log is not None and (problem := _unwritable(config.track_log)):
+        errors.append(f"track_log: {problem}")
+    if config.site is not None:
+        from nerfoot.formats.site import load_site  # noqa: PLC0415  (the format's own rules)
+
+        try:
+            load_site(config.site)
+        except InputError as exc:
+            errors.append(f"site: {exc}")
     return errors
+
+
+def _unwritable(path: Path) -> str | None:
+    """Why the daemon could not append to `path` (None: it could): a folder in its place,
+    or its nearest existing folder not writable (the daemon makes the missing ones)."""
+    if path.is_dir():
+        return f"{path} is a folder"
+    if path.exists():
+        return None if os.access(path, os.W_OK) else f"{path} is not writable"
+    folder = path.parent
+    while not folder.exists():
+        folder = folder.parent
+    return None if os.access(folder, os.W_OK | os.X_OK) else f"cannot write in {folder}"
 
 
 def _planner_errors(config: EdgeConfig) -> list[str]:
@@ -639,8 +675,11 @@ def resolve(config: EdgeConfig, base: Path) -> EdgeConfig:
         data["zenoh"]["config"] = base / config.zenoh.config
     if config.zenoh.operator_key_file is not None:
         data["zenoh"]["operator_key_file"] = base / config.zenoh.operator_key_file
-    if config.state_dir is not None:
-        data["state_dir"] = base / config.state_dir
+    for key in ("state_dir", "track_log", "site"):
+        if getattr(config, key) is not None:
+            data[key] = base / getattr(config, key)
+    if config.site is None and (base / SITE_FILE).is_file():
+        data["site"] = base / SITE_FILE
     if config.http.token_file is not None:
         data["http"]["token_file"] = base / config.http.token_file
     for name, cam in config.cameras.items():

@@ -31,7 +31,7 @@ import numpy as np
 from edge_runtime.acks import AckMonitor, AckVerdict
 from edge_runtime.config import EdgeConfig, RobotConfig, SafetyConfig
 from edge_runtime.estop import EstopLatches, estop_path
-from edge_runtime.lease import LeaseArbiter, LeaseFacts, LeaseRole
+from edge_runtime.lease import LeaseFacts, LeaseRole, Leases
 from edge_runtime.loaded import LoadedBundle, load
 from edge_runtime.metrics import EdgeMetrics
 from edge_runtime.motion import MotionCheck
@@ -46,8 +46,10 @@ from edge_runtime.safety import Facts, SafetySupervisor, StopReason
 from edge_runtime.safety_metrics import SafetyCollector
 from edge_runtime.sources.base import Frame, create_source
 from edge_runtime.sources.reader import CameraReader
+from edge_runtime.track_log import TrackLog
 from nerfoot.errors import InputError
 from nerfoot.formats.bundle import IDENTITY_KEYS, Bundle
+from nerfoot.formats.site import Site, load_site
 
 if TYPE_CHECKING:
     from drivers import CommandLink
@@ -122,14 +124,8 @@ class EdgeDaemon:
             for rid, rc in config.robots.items()
         }
         self.handover = {rid: Handover(rid) for rid in config.robots}
-        self.leases = {
-            rid: LeaseArbiter(rid, config.zenoh.gateway_id, config.lease) for rid in config.robots
-        }
-        self._own_view: dict[str, tuple[float, float]] = {}
-        self._others_seen: dict[str, float] = {}
-        """robot id -> arrival of the last robot status `_watch_others` took"""
-        """robot id -> (this gateway's view score, when): what it publishes to its peers"""
-        self._next_view = 0.0
+        self.leases = Leases(config.robots, config.zenoh.gateway_id, config.lease)
+        """which gateway commands each robot (edge_runtime.lease)"""
         self.views: dict[str, dict[str, CameraView]] = {rid: {} for rid in config.robots}
         self.latches = EstopLatches(estop_path(config.state_dir), config.robots)
         for rid, ch in self.channels.items():
@@ -174,6 +170,10 @@ class EdgeDaemon:
         self._ticked_t: float | None = None
         """when the supervisor last began a tick (None before the first)"""
         self._pending: set[asyncio.Task[Any]] = set()
+        self.track_log = None if config.track_log is None else TrackLog(config.track_log)
+        """where accepted pose fits are logged for `nerfoot site register` (None: nowhere)"""
+        self.site: Site | None = None
+        """the site file (None: none, or it failed to load): site goals and site poses"""
 
     def _readers(self) -> dict[str, CameraReader]:
         return {name: pipe.reader for name, pipe in self.pipelines.items()}
@@ -189,6 +189,11 @@ class EdgeDaemon:
         except InputError as exc:
             self.bundle_error = str(exc)
             log.error("bundle refused, robots kept stopped: %s", exc)
+        if self.config.site is not None:
+            try:
+                self.site = load_site(self.config.site)
+            except InputError as exc:
+                log.error("site file refused, goals in the site frame will be: %s", exc)
         for ch in self.channels.values():
             await ch.ensure_link(time.monotonic())
             if ch.estopped:  # latched before the restart: e-stop before anything else
@@ -328,6 +333,8 @@ class EdgeDaemon:
         for ch in self.channels.values():
             await ch.close()
         self._state_pool.shutdown(wait=True)  # a pending latch reaches the disk
+        if self.track_log is not None:
+            self.track_log.close()
         log.info("edge daemon stopped")
 
     # ---- requests from zenoh --------------------------------------------------------------
@@ -341,7 +348,7 @@ class EdgeDaemon:
         if self.planning is None:
             return
         try:
-            error = self.planning.goal_from_message(rid, msg, set(self.config.cameras))
+            error = self.planning.goal_from_message(rid, msg, set(self.config.cameras), self.site)
         except Exception as exc:  # nothing a message holds may end the handler
             error = f"{type(exc).__name__}: {exc}"
         if error:
@@ -467,6 +474,8 @@ class EdgeDaemon:
             obs = seen
             if seen is not None and not tracker.update(seen.pose, seen.t, seen.confidence):
                 obs = None
+            if obs is not None and self.track_log is not None:
+                self.track_log.record(rid, obs)
             confidence = None if seen is None else seen.confidence
             self.views[rid][pipe.name] = CameraView(
                 per.frame.t,
@@ -508,7 +517,7 @@ class EdgeDaemon:
         if self.handover[rid].handovers != before:
             self.metrics.handovers.labels(rid).inc()
         drivable = cam is not None and trackers[cam].alive(now) and trackers[cam].confirmed()
-        self._own_view[rid] = (scores.get(cam, 0.0) if drivable and cam else 0.0, now)
+        self.leases.saw(rid, scores.get(cam, 0.0) if drivable and cam else 0.0, now)
         return cam
 
     def _lease_role(self, rid: str, now: float) -> LeaseRole:
@@ -517,7 +526,7 @@ class EdgeDaemon:
         motion becomes the channel's last command."""
         ch = self.channels[rid]
         link = ch.link
-        arbiter = self.leases[rid]
+        arbiter = self.leases.arbiters[rid]
         before = arbiter.role
         role = arbiter.decide(
             LeaseFacts(
@@ -536,8 +545,7 @@ class EdgeDaemon:
 
     def own_view(self, rid: str, now: float) -> float:
         """This gateway's view score of `rid` now (0: it cannot drive it)."""
-        score, seen_t = self._own_view.get(rid, (0.0, -math.inf))
-        return score if now - seen_t <= self.config.safety.track_loss_s else 0.0
+        return self.leases.view(rid, now, self.config.safety.track_loss_s)
 
     def facts(self, rid: str, now: float) -> Facts:
         """Everything the safety supervisor needs about robot `rid` now."""
@@ -643,8 +651,8 @@ class EdgeDaemon:
             elif ch.stop_reason is not None:
                 await ch.stop(ch.stop_reason)  # keep a planner stop going out: never silence
             await ch.retry_reset(self.acks[rid].state == "estopped")
-        if self.bus is not None and now >= self._next_view:
-            self._next_view = now + self.config.lease.publish_ms / 1e3
+        if self.bus is not None and now >= self.leases.next_publish:
+            self.leases.next_publish = now + self.config.lease.publish_ms / 1e3
             for rid in self.channels:
                 self.bus.publish_view(rid, self.own_view(rid, now))
         if self.bus is not None and now >= self._next_status:
@@ -674,9 +682,10 @@ class EdgeDaemon:
         link = self.channels[rid].link
         status, at = (None, None) if link is None else (link.status, link.status_t)
         check = self.motion.get(rid)
-        if check is None or status is None or at is None or self._others_seen.get(rid) == at:
+        seen = self.leases.others_seen
+        if check is None or status is None or at is None or seen.get(rid) == at:
             return
-        self._others_seen[rid] = at
+        seen[rid] = at
         check.command(at, status.v, status.w)
 
     def _suspend_track(self, rid: str) -> None:
@@ -755,14 +764,18 @@ class EdgeDaemon:
         ch = self.channels[rid]
         cam = self.handover[rid].camera
         track = self.pipelines[cam].trackers[rid].track if cam in self.pipelines else None
-        pose = None
+        pose = site_pose = None
         if track is not None:
             pose = {"x": track.pose.x, "y": track.pose.y, "yaw": track.pose.yaw}
+            if self.site is not None and cam in self.site.cameras:
+                there = self.site.to_site(cam, track.pose)
+                site_pose = {"x": there.x, "y": there.y, "yaw": there.yaw}
         return {
             "robot": rid,
             "t": now,
             "camera": cam,
             "pose": pose,
+            "site_pose": site_pose,
             "confidence": track.confidence if track else 0.0,
             "tracked": bool(track and now - track.t <= self.config.safety.track_loss_s),
             "command": {"v": ch.last[0], "w": ch.last[1]},
@@ -793,7 +806,7 @@ class EdgeDaemon:
         link = self.channels[rid].link
         holder = None if link is None else link.holder
         held = link is not None and link.holds_lease
-        role = self.leases[rid].role
+        role = self.leases.arbiters[rid].role
         state = "held" if held else "claiming" if role is LeaseRole.DRIVE else "standby"
         return {
             "holder": f"{holder:08x}" if holder else None,

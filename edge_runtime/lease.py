@@ -26,7 +26,8 @@ from __future__ import annotations
 
 import enum
 import logging
-from collections.abc import Mapping
+import math
+from collections.abc import Iterable, Mapping
 from dataclasses import dataclass
 
 from edge_runtime.config import LeaseConfig
@@ -127,3 +128,25 @@ class LeaseArbiter:
             return LeaseRole.STANDBY  # handed over moments ago: no claim back at once
         wins = own > best or (own == best and self.gateway < peer)
         return LeaseRole.DRIVE if own > 0.0 and wins else LeaseRole.STANDBY
+
+
+class Leases:
+    """A gateway's lease state, per robot: its arbiter, this gateway's latest view score of
+    it, and when the robot status the motion check last took arrived (the daemon's)."""
+
+    def __init__(self, robots: Iterable[str], gateway: str, config: LeaseConfig) -> None:
+        self.arbiters = {rid: LeaseArbiter(rid, gateway, config) for rid in robots}
+        self.next_publish = 0.0
+        """when the views are published next (monotonic s)"""
+        self.others_seen: dict[str, float] = {}
+        """robot id -> arrival of the last robot status taken while another commanded"""
+        self._views: dict[str, tuple[float, float]] = {}
+
+    def saw(self, rid: str, score: float, now: float) -> None:
+        """This gateway's view score of `rid` at `now` (0: it cannot drive it)."""
+        self._views[rid] = (score, now)
+
+    def view(self, rid: str, now: float, max_age_s: float) -> float:
+        """This gateway's view score of `rid`: 0 when older than `max_age_s`."""
+        score, seen_t = self._views.get(rid, (0.0, -math.inf))
+        return score if now - seen_t <= max_age_s else 0.0

@@ -42,6 +42,7 @@ from edge_runtime.synthetic.closedloop import FLOOR, FOOTPRINT
 from edge_runtime.synthetic.model import make_synthetic_bundle
 from edge_runtime.synthetic.recording import write_recording
 from edge_runtime.synthetic.scene import SyntheticScene, default_camera
+from nerfoot.formats.tomlfile import write_toml
 from nerfoot.net import free_port
 from nerfoot.site.bench.cpu import cpu_seconds, machine_busy_seconds
 from nerfoot.site.bench.layout import LAP_S, SiteLayout
@@ -49,7 +50,6 @@ from nerfoot.site.bench.receivers import RobotListener
 from nerfoot.site.bench.traffic import TrafficCounter
 from nerfoot.site.soak import scrape
 from nerfoot.site.soak.processes import Router
-from nerfoot.site.soak.tomlfile import write_toml
 
 log = logging.getLogger(__name__)
 

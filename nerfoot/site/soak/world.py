@@ -30,6 +30,7 @@ from drivers import Receiver, Setpoint, load_key
 from edge_runtime.config import EdgeConfig
 from edge_runtime.sources.noise import DEFAULT_SIGMA, ReadNoise
 from nerfoot.formats.bundle import Bundle, load_bundle
+from nerfoot.formats.tomlfile import write_toml
 from nerfoot.geometry import Pose2D, invert
 from nerfoot.net import free_port
 from nerfoot.sim.drive import DriveConfig, SimSite, SiteRobot
@@ -39,7 +40,6 @@ from nerfoot.site.frames import carried, true_calibration
 from nerfoot.site.loop import ROBOT, Route
 from nerfoot.site.soak.mjpeg import MjpegServer, Picture
 from nerfoot.site.soak.routes import patrol_routes
-from nerfoot.site.soak.tomlfile import write_toml
 
 log = logging.getLogger(__name__)
 
