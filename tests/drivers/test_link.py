@@ -249,8 +249,17 @@ def test_zenoh_gateway_reconnects_to_a_restarted_robot(key: bytes) -> None:
             ) as rx:
                 wait_for(lambda: link.connected, 15, "zenoh to (re)connect")
                 wait_for(lambda rx=rx: rx.connected, 5, "the robot to see the gateway's token")
-                link.send_velocity(v, 0.0)
-                wait_for(lambda applied=applied: applied, 5, "the command")
+
+                def driven(applied: list[Setpoint] = applied, v: float = v) -> bool:
+                    # sent at the camera rate, as a gateway does: a first command may go out
+                    # while the link still believes the restarted robot's lease its own (the
+                    # old robot's status is under HELD_STATUS_S old); the next one claims
+                    if not applied:
+                        link.send_velocity(v, 0.0)
+                        time.sleep(0.1)
+                    return bool(applied)
+
+                wait_for(driven, 5, "the command")
                 assert applied[0].v == pytest.approx(v)
             wait_for(lambda: not link.connected, 5, "the gateway to notice")
         with Receiver(transport="zenoh", robot_id=ROBOT, key=key, options=rx_opts) as rx:
