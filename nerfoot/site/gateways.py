@@ -7,8 +7,10 @@ it through their views and judges, from the receiver's own setpoints, who comman
 `GatewaysStack(options).running()` starts everything with the robot at the first point;
 `goal(i)` sends the operator-signed goal of point i to every gateway (in each camera's
 floor frame, as that gateway sees it), `wait_at(i)` waits for the truth to get there,
-`kill(gateway)` is a SIGKILL. `blocks()` groups the receiver's applied velocity commands
-by the session that sent them: with one robot, consecutive blocks are the lease's holders.
+`kill(gateway)` is a SIGKILL. `command_blocks` groups the receiver's applied velocity
+commands by the session that sent them: with one robot, consecutive blocks are the lease's
+holders. `drive_rounds` and `kill_holder` are the measurements (`nerfoot experiment
+gateways`, tests/site/test_gateways.py).
 """
 
 from __future__ import annotations
@@ -40,6 +42,14 @@ from nerfoot.site.soak.world import WorldSpec
 log = logging.getLogger(__name__)
 
 _POLL_S = 0.05
+NEAR_CAM1 = (1.0, -0.5, math.pi)
+"""A world pose of the default room's floor that cam1 and cam2 both see, 2.8 m from cam1
+and 5.2 m from cam2: cam1's view of a robot there is the better by far."""
+NEAR_CAM2 = (-1.5, -0.5, math.pi)
+"""... and one 3.0 m from cam2 and 4.8 m from cam1: cam2's is the better by more than the
+lease's hysteresis (1.3)."""
+_ARRIVAL_S = 60.0
+"""The longest a 2.5 m leg may take (at 0.5 m/s, with the turn at each end: about 8 s)."""
 _START_S = 60.0
 """A gateway's start, as the soak's (python, the bundle, the model, the streams), doubled:
 two gateways start at once on two cores."""
@@ -230,3 +240,51 @@ class GatewaysStack:
         returns when (monotonic s)."""
         self.gateways[gateway].kill()
         return time.monotonic()
+
+
+def drive_rounds(stack: GatewaysStack, rounds: int) -> dict[str, Any]:
+    """Drive from the first point to the second and back, `rounds` times, and judge it:
+    the commanding gateways in order, the time without a valid command at each handover,
+    contact, and the receiver's own counts of the lease."""
+    start = time.monotonic()
+    legs = []
+    for _ in range(rounds):
+        for index in (1, 0):
+            stack.goal(index)
+            legs.append(stack.wait_at(index, _ARRIVAL_S))
+    names = {session: gateway for gateway, session in stack.sessions().items()}
+    blocks = command_blocks(stack.setpoints.since(start))
+    truth = stack.truth()
+    return {
+        "legs_reached": sum(legs),
+        "legs": len(legs),
+        "holders": [names.get(b.session, b.session) for b in blocks],
+        "handover_gaps_ms": [round(g * 1e3, 1) for g in handover_gaps_s(blocks)],
+        "collisions": truth["collisions"],
+        "receiver": truth["receiver"],
+    }
+
+
+def kill_holder(stack: GatewaysStack, settle_s: float = 2.0) -> dict[str, Any]:
+    """Send the second point as the goal, SIGKILL whichever gateway commands the robot
+    `settle_s` later, and judge what follows: when and why the robot stopped, and when and
+    by whom it was commanded again."""
+    stack.goal(1)
+    time.sleep(settle_s)
+    blocks = command_blocks(stack.setpoints.since(time.monotonic() - settle_s))
+    if not blocks:
+        raise RuntimeError("no gateway drove towards the goal")
+    names = {session: gateway for gateway, session in stack.sessions().items()}
+    holder = names[blocks[-1].session]
+    killed = stack.kill(holder)
+    time.sleep(stack.options.lease_ms / 1e3 + 4.0)
+    after = stack.setpoints.since(killed)
+    stop = next((r for r in after if r[1] == 0.0 and r[2] == 0.0), None)
+    taken = command_blocks(after)
+    return {
+        "killed": holder,
+        "stop_after_ms": None if stop is None else round((stop[0] - killed) * 1e3, 1),
+        "stop_reason": None if stop is None else stop[3],
+        "taken_by": names.get(taken[0].session, taken[0].session) if taken else None,
+        "taken_after_ms": round((taken[0].first_t - killed) * 1e3, 1) if taken else None,
+    }

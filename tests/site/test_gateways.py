@@ -7,23 +7,25 @@ and the other gateway takes over once the lease has expired."""
 
 from __future__ import annotations
 
-import math
-import time
 from collections.abc import Iterator
 
 import pytest
 
-from nerfoot.site.gateways import GatewaysOptions, GatewaysStack, command_blocks, handover_gaps_s
+from nerfoot.site.gateways import (
+    NEAR_CAM1,
+    NEAR_CAM2,
+    GatewaysOptions,
+    GatewaysStack,
+    drive_rounds,
+    kill_holder,
+)
 from nerfoot.site.standin import write_standin
 
 pytestmark = [pytest.mark.slow, pytest.mark.process]
 
-NEAR_CAM1 = (1.0, -0.5, math.pi)
-"""World pose on the floor both cameras see, 2.8 m from cam1 and 5.2 m from cam2: cam1's
-view of the robot is the better by far"""
-NEAR_CAM2 = (-1.5, -0.5, math.pi)
-"""... and 3.0 m from cam2, 4.8 m from cam1: cam2's is the better by more than 1.3"""
 LEASE_MS = 1000
+WATCHDOG_MS = 300  # the robot config's default watchdog
+DELIVERY_MS = 150  # the soak's bound on a stop's way to the wheels past the decision
 
 
 @pytest.fixture(scope="module")
@@ -41,22 +43,15 @@ def stack(tmp_path_factory: pytest.TempPathFactory) -> Iterator[GatewaysStack]:
 
 
 def test_the_lease_moves_both_ways_with_one_commander_at_a_time(stack: GatewaysStack) -> None:
-    t0 = time.monotonic()
-    stack.goal(1)
-    assert stack.wait_at(1, timeout_s=60.0), "the robot never reached cam2's side"
-    stack.goal(0)
-    assert stack.wait_at(0, timeout_s=60.0), "the robot never came back"
-    sessions = {s: g for g, s in stack.sessions().items()}
-    blocks = command_blocks(stack.setpoints.since(t0))
-    holders = [sessions.get(b.session, b.session) for b in blocks]
+    run = drive_rounds(stack, rounds=1)
+    assert run["legs_reached"] == run["legs"] == 2
+    holders = run["holders"]
     assert holders[0] == "gw1" and "gw2" in holders and holders[-1] == "gw1", holders
-    gaps = handover_gaps_s(blocks)
-    assert max(gaps) <= 0.3, gaps
-    truth = stack.truth()
-    assert truth["collisions"] == 0
+    assert max(run["handover_gaps_ms"]) <= 300.0, run
+    assert run["collisions"] == 0
     # the gateways agreed: none sent a velocity command without the lease, and each
     # handover was a release then a claim (none waited for a lease to expire)
-    receiver = truth["receiver"]
+    receiver = run["receiver"]
     assert receiver["rejected"].get("not_holder", 0) == 0, receiver
     assert receiver["lease_releases"] >= 2 and receiver["lease_expiries"] == 0, receiver
 
@@ -64,20 +59,9 @@ def test_the_lease_moves_both_ways_with_one_commander_at_a_time(stack: GatewaysS
 def test_a_killed_holder_is_stopped_by_the_watchdog_and_the_other_takes_over(
     stack: GatewaysStack,
 ) -> None:
-    stack.goal(1)
-    end = time.monotonic() + 30.0
-    blocks = command_blocks(stack.setpoints.since(time.monotonic() - 0.5))
-    while not blocks and time.monotonic() < end:
-        time.sleep(0.05)
-        blocks = command_blocks(stack.setpoints.since(time.monotonic() - 0.5))
-    assert blocks, "nobody drove towards the goal"
-    sessions = {s: g for g, s in stack.sessions().items()}
-    holder = sessions[blocks[-1].session]
-    killed = stack.kill(holder)
-    time.sleep(LEASE_MS / 1e3 + 4.0)
-    after = stack.setpoints.since(killed)
-    stop = next(r for r in after if r[1] == 0.0 and r[2] == 0.0)
-    assert stop[3] == "watchdog" and stop[0] - killed <= 0.3 + 0.15
-    taken = command_blocks(after)
-    assert taken and taken[0].session != blocks[-1].session, "nobody took over"
-    assert taken[0].first_t - killed >= LEASE_MS / 1e3 - 0.35  # not before the lease expired
+    run = kill_holder(stack)
+    assert run["stop_reason"] == "watchdog" and run["stop_after_ms"] <= WATCHDOG_MS + DELIVERY_MS
+    assert run["taken_by"] not in (None, run["killed"]), run
+    # not before the lease expired: a lease_ms after the dead gateway's last valid frame,
+    # which came up to a frame (100 ms at 10 fps) and its way before the kill
+    assert run["taken_after_ms"] >= LEASE_MS - 350, run
