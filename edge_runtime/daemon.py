@@ -512,8 +512,13 @@ class EdgeDaemon:
             for cam, v in self.views[rid].items()
             if v.observation is not None and (v.seen_confidence or 0.0) >= trusted
         }
+        whole = {
+            cam: v.observation.whole
+            for cam, v in self.views[rid].items()
+            if v.observation is not None
+        }
         before = self.handover[rid].handovers
-        cam = self.handover[rid].choose(trackers, scores, now)
+        cam = self.handover[rid].choose(trackers, scores, now, whole)
         if self.handover[rid].handovers != before:
             self.metrics.handovers.labels(rid).inc()
         drivable = cam is not None and trackers[cam].alive(now) and trackers[cam].confirmed()

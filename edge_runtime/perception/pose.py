@@ -25,6 +25,15 @@ from nerfoot.geometry.types import Mat4, Pixels, Points2
 
 _ISOTROPIC = 1.15
 """Principal-axis ratio below which the heading output alone gives the yaw."""
+WHOLE_AREA_FRACTION = 0.9
+"""A view shows the whole robot when its outline, on the floor, covers at least this
+fraction of the footprint's area and does not touch the picture's edge. The fit puts the
+robot at the outline's centroid, so a missing strip of a tenth of the area moves it by
+about a twentieth of the robot's length (2.5 cm for a 0.5 m robot): a partial view is
+one whose fit drifts (docs/edge.md, "Handover")."""
+EDGE_PX = 1.5
+"""An outline point this close to the picture's border touches it (the contour of a mask
+cut by the border runs along the first or last pixel)."""
 
 
 @dataclass(frozen=True)
@@ -38,6 +47,9 @@ class Observation:
     outline_px: Pixels
     outline_floor: Points2
     area_px: int
+    whole: bool = True
+    """the view shows the whole robot (`WHOLE_AREA_FRACTION`, not cut by the picture's
+    edge): the handover prefers such a view to a partial one"""
 
 
 def _moments(poly: npt.ArrayLike) -> tuple[float, float, float, float]:
@@ -176,6 +188,11 @@ class PoseFitter:
         union = fitted.area + observed.area - inter
         iou = inter / union if union > 0 else 0.0
         sure = float(np.mean(1.0 / (1.0 + np.exp(-logits[component]))))
+        u, v = outline[:, 0], outline[:, 1]
+        cut = bool(
+            np.any((u < EDGE_PX) | (v < EDGE_PX))
+            or np.any((u > camera.width - 1 - EDGE_PX) | (v > camera.height - 1 - EDGE_PX))
+        )
         return Observation(
             camera=self.camera_name,
             t=t,
@@ -184,4 +201,5 @@ class PoseFitter:
             outline_px=outline,
             outline_floor=floor,
             area_px=area,
+            whole=not cut and observed.area >= WHOLE_AREA_FRACTION * self.footprint.area,
         )
