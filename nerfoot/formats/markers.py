@@ -24,10 +24,10 @@ from typing import Literal
 
 import cv2
 import numpy as np
-from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator
+from pydantic import BaseModel, ConfigDict, Field, field_validator
 
 from nerfoot.errors import InputError
-from nerfoot.formats.tomlfile import read_toml
+from nerfoot.formats.tomlfile import load_toml_model
 from nerfoot.geometry import Pose2D
 from nerfoot.geometry.types import Points2
 
@@ -86,16 +86,7 @@ class MarkerLayout(_Strict):
 
 def load_markers(path: str | Path) -> MarkerLayout:
     """A validated marker layout; InputError naming the file and the field at fault."""
-    path = Path(path)
-    raw = read_toml(path)
-    if raw.get("format") != FORMAT:
-        raise InputError(
-            f"unknown format {raw.get('format')!r}, expected {FORMAT!r}", path=path, field="format"
-        )
-    try:
-        layout = MarkerLayout.model_validate(raw)
-    except ValidationError as exc:
-        raise InputError.from_validation(exc, path=path) from None
+    layout = load_toml_model(path, FORMAT, MarkerLayout)
     size = layout.aruco_dictionary().bytesList.shape[0]
     for marker_id in layout.markers:
         if not 0 <= marker_id < size:

@@ -20,10 +20,10 @@ import math
 from pathlib import Path
 from typing import Literal
 
-from pydantic import BaseModel, ConfigDict, Field, ValidationError
+from pydantic import BaseModel, ConfigDict, Field
 
 from nerfoot.errors import InputError
-from nerfoot.formats.tomlfile import read_toml, write_toml
+from nerfoot.formats.tomlfile import load_toml_model, write_toml
 from nerfoot.geometry import Pose2D
 from nerfoot.geometry.rigid import RigidFit
 
@@ -161,16 +161,7 @@ def site_path(config: Path) -> Path:
 
 def load_site(path: str | Path) -> Site:
     """A validated site file; InputError naming the file and the first field at fault."""
-    path = Path(path)
-    raw = read_toml(path)
-    if raw.get("format") != FORMAT:
-        raise InputError(
-            f"unknown format {raw.get('format')!r}, expected {FORMAT!r}", path=path, field="format"
-        )
-    try:
-        return Site.model_validate(raw)
-    except ValidationError as exc:
-        raise InputError.from_validation(exc, path=path) from None
+    return load_toml_model(path, FORMAT, Site)
 
 
 def write_site(path: str | Path, site: Site) -> None:

@@ -7,10 +7,14 @@ import json
 import tomllib
 from collections.abc import Mapping
 from pathlib import Path
-from typing import Any
+from typing import Any, TypeVar
+
+from pydantic import BaseModel, ValidationError
 
 from nerfoot.atomic import write_text
 from nerfoot.errors import InputError
+
+M = TypeVar("M", bound=BaseModel)
 
 
 def _value(value: Any) -> str:
@@ -51,3 +55,18 @@ def read_toml(path: Path) -> dict[str, Any]:
         raise InputError(f"cannot read ({exc})", path=path) from None
     except tomllib.TOMLDecodeError as exc:
         raise InputError(f"not valid TOML ({exc})", path=path) from None
+
+
+def load_toml_model(path: str | Path, fmt: str, model: type[M]) -> M:
+    """A TOML file whose `format` is `fmt`, validated as `model`; InputError naming the file
+    and the first field at fault."""
+    path = Path(path)
+    raw = read_toml(path)
+    if raw.get("format") != fmt:
+        raise InputError(
+            f"unknown format {raw.get('format')!r}, expected {fmt!r}", path=path, field="format"
+        )
+    try:
+        return model.model_validate(raw)
+    except ValidationError as exc:
+        raise InputError.from_validation(exc, path=path) from None
