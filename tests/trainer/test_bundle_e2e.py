@@ -31,7 +31,7 @@ from trainer.segmenter.model import ModelConfig
 from trainer.segmenter.stage import SegmenterSettings, SegmenterStage
 from trainer.segmenter.train import TrainSettings
 
-pytestmark = pytest.mark.slow
+pytestmark = [pytest.mark.slow, pytest.mark.cpu]  # pure CPU, times nothing
 
 S = TypeVar("S", bound=Settings)
 

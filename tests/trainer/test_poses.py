@@ -238,6 +238,7 @@ SMALL = PosesStage.profiles["quick"].model_copy(
 
 
 @pytest.mark.slow
+@pytest.mark.cpu  # pure CPU, times nothing: beside the main suite
 def test_fallback_runs_when_sfm_cannot_register(
     capture: Path, tmp_path: Path, monkeypatch: pytest.MonkeyPatch
 ) -> None:
@@ -277,6 +278,7 @@ def test_fallback_runs_when_sfm_cannot_register(
 
 
 @pytest.mark.slow
+@pytest.mark.cpu  # pure CPU, times nothing: beside the main suite
 def test_poses_come_from_sfm_on_a_painted_robot(
     tmp_path: Path, monkeypatch: pytest.MonkeyPatch
 ) -> None:
