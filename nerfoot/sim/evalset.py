@@ -31,7 +31,7 @@ from nerfoot.sim.config import WorldConfig, load_world_config
 from nerfoot.sim.noise import SensorNoise
 from nerfoot.sim.outputs import check_replaceable
 from nerfoot.sim.render import Frame
-from nerfoot.sim.walkers import CLOTHES, SKIN, Walk
+from nerfoot.sim.walkers import CLOTHES, SKIN, Walk, pick
 from nerfoot.sim.world import SimWorld
 
 log = logging.getLogger(__name__)
@@ -99,9 +99,9 @@ def _people(rng: np.random.Generator, count: int) -> list[Walk]:
     """The looks of `count` people (walkers who stand where they are put)."""
     return [
         Walk(
-            shirt=CLOTHES[int(rng.integers(len(CLOTHES)))],
-            trousers=CLOTHES[int(rng.integers(len(CLOTHES)))],
-            skin=SKIN[int(rng.integers(len(SKIN)))],
+            shirt=pick(rng, CLOTHES),
+            trousers=pick(rng, CLOTHES),
+            skin=pick(rng, SKIN),
             start=(0.0, 0.0),
             end=(0.0, 0.0),
             first=0,

@@ -89,7 +89,8 @@ class Walk:
         ]
 
 
-def _pick(rng: np.random.Generator, palette: tuple[RGB, ...]) -> RGB:
+def pick(rng: np.random.Generator, palette: tuple[RGB, ...]) -> RGB:
+    """One colour of `palette` (a walker's shirt, trousers or skin)."""
     return palette[int(rng.integers(len(palette)))]
 
 
@@ -124,9 +125,9 @@ def plan_walks(
         first = int(rng.integers(-duration // 3, max(frames - 2 * duration // 3, 1)))
         walks.append(
             Walk(
-                shirt=_pick(rng, CLOTHES),
-                trousers=_pick(rng, CLOTHES),
-                skin=_pick(rng, SKIN),
+                shirt=pick(rng, CLOTHES),
+                trousers=pick(rng, CLOTHES),
+                skin=pick(rng, SKIN),
                 start=(float(start[0]), float(start[1])),
                 end=(float(end[0]), float(end[1])),
                 first=first,
