@@ -37,7 +37,8 @@ def draw_floor_markers(
     height, width = image.shape[:2]
     vs, us = np.mgrid[0:height, 0:width]
     uv = np.column_stack([us.ravel(), vs.ravel()]).astype(np.float64)
-    site = T_site_floor.apply(image_to_floor(camera, T_cam_floor, uv))
+    # pixels that miss the floor (above the horizon) land far from every marker
+    site = np.nan_to_num(T_site_floor.apply(image_to_floor(camera, T_cam_floor, uv)), nan=1e6)
     out = image.astype(np.float64)
     shown = np.ones((height, width, 1))
     if floor_mask is not None:
@@ -53,7 +54,7 @@ def draw_floor_markers(
         )
         size = texture.shape[0]
         pose = Pose2D(marker.x, marker.y, np.radians(marker.yaw_deg))
-        local = pose.inverse().apply(np.nan_to_num(site, nan=1e6))
+        local = pose.inverse().apply(site)
         scale = (cells * CELL_PX) / marker.side_m  # texture pixels a metre
         map_u = (local[:, 0] * scale + size / 2.0 - 0.5).reshape(height, width).astype(np.float32)
         map_v = (size / 2.0 - local[:, 1] * scale - 0.5).reshape(height, width).astype(np.float32)
