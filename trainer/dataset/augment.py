@@ -105,19 +105,15 @@ def occlude_by_person(
     tall, wide = PERSON_HEIGHT_M * px_per_m, PERSON_WIDTH_M * px_per_m
     cx = float(rng.uniform(x0 - wide / 2, x1 + wide / 2))
     feet = float(rng.uniform(y1, y1 + 0.5 * bh))  # nearer the camera: lower in the image
-    shape = np.zeros((h, w), np.uint8)
     parts = ((0.0, 0.5, 0.8), (0.5, 0.85, 1.0), (0.85, 1.0, 0.45))  # legs, torso, head
     colours = [cv2.resize(bank.pick(rng), (w, h)).astype(np.float32) for _ in parts]
     out = img.copy()
     for (lo, hi, width), tex in zip(parts, colours, strict=True):
-        part = np.zeros_like(shape)
         half = wide * width / 2
-        top, bottom = feet - hi * tall, feet - lo * tall
-        cv2.rectangle(
-            part, (int(cx - half), int(top)), (int(cx + half), int(bottom)), 1, thickness=-1
-        )
-        m = part.astype(np.float32)[..., None]
-        out = out * (1 - m) + tex * m
+        # the part's rectangle, both ends' pixels included, clipped to the picture
+        rows = slice(max(int(feet - hi * tall), 0), max(int(feet - lo * tall) + 1, 0))
+        cols = slice(max(int(cx - half), 0), max(int(cx + half) + 1, 0))
+        out[rows, cols] = tex[rows, cols]
     return out
 
 
