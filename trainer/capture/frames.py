@@ -16,6 +16,7 @@ import cv2
 import numpy as np
 import numpy.typing as npt
 
+from edge_runtime.sources.reader import stream_reading
 from nerfoot.errors import InputError
 from trainer.capture.stream import open_stream
 
@@ -52,8 +53,8 @@ def read_frames(
             if image is None:
                 break
             # the recording's clock: the stream's own time, else the arrival time
-            ms = stream.stream_ms()
-            t = ms / 1000.0 if ms is not None and ms > 0 else time.monotonic() - started
+            ms = stream_reading(stream.stream_ms())
+            t = ms / 1000.0 if ms is not None else time.monotonic() - started
             slack = (t - previous) / 2.0  # half a frame: the frame nearest each due time
             previous = t
             if due is None or t + slack >= due:
