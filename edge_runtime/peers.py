@@ -75,7 +75,9 @@ class PeerViews:
 
     def on_alive(self, sample: Any) -> None:
         """zenoh liveliness subscriber callback on GATEWAY_TOKENS."""
+        import zenoh  # noqa: PLC0415  (only where a session delivers samples)
+
         gateway = str(sample.key_expr).split("/")[2]
-        if str(sample.kind).endswith("DELETE") and gateway != self.gateway:
+        if sample.kind == zenoh.SampleKind.DELETE and gateway != self.gateway:
             log.info("gateway %s is gone: its views are forgotten", gateway)
             self.drop(gateway)
