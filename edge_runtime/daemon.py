@@ -54,6 +54,7 @@ from nerfoot.formats.site import Site, load_site
 if TYPE_CHECKING:
     from drivers import CommandLink
     from edge_runtime.bus import EdgeBus, Reply
+    from nerfoot.geometry.polygon import Pose2D
 
 log = logging.getLogger(__name__)
 
@@ -771,10 +772,9 @@ class EdgeDaemon:
         track = self.pipelines[cam].trackers[rid].track if cam in self.pipelines else None
         pose = site_pose = None
         if track is not None:
-            pose = {"x": track.pose.x, "y": track.pose.y, "yaw": track.pose.yaw}
+            pose = _pose_json(track.pose)
             if self.site is not None and cam in self.site.cameras:
-                there = self.site.to_site(cam, track.pose)
-                site_pose = {"x": there.x, "y": there.y, "yaw": there.yaw}
+                site_pose = _pose_json(self.site.to_site(cam, track.pose))
         return {
             "robot": rid,
             "t": now,
@@ -867,6 +867,11 @@ def _quantiles_ms(seconds: collections.deque[float]) -> dict[str, float] | None:
     # a copy first: the live view's render thread reads while the loop appends
     p50, p99 = np.percentile(np.asarray(list(seconds)) * 1e3, [50, 99])
     return {"p50": float(p50), "p99": float(p99), "n": len(seconds)}
+
+
+def _pose_json(pose: Pose2D) -> dict[str, float]:
+    """A pose as /status shows it."""
+    return {"x": pose.x, "y": pose.y, "yaw": pose.yaw}
 
 
 def _finite_or_zero(confidence: float) -> float:
