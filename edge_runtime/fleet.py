@@ -385,15 +385,15 @@ def fleet_view(gathered: Gathered) -> FleetView:
 
 
 def _robot_row(rid: str, views: list[RobotView], links: list[str], errors: list[str]) -> RobotRow:
-    holders = [v.gateway for v in views if v.lease is not None and v.lease.held]
-    if len(holders) > 1:
-        errors.append(f"robot {rid}: {len(holders)} gateways say they hold the lease")
-    sessions = [v.lease.holder for v in views if v.lease is not None and v.lease.holder]
-    held = [v.lease.holder for v in views if v.lease is not None and v.lease.held]
+    held = [v for v in views if v.lease is not None and v.lease.held]
+    if len(held) > 1:
+        errors.append(f"robot {rid}: {len(held)} gateways say they hold the lease")
+    # the holder's word first
+    sessions = [v.lease.holder for v in held + views if v.lease is not None and v.lease.holder]
     return RobotRow(
         robot=rid,
-        lease_holder=", ".join(holders) or None,
-        lease_session=next(iter(held + sessions), None),  # the holder's word first
+        lease_holder=", ".join(v.gateway for v in held) or None,
+        lease_session=next(iter(sessions), None),
         links=sorted(links),
         views=views,
     )
