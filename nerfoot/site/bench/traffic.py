@@ -10,9 +10,7 @@ from collections import Counter
 from collections.abc import Iterable
 from typing import Any
 
-import zenoh
-
-from drivers.zenoh.transport import ZenohOptions, session_config
+from nerfoot.site.soak.router import client_session
 
 
 class TrafficCounter:
@@ -20,8 +18,7 @@ class TrafficCounter:
     the router."""
 
     def __init__(self, router: str, robots: Iterable[str]) -> None:
-        options = ZenohOptions.model_validate({"mode": "client", "connect": [router]})
-        self._session: Any = zenoh.open(session_config(options))
+        self._session: Any = client_session(router)
         self._lock = threading.Lock()
         self.messages: Counter[tuple[str, str]] = Counter()
         self.bytes: Counter[tuple[str, str]] = Counter()
