@@ -54,7 +54,6 @@ from nerfoot.formats.tomlfile import write_toml
 from nerfoot.formats.tracks import TrackRecord, read_track_log
 from nerfoot.geometry import Pose2D, apply, invert
 from nerfoot.geometry.rigid import kabsch_2d
-from nerfoot.geometry.types import Mat4
 from nerfoot.net import free_port
 from nerfoot.sim.markers import draw_floor_markers
 from nerfoot.sim.world import SimWorld, transform_pose
@@ -221,7 +220,8 @@ def marker_registration(
             world.render(cam),
             true.camera,
             true.T_cam_floor,
-            _pose(world.T_world_floor(cam)),  # the site frame is the world's
+            # the floor frame's origin in the world's (the site frame is the world's)
+            transform_pose(world.T_world_floor(cam), Pose2D(0.0, 0.0, 0.0)),
             layout,
             floor_mask=world.drivable_mask(cam),
         )
@@ -252,11 +252,6 @@ def _errors(found: Pose2D, truth: Pose2D) -> dict[str, float]:
         "error_m": math.hypot(found.x - truth.x, found.y - truth.y),
         "error_deg": abs(math.degrees(turn)),
     }
-
-
-def _pose(T: Mat4) -> Pose2D:
-    """The floor pose of a 4x4 transform about z (its x, y rows and columns)."""
-    return Pose2D.from_matrix(np.asarray(T)[np.ix_([0, 1, 3], [0, 1, 3])])
 
 
 def _pose_errors(
