@@ -470,13 +470,13 @@ def registration_drive(
         nan = float("nan")
         return DriveResult(registration, truth, nan, nan, nan, errors, records, seconds, markers)
     found = registration.registered[b].T_site_floor
-    turn = math.atan2(math.sin(found.yaw - truth.yaw), math.cos(found.yaw - truth.yaw))
+    error = _errors(found, truth)
     miss = np.linalg.norm(found.apply(points) - truth.apply(points), axis=1)
     return DriveResult(
         registration,
         truth,
-        error_m=math.hypot(found.x - truth.x, found.y - truth.y),
-        error_deg=abs(math.degrees(turn)),
+        error_m=error["error_m"],
+        error_deg=error["error_deg"],
         overlap_error_m=float(np.sqrt(np.mean(miss**2))),
         pose_errors=errors,
         records=records,
