@@ -104,8 +104,9 @@ def site_config(
         }
     robots = {}
     for rid in plan.robots:
-        key = (key_files or {}).get(rid) or folder / f"{rid}.key"
-        if key_files is None or rid not in key_files:
+        key = (key_files or {}).get(rid)
+        if key is None:
+            key = folder / f"{rid}.key"
             write_key(key, generate_key())
         robots[rid] = {
             "transport": "zenoh",
