@@ -29,12 +29,17 @@ class SetpointTally:
 
     reasons: Counter[str] = field(default_factory=Counter)
     rejected: Counter[str] = field(default_factory=Counter)
-    handovers: int = 0
     handover_gaps_s: list[float] = field(default_factory=list)
+    """one gap per handover (a change of the commanding session)"""
     sessions: set[str] = field(default_factory=set)
     """the sessions that commanded (made `command` setpoints)"""
     holder: str | None = None
     last_command_t: float | None = None
+
+    @property
+    def handovers(self) -> int:
+        """Changes of the commanding session since `reset`."""
+        return len(self.handover_gaps_s)
 
     def add(self, event: dict[str, object]) -> None:
         """One JSON line of `robot listen --json`."""
@@ -46,10 +51,8 @@ class SetpointTally:
         if reason != "command":
             return
         session, t = str(event.get("session")), float(str(event.get("t")))
-        if self.holder is not None and session != self.holder:
-            self.handovers += 1
-            if self.last_command_t is not None:
-                self.handover_gaps_s.append(t - self.last_command_t)
+        if self.last_command_t is not None and session != self.holder:
+            self.handover_gaps_s.append(t - self.last_command_t)
         self.holder, self.last_command_t = session, t
         self.sessions.add(session)
 
@@ -57,7 +60,6 @@ class SetpointTally:
         """Count from now on (the holder so far stays known: its next change counts)."""
         self.reasons.clear()
         self.rejected.clear()
-        self.handovers = 0
         self.handover_gaps_s.clear()
         self.sessions = set() if self.holder is None else {self.holder}
 
