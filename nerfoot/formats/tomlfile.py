@@ -13,6 +13,7 @@ from pydantic import BaseModel, ValidationError
 
 from nerfoot.atomic import write_text
 from nerfoot.errors import InputError
+from nerfoot.formats.textfile import read_text
 
 M = TypeVar("M", bound=BaseModel)
 
@@ -47,12 +48,9 @@ def write_toml(path: Path, config: Mapping[str, Any]) -> None:
 def read_toml(path: Path) -> dict[str, Any]:
     """A TOML file's top-level table; InputError naming the file when it is missing,
     unreadable or not TOML."""
+    text = read_text(path)
     try:
-        return tomllib.loads(path.read_text(encoding="utf-8"))
-    except FileNotFoundError:
-        raise InputError("file is missing", path=path) from None
-    except (OSError, UnicodeDecodeError) as exc:
-        raise InputError(f"cannot read ({exc})", path=path) from None
+        return tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
         raise InputError(f"not valid TOML ({exc})", path=path) from None
 

@@ -17,6 +17,7 @@ from pathlib import Path
 from pydantic import BaseModel, ConfigDict, Field, ValidationError
 
 from nerfoot.errors import InputError
+from nerfoot.formats.textfile import read_text
 
 log = logging.getLogger(__name__)
 
@@ -42,13 +43,7 @@ class TrackRecord(BaseModel):
 def read_track_log(path: Path) -> list[TrackRecord]:
     """Every record of a track log; InputError naming the file and the line at fault. A
     last line without its newline (the gateway stopped while writing it) is skipped."""
-    try:
-        text = path.read_text(encoding="utf-8")
-    except FileNotFoundError:
-        raise InputError("file is missing", path=path) from None
-    except (OSError, UnicodeDecodeError) as exc:
-        raise InputError(f"cannot read ({exc})", path=path) from None
-    lines = text.split("\n")
+    lines = read_text(path).split("\n")
     if lines[-1]:
         log.warning("%s: its last line is incomplete, skipped", path)
     records = []
