@@ -54,7 +54,6 @@ from nerfoot.formats.tomlfile import write_toml
 from nerfoot.formats.tracks import TrackRecord, read_track_log
 from nerfoot.geometry import Pose2D, apply, invert
 from nerfoot.geometry.rigid import kabsch_2d
-from nerfoot.geometry.types import Mat4
 from nerfoot.net import free_port
 from nerfoot.sim.markers import draw_floor_markers
 from nerfoot.sim.world import SimWorld, transform_pose
@@ -221,7 +220,8 @@ def marker_registration(
             world.render(cam),
             true.camera,
             true.T_cam_floor,
-            _pose(world.T_world_floor(cam)),  # the site frame is the world's
+            # the floor frame's origin in the world's (the site frame is the world's)
+            transform_pose(world.T_world_floor(cam), Pose2D(0.0, 0.0, 0.0)),
             layout,
             floor_mask=world.drivable_mask(cam),
         )
@@ -252,11 +252,6 @@ def _errors(found: Pose2D, truth: Pose2D) -> dict[str, float]:
         "error_m": math.hypot(found.x - truth.x, found.y - truth.y),
         "error_deg": abs(math.degrees(turn)),
     }
-
-
-def _pose(T: Mat4) -> Pose2D:
-    """The floor pose of a 4x4 transform about z (its x, y rows and columns)."""
-    return Pose2D.from_matrix(np.asarray(T)[np.ix_([0, 1, 3], [0, 1, 3])])
 
 
 def _pose_errors(
@@ -475,13 +470,13 @@ def registration_drive(
         nan = float("nan")
         return DriveResult(registration, truth, nan, nan, nan, errors, records, seconds, markers)
     found = registration.registered[b].T_site_floor
-    turn = math.atan2(math.sin(found.yaw - truth.yaw), math.cos(found.yaw - truth.yaw))
+    error = _errors(found, truth)
     miss = np.linalg.norm(found.apply(points) - truth.apply(points), axis=1)
     return DriveResult(
         registration,
         truth,
-        error_m=math.hypot(found.x - truth.x, found.y - truth.y),
-        error_deg=abs(math.degrees(turn)),
+        error_m=error["error_m"],
+        error_deg=error["error_deg"],
         overlap_error_m=float(np.sqrt(np.mean(miss**2))),
         pose_errors=errors,
         records=records,
